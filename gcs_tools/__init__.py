@@ -1,0 +1,1 @@
+"""Ground-station tools for bicopter-sitl: fly scripted missions, log telemetry, score and plot it."""

@@ -1,0 +1,128 @@
+import numpy as np
+import pytest
+
+from sitl import sim
+from sitl.actuators import SATURATED
+from sitl.controller import design
+from sitl.params import Payload, load_config
+from sitl.trajectories import AltitudeStep, Circle, FigureEight, Hover
+
+
+def test_same_seed_gives_identical_arrays(payload_config):
+    a = sim.run(payload_config, Circle(), 3.0, seed=4)
+    b = sim.run(payload_config, Circle(), 3.0, seed=4)
+    c = sim.run(payload_config, Circle(), 3.0, seed=5)
+    for name in ("truth", "estimate", "u_commanded", "u_applied", "flags"):
+        assert np.array_equal(getattr(a, name), getattr(b, name))
+    assert not np.array_equal(a.truth, c.truth)
+
+
+def test_batch_equals_single_runs(default_config):
+    payloads = [None, Payload(attached=True), Payload(attached=True, mass_kg=0.1, offset_m=(0.0, 0.0, 0.03))]
+    seeds = [3, 11, 12]
+    x0 = np.zeros((3, 12))
+    x0[1, 4] = -1.0
+    x0[2, 0] = 0.5
+    batch = sim.run_batch(default_config, FigureEight(), 4.0, seeds=seeds, payloads=payloads, initial_states=x0)
+    for i in range(3):
+        cfg = load_config(overrides={"payload": {"attached": False}}) if payloads[i] is None else load_config(
+            overrides={"payload": {"attached": True, "mass_kg": payloads[i].mass_kg,
+                                   "offset_m": list(payloads[i].offset_m)}})
+        single = sim.run(cfg, FigureEight(), 4.0, seed=seeds[i], initial_state=x0[i])
+        one = batch.vehicle(i)
+        for name in ("truth", "estimate", "u_commanded", "u_applied", "flags", "rmse_m", "steady_rmse_m"):
+            assert np.array_equal(getattr(one, name), getattr(single, name)), name
+    assert not np.array_equal(batch.truth[0], batch.truth[1])
+
+
+def test_metrics_only_batch_matches_recorded_metrics(payload_config):
+    recorded = sim.run_batch(payload_config, Circle(), 3.0, 2)
+    bare = sim.run_batch(payload_config, Circle(), 3.0, 2, record_every=0)
+    assert np.array_equal(recorded.rmse_m, bare.rmse_m)
+    assert bare.truth.shape == (2, 0, 12)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_flight_mode_tracks_the_figure8_with_payload_and_noise(payload_config, seed):
+    result = sim.run(payload_config, FigureEight(), 20.0, seed=seed)
+    assert not result.crashed
+    assert result.steady_from_s == pytest.approx(8.0)
+    assert np.all(result.steady_rmse_m <= 0.02), result.steady_rmse_m
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_flight_mode_tracks_the_circle_with_payload_and_noise(payload_config, seed):
+    result = sim.run(payload_config, Circle(), 20.0, seed=seed)
+    assert not result.crashed
+    assert result.steady_from_s == pytest.approx(2.0)
+    assert np.all(result.steady_rmse_m <= 0.05), result.steady_rmse_m
+    # Start at rest at the origin, as the paper does: the whole-run figure carries the start-up.
+    assert np.all(result.truth[0] == 0.0)
+    assert np.all(result.rmse_m > result.steady_rmse_m)
+
+
+def test_flight_lqg_estimate_is_better_than_the_raw_measurement(payload_config):
+    result = sim.run(payload_config, Hover(), 10.0)
+    k = result.t_s > 5.0
+    estimate_error = np.std(result.estimate[k][:, [0, 2, 4]] - result.truth[k][:, [0, 2, 4]], axis=0)
+    assert np.all(estimate_error < 0.02)
+
+
+def test_a_saturating_command_is_reported(default_config):
+    result = sim.run(default_config, AltitudeStep(altitude_m=40.0), 2.0)
+    assert result.saturated.any() and result.saturated_fraction > 0
+    assert np.all(result.u_applied[result.saturated][:, 0] <= result.u_commanded[result.saturated][:, 0] + 1e-9)
+    assert ((result.flags & SATURATED) != 0).sum() == result.saturated.sum()
+
+
+def test_paper_mode_reports_saturation_but_applies_u_unconstrained():
+    config = load_config(overrides={"noise": {"preset": "none"},
+                                    "controller": {"mode": "paper", "estimator": "none"}})
+    result = sim.run(config, AltitudeStep(), 2.0)
+    assert result.saturated.any()
+    assert np.array_equal(result.u_applied, result.u_commanded)
+
+
+def test_continuous_paper_gain_under_zoh_crashes_finitely():
+    config = load_config(overrides={"noise": {"preset": "none"}, "controller": {
+        "mode": "paper", "estimator": "none", "paper": {"discretisation": "continuous"}}})
+    result = sim.run(config, AltitudeStep(), 2.0)
+    assert result.crashed and result.crash_time_s < 0.1
+    assert np.all(np.isfinite(result.truth)) and np.all(np.isfinite(result.u_applied))
+
+
+def test_paper_lqr_altitude_plateaus_below_the_reference_without_gravity_feedforward():
+    config = load_config(overrides={"noise": {"preset": "none"},
+                                    "controller": {"mode": "paper", "estimator": "none"}})
+    result = sim.run(config, AltitudeStep(), 10.0)
+    k_z = -result.design.K[0, 4]  # thrust per metre of altitude error
+    assert -result.truth[-1, 4] == pytest.approx(2.0 - 0.725 * 9.81 / k_z, abs=1e-3)
+    with_ff = load_config(overrides={"noise": {"preset": "none"}, "controller": {
+        "mode": "paper", "estimator": "none", "paper": {"gravity_feedforward": True}}})
+    assert -sim.run(with_ff, AltitudeStep(), 10.0).truth[-1, 4] == pytest.approx(2.0, abs=1e-3)
+
+
+def test_paper_dlqr_approaches_the_continuous_gain_as_the_rate_rises():
+    gains = []
+    for rate in (250.0, 2500.0, 20000.0):
+        config = load_config(overrides={"timing": {"physics_hz": rate, "control_hz": rate},
+                                        "controller": {"mode": "paper", "estimator": "none"}})
+        gains.append(-design(config).K[0, 4])
+    assert gains[0] < gains[1] < gains[2] < np.sqrt(700 / 0.001)
+    assert gains[2] == pytest.approx(np.sqrt(700 / 0.001), rel=0.05)
+
+
+def test_reference_below_ground_keeps_the_vehicle_landed(default_config):
+    result = sim.run(default_config, Hover((0.0, 0.0, 1.0)), 2.0)
+    assert np.all(result.truth[:, 4] <= 0.0)
+    assert not result.crashed
+    assert np.all(result.flags[-10:] & 1)
+
+
+def test_bad_arguments_are_refused(default_config):
+    with pytest.raises(ValueError, match="duration"):
+        sim.run(default_config, Hover(), float("nan"))
+    with pytest.raises(ValueError, match="initial_states"):
+        sim.run(default_config, Hover(), 1.0, initial_state=np.full(12, np.nan))
+    with pytest.raises(ValueError, match="seeds"):
+        sim.run_batch(default_config, Hover(), 1.0, 2, seeds=[1])

@@ -1,0 +1,58 @@
+import numpy as np
+import pytest
+
+from sitl.controller import R_ACC, R_JERK, R_POS, R_VEL
+from sitl.trajectories import AltitudeStep, Circle, FigureEight, Hover, WaypointPath
+
+
+def test_paper_circle_and_figure8_equations():
+    t = np.array([0.0, 0.25, 1.0])
+    c = Circle().sample(t)
+    assert np.allclose(c[:, R_POS], -1.3 * np.cos(np.pi * t))
+    assert np.allclose(c[:, R_POS + 1], 1.3 * np.sin(np.pi * t))
+    assert np.allclose(c[:, R_POS + 2], -2.0)
+    f = FigureEight().sample(t)
+    assert np.allclose(f[:, R_POS], np.sin(0.25 * np.pi * t))
+    assert np.allclose(f[:, R_POS + 1], np.sin(0.5 * np.pi * t))
+    assert Circle().period_s == pytest.approx(2.0) and FigureEight().period_s == pytest.approx(8.0)
+
+
+@pytest.mark.parametrize("trajectory", [
+    Circle(), FigureEight(),
+    WaypointPath([[0, 0, -1], [3, 0, -2], [3, 4, -2], [0, 0, -1]], speed_m_s=2.0, hold_s=0.5),
+])
+def test_derivatives_are_consistent(trajectory):
+    t = np.linspace(0.05, 9.5, 400)
+    h = 1e-5
+    plus, minus, mid = trajectory.sample(t + h), trajectory.sample(t - h), trajectory.sample(t)
+    for value, derivative in ((R_POS, R_VEL), (R_VEL, R_ACC), (R_ACC, R_JERK)):
+        numeric = (plus[:, value:value + 3] - minus[:, value:value + 3]) / (2 * h)
+        smooth = np.all(np.abs(numeric - mid[:, derivative:derivative + 3]) < 1e-3 * (1 + np.abs(numeric)), axis=1)
+        assert smooth.mean() > 0.97
+
+
+def test_waypoints_are_visited_at_rest_within_limits():
+    points = [[0, 0, 0], [2, 0, -2], [2, 2, -2]]
+    path = WaypointPath(points, speed_m_s=1.0, accel_m_s2=1.5, hold_s=1.0)
+    t = np.linspace(0, path.end_time_s + 2, 5000)
+    ref = path.sample(t)
+    assert np.allclose(ref[-1, R_POS:R_POS + 3], points[-1])
+    assert np.max(np.linalg.norm(ref[:, R_VEL:R_VEL + 3], axis=1)) <= 1.0 + 1e-6
+    assert np.max(np.linalg.norm(ref[:, R_ACC:R_ACC + 3], axis=1)) <= 1.5 + 1e-3
+    for start in path.segment_start_s:
+        before = path.sample(np.array([start]))
+        assert np.allclose(before[0, R_VEL:R_VEL + 3], 0.0)
+
+
+def test_bad_waypoints_are_refused():
+    with pytest.raises(ValueError, match="waypoints"):
+        WaypointPath([[0, 0]])
+    with pytest.raises(ValueError, match="finite"):
+        WaypointPath([[0, 0, np.nan]])
+
+
+def test_step_and_hover():
+    s = AltitudeStep(step_time_s=1.0).sample(np.array([0.5, 1.5]))
+    assert list(s[:, R_POS + 2]) == [0.0, -2.0]
+    h = Hover((1.0, 2.0, -3.0)).sample(np.array([0.0, 10.0]))
+    assert np.all(h[:, R_POS:R_POS + 3] == [1.0, 2.0, -3.0])
