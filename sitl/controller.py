@@ -328,8 +328,9 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u):
     thrust (it estimates the mass); x and y integrals correct like positions.
 
     ``uff[0]`` is rescaled to the learned mass, so that the estimator predicts deviations from the
-    thrust the vehicle really needs. ``limits`` (14,): bound on each state error (0: none), then the largest tilt [rad] and the largest
-    downward acceleration [m/s^2] the law may ask for. ``err`` (12,) and ``flat`` (5,) are scratch.
+    thrust the vehicle really needs. ``limits`` (14,): bound on each state error (0: none), then the
+    largest tilt [rad] and the largest downward acceleration [m/s^2] the law may ask for. ``err`` (12,)
+    and ``flat`` (5,) are scratch.
     """
     for i in range(N_STATES):
         err[i] = xh[i] - xr[i]

@@ -2,8 +2,15 @@ import numpy as np
 import pytest
 
 from sitl.dynamics import plant_row
-from sitl.linear import (TEXT_TYPOS, compare_with_paper, hover_jacobian, paper_matrices, paper_matrices_ned,
-                         printed_b50_sign_note, ranks)
+from sitl.linear import (
+    TEXT_TYPOS,
+    compare_with_paper,
+    hover_jacobian,
+    paper_matrices,
+    paper_matrices_ned,
+    printed_b50_sign_note,
+    ranks,
+)
 
 
 @pytest.fixture

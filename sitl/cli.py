@@ -1,0 +1,66 @@
+"""Console entry points: `bicopter-paper` and `bicopter-bench`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
+def paper_main(argv: list[str] | None = None) -> int:
+    """Reproduce the paper's tables and figures."""
+    parser = argparse.ArgumentParser(
+        prog="bicopter-paper",
+        description="Reproduce every table and figure of the bicopter LQG paper from simulation, with the "
+                    "paper's values beside ours, and write results.json, report.md and PNG figures.")
+    parser.add_argument("--out", type=Path, default=Path("paper-output"), help="output folder (default: %(default)s)")
+    parser.add_argument("--mode", choices=("paper", "flight", "both"), default="both",
+                        help="which controller modes to run the tracking tables in (default: %(default)s)")
+    parser.add_argument("--duration", type=_positive_float, default=10.0,
+                        help="simulated seconds of each tracking run (default: %(default)s)")
+    parser.add_argument("--seed", type=_seed, default=0, help="noise seed of the flight-mode runs (default: 0)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    args = parser.parse_args(argv)
+
+    from .paper_report import print_tables, reproduce, write_outputs
+
+    modes = ("paper", "flight") if args.mode == "both" else (args.mode,)
+    start = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+    try:
+        rep = reproduce(args.out, modes, args.duration, args.seed, progress)
+        command = "bicopter-paper " + " ".join(argv if argv is not None else sys.argv[1:])
+        files = write_outputs(rep, args.out, command.strip())
+    except OSError as exc:
+        print(f"bicopter-paper: cannot write to {args.out}: {exc}", file=sys.stderr)
+        return 1
+    print_tables(rep)
+    print(f"\nwrote {len(files)} files to {args.out}/ in {time.perf_counter() - start:.1f} s "
+          "(report.md explains every difference)")
+    return 0
