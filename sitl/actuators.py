@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .dynamics import P_CT, P_OMEGA_MAX, P_OMEGA_MIN, P_TILT_MAX, P_TILT_RATE
+from .dynamics import P_CT, P_THRUST_MAX, P_THRUST_MIN, P_TILT_MAX, P_TILT_RATE
 from .jit import kernel
 
 SAT_ROTOR_SPEED = 4
@@ -37,37 +37,48 @@ def mix(omega_right, omega_left, tilt_right, tilt_left, ct, u_out):
 
 
 @kernel
-def _rotor_command(vertical, horizontal, tilt_prev, dt, p, cmd, k):
+def _rotor_command(vertical, horizontal, tilt_prev, dt, p, cmd, k, force):
+    """One rotor: speed and tilt for the thrust vector (vertical, horizontal), within the limits.
+
+    Writes ``cmd[k]`` (speed), ``cmd[k + 2]`` (tilt) and the thrust vector it gives into ``force``;
+    returns the saturation bits.
+    """
     ct = p[P_CT]
     flags = 0
     thrust = np.sqrt(vertical * vertical + horizontal * horizontal)
     tilt = np.arctan2(horizontal, vertical) if thrust > 0.0 else tilt_prev
     tilt_max = p[P_TILT_MAX]
+    clipped = False
     if tilt > tilt_max:
-        tilt, flags = tilt_max, flags | SAT_TILT_ANGLE
+        tilt, clipped, flags = tilt_max, True, flags | SAT_TILT_ANGLE
     elif tilt < -tilt_max:
-        tilt, flags = -tilt_max, flags | SAT_TILT_ANGLE
+        tilt, clipped, flags = -tilt_max, True, flags | SAT_TILT_ANGLE
     rate = p[P_TILT_RATE]
     if rate > 0.0 and dt > 0.0:
         step = rate * dt
         if tilt > tilt_prev + step:
-            tilt, flags = tilt_prev + step, flags | SAT_TILT_RATE
+            tilt, clipped, flags = tilt_prev + step, True, flags | SAT_TILT_RATE
         elif tilt < tilt_prev - step:
-            tilt, flags = tilt_prev - step, flags | SAT_TILT_RATE
-    # Thrust along the (possibly clipped) tilt direction that best matches the requested vector.
-    thrust = vertical * np.cos(tilt) + horizontal * np.sin(tilt)
-    omega = np.sqrt(thrust / ct) if thrust > 0.0 else 0.0
-    if omega > p[P_OMEGA_MAX]:
-        omega, flags = p[P_OMEGA_MAX], flags | SAT_ROTOR_SPEED
-    elif omega < p[P_OMEGA_MIN]:
-        omega, flags = p[P_OMEGA_MIN], flags | SAT_ROTOR_SPEED
-    cmd[k] = omega
+            tilt, clipped, flags = tilt_prev - step, True, flags | SAT_TILT_RATE
+    if clipped or thrust == 0.0:
+        cos_tilt, sin_tilt = np.cos(tilt), np.sin(tilt)
+        # Thrust along the clipped direction that best matches the requested vector.
+        thrust = max(vertical * cos_tilt + horizontal * sin_tilt, 0.0)
+    else:
+        cos_tilt, sin_tilt = vertical / thrust, horizontal / thrust
+    if thrust > p[P_THRUST_MAX]:
+        thrust, flags = p[P_THRUST_MAX], flags | SAT_ROTOR_SPEED
+    elif thrust < p[P_THRUST_MIN]:
+        thrust, flags = p[P_THRUST_MIN], flags | SAT_ROTOR_SPEED
+    cmd[k] = np.sqrt(thrust / ct)
     cmd[k + 2] = tilt
+    force[0] = thrust * cos_tilt
+    force[1] = thrust * sin_tilt
     return flags
 
 
 @kernel
-def allocate(u, tilt_prev, dt, p, cmd):
+def allocate(u, tilt_prev, dt, p, cmd, u_applied):
     """Rotor commands for the virtual input ``u``, within the limits of plant row ``p``.
 
     Parameters
@@ -81,6 +92,8 @@ def allocate(u, tilt_prev, dt, p, cmd):
     p : plant row
     cmd : (4,) array, out
         ``[omega_right, omega_left, tilt_right, tilt_left]``.
+    u_applied : (4,) array, out
+        The u1..u4 those commands produce (eqs. 38-41).
 
     Returns
     -------
@@ -90,9 +103,8 @@ def allocate(u, tilt_prev, dt, p, cmd):
     v_right, v_left = 0.5 * (u[0] + u[1]), 0.5 * (u[0] - u[1])
     h_right, h_left = 0.5 * (u[2] + u[3]), 0.5 * (u[2] - u[3])
     # Attitude first: shift the collective so that the roll differential u2 survives saturation.
-    f_max = p[P_CT] * p[P_OMEGA_MAX] ** 2
-    f_min = p[P_CT] * p[P_OMEGA_MIN] ** 2
-    top = min(np.sqrt(max(f_max * f_max - h_right * h_right, 0.0)), np.sqrt(max(f_max * f_max - h_left * h_left, 0.0)))
+    f_max, f_min = p[P_THRUST_MAX], p[P_THRUST_MIN]
+    top = np.sqrt(max(f_max * f_max - max(h_right * h_right, h_left * h_left), 0.0))
     flags = 0
     excess = max(v_right, v_left) - top
     if excess > 0.0:
@@ -101,13 +113,16 @@ def allocate(u, tilt_prev, dt, p, cmd):
         flags |= SAT_ROTOR_SPEED
     shortfall = f_min - min(v_right, v_left)
     if shortfall > 0.0:
-        room = max(top - max(v_right, v_left), 0.0)
-        lift = min(shortfall, room)
+        lift = min(shortfall, max(top - max(v_right, v_left), 0.0))
         v_right += lift
         v_left += lift
         flags |= SAT_ROTOR_SPEED
-    flags |= _rotor_command(v_right, h_right, tilt_prev[0], dt, p, cmd, 0)
-    flags |= _rotor_command(v_left, h_left, tilt_prev[1], dt, p, cmd, 1)
+    right, left = u_applied[0:2], u_applied[2:4]
+    flags |= _rotor_command(v_right, h_right, tilt_prev[0], dt, p, cmd, 0, right)
+    flags |= _rotor_command(v_left, h_left, tilt_prev[1], dt, p, cmd, 1, left)
+    vr, hr, vl, hl = right[0], right[1], left[0], left[1]
+    u_applied[0], u_applied[1] = vr + vl, vr - vl
+    u_applied[2], u_applied[3] = hr + hl, hr - hl
     return flags
 
 
@@ -119,7 +134,7 @@ def rotor_commands(u: np.ndarray, p: np.ndarray, tilt_prev: np.ndarray | None = 
     """
     cmd = np.empty(4)
     prev = np.zeros(2) if tilt_prev is None else np.asarray(tilt_prev, float)
-    flags = allocate(np.asarray(u, float), prev, float(dt), np.asarray(p, float), cmd)
+    flags = allocate(np.asarray(u, float), prev, float(dt), np.asarray(p, float), cmd, np.empty(4))
     return cmd[:2].copy(), cmd[2:].copy(), int(flags)
 
 

@@ -64,3 +64,46 @@ def paper_main(argv: list[str] | None = None) -> int:
     print(f"\nwrote {len(files)} files to {args.out}/ in {time.perf_counter() - start:.1f} s "
           "(report.md explains every difference)")
     return 0
+
+
+def bench_main(argv: list[str] | None = None) -> int:
+    """Measure our loop against solve_ivp RK45 and python-control on the same closed loop."""
+    parser = argparse.ArgumentParser(
+        prog="bicopter-bench",
+        description="Time one vehicle, the same closed loop under scipy solve_ivp RK45 and python-control "
+                    "input_output_response, and batches of vehicles; print a table (or JSON).")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
+    parser.add_argument("--quick", action="store_true", help="short runs and small batches (for CI)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    args = parser.parse_args(argv)
+
+    import json
+
+    from .bench import BenchSettings, run_benchmark
+    from .tables import text_table
+
+    settings = BenchSettings.quick() if args.quick else BenchSettings()
+    start = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+    results = run_benchmark(settings, progress)
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return 0
+    single, peers = results["single"], results["peers"]
+    print(f"\n{results['scenario']}")
+    rows = [["ours (compiled RK4)", single["sim_s"], single["wall_s"], single["rtf"], 1.0, single["rmse_m"]]]
+    rows += [[name, peer["sim_s"], peer["wall_s"], peer["rtf"], peer["our_speedup"], peer["rmse_m"]]
+             for name, peer in peers.items()]
+    print(text_table(["integrator", "sim [s]", "wall [s]", "x real time", "our speed-up", "RMSE 3D [m]"], rows))
+    if peers:
+        same = next(iter(peers.values()))["ours_rmse_same_span_m"]
+        print(f"(ours over the peers' {next(iter(peers.values()))['sim_s']:g} s: RMSE 3D {same:.4f} m)")
+    print()
+    print(text_table(["vehicles", "wall [s]", "vehicle-s per s", "crashed", "peak RSS [MB]"],
+                     [[b["n"], b["wall_s"], b["vehicle_seconds_per_s"], b["crashed"], b["peak_rss_mb"]]
+                      for b in results["batch"]]))
+    print(f"\npeak RSS {results['peak_rss_mb']:.0f} MB")
+    return 0

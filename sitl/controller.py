@@ -52,6 +52,7 @@ N_GAIN_COLUMNS = N_STATES + N_INTEGRALS
 # Control-law flags (int array).
 CF_FLAT, CF_ESTIMATOR, CF_DEVIATION, CF_GRAVITY_FF, CF_REF_VELOCITY, CF_INTEGRAL, CF_LIMITS = range(7)
 N_FLAGS = 7
+CF_ESTIMATOR_ENDS = N_FLAGS  # then 4 entries: see ControllerDesign.loop_arrays
 
 
 def paper_q(variant: int, C: np.ndarray | None = None) -> np.ndarray:
@@ -81,17 +82,22 @@ class ControllerDesign:
     """Largest closed-loop pole magnitude of the sampled linear loop (plant + estimator + integrators)."""
     notes: tuple[str, ...]
     limits: np.ndarray = field(default_factory=lambda: np.zeros(N_LIMITS))
-    """Bounds of the control law: per-state error (0: none), largest tilt, largest downward acceleration."""
+    """Bounds of the control law: per-state error (0: none), tan(largest tilt), largest downward acceleration."""
 
     @property
     def stable(self) -> bool:
         return self.spectral_radius < 1.0
 
     def loop_arrays(self) -> tuple[np.ndarray, ...]:
-        """``(K, est_index, est_value, flags, scalars)`` for :func:`sitl.loop.closed_loop_step`."""
-        est_index, est_value = sparse_update(self.observer)
+        """``(K, est_index, est_value, flags, scalars)`` for :func:`sitl.loop.closed_loop_step`.
+
+        ``flags`` holds the control-law flags, then where the observer's matrices end in
+        ``est_index`` / ``est_value`` (:func:`sitl.estimator.sparse_update`).
+        """
+        est_index, est_value, ends = sparse_update(self.observer)
         scalars = np.concatenate([[self.nominal_mass_kg, self.gravity_m_s2, self.dt_s], self.limits])
-        return np.ascontiguousarray(self.K, dtype=float), est_index, est_value, self.flags.copy(), scalars
+        flags = np.concatenate([self.flags, ends])
+        return np.ascontiguousarray(self.K, dtype=float), est_index, est_value, flags, scalars
 
 
 def _sampled(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -222,7 +228,7 @@ def design_flight(config: SimConfig) -> ControllerDesign:
     limits = np.zeros(N_LIMITS)
     limits[[0, 2, 4]] = s.position_error_max_m
     limits[[1, 3, 5]] = s.velocity_error_max_m_s
-    limits[N_STATES] = s.tilt_max_rad
+    limits[N_STATES] = np.tan(s.tilt_max_rad)
     limits[N_STATES + 1] = s.descent_accel_max_m_s2
     return ControllerDesign("flight", config.controller.estimator, np.asarray(K), observer, flags,
                             nominal.mass_kg, nominal.gravity_m_s2, dt, rho, tuple(notes), limits)
@@ -299,6 +305,8 @@ def reference_state(ref, flags, m, g, xr, uff, flat):
 @kernel
 def wrap_angle(a):
     """Angle in [-pi, pi)."""
+    if -np.pi <= a < np.pi:
+        return a
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
@@ -329,7 +337,7 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u):
 
     ``uff[0]`` is rescaled to the learned mass, so that the estimator predicts deviations from the
     thrust the vehicle really needs. ``limits`` (14,): bound on each state error (0: none), then the
-    largest tilt [rad] and the largest downward acceleration [m/s^2] the law may ask for. ``err`` (12,)
+    tangent of the largest tilt and the largest downward acceleration [m/s^2] the law may ask for. ``err`` (12,)
     and ``flat`` (5,) are scratch.
     """
     for i in range(N_STATES):
@@ -350,7 +358,7 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u):
     ay += ref[R_ACC + 1]
     az = min(ref[R_ACC + 2] + az, limits[N_STATES + 1])
     # Limit the tilt the correction may ask for.
-    tan_max = np.tan(limits[N_STATES])
+    tan_max = limits[N_STATES]
     horizontal = np.sqrt(ax * ax + ay * ay)
     allowed = tan_max * (g - az)
     if horizontal > allowed:

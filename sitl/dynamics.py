@@ -29,7 +29,9 @@ P_MASS, P_G, P_H, P_L, P_IXX, P_IYY, P_IZZ, P_CT = range(8)
 P_OMEGA_MAX, P_OMEGA_MIN, P_TILT_MAX, P_TILT_RATE = range(8, 12)
 P_SENSOR_STD = 12  # 12 entries
 P_PROCESS_STD = 24  # 12 entries
-PLANT_ROW_SIZE = 36
+# Derived: 1/m, L/Ixx, h/Iyy, L/Izz, and the rotor thrust range C_T Omega^2 [N].
+P_INV_MASS, P_ROLL_GAIN, P_PITCH_GAIN, P_YAW_GAIN, P_THRUST_MAX, P_THRUST_MIN = range(36, 42)
+PLANT_ROW_SIZE = 42
 
 # Ground contact and divergence. The ground is the plane z = 0 (home altitude).
 CRASH_SPEED_M_S = 3.0
@@ -55,29 +57,38 @@ def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams
     row[8:12] = (limits.rotor_speed_max, limits.rotor_speed_min, limits.tilt_max_rad, limits.tilt_rate_max_rad_s)
     row[P_SENSOR_STD:P_SENSOR_STD + N_STATES] = noise.sensor_std()
     row[P_PROCESS_STD:P_PROCESS_STD + N_STATES] = noise.process_std()
+    row[P_INV_MASS] = 1.0 / vehicle.mass_kg
+    row[P_ROLL_GAIN] = vehicle.arm_length_m / vehicle.ixx_kg_m2
+    row[P_PITCH_GAIN] = vehicle.rotor_height_m / vehicle.iyy_kg_m2
+    row[P_YAW_GAIN] = vehicle.arm_length_m / vehicle.izz_kg_m2
+    row[P_THRUST_MAX] = vehicle.thrust_coefficient * limits.rotor_speed_max**2
+    row[P_THRUST_MIN] = vehicle.thrust_coefficient * limits.rotor_speed_min**2
     return row
 
 
 @kernel
 def derivative(x, u, disturbance, p, out):
     """Write ``dx/dt`` of eq. (3w44) plus a state-derivative ``disturbance`` into ``out``."""
-    m = p[P_MASS]
-    sphi, cphi = np.sin(x[6]), np.cos(x[6])
-    sth, cth = np.sin(x[8]), np.cos(x[8])
-    spsi, cpsi = np.sin(x[10]), np.cos(x[10])
-    u1, u2, u3, u4 = u[0], u[1], u[2], u[3]
+    _derivative(x, u, disturbance, p, np.sin(x[6]), np.cos(x[6]), np.sin(x[8]), np.cos(x[8]),
+                np.sin(x[10]), np.cos(x[10]), out)
+
+
+@kernel
+def _derivative(x, u, disturbance, p, sphi, cphi, sth, cth, spsi, cpsi, out):
+    thrust = u[0] * p[P_INV_MASS]
+    tilt_force = u[2] * p[P_INV_MASS]
     out[0] = x[1]
-    out[1] = -(sphi * spsi + cphi * sth * cpsi) * u1 / m - cth * cpsi * u3 / m
+    out[1] = -(sphi * spsi + cphi * sth * cpsi) * thrust - cth * cpsi * tilt_force
     out[2] = x[3]
-    out[3] = -(-sphi * cpsi + cphi * sth * spsi) * u1 / m + cth * spsi * u3 / m
+    out[3] = -(-sphi * cpsi + cphi * sth * spsi) * thrust + cth * spsi * tilt_force
     out[4] = x[5]
-    out[5] = p[P_G] - cphi * cth * u1 / m - sth * u3 / m
+    out[5] = p[P_G] - cphi * cth * thrust - sth * tilt_force
     out[6] = x[7]
-    out[7] = p[P_L] / p[P_IXX] * u2
+    out[7] = p[P_ROLL_GAIN] * u[1]
     out[8] = x[9]
-    out[9] = p[P_H] / p[P_IYY] * u3
+    out[9] = p[P_PITCH_GAIN] * u[2]
     out[10] = x[11]
-    out[11] = p[P_L] / p[P_IZZ] * u4
+    out[11] = p[P_YAW_GAIN] * u[3]
     for i in range(N_STATES):
         out[i] += disturbance[i]
 
@@ -113,7 +124,7 @@ def ground_contact(x, u, p):
     x[Z] = 0.0
     if x[VZ] > 0.0:
         x[VZ] = 0.0
-    lift = np.cos(x[ROLL]) * np.cos(x[PITCH]) * u[0] / p[P_MASS]
+    lift = np.cos(x[ROLL]) * np.cos(x[PITCH]) * u[0] * p[P_INV_MASS]
     if lift <= p[P_G]:
         flags |= FLAG_LANDED
         x[VX] = 0.0

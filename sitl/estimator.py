@@ -73,50 +73,46 @@ def kalman_filter(A_d: np.ndarray, B_d: np.ndarray, process_cov: np.ndarray,
     return ObserverDesign(M, A_d.copy(), B_d.copy(), np.zeros((n, n)), np.asarray(poles), np.asarray(L))
 
 
-OP_CORRECT, OP_STATE, OP_INPUT, OP_MEASUREMENT = 0, 1, 2, 3
+def sparse_update(design: ObserverDesign | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The observer's nonzero gains for the loop: ``(index (nnz, 2), value (nnz,), ends (4,))``.
 
-
-def sparse_update(design: ObserverDesign | None) -> tuple[np.ndarray, np.ndarray]:
-    """The observer's nonzero gains as ``(index (nnz, 3): [op, row, col], value (nnz,))`` for the loop.
-
-    ``op`` says which matrix an entry belongs to (M, F, G_u, G_y). The matrices are sparse (the model
-    decouples into four loops), so the loop multiplies only the nonzero entries; none is dropped.
+    Entries of M, F, G_u and G_y follow each other in that order; ``ends[j]`` is one past the last entry
+    of matrix j. The matrices are sparse (the model decouples into four loops), so the loop multiplies
+    only their nonzero entries; none is dropped.
     """
-    if design is None:
-        return np.zeros((0, 3), dtype=np.int64), np.zeros(0)
-    index, value = [], []
-    for op, matrix in ((OP_CORRECT, design.M), (OP_STATE, design.F), (OP_INPUT, design.G_u),
-                       (OP_MEASUREMENT, design.G_y)):
-        rows, cols = np.nonzero(matrix)
-        index.extend((op, r, c) for r, c in zip(rows, cols, strict=True))
-        value.extend(matrix[rows, cols])
-    return np.array(index, dtype=np.int64).reshape(-1, 3), np.array(value, dtype=float)
+    index, value, ends = [], [], []
+    if design is not None:
+        for matrix in (design.M, design.F, design.G_u, design.G_y):
+            rows, cols = np.nonzero(matrix)
+            index.extend(zip(rows, cols, strict=True))
+            value.extend(matrix[rows, cols])
+            ends.append(len(value))
+    else:
+        ends = [0, 0, 0, 0]
+    return (np.array(index, dtype=np.int64).reshape(-1, 2), np.array(value, dtype=float),
+            np.array(ends, dtype=np.int64))
 
 
 @kernel
-def correct(index, value, xp, y, xh):
+def correct(index, value, ends, xp, y, xh):
     """``xh = xp + M (y - xp)``."""
     for i in range(xp.shape[0]):
         xh[i] = xp[i]
-    for k in range(value.shape[0]):
-        if index[k, 0] == OP_CORRECT:
-            r, c = index[k, 1], index[k, 2]
-            xh[r] += value[k] * (y[c] - xp[c])
+    for k in range(ends[0]):
+        xh[index[k, 0]] += value[k] * (y[index[k, 1]] - xp[index[k, 1]])
 
 
 @kernel
-def predict(index, value, xh, u, y, xp):
+def predict(index, value, ends, xh, u, y, xp):
     """``xp = F xh + G_u u + G_y y``."""
     for i in range(xp.shape[0]):
         xp[i] = 0.0
-    for k in range(value.shape[0]):
-        op, r, c = index[k, 0], index[k, 1], index[k, 2]
-        if op == OP_STATE:
-            xp[r] += value[k] * xh[c]
-        elif op == OP_INPUT:
-            xp[r] += value[k] * u[c]
-        elif op == OP_MEASUREMENT:
-            xp[r] += value[k] * y[c]
+    for k in range(ends[0], ends[1]):
+        xp[index[k, 0]] += value[k] * xh[index[k, 1]]
+    for k in range(ends[1], ends[2]):
+        xp[index[k, 0]] += value[k] * u[index[k, 1]]
+    for k in range(ends[2], ends[3]):
+        xp[index[k, 0]] += value[k] * y[index[k, 1]]
 
 
 def discrete_process_covariance(accel_std: float, angular_accel_std: float, dt: float) -> np.ndarray:

@@ -16,17 +16,18 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from .actuators import SATURATED, allocate, mix
+from .actuators import SATURATED, allocate
 from .controller import (
     CF_DEVIATION,
     CF_ESTIMATOR,
+    CF_ESTIMATOR_ENDS,
     CF_INTEGRAL,
     CF_LIMITS,
     control_law,
     reference_state,
     wrap_angle,
 )
-from .dynamics import FLAG_CRASHED, FLAG_LANDED, P_CT, P_PROCESS_STD, P_SENSOR_STD, rk4_step
+from .dynamics import FLAG_CRASHED, FLAG_LANDED, P_PROCESS_STD, P_SENSOR_STD, rk4_step
 from .estimator import correct, predict
 from .frames import N_INPUTS, N_STATES, YAW
 from .jit import kernel
@@ -69,8 +70,30 @@ def closed_loop_step(p, K, est_index, est_value, cflags, cscal, ref, substeps, d
     int
         Bit mask: ``FLAG_LANDED``, ``FLAG_CRASHED``, ``FLAG_COMMAND_FAULT``, ``SAT_*``.
     """
+    flags = autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, tilt, rng, rng_index,
+                           status, buf, xh_abs, xr, u_cmd, u_app)
+    if flags & FLAG_CRASHED:
+        return flags
+    dist, work = buf[B_DIST], buf[B_RK4:]
+    fill_normal(rng, rng_index, p[P_PROCESS_STD:P_PROCESS_STD + N_STATES], dist)
+    contact = 0
+    for _ in range(substeps):
+        contact = rk4_step(x, u_app, dist, p, dt_phys, work)
+        if contact & FLAG_CRASHED:
+            break
+    return flags | contact
+
+
+@kernel
+def autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, tilt, rng, rng_index, status,
+                   buf, xh_abs, xr, u_cmd, u_app):
+    """The vehicle's side of one control period: sensors, estimator, control law, actuator limits.
+
+    Arguments as :func:`closed_loop_step`; the true state ``x`` is only read (by the sensors). Returns
+    the status bits of the command (command fault, saturation) or ``status`` unchanged if crashed.
+    """
     y, noise, xh, err = buf[B_Y], buf[B_NOISE], buf[B_XH], buf[B_ERR]
-    uff, dist, cmd, du, work = buf[B_UFF], buf[B_DIST], buf[B_CMD], buf[B_DU, :N_INPUTS], buf[B_RK4:]
+    uff, cmd, du = buf[B_UFF], buf[B_CMD], buf[B_DU, :N_INPUTS]
     flat = buf[B_FLAT, :5]
     m, g, dt = cscal[0], cscal[1], cscal[2]
     reference_state(ref, cflags, m, g, xr, uff, flat)
@@ -92,7 +115,7 @@ def closed_loop_step(p, K, est_index, est_value, cflags, cscal, ref, substeps, d
             y[i] -= xr[i]
         y[YAW] = wrap_angle(y[YAW])
     if cflags[CF_ESTIMATOR]:
-        correct(est_index, est_value, xp, y, xh)
+        correct(est_index, est_value, cflags[CF_ESTIMATOR_ENDS:], xp, y, xh)
         for i in range(N_STATES):
             xh_abs[i] = xh[i] + xr[i] if deviation else xh[i]
     else:
@@ -107,11 +130,9 @@ def closed_loop_step(p, K, est_index, est_value, cflags, cscal, ref, substeps, d
     if flags & FLAG_COMMAND_FAULT:
         for i in range(N_INPUTS):
             u_cmd[i] = 0.0
-    flags |= allocate(u_cmd, tilt, dt, p, cmd)
+    flags |= allocate(u_cmd, tilt, dt, p, cmd, u_app)
     tilt[0], tilt[1] = cmd[2], cmd[3]
-    if cflags[CF_LIMITS]:
-        mix(cmd[0], cmd[1], cmd[2], cmd[3], p[P_CT], u_app)
-    else:
+    if not cflags[CF_LIMITS]:  # paper mode: saturation reported, u applied as commanded
         for i in range(N_INPUTS):
             u_app[i] = u_cmd[i]
 
@@ -124,15 +145,8 @@ def closed_loop_step(p, K, est_index, est_value, cflags, cscal, ref, substeps, d
     if cflags[CF_ESTIMATOR]:
         for i in range(N_INPUTS):
             du[i] = u_app[i] - uff[i] if deviation else u_app[i]
-        predict(est_index, est_value, xh, du, y, xp)
-
-    fill_normal(rng, rng_index, p[P_PROCESS_STD:P_PROCESS_STD + N_STATES], dist)
-    contact = 0
-    for _ in range(substeps):
-        contact = rk4_step(x, u_app, dist, p, dt_phys, work)
-        if contact & FLAG_CRASHED:
-            break
-    return flags | contact
+        predict(est_index, est_value, cflags[CF_ESTIMATOR_ENDS:], xh, du, y, xp)
+    return flags
 
 
 @kernel(parallel=True)
@@ -147,6 +161,12 @@ def run_kernel(plants, K, est_index, est_value, cflags, cscal, refs, substeps, d
     n_vehicles = plants.shape[0]
     n_ticks = refs.shape[0]
     for v in prange(n_vehicles):
+        # Private copies of what every vehicle reads: views of shared arrays update their reference
+        # counts atomically on every tick, and threads contending for them halve the throughput.
+        p = plants[v].copy()
+        my_refs = refs.copy()
+        my_K, my_index, my_value = K.copy(), est_index.copy(), est_value.copy()
+        my_flags, my_scal = cflags.copy(), cscal.copy()
         x = x0[v].copy()
         xp = np.zeros(N_STATES)
         zi = np.zeros(3)
@@ -160,7 +180,7 @@ def run_kernel(plants, K, est_index, est_value, cflags, cscal, refs, substeps, d
         crash_tick[v] = -1
         saturated_ticks[v] = 0
         for k in range(n_ticks):
-            ref = refs[k]
+            ref = my_refs[k]
             for a in range(3):
                 e = x[2 * a] - ref[a]
                 sq_all[v, a] += e * e
@@ -169,7 +189,7 @@ def run_kernel(plants, K, est_index, est_value, cflags, cscal, refs, substeps, d
             if record_every > 0 and k % record_every == 0:
                 r = k // record_every
                 rec_x[v, r] = x
-            status = closed_loop_step(plants[v], K, est_index, est_value, cflags, cscal, ref, substeps, dt_phys,
+            status = closed_loop_step(p, my_K, my_index, my_value, my_flags, my_scal, ref, substeps, dt_phys,
                                       x, xp, zi, tilt, rng, v, status, buf, xh_abs, xr, u_cmd, u_app)
             if status & SATURATED:
                 saturated_ticks[v] += 1

@@ -2,7 +2,7 @@
 
 Every vehicle owns one 64-bit generator state (SplitMix64, Steele et al. 2014) so that its noise does
 not depend on how a batch is split across threads: vehicle ``i`` of a batch draws exactly what a single
-run with the same seed draws, bit for bit. Normals come from the Box-Muller transform. Seeds are expanded
+run with the same seed draws, bit for bit. Normals come from Marsaglia's polar method. Seeds are expanded
 with NumPy's ``SeedSequence`` so that neighbouring seeds give unrelated streams.
 """
 
@@ -17,7 +17,6 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
-_TWO_PI = 2.0 * np.pi
 
 
 def rng_states(seeds) -> np.ndarray:
@@ -39,6 +38,18 @@ def _next_uniform(state, i):
 
 
 @kernel
+def _normal_pair(state, i):
+    """Two independent N(0, 1) draws (Marsaglia's polar method: no trigonometry)."""
+    while True:
+        a = 2.0 * _next_uniform(state, i) - 1.0
+        b = 2.0 * _next_uniform(state, i) - 1.0
+        s = a * a + b * b
+        if 0.0 < s < 1.0:
+            scale = np.sqrt(-2.0 * np.log(s) / s)
+            return a * scale, b * scale
+
+
+@kernel
 def fill_normal(state, i, std, out):
     """``out[k] = std[k] * N(0, 1)`` from generator ``state[i]``, drawing only where ``std[k] != 0``."""
     pending = -1
@@ -49,14 +60,12 @@ def fill_normal(state, i, std, out):
         if pending < 0:
             pending = k
             continue
-        r = np.sqrt(-2.0 * np.log(_next_uniform(state, i)))
-        a = _TWO_PI * _next_uniform(state, i)
-        out[pending] = std[pending] * r * np.cos(a)
-        out[k] = std[k] * r * np.sin(a)
+        first, second = _normal_pair(state, i)
+        out[pending] = std[pending] * first
+        out[k] = std[k] * second
         pending = -1
     if pending >= 0:
-        r = np.sqrt(-2.0 * np.log(_next_uniform(state, i)))
-        out[pending] = std[pending] * r * np.cos(_TWO_PI * _next_uniform(state, i))
+        out[pending] = std[pending] * _normal_pair(state, i)[0]
 
 
 def sample_normal(state: np.ndarray, std: np.ndarray, i: int = 0) -> np.ndarray:
