@@ -1,0 +1,27 @@
+import json
+
+import numpy as np
+
+from sitl.cli import bench_main
+
+
+def test_quick_benchmark_reports_every_field(capsys):
+    assert bench_main(["--quick", "--json"]) == 0
+    results = json.loads(capsys.readouterr().out)
+    single = results["single"]
+    assert {"wall_s", "rtf", "rmse_m"} <= set(single)
+    assert single["wall_s"] > 0 and single["rtf"] > 0
+    for name in ("scipy_rk45", "python_control"):
+        peer = results["peers"][name]
+        assert {"wall_s", "rtf", "rmse_m", "our_speedup"} <= set(peer)
+        # Same closed loop, same noise: the integrators agree on the outcome.
+        assert np.isclose(peer["rmse_m"], peer["ours_rmse_same_span_m"], rtol=1e-3)
+    assert [b["n"] for b in results["batch"]] == [1, 10, 100]
+    for b in results["batch"]:
+        assert b["wall_s"] > 0 and b["vehicle_seconds_per_s"] > 0 and b["crashed"] == 0
+
+
+def test_benchmark_table_output(capsys):
+    assert bench_main(["--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "scipy_rk45" in out and "python_control" in out and "vehicle-s per s" in out
