@@ -61,11 +61,21 @@ def test_flight_mode_tracks_the_circle_with_payload_and_noise(payload_config, se
     assert np.all(result.rmse_m > result.steady_rmse_m)
 
 
+@pytest.mark.parametrize("payload", [False, True])
+@pytest.mark.parametrize("estimator", ["kalman", "none"])
+def test_flight_mode_tracks_with_or_without_payload_and_filter(payload, estimator):
+    config = load_config(overrides={"payload": {"attached": payload}, "controller": {"estimator": estimator}})
+    circle = sim.run(config, Circle(), 12.0, seed=3)
+    eight = sim.run(config, FigureEight(), 16.0, seed=3)
+    assert np.all(circle.steady_rmse_m <= 0.05), circle.steady_rmse_m
+    assert np.all(eight.steady_rmse_m <= 0.02), eight.steady_rmse_m
+
+
 def test_flight_lqg_estimate_is_better_than_the_raw_measurement(payload_config):
     result = sim.run(payload_config, Hover(), 10.0)
     k = result.t_s > 5.0
     estimate_error = np.std(result.estimate[k][:, [0, 2, 4]] - result.truth[k][:, [0, 2, 4]], axis=0)
-    assert np.all(estimate_error < 0.02)
+    assert np.all(estimate_error < 0.5 * payload_config.noise.position_std_m)
 
 
 def test_a_saturating_command_is_reported(default_config):
