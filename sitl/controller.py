@@ -46,7 +46,7 @@ PAPER_Q_SCALES = {2: 0.1, 3: 10.0, 4: 300.0, 5: 700.0}
 """Paper's Table "Variation of weighting of the Q matrix": Q = q I. Variant 1 is Q = C^T C."""
 
 N_INTEGRALS = 3
-N_LIMITS = N_STATES + 2
+N_LIMITS = N_STATES + 3
 N_GAIN_COLUMNS = N_STATES + N_INTEGRALS
 
 # Control-law flags (int array).
@@ -82,7 +82,8 @@ class ControllerDesign:
     """Largest closed-loop pole magnitude of the sampled linear loop (plant + estimator + integrators)."""
     notes: tuple[str, ...]
     limits: np.ndarray = field(default_factory=lambda: np.zeros(N_LIMITS))
-    """Bounds of the control law: per-state error (0: none), tan(largest tilt), largest downward acceleration."""
+    """Bounds of the control law: per-state error (0: none), tan(largest tilt), largest downward
+    acceleration, and the speed error below which the integrators run (see :func:`integrate`)."""
 
     @property
     def stable(self) -> bool:
@@ -230,6 +231,7 @@ def design_flight(config: SimConfig) -> ControllerDesign:
     limits[[1, 3, 5]] = s.velocity_error_max_m_s
     limits[N_STATES] = np.tan(s.tilt_max_rad)
     limits[N_STATES + 1] = s.descent_accel_max_m_s2
+    limits[N_STATES + 2] = s.integral_gate_speed_m_s
     return ControllerDesign("flight", config.controller.estimator, np.asarray(K), observer, flags,
                             nominal.mass_kg, nominal.gravity_m_s2, dt, rho, tuple(notes), limits)
 
@@ -374,3 +376,20 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u):
     u[1] = -_row_sum(K, 1, err, zi, 6, N_STATES, False)
     u[2] = -_row_sum(K, 2, err, zi, 6, N_STATES, False)
     u[3] = -_row_sum(K, 3, err, zi, 0, N_STATES, True)
+
+
+@kernel
+def integrate(zi, err, limits, dt):
+    """Position integrators, run only near the reference (conditional integration, no wind-up).
+
+    Axis k integrates its position error (as clipped by the law) while that error is inside its bound
+    and its velocity error is below the gate ``limits[N_STATES + 2]``: a start far from the reference,
+    or a reference that jumps, is left to the proportional terms.
+    """
+    gate = limits[N_STATES + 2]
+    for k in range(N_INTEGRALS):
+        bound = limits[2 * k]
+        near = bound == 0.0 or abs(err[2 * k]) < bound
+        slow = gate == 0.0 or abs(err[2 * k + 1]) < gate
+        if near and slow:
+            zi[k] += dt * err[2 * k]

@@ -26,12 +26,11 @@ from .params import ActuatorLimits, NoiseParams, VehicleParams
 
 # Plant row layout.
 P_MASS, P_G, P_H, P_L, P_IXX, P_IYY, P_IZZ, P_CT = range(8)
-P_OMEGA_MAX, P_OMEGA_MIN, P_TILT_MAX, P_TILT_RATE = range(8, 12)
+P_THRUST_MAX, P_THRUST_MIN, P_TILT_MAX, P_TILT_RATE = range(8, 12)  # rotor thrust range C_T Omega^2 [N]
 P_SENSOR_STD = 12  # 12 entries
 P_PROCESS_STD = 24  # 12 entries
-# Derived: 1/m, L/Ixx, h/Iyy, L/Izz, and the rotor thrust range C_T Omega^2 [N].
-P_INV_MASS, P_ROLL_GAIN, P_PITCH_GAIN, P_YAW_GAIN, P_THRUST_MAX, P_THRUST_MIN = range(36, 42)
-PLANT_ROW_SIZE = 42
+P_INV_MASS, P_ROLL_GAIN, P_PITCH_GAIN, P_YAW_GAIN = range(36, 40)  # derived: 1/m, L/Ixx, h/Iyy, L/Izz
+PLANT_ROW_SIZE = 40
 
 # Ground contact and divergence. The ground is the plane z = 0 (home altitude).
 CRASH_SPEED_M_S = 3.0
@@ -54,15 +53,15 @@ def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams
         vehicle.mass_kg, vehicle.gravity_m_s2, vehicle.rotor_height_m, vehicle.arm_length_m,
         vehicle.ixx_kg_m2, vehicle.iyy_kg_m2, vehicle.izz_kg_m2, vehicle.thrust_coefficient,
     )
-    row[8:12] = (limits.rotor_speed_max, limits.rotor_speed_min, limits.tilt_max_rad, limits.tilt_rate_max_rad_s)
+    ct = vehicle.thrust_coefficient
+    row[8:12] = (ct * limits.rotor_speed_max**2, ct * limits.rotor_speed_min**2, limits.tilt_max_rad,
+                 limits.tilt_rate_max_rad_s)
     row[P_SENSOR_STD:P_SENSOR_STD + N_STATES] = noise.sensor_std()
     row[P_PROCESS_STD:P_PROCESS_STD + N_STATES] = noise.process_std()
     row[P_INV_MASS] = 1.0 / vehicle.mass_kg
     row[P_ROLL_GAIN] = vehicle.arm_length_m / vehicle.ixx_kg_m2
     row[P_PITCH_GAIN] = vehicle.rotor_height_m / vehicle.iyy_kg_m2
     row[P_YAW_GAIN] = vehicle.arm_length_m / vehicle.izz_kg_m2
-    row[P_THRUST_MAX] = vehicle.thrust_coefficient * limits.rotor_speed_max**2
-    row[P_THRUST_MIN] = vehicle.thrust_coefficient * limits.rotor_speed_min**2
     return row
 
 

@@ -24,6 +24,7 @@ from .controller import (
     CF_INTEGRAL,
     CF_LIMITS,
     control_law,
+    integrate,
     reference_state,
     wrap_angle,
 )
@@ -137,10 +138,7 @@ def autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, ti
             u_app[i] = u_cmd[i]
 
     if cflags[CF_INTEGRAL] and not (flags & SATURATED) and not (status & FLAG_LANDED):
-        for k in range(3):
-            bound = cscal[3 + 2 * k]
-            if bound == 0.0 or abs(err[2 * k]) < bound:  # integrate near the reference only
-                zi[k] += dt * err[2 * k]
+        integrate(zi, err, cscal[3:], dt)
 
     if cflags[CF_ESTIMATOR]:
         for i in range(N_INPUTS):

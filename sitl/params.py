@@ -290,9 +290,10 @@ class FlightControllerSettings:
     horizontal_integral_m_s: float = 1.0
     vertical_integral_m_s: float = 0.1
     position_error_max_m: float = 0.3
-    velocity_error_max_m_s: float = 1.0
-    tilt_max_rad: float = 1.1
-    descent_accel_max_m_s2: float = 6.0
+    velocity_error_max_m_s: float = 0.0
+    tilt_max_rad: float = 1.0
+    descent_accel_max_m_s2: float = 3.0
+    integral_gate_speed_m_s: float = 0.5
     thrust_n: float = 2.0
     roll_n: float = 0.5
     pitch_n: float = 0.5

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from sitl.params import ConfigError, Payload, VehicleParams, default_config_path, load_config, with_payload
+from sitl.params import ConfigError, Payload, SimConfig, VehicleParams, default_config_path, load_config, with_payload
 
 
 def test_defaults_are_the_papers_parameter_table(default_config):
@@ -112,3 +112,7 @@ def test_noise_presets():
 
 def test_hover_thrust():
     assert VehicleParams().hover_thrust_n == pytest.approx(0.725 * 9.81)
+
+
+def test_dataclass_defaults_are_the_packaged_file():
+    assert load_config() == SimConfig()
