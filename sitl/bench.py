@@ -41,7 +41,7 @@ class BenchSettings:
     duration_s: float = 20.0
     peer_duration_s: float = 20.0
     repeats: int = 5
-    peer_repeats: int = 1
+    peer_repeats: int = 3
     batch_sizes: tuple[int, ...] = (1, 100, 10_000)
 
     @classmethod
