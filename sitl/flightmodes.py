@@ -1,0 +1,354 @@
+"""The autopilot's flight modes on sim time: what reference the closed loop flies, and when modes end.
+
+PX4 conventions (see ``shared/mavlink/CONTRACT.md`` sections 5, 12 and 13): boot in Hold, disarmed;
+Takeoff climbs over the current x/y to the takeoff altitude and then holds; Land descends over the
+current x/y, and the vehicle disarms ``disarm_land_s`` after touchdown; RTL climbs to the return
+altitude if lower, flies home and lands; Offboard flies the latest valid setpoint and falls back to
+Hold when setpoints stop; Position (POSCTL) holds position, there being no sticks in a SITL.
+
+Every transition is a minimum-jerk path (:class:`sitl.trajectories.WaypointPath`) from where the
+vehicle is to where the mode wants it, so the closed loop always flies a smooth, feasible reference.
+All timers run on the vehicle's sim time: the same command timeline gives the same flight at any
+speed-up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum, IntEnum
+
+import numpy as np
+
+from .controller import R_POS, R_VEL, R_YAW, REF_SIZE
+from .trajectories import WaypointPath
+from .vehicle import Vehicle
+
+GROUND_HOLD_DEPTH_M = 0.5
+"""Landing and holding on the ground aim this far below the ground, so that thrust stays below weight."""
+AIRBORNE_ALTITUDE_M = 0.3
+"""Above this altitude (estimated) a vehicle that left the ground counts as in the air."""
+
+
+class Mode(Enum):
+    """Flight modes, with their PX4 (main, sub) custom-mode numbers."""
+
+    POSITION = (3, 0)
+    TAKEOFF = (4, 2)
+    HOLD = (4, 3)
+    MISSION = (4, 4)
+    RTL = (4, 5)
+    LAND = (4, 6)
+    OFFBOARD = (6, 0)
+
+    @property
+    def custom_mode(self) -> int:
+        """PX4 ``custom_mode`` of the heartbeat: ``(main << 16) | (sub << 24)``."""
+        main, sub = self.value
+        return (main << 16) | (sub << 24)
+
+    @classmethod
+    def from_px4(cls, main: int, sub: int) -> Mode | None:
+        """The mode for a DO_SET_MODE (main, sub) pair; the sub mode matters only for main mode 4."""
+        for mode in cls:
+            m, s = mode.value
+            if m == main and (m != 4 or s == sub):
+                return mode
+        return None
+
+
+class LandedState(IntEnum):
+    """MAV_LANDED_STATE."""
+
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+@dataclass
+class AutopilotParams:
+    """Parameters of the mode logic (PX4 names in the comments). Units SI."""
+
+    takeoff_altitude_m: float = 2.5         # MIS_TAKEOFF_ALT
+    cruise_speed_m_s: float = 2.0           # MPC_XY_CRUISE
+    climb_speed_m_s: float = 1.0            # MPC_Z_VEL_MAX_UP
+    land_speed_m_s: float = 0.7             # MPC_LAND_SPEED
+    accel_m_s2: float = 2.0                 # MPC_ACC_HOR
+    rtl_return_altitude_m: float = 5.0      # RTL_RETURN_ALT
+    acceptance_radius_m: float = 0.3        # NAV_ACC_RAD
+    disarm_land_s: float = 2.0              # COM_DISARM_LAND
+    disarm_preflight_s: float = 10.0        # COM_DISARM_PRFLT
+    offboard_loss_s: float = 0.5            # COM_OF_LOSS_T
+    max_altitude_m: float = 120.0           # takeoff altitudes above this are refused
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a request did: accepted or not, and the STATUSTEXT to say about it."""
+
+    accepted: bool
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """A validated offboard setpoint (NED); None where a field is not used."""
+
+    position_m: tuple[float, float, float] | None
+    velocity_m_s: tuple[float, float, float] | None
+    yaw_rad: float | None
+    received_s: float
+
+
+def validate_setpoint(position, velocity, yaw, now_s: float) -> tuple[Setpoint | None, str]:
+    """Check an offboard setpoint as the contract asks (section 12); return it or the reason it is not.
+
+    Refused: neither position nor velocity used; a used field not finite; |x| or |y| > 1000 m; z outside
+    [-500, 10] m; a velocity component above 20 m/s; |yaw| > 2 pi.
+    """
+    if position is None and velocity is None:
+        return None, "setpoint uses neither position nor velocity"
+    for name, values in (("position", position), ("velocity", velocity), ("yaw", None if yaw is None else [yaw])):
+        if values is not None and not all(math.isfinite(v) for v in values):
+            return None, f"setpoint {name} is not finite"
+    if position is not None:
+        x, y, z = position
+        if abs(x) > 1000.0 or abs(y) > 1000.0 or not -500.0 <= z <= 10.0:
+            return None, "setpoint position out of range"
+    if velocity is not None and max(abs(v) for v in velocity) > 20.0:
+        return None, "setpoint velocity above 20 m/s"
+    if yaw is not None and abs(yaw) > 2 * math.pi:
+        return None, "setpoint yaw beyond 2 pi"
+    return Setpoint(None if position is None else tuple(map(float, position)),
+                    None if velocity is None else tuple(map(float, velocity)),
+                    None if yaw is None else float(yaw), now_s), ""
+
+
+class Autopilot:
+    """Mode state machine of one vehicle; :meth:`tick` advances vehicle and modes by one control period.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    params : AutopilotParams, optional
+    """
+
+    def __init__(self, vehicle: Vehicle, params: AutopilotParams | None = None) -> None:
+        self.vehicle = vehicle
+        self.params = params or AutopilotParams()
+        self.mode = Mode.HOLD
+        self.landed_state = LandedState.ON_GROUND
+        self.messages: list[str] = []
+        self._path: WaypointPath | None = None
+        self._yaw = 0.0
+        self._armed_at_s: float | None = None
+        self._touchdown_s: float | None = None
+        self._setpoint: Setpoint | None = None
+        self._rtl_leg = ""
+        self._hold_here()
+
+    # ---------------------------------------------------------------- state
+    @property
+    def t_s(self) -> float:
+        return self.vehicle.t_s
+
+    @property
+    def armed(self) -> bool:
+        return self.vehicle.armed
+
+    def _position(self) -> np.ndarray:
+        """Where the autopilot believes it is (the estimate), NED."""
+        return self.vehicle.estimate[[0, 2, 4]].copy()
+
+    def _say(self, message: str) -> Outcome:
+        self.messages.append(message)
+        return Outcome(True, message)
+
+    def _refuse(self, message: str) -> Outcome:
+        self.messages.append(message)
+        return Outcome(False, message)
+
+    def reference(self) -> np.ndarray:
+        """The flat reference (14,) the closed loop flies now."""
+        if self.mode is Mode.OFFBOARD and self._setpoint is not None:
+            return self._setpoint_reference()
+        ref = self._path.sample(np.array([self.t_s]))[0]
+        ref[R_YAW] = self._yaw
+        return ref
+
+    def _setpoint_reference(self) -> np.ndarray:
+        """Offboard: the setpoint itself, as PX4's position controller takes it (velocity fed forward)."""
+        sp = self._setpoint
+        ref = np.zeros(REF_SIZE)
+        velocity = np.zeros(3) if sp.velocity_m_s is None else np.asarray(sp.velocity_m_s)
+        if sp.position_m is None:
+            ref[R_POS:R_POS + 3] = self._position() + velocity * self.vehicle.dt_s
+        else:
+            ref[R_POS:R_POS + 3] = sp.position_m
+        ref[R_VEL:R_VEL + 3] = velocity
+        ref[R_YAW] = self._yaw if sp.yaw_rad is None else sp.yaw_rad
+        return ref
+
+    def _fly_to(self, target: np.ndarray, speed_m_s: float, hold_s: float = 0.0) -> None:
+        start = self._path.sample(np.array([self.t_s]))[0][R_POS:R_POS + 3] if self._path else self._position()
+        self._path = WaypointPath([start, target], speed_m_s=speed_m_s, accel_m_s2=self.params.accel_m_s2,
+                                  hold_s=[0.0, hold_s], start_time_s=self.t_s)
+
+    def _hold_here(self) -> None:
+        """Hold the current position; on the ground, aim below it so that the vehicle stays down."""
+        here = self._position()
+        if self.vehicle.landed:
+            here[2] = GROUND_HOLD_DEPTH_M
+        self._path = WaypointPath([here], start_time_s=self.t_s)
+
+    def _path_done(self) -> bool:
+        return self._path is not None and self.t_s >= self._path.end_time_s
+
+    # ---------------------------------------------------------------- requests
+    def arm(self) -> Outcome:
+        """Arm if the pre-arm checks pass (idempotent when already armed)."""
+        if self.armed:
+            return Outcome(True, "already armed")
+        if self.vehicle.crashed:
+            return self._refuse("Arming denied: vehicle crashed")
+        if not self.vehicle.landed:
+            return self._refuse("Arming denied: not on the ground")
+        if self.mode not in (Mode.HOLD, Mode.POSITION, Mode.MISSION, Mode.OFFBOARD):
+            return self._refuse(f"Arming denied: not in mode {self.mode.name}")
+        self._hold_here()
+        self.vehicle.arm(self.reference())
+        self._armed_at_s = self.t_s
+        return self._say("Armed")
+
+    def disarm(self, force: bool = False, reason: str = "by request") -> Outcome:
+        """Disarm; in the air only with ``force`` (MAVLink's 21196 kill)."""
+        if not self.armed:
+            return Outcome(True, "already disarmed")
+        if not force and self.landed_state is not LandedState.ON_GROUND:
+            return self._refuse("Disarming denied: not landed")
+        self.vehicle.disarm()
+        self._armed_at_s = None
+        self._touchdown_s = None
+        self.mode = Mode.HOLD
+        self._hold_here()
+        return self._say(f"Disarmed ({reason})")
+
+    def set_mode(self, mode: Mode) -> Outcome:
+        """Switch mode as DO_SET_MODE asks; refusals follow the contract (section 5)."""
+        if mode is self.mode:
+            return Outcome(True, "")
+        if mode in (Mode.LAND, Mode.RTL, Mode.TAKEOFF) and not self.armed:
+            return self._refuse(f"{mode.name.title()} denied: disarmed")
+        if mode is Mode.OFFBOARD and not self.offboard_stream_live():
+            return self._refuse("Offboard denied: no setpoint stream")
+        if mode is Mode.TAKEOFF:
+            return self.takeoff(None)
+        if mode is Mode.LAND:
+            return self.land()
+        if mode is Mode.RTL:
+            return self.return_to_launch()
+        if mode is Mode.MISSION:
+            return self._refuse("Mission denied: no mission stored")
+        self.mode = mode
+        self._hold_here()
+        return self._say(f"Mode {mode.name}")
+
+    def takeoff(self, altitude_m: float | None) -> Outcome:
+        """Climb over the current x/y to ``altitude_m`` above home (None: the takeoff parameter)."""
+        if not self.armed:
+            return self._refuse("Takeoff denied: disarmed")
+        altitude = self.params.takeoff_altitude_m if altitude_m is None else altitude_m
+        if not math.isfinite(altitude) or not 0.5 <= altitude <= self.params.max_altitude_m:
+            return self._refuse(f"Takeoff denied: altitude {altitude:g} m out of range")
+        if self.mode is Mode.TAKEOFF:
+            return Outcome(True, "takeoff in progress")
+        here = self._position()
+        self.mode = Mode.TAKEOFF
+        if self.landed_state is LandedState.ON_GROUND:
+            self.landed_state = LandedState.TAKEOFF
+        self._fly_to(np.array([here[0], here[1], -altitude]), self.params.climb_speed_m_s)
+        return self._say(f"Takeoff to {altitude:.1f} m")
+
+    def land(self) -> Outcome:
+        """Descend over the current x/y, then disarm after touchdown."""
+        if not self.armed:
+            return self._refuse("Land denied: disarmed")
+        if self.mode is Mode.LAND:
+            return Outcome(True, "landing in progress")
+        here = self._position()
+        self.mode = Mode.LAND
+        if self.landed_state is not LandedState.ON_GROUND:
+            self.landed_state = LandedState.LANDING
+        self._fly_to(np.array([here[0], here[1], GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s)
+        return self._say("Landing")
+
+    def return_to_launch(self) -> Outcome:
+        """Climb to the return altitude if lower, fly home, land."""
+        if not self.armed:
+            return self._refuse("RTL denied: disarmed")
+        if self.mode is Mode.RTL:
+            return Outcome(True, "returning")
+        here = self._position()
+        altitude = max(-here[2], self.params.rtl_return_altitude_m)
+        self.mode = Mode.RTL
+        self._rtl_leg = "climb"
+        self._fly_to(np.array([here[0], here[1], -altitude]), self.params.climb_speed_m_s)
+        return self._say("Returning to launch")
+
+    def offboard_setpoint(self, position=None, velocity=None, yaw=None) -> Outcome:
+        """Take an offboard setpoint (NED); invalid ones are ignored and do not refresh the stream."""
+        setpoint, why = validate_setpoint(position, velocity, yaw, self.t_s)
+        if setpoint is None:
+            return Outcome(False, f"Offboard setpoint ignored: {why}")
+        self._setpoint = setpoint
+        return Outcome(True, "")
+
+    def offboard_stream_live(self) -> bool:
+        """A valid setpoint arrived less than ``offboard_loss_s`` ago."""
+        return self._setpoint is not None and self.t_s - self._setpoint.received_s < self.params.offboard_loss_s
+
+    # ---------------------------------------------------------------- time
+    def tick(self) -> None:
+        """Advance the vehicle one control period and the mode logic with it."""
+        self.vehicle.step(self.reference())
+        self._update_landed_state()
+        if self.mode is Mode.OFFBOARD and not self.offboard_stream_live():
+            self.mode = Mode.HOLD
+            self._hold_here()
+            self._say("Failsafe: offboard setpoints lost, holding")
+        elif self.mode is Mode.TAKEOFF and self._path_done():
+            self.mode = Mode.HOLD
+            self._say("Takeoff complete")
+        elif self.mode is Mode.RTL and self._path_done() and self._rtl_leg != "land":
+            self._rtl_step()
+        self._auto_disarm()
+
+    def _rtl_step(self) -> None:
+        if self._rtl_leg == "climb":
+            self._rtl_leg = "home"
+            self._fly_to(np.array([0.0, 0.0, self._path.points[-1][2]]), self.params.cruise_speed_m_s)
+        else:
+            self._rtl_leg = "land"
+            self.landed_state = LandedState.LANDING
+            self._fly_to(np.array([0.0, 0.0, GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s)
+
+    def _update_landed_state(self) -> None:
+        on_ground = self.vehicle.landed
+        if on_ground and self.landed_state in (LandedState.IN_AIR, LandedState.LANDING):
+            self.landed_state = LandedState.ON_GROUND
+            self._touchdown_s = self.t_s
+            self._say("Landed")
+        elif not on_ground and self.landed_state in (LandedState.ON_GROUND, LandedState.TAKEOFF) \
+                and -self._position()[2] > AIRBORNE_ALTITUDE_M:
+            self.landed_state = LandedState.IN_AIR
+            self._touchdown_s = None
+
+    def _auto_disarm(self) -> None:
+        if not self.armed:
+            return
+        if self._touchdown_s is not None and self.t_s - self._touchdown_s >= self.params.disarm_land_s:
+            self.disarm(reason="landed")
+        elif self.landed_state is LandedState.ON_GROUND and self._touchdown_s is None \
+                and self._armed_at_s is not None and self.t_s - self._armed_at_s >= self.params.disarm_preflight_s:
+            self.disarm(reason="no takeoff")

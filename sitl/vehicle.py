@@ -1,0 +1,130 @@
+"""One simulated bicopter on sim time: the shared closed loop, motors, arming, payload.
+
+The SITL owns one :class:`Vehicle` and calls :meth:`Vehicle.step` once per control period with the
+reference its flight modes produce; the step is :func:`sitl.loop.closed_loop_step`, the same function the
+offline simulator runs. Disarmed, the motors are off and only the physics runs (the vehicle rests on
+the ground, or falls if it was disarmed in the air).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .controller import CF_DEVIATION, CF_ESTIMATOR, ControllerDesign, design, reference_state
+from .dynamics import FLAG_CRASHED, FLAG_LANDED, plant_row, rk4_step
+from .frames import N_INPUTS, N_STATES
+from .jit import kernel
+from .loop import BUFFER_ROWS, closed_loop_step
+from .params import Payload, SimConfig, with_payload
+from .sensors import rng_states
+
+
+@kernel
+def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work):
+    """One control period of physics with the motors off; returns the contact flags."""
+    contact = 0
+    for _ in range(substeps):
+        contact = rk4_step(x, zero_u, zero_disturbance, p, dt_phys, work)
+        if contact & FLAG_CRASHED:
+            break
+    return contact
+
+
+class Vehicle:
+    """The plant and the autopilot's inner loop of one vehicle, advanced in fixed control periods.
+
+    Parameters
+    ----------
+    config : SimConfig
+        Vehicle, limits, noise, timing and controller settings (flight mode for the SITL).
+    seed : int, optional
+        Noise seed (default ``config.noise.seed``).
+    """
+
+    def __init__(self, config: SimConfig, seed: int | None = None) -> None:
+        self.config = config
+        self.controller: ControllerDesign = design(config)
+        self._arrays = self.controller.loop_arrays()
+        self.payload = config.payload
+        self._plant = plant_row(config.plant, config.actuators, config.noise)
+        self._rng = rng_states([config.noise.seed if seed is None else seed])
+        self.x = np.zeros(N_STATES)
+        self._xp = np.zeros(N_STATES)
+        self._zi = np.zeros(3)
+        self._tilt = np.zeros(2)
+        self._buf = np.zeros((BUFFER_ROWS, N_STATES))
+        self._flat = np.zeros(5)
+        self.estimate = np.zeros(N_STATES)
+        self.reference = np.zeros(N_STATES)
+        self.u_commanded = np.zeros(N_INPUTS)
+        self.u_applied = np.zeros(N_INPUTS)
+        self._zero_u = np.zeros(N_INPUTS)
+        self._zero_disturbance = np.zeros(N_STATES)
+        self.status = FLAG_LANDED
+        self.armed = False
+        self.ticks = 0
+
+    @property
+    def dt_s(self) -> float:
+        return self.config.timing.control_dt_s
+
+    @property
+    def t_s(self) -> float:
+        """Sim time [s] at the start of the next control period."""
+        return self.ticks * self.dt_s
+
+    @property
+    def landed(self) -> bool:
+        return bool(self.status & FLAG_LANDED)
+
+    @property
+    def crashed(self) -> bool:
+        return bool(self.status & FLAG_CRASHED)
+
+    def arm(self, reference: np.ndarray) -> None:
+        """Start the motors; the estimator and integrators start from the current state.
+
+        ``reference`` is the flat reference the next step will fly (:data:`sitl.controller.REF_SIZE`).
+        The estimator is aligned on the true state, as a real navigation filter aligns on the ground
+        before take-off.
+        """
+        _, _, _, cflags, cscal = self._arrays
+        uff = np.zeros(N_INPUTS)
+        reference_state(np.asarray(reference, float), cflags, cscal[0], cscal[1], self.reference, uff, self._flat)
+        deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
+        self._xp[:] = self.x - self.reference if deviation else self.x
+        self._zi[:] = 0.0
+        self.armed = True
+
+    def disarm(self) -> None:
+        """Stop the motors."""
+        self.armed = False
+        self.u_commanded[:] = 0.0
+        self.u_applied[:] = 0.0
+
+    def set_payload(self, payload: Payload) -> None:
+        """Attach, change or drop the payload mid-flight: the plant changes, the controller does not.
+
+        The flight controller's z integrator learns the new mass; its gains stay those of the nominal
+        vehicle, which is the paper's inertial-disturbance scenario.
+        """
+        include_mass = self.config.controller.mode == "flight" and payload.mass_in_plant
+        vehicle = with_payload(self.config.vehicle, payload, include_mass)
+        self._plant = plant_row(vehicle, self.config.actuators, self.config.noise)
+        self.payload = payload
+
+    def step(self, reference: np.ndarray) -> int:
+        """Advance one control period towards the flat ``reference`` (14,); return the status flags."""
+        substeps, dt_phys = self.config.timing.substeps, self.config.timing.physics_dt_s
+        if self.armed and not self.crashed:
+            K, index, value, cflags, cscal = self._arrays
+            self.status = closed_loop_step(self._plant, K, index, value, cflags, cscal,
+                                           np.asarray(reference, float), substeps, dt_phys, self.x, self._xp,
+                                           self._zi, self._tilt, self._rng, 0, self.status, self._buf,
+                                           self.estimate, self.reference, self.u_commanded, self.u_applied)
+        elif not self.crashed:
+            self.status = motors_off_step(self.x, self._plant, substeps, dt_phys, self._zero_u,
+                                          self._zero_disturbance, self._buf[-5:])
+            self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
+        self.ticks += 1
+        return self.status

@@ -1,0 +1,72 @@
+import pytest
+
+from sitl.clock import TickClock
+
+
+class FakeWall:
+    """A wall clock that moves only when slept on or advanced by hand."""
+
+    def __init__(self):
+        self.t = 100.0
+        self.slept = []
+
+    def now(self):
+        return self.t
+
+    def sleep(self, dt):
+        self.slept.append(dt)
+        self.t += dt
+
+
+def test_paced_ticks_are_released_at_speedup_times_wall():
+    wall = FakeWall()
+    clock = TickClock(0.004, speedup=2.0, now=wall.now, sleep=wall.sleep)
+    for _ in range(100):
+        clock.wait()
+        clock.tick_done()
+    assert clock.sim_time_s == pytest.approx(0.4)
+    assert wall.t - 100.0 == pytest.approx(0.4 / 2.0 - 0.002, abs=1e-9)  # tick 99 is due at 99 * 2 ms
+    assert clock.report().achieved_speedup == pytest.approx(2.0)
+    assert clock.report().lateness_max_ms == pytest.approx(0.0)
+
+
+def test_lockstep_never_waits():
+    wall = FakeWall()
+    clock = TickClock(0.004, speedup=0, now=wall.now, sleep=wall.sleep)
+    for _ in range(50):
+        clock.wait()
+        clock.tick_done()
+    assert wall.slept == [] and clock.ticks == 50
+
+
+def test_late_ticks_run_late_and_are_measured():
+    wall = FakeWall()
+    clock = TickClock(0.01, speedup=1.0, now=wall.now, sleep=wall.sleep)
+    clock.wait()
+    wall.t += 0.025  # the tick's work took 25 ms of a 10 ms period
+    clock.tick_done()
+    clock.wait()  # tick 1 was due 15 ms ago: no sleep
+    clock.tick_done()
+    assert wall.slept == []
+    assert clock.report().lateness_max_ms == pytest.approx(15.0)
+
+
+def test_wait_lends_its_time_to_a_service():
+    wall = FakeWall()
+    served = []
+    clock = TickClock(0.01, speedup=1.0, now=wall.now, sleep=wall.sleep)
+    clock.tick_done()
+
+    def service(timeout):
+        served.append(timeout)
+        wall.t += timeout / 2
+
+    clock.wait(service)
+    assert len(served) >= 2 and served[0] == pytest.approx(0.01)
+
+
+def test_bad_settings():
+    with pytest.raises(ValueError, match="speedup"):
+        TickClock(0.01, speedup=-1)
+    with pytest.raises(ValueError, match="dt_s"):
+        TickClock(0.0)

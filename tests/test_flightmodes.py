@@ -1,0 +1,204 @@
+import math
+
+import numpy as np
+import pytest
+
+from sitl.flightmodes import Autopilot, AutopilotParams, LandedState, Mode, validate_setpoint
+from sitl.params import Payload, load_config
+from sitl.vehicle import Vehicle
+
+
+@pytest.fixture
+def autopilot():
+    return Autopilot(Vehicle(load_config(), seed=1))
+
+
+def run_for(ap: Autopilot, seconds: float) -> None:
+    for _ in range(round(seconds / ap.vehicle.dt_s)):
+        ap.tick()
+
+
+def run_until(ap: Autopilot, condition, timeout_s: float) -> bool:
+    for _ in range(round(timeout_s / ap.vehicle.dt_s)):
+        ap.tick()
+        if condition():
+            return True
+    return False
+
+
+def altitude(ap: Autopilot) -> float:
+    return -ap.vehicle.x[4]
+
+
+def test_boots_in_hold_disarmed_on_the_ground(autopilot):
+    assert autopilot.mode is Mode.HOLD and not autopilot.armed
+    assert autopilot.landed_state is LandedState.ON_GROUND
+    run_for(autopilot, 1.0)
+    assert altitude(autopilot) == 0.0
+
+
+def test_px4_mode_encoding():
+    assert Mode.HOLD.custom_mode == 0x03040000
+    assert Mode.OFFBOARD.custom_mode == 0x00060000
+    assert Mode.from_px4(4, 4) is Mode.MISSION and Mode.from_px4(3, 7) is Mode.POSITION
+    assert Mode.from_px4(4, 9) is None and Mode.from_px4(9, 0) is None
+
+
+def test_armed_in_hold_on_the_ground_stays_down(autopilot):
+    assert autopilot.arm().accepted
+    run_for(autopilot, 3.0)
+    assert altitude(autopilot) == 0.0
+    assert autopilot.landed_state is LandedState.ON_GROUND
+
+
+def test_takeoff_hold_land_and_auto_disarm(autopilot):
+    assert not autopilot.takeoff(None).accepted  # disarmed
+    assert autopilot.arm().accepted
+    assert autopilot.takeoff(None).accepted
+    assert autopilot.mode is Mode.TAKEOFF and autopilot.landed_state is LandedState.TAKEOFF
+    assert run_until(autopilot, lambda: autopilot.mode is Mode.HOLD, 10.0)
+    assert autopilot.landed_state is LandedState.IN_AIR
+    run_for(autopilot, 2.0)
+    assert altitude(autopilot) == pytest.approx(2.5, abs=0.05)
+    assert not autopilot.disarm().accepted  # in the air
+    assert autopilot.land().accepted
+    assert autopilot.landed_state is LandedState.LANDING
+    assert run_until(autopilot, lambda: autopilot.landed_state is LandedState.ON_GROUND, 15.0)
+    touchdown = autopilot.t_s
+    assert run_until(autopilot, lambda: not autopilot.armed, 5.0)
+    assert autopilot.t_s - touchdown == pytest.approx(2.0, abs=0.05)
+    assert not autopilot.vehicle.crashed
+    assert any("Landed" in m for m in autopilot.messages)
+
+
+def test_takeoff_repeated_during_climb_does_not_restart(autopilot):
+    autopilot.arm()
+    autopilot.takeoff(3.0)
+    run_for(autopilot, 1.0)
+    path = autopilot._path
+    assert autopilot.takeoff(3.0).accepted
+    assert autopilot._path is path
+
+
+def test_takeoff_altitude_out_of_range_is_refused(autopilot):
+    autopilot.arm()
+    for bad in (float("nan"), -1.0, 1e4):
+        outcome = autopilot.takeoff(bad)
+        assert not outcome.accepted and "Takeoff denied" in outcome.message
+    assert autopilot.mode is Mode.HOLD
+
+
+def test_preflight_auto_disarm(autopilot):
+    autopilot.arm()
+    assert run_until(autopilot, lambda: not autopilot.armed, 12.0)
+    assert autopilot.t_s == pytest.approx(10.0, abs=0.05)
+
+
+def test_refusals(autopilot):
+    for mode in (Mode.LAND, Mode.RTL, Mode.TAKEOFF):
+        assert not autopilot.set_mode(mode).accepted
+    assert not autopilot.set_mode(Mode.OFFBOARD).accepted
+    assert not autopilot.set_mode(Mode.MISSION).accepted
+    assert autopilot.set_mode(Mode.POSITION).accepted and autopilot.mode is Mode.POSITION
+
+
+def fly_up(ap: Autopilot, height: float = 2.0) -> None:
+    ap.arm()
+    ap.takeoff(height)
+    assert run_until(ap, lambda: ap.mode is Mode.HOLD, 10.0)
+
+
+def test_offboard_square_and_setpoint_loss(autopilot):
+    fly_up(autopilot)
+    here = autopilot.vehicle.estimate[[0, 2, 4]]
+    assert autopilot.offboard_setpoint(position=tuple(here), yaw=0.0).accepted
+    assert autopilot.set_mode(Mode.OFFBOARD).accepted
+    for corner in ((2.0, 0.0), (2.0, 2.0), (0.0, 2.0), (0.0, 0.0)):
+        target = (corner[0], corner[1], -2.0)
+        for _ in range(round(4.0 / autopilot.vehicle.dt_s)):
+            if autopilot.vehicle.ticks % 12 == 0:  # 20 Hz, as MAVSDK streams
+                autopilot.offboard_setpoint(position=target, yaw=0.0)
+            autopilot.tick()
+        assert np.linalg.norm(autopilot.vehicle.x[[0, 2, 4]] - target) < 0.1
+        assert autopilot.mode is Mode.OFFBOARD
+    # Setpoints stop: Hold within the loss timeout.
+    run_for(autopilot, 0.6)
+    assert autopilot.mode is Mode.HOLD
+    assert any("offboard setpoints lost" in m for m in autopilot.messages)
+
+
+def test_offboard_velocity_setpoint(autopilot):
+    fly_up(autopilot)
+    autopilot.offboard_setpoint(velocity=(0.5, 0.0, 0.0))
+    autopilot.set_mode(Mode.OFFBOARD)
+    start = autopilot.vehicle.x[0]
+    for _ in range(round(2.0 / autopilot.vehicle.dt_s)):
+        if autopilot.vehicle.ticks % 12 == 0:
+            autopilot.offboard_setpoint(velocity=(0.5, 0.0, 0.0))
+        autopilot.tick()
+    assert autopilot.vehicle.x[1] == pytest.approx(0.5, abs=0.1)
+    assert autopilot.vehicle.x[0] - start > 0.6
+
+
+def test_invalid_setpoints_are_ignored_and_do_not_feed_the_stream(autopilot):
+    fly_up(autopilot)
+    autopilot.offboard_setpoint(position=(0.0, 0.0, -2.0))
+    autopilot.set_mode(Mode.OFFBOARD)
+    for bad in ({"position": (float("nan"), 0.0, -2.0)}, {"position": (5000.0, 0.0, -2.0)},
+                {"position": (0.0, 0.0, 50.0)}, {"velocity": (30.0, 0.0, 0.0)}, {},
+                {"position": (0.0, 0.0, -2.0), "yaw": 7.0}):
+        assert not autopilot.offboard_setpoint(**bad).accepted
+    for _ in range(round(0.6 / autopilot.vehicle.dt_s)):
+        autopilot.offboard_setpoint(position=(math.inf, 0.0, -2.0))
+        autopilot.tick()
+    assert autopilot.mode is Mode.HOLD
+    assert abs(autopilot.vehicle.x[0]) < 0.1
+
+
+def test_validate_setpoint_accepts_good_ones():
+    sp, why = validate_setpoint((1.0, 2.0, -3.0), None, 0.5, 1.0)
+    assert sp is not None and why == "" and sp.position_m == (1.0, 2.0, -3.0)
+
+
+def test_rtl_climbs_flies_home_lands_and_disarms(autopilot):
+    fly_up(autopilot)
+    autopilot.offboard_setpoint(position=(3.0, 1.0, -2.0))
+    autopilot.set_mode(Mode.OFFBOARD)
+    for _ in range(round(5.0 / autopilot.vehicle.dt_s)):
+        if autopilot.vehicle.ticks % 12 == 0:
+            autopilot.offboard_setpoint(position=(3.0, 1.0, -2.0))
+        autopilot.tick()
+    assert autopilot.return_to_launch().accepted
+    peak = 0.0
+    for _ in range(round(25.0 / autopilot.vehicle.dt_s)):
+        autopilot.tick()
+        peak = max(peak, altitude(autopilot))
+        if not autopilot.armed:
+            break
+    assert not autopilot.armed
+    assert peak == pytest.approx(AutopilotParams().rtl_return_altitude_m, abs=0.1)
+    assert np.linalg.norm(autopilot.vehicle.x[[0, 2]]) < 0.1
+
+
+def test_payload_attached_mid_flight_is_rejected_by_the_integrator(autopilot):
+    fly_up(autopilot)
+    autopilot.vehicle.set_payload(Payload(attached=True))
+    run_for(autopilot, 1.0)
+    dip = altitude(autopilot)
+    run_for(autopilot, 6.0)
+    assert dip < 2.0 - 0.01
+    assert altitude(autopilot) == pytest.approx(2.0, abs=0.03)
+    autopilot.vehicle.set_payload(Payload(attached=False))
+    run_for(autopilot, 6.0)
+    assert altitude(autopilot) == pytest.approx(2.0, abs=0.03)
+
+
+def test_same_commands_same_flight():
+    def flight():
+        ap = Autopilot(Vehicle(load_config(), seed=9))
+        fly_up(ap)
+        ap.land()
+        run_for(ap, 3.0)
+        return ap.vehicle.x.copy(), ap.vehicle.ticks
+    (a, ta), (b, tb) = flight(), flight()
+    assert ta == tb and np.array_equal(a, b)
