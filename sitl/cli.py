@@ -1,4 +1,4 @@
-"""Console entry points: `bicopter-paper` and `bicopter-bench`."""
+"""Console entry points: `bicopter-paper`, `bicopter-bench` and `bicopter-sitl`."""
 
 from __future__ import annotations
 
@@ -106,4 +106,78 @@ def bench_main(argv: list[str] | None = None) -> int:
                      [[b["n"], b["wall_s"], b["vehicle_seconds_per_s"], b["crashed"], b["peak_rss_mb"]]
                       for b in results["batch"]]))
     print(f"\npeak RSS {results['peak_rss_mb']:.0f} MB")
+    return 0
+
+
+def _nonnegative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def _system_id(text: str) -> int:
+    value = _seed(text)
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"must be 1..255, got {text!r}")
+    return value
+
+
+def sitl_main(argv: list[str] | None = None) -> int:
+    """Run the MAVLink vehicle."""
+    import logging
+
+    from .geo import Home
+    from .params import ConfigError, load_config
+    from .runtime import Sitl, SitlSettings, install_signal_handlers
+
+    parser = argparse.ArgumentParser(
+        prog="bicopter-sitl",
+        description="Simulated tilt-rotor bicopter with an LQR/LQG autopilot, speaking MAVLink 2 over UDP "
+                    "like PX4 SITL: sends to 127.0.0.1:14540 (API) and 127.0.0.1:14550 (GCS) and answers "
+                    "every peer that writes to it.")
+    parser.add_argument("--config", type=Path, help="vehicle TOML file (default: the packaged paper values)")
+    pacing = parser.add_mutually_exclusive_group()
+    pacing.add_argument("--speedup", type=_nonnegative, default=1.0,
+                        help="sim seconds per wall second; 0 = as fast as possible (default: 1)")
+    pacing.add_argument("--lockstep", action="store_true", help="as fast as possible (same as --speedup 0)")
+    parser.add_argument("--instance", type=_seed, default=0, help="offset every port by N and use sysid N+1")
+    parser.add_argument("--sysid", type=_system_id, help="MAVLink system id (default: instance + 1)")
+    parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
+                        help="also send to this address (repeatable)")
+    parser.add_argument("--listen", action="append", default=[], metavar="udp:HOST:PORT",
+                        help="also listen on this address and answer whoever writes (repeatable)")
+    parser.add_argument("--home", type=Home.parse, default=Home(), metavar="LAT,LON,ALT",
+                        help="home position (default: 47.397742,8.545594,488)")
+    parser.add_argument("--seed", type=_seed, help="noise seed (default: the vehicle file's)")
+    parser.add_argument("--duration", type=_positive_float, help="stop after this many sim seconds")
+    parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
+
+    try:
+        config = load_config(args.config)
+    except ConfigError as exc:
+        print(f"bicopter-sitl: {exc}", file=sys.stderr)
+        return 2
+    settings = SitlSettings(speedup=0.0 if args.lockstep else args.speedup, instance=args.instance, sysid=args.sysid,
+                            outs=args.out, listens=args.listen, home=args.home, seed=args.seed,
+                            duration_s=args.duration)
+    try:
+        sitl = Sitl(config, settings)
+    except (OSError, ValueError) as exc:
+        print(f"bicopter-sitl: {exc}", file=sys.stderr)
+        return 1
+    pace = "lockstep" if not settings.speedup else f"{settings.speedup:g}x real time"
+    print(f"bicopter-sitl {__version__}: sysid {settings.system_id}, {pace}, "
+          f"controller {config.controller.mode}/{config.controller.estimator}", flush=True)
+    for link in sitl.links:
+        print(link.describe(), flush=True)
+    install_signal_handlers(sitl)
+    sitl.run()
+    print("bicopter-sitl: stopped", flush=True)
     return 0

@@ -206,16 +206,25 @@ class Autopilot:
         return self._path is not None and self.t_s >= self._path.end_time_s
 
     # ---------------------------------------------------------------- requests
+    def prearm_failure(self) -> str:
+        """Why an ARM command would fail now ("" when it would succeed, as it does when already armed)."""
+        if self.armed:
+            return ""
+        if self.vehicle.crashed:
+            return "vehicle crashed"
+        if not self.vehicle.landed:
+            return "not on the ground"
+        if self.mode not in (Mode.HOLD, Mode.POSITION, Mode.MISSION, Mode.OFFBOARD):
+            return f"not in mode {self.mode.name}"
+        return ""
+
     def arm(self) -> Outcome:
         """Arm if the pre-arm checks pass (idempotent when already armed)."""
         if self.armed:
             return Outcome(True, "already armed")
-        if self.vehicle.crashed:
-            return self._refuse("Arming denied: vehicle crashed")
-        if not self.vehicle.landed:
-            return self._refuse("Arming denied: not on the ground")
-        if self.mode not in (Mode.HOLD, Mode.POSITION, Mode.MISSION, Mode.OFFBOARD):
-            return self._refuse(f"Arming denied: not in mode {self.mode.name}")
+        failure = self.prearm_failure()
+        if failure:
+            return self._refuse(f"Arming denied: {failure}")
         self._hold_here()
         self.vehicle.arm(self.reference())
         self._armed_at_s = self.t_s

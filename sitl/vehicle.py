@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controller import CF_DEVIATION, CF_ESTIMATOR, ControllerDesign, design, reference_state
+from .controller import CF_DEVIATION, CF_ESTIMATOR, REF_SIZE, ControllerDesign, design, reference_state
 from .dynamics import FLAG_CRASHED, FLAG_LANDED, plant_row, rk4_step
 from .frames import N_INPUTS, N_STATES
 from .jit import kernel
@@ -63,6 +63,17 @@ class Vehicle:
         self.status = FLAG_LANDED
         self.armed = False
         self.ticks = 0
+
+    def warm_up(self) -> None:
+        """Compile (or load from the cache) every kernel a flight needs, on scratch copies of the state.
+
+        Called at start-up so that the first arming does not stall the loop while numba compiles.
+        """
+        scratch = Vehicle.__new__(Vehicle)
+        scratch.__dict__ = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
+        scratch.step(np.zeros(REF_SIZE))
+        scratch.arm(np.zeros(REF_SIZE))
+        scratch.step(np.zeros(REF_SIZE))
 
     @property
     def dt_s(self) -> float:

@@ -202,3 +202,12 @@ def test_same_commands_same_flight():
         return ap.vehicle.x.copy(), ap.vehicle.ticks
     (a, ta), (b, tb) = flight(), flight()
     assert ta == tb and np.array_equal(a, b)
+
+
+def test_warm_up_leaves_the_vehicle_untouched():
+    vehicle = Vehicle(load_config(), seed=2)
+    before = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vehicle.__dict__.items()}
+    vehicle.warm_up()
+    for key, value in before.items():
+        now = vehicle.__dict__[key]
+        assert np.array_equal(now, value) if isinstance(value, np.ndarray) else now == value, key

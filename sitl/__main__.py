@@ -1,0 +1,7 @@
+"""`python -m sitl` runs the vehicle, as `bicopter-sitl` does."""
+
+import sys
+
+from .cli import sitl_main
+
+sys.exit(sitl_main())

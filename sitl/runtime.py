@@ -1,0 +1,128 @@
+"""`bicopter-sitl`: the real-time (or faster) MAVLink vehicle process.
+
+One loop, one thread: wait for the next tick (servicing the sockets meanwhile), handle what arrived,
+advance the autopilot and the vehicle by one control period, send what is due. In lockstep the wait is
+empty and the loop runs as fast as it can; the flight is the same either way, because every decision
+is taken on sim time.
+"""
+
+from __future__ import annotations
+
+import logging
+import select
+import signal
+import time
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from .clock import TickClock
+from .flightmodes import Autopilot
+from .geo import Home
+from .mavlink.link import UdpLink, parse_address
+from .mavlink.server import VehicleServer
+from .params import SimConfig
+from .vehicle import Vehicle
+
+log = logging.getLogger("bicopter-sitl")
+STATUS_PERIOD_S = 5.0
+
+
+@dataclass
+class SitlSettings:
+    """What the command line decides (see ``bicopter-sitl --help``)."""
+
+    speedup: float | None = 1.0
+    instance: int = 0
+    sysid: int | None = None
+    outs: list[str] = field(default_factory=list)
+    listens: list[str] = field(default_factory=list)
+    remote_host: str = "127.0.0.1"
+    home: Home = field(default_factory=Home)
+    seed: int | None = None
+    duration_s: float | None = None
+
+    @property
+    def system_id(self) -> int:
+        return self.instance + 1 if self.sysid is None else self.sysid
+
+
+def open_links(settings: SitlSettings, encoder: mavlink.MAVLink) -> list[UdpLink]:
+    """PX4 SITL's two links (API and GCS, ports offset by the instance), plus --out and --listen links."""
+    n = settings.instance
+    links = [
+        UdpLink("api", ("0.0.0.0", 14580 + n), (settings.remote_host, 14540 + n), encoder),
+        UdpLink("gcs", ("0.0.0.0", 18570 + n), (settings.remote_host, 14550), encoder),
+    ]
+    try:
+        for i, text in enumerate(settings.outs):
+            links.append(UdpLink(f"out{i}", ("0.0.0.0", 0), parse_address(text), encoder))
+        for i, text in enumerate(settings.listens):
+            links.append(UdpLink(f"listen{i}", parse_address(text), None, encoder))
+    except (OSError, ValueError):
+        for link in links:
+            link.close()
+        raise
+    return links
+
+
+class Sitl:
+    """The vehicle process: vehicle, autopilot, MAVLink server and the tick clock."""
+
+    def __init__(self, config: SimConfig, settings: SitlSettings) -> None:
+        self.config = config
+        self.settings = settings
+        self.vehicle = Vehicle(config, settings.seed)
+        self.vehicle.warm_up()
+        self.autopilot = Autopilot(self.vehicle)
+        self.encoder = mavlink.MAVLink(None, srcSystem=settings.system_id, srcComponent=1)
+        self.links = open_links(settings, self.encoder)
+        self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home)
+        self.clock = TickClock(config.timing.control_dt_s, settings.speedup)
+        self.stopping = False
+
+    def _service(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` for datagrams and handle them (wall-clock protocol service)."""
+        ready, _, _ = select.select([link.sock for link in self.links], [], [], min(timeout_s, 0.05))
+        if ready:
+            self.server.poll()
+        self.server.service_wall_clock()
+
+    def run(self) -> None:
+        """Run until stopped (SIGINT/SIGTERM, :meth:`stop`) or ``settings.duration_s`` of sim time."""
+        next_status = time.monotonic() + STATUS_PERIOD_S
+        ticks_limit = None if self.settings.duration_s is None else round(self.settings.duration_s / self.clock.dt_s)
+        while not self.stopping and (ticks_limit is None or self.clock.ticks < ticks_limit):
+            self.clock.wait(self._service)
+            self.server.poll()
+            self.autopilot.tick()
+            self.server.stream()
+            self.server.service_wall_clock()
+            self.clock.tick_done()
+            if time.monotonic() >= next_status:
+                next_status += STATUS_PERIOD_S
+                self._status_line()
+        self.shutdown()
+
+    def _status_line(self) -> None:
+        r = self.clock.report()
+        log.info("t=%.1f s sim, speed-up %.1fx, tick lateness p50 %.2f ms p99 %.2f ms max %.2f ms, mode %s%s",
+                 r.sim_time_s, r.achieved_speedup, r.lateness_p50_ms, r.lateness_p99_ms, r.lateness_max_ms,
+                 self.autopilot.mode.name, ", armed" if self.autopilot.armed else "")
+
+    def stop(self, *_args) -> None:
+        self.stopping = True
+
+    def shutdown(self) -> None:
+        """Disarm, say so, close the links."""
+        if self.autopilot.armed:
+            self.autopilot.disarm(force=True, reason="shutdown")
+        self.server.flush_messages()
+        self.server.heartbeat_if_changed()
+        for link in self.links:
+            link.close()
+
+
+def install_signal_handlers(sitl: Sitl) -> None:
+    signal.signal(signal.SIGINT, sitl.stop)
+    signal.signal(signal.SIGTERM, sitl.stop)

@@ -1,0 +1,38 @@
+"""Start a real `bicopter-sitl` process for end-to-end tests, on loopback ports of its own."""
+
+import subprocess
+import sys
+
+import pytest
+from mavclient import INSTANCE, Client
+
+
+@pytest.fixture(scope="session")
+def compiled_kernels():
+    """Compile the loop once in this process, so that vehicle processes load it from numba's cache."""
+    from sitl.params import load_config
+    from sitl.vehicle import Vehicle
+
+    Vehicle(load_config()).warm_up()
+
+
+@pytest.fixture
+def sitl_process(compiled_kernels):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "--instance", str(INSTANCE), "--speedup", "8", "--seed", "3",
+         "--log-level", "warning"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    yield proc
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+@pytest.fixture
+def client(sitl_process):
+    c = Client()
+    c.wait("HEARTBEAT", lambda m: m.get_srcSystem() == INSTANCE + 1, timeout=30.0)
+    yield c
+    c.conn.close()

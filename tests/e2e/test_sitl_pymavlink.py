@@ -1,0 +1,88 @@
+"""The vehicle process against a pymavlink program over loopback UDP."""
+
+import socket
+import time
+
+from mavclient import API_PORT, NAN, SYSID, Client
+from pymavlink import mavutil
+
+m = mavutil.mavlink
+
+
+def test_identity_and_default_streams(client):
+    hb = client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)
+    assert hb.get_srcComponent() == 1 and hb.autopilot == m.MAV_AUTOPILOT_PX4
+    assert hb.custom_mode == 0x03040000 and not hb.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED
+    for kind in ("SYS_STATUS", "GPS_RAW_INT", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE",
+                 "EXTENDED_SYS_STATE", "POSITION_TARGET_LOCAL_NED", "SIM_STATE"):
+        client.wait(kind)
+    status = client.wait("SYS_STATUS")
+    assert status.onboard_control_sensors_health & 0x10000000  # armable
+    assert client.wait("EXTENDED_SYS_STATE").landed_state == m.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_arm_takeoff_land_auto_disarm(client):
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+    client.wait("HEARTBEAT", lambda msg: msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+    client.command(m.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
+    ack = client.ack(m.MAV_CMD_NAV_TAKEOFF)
+    assert ack.result == m.MAV_RESULT_ACCEPTED
+    assert ack.target_system == 245 and ack.target_component == 190
+    client.wait("HEARTBEAT", lambda msg: msg.custom_mode == 0x02040000)
+    client.wait("LOCAL_POSITION_NED", lambda msg: abs(msg.z + 2.5) < 0.1, timeout=20)
+    client.wait("EXTENDED_SYS_STATE", lambda msg: msg.landed_state == m.MAV_LANDED_STATE_IN_AIR)
+    client.command(m.MAV_CMD_NAV_LAND)
+    assert client.ack(m.MAV_CMD_NAV_LAND).result == m.MAV_RESULT_ACCEPTED
+    client.wait("EXTENDED_SYS_STATE", lambda msg: msg.landed_state == m.MAV_LANDED_STATE_ON_GROUND, timeout=20)
+    client.wait("HEARTBEAT", lambda msg: not msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED, timeout=10)
+
+
+def test_refusals_and_unknown_commands(client):
+    client.command(m.MAV_CMD_NAV_LAND)
+    assert client.ack(m.MAV_CMD_NAV_LAND).result == m.MAV_RESULT_DENIED
+    client.command(m.MAV_CMD_DO_SET_MODE, 1, 6, 0)  # offboard without setpoints
+    assert client.ack(m.MAV_CMD_DO_SET_MODE).result == m.MAV_RESULT_DENIED
+    client.wait("STATUSTEXT", lambda msg: "Offboard denied" in msg.text)
+    client.command(m.MAV_CMD_DO_SET_MODE, 0, 3, 0)  # custom-mode bit clear
+    assert client.ack(m.MAV_CMD_DO_SET_MODE).result == m.MAV_RESULT_DENIED
+    client.command(m.MAV_CMD_DO_SET_MODE, 1, 3, 0)  # POSCTL
+    assert client.ack(m.MAV_CMD_DO_SET_MODE).result == m.MAV_RESULT_ACCEPTED
+    client.wait("HEARTBEAT", lambda msg: msg.custom_mode == 0x00030000)
+    client.command(m.MAV_CMD_DO_FENCE_ENABLE, 1)
+    assert client.ack(m.MAV_CMD_DO_FENCE_ENABLE).result == m.MAV_RESULT_UNSUPPORTED
+    client.command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    assert client.ack(m.MAV_CMD_REQUEST_MESSAGE).result == m.MAV_RESULT_ACCEPTED
+    version = client.wait("AUTOPILOT_VERSION")
+    assert version.capabilities & m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+
+
+def test_commands_for_another_system_are_ignored(client):
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1, target_system=SYSID + 1)
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        ack = client.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.1)
+        assert ack is None
+    status = client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)
+    assert not status.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def test_garbage_datagrams_do_not_stop_the_vehicle(client):
+    junk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    frames = [b"\x00" * 10, b"\xfd\x09\x00\x00\x00\x01\x01" + b"\xff" * 40, b"\xfe" * 300, bytes(range(256)),
+              b"\xfd\x05"]
+    for i in range(200):
+        junk.sendto(frames[i % len(frames)], ("127.0.0.1", API_PORT))
+    junk.close()
+    client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+
+
+def test_two_clients_on_one_port_are_both_answered(client):
+    second = Client()
+    try:
+        second.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)
+        client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)
+    finally:
+        second.conn.close()
