@@ -102,16 +102,35 @@ class Vehicle:
         _, _, _, cflags, cscal = self._arrays
         uff = np.zeros(N_INPUTS)
         reference_state(np.asarray(reference, float), cflags, cscal[0], cscal[1], self.reference, uff, self._flat)
-        deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
-        self._xp[:] = self.x - self.reference if deviation else self.x
+        self._align_estimator()
         self._zi[:] = 0.0
         self.armed = True
+
+    def _align_estimator(self) -> None:
+        cflags = self._arrays[3]
+        deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
+        self._xp[:] = self.x - self.reference if deviation else self.x
 
     def disarm(self) -> None:
         """Stop the motors."""
         self.armed = False
         self.u_commanded[:] = 0.0
         self.u_applied[:] = 0.0
+
+    def set_controller(self, config: SimConfig) -> bool:
+        """Re-design the controller for ``config`` (same vehicle) and fly it from the next step.
+
+        Returns False, changing nothing, when the new design is not stabilising. The integrators carry
+        over; the estimator is re-aligned only if its kind changes.
+        """
+        candidate = design(config)
+        if not candidate.stable:
+            return False
+        estimator_changed = config.controller.estimator != self.config.controller.estimator
+        self.config, self.controller, self._arrays = config, candidate, candidate.loop_arrays()
+        if estimator_changed and self.armed:
+            self._align_estimator()
+        return True
 
     def set_payload(self, payload: Payload) -> None:
         """Attach, change or drop the payload mid-flight: the plant changes, the controller does not.

@@ -5,7 +5,7 @@ link the request came on; streams go to every link's remote and peers. Stream pe
 log of a run is the same at any speed-up); the heartbeat is also sent at least once a second of wall
 time, so that clients never see a silent vehicle while the simulation is slow or paused.
 
-Not yet served (later work): the parameter and mission protocols, signing, Zenoh.
+Not yet served (later work): the mission protocol, signing, Zenoh.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from ..flightmodes import Autopilot, Mode
 from ..geo import Home
+from ..parameters import ParameterTable
 from .link import UdpLink
+from .params import ParamService
 
 MAV_TYPE_QUADROTOR = 2
 MAV_AUTOPILOT_PX4 = 12
@@ -71,6 +73,7 @@ class VehicleServer:
     def __init__(self, autopilot: Autopilot, links: list[UdpLink], sysid: int, home: Home) -> None:
         self.autopilot = autopilot
         self.links = links
+        self.params = ParamService(ParameterTable(autopilot, sysid), self._broadcast)
         self.sysid = sysid
         self.home = home
         self.rates_hz = dict(DEFAULT_RATES_HZ)
@@ -108,6 +111,9 @@ class VehicleServer:
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             if self._addressed_to_us(msg):
                 self._setpoint(msg)
+        elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            if self._addressed_to_us(msg):
+                self.params.handle(msg, link, addr)
         elif kind == "PING":
             if msg.target_system == 0 and msg.target_component == 0:
                 link.send(mavlink.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
@@ -246,6 +252,7 @@ class VehicleServer:
     def stream(self) -> None:
         """Send every stream that is due at the current sim time."""
         now = self.autopilot.t_s
+        self.params.pump()
         self.flush_messages()
         self.heartbeat_if_changed()
         for name, rate in self.rates_hz.items():

@@ -1,0 +1,81 @@
+import numpy as np
+import pytest
+
+from sitl.flightmodes import Autopilot
+from sitl.mavlink.params import decode_value, encode_value
+from sitl.parameters import ParameterError, ParameterTable
+from sitl.params import load_config
+from sitl.vehicle import Vehicle
+
+
+@pytest.fixture
+def table():
+    return ParameterTable(Autopilot(Vehicle(load_config(), seed=1)), sysid=1)
+
+
+def test_names_fit_mavlink_and_the_px4_ones_are_there(table):
+    names = [p.name for p in table.entries]
+    assert len(names) == len(set(names))
+    for name in ("MIS_TAKEOFF_ALT", "MPC_XY_CRUISE", "RTL_RETURN_ALT", "NAV_ACC_RAD", "COM_DISARM_LAND",
+                 "COM_OF_LOSS_T", "MAV_SYS_ID"):
+        assert name in names
+    assert any(p.is_integer for p in table.entries)
+
+
+def test_set_applies_exactly(table):
+    assert table.set("MIS_TAKEOFF_ALT", 3.25) == 3.25
+    assert table.autopilot.params.takeoff_altitude_m == 3.25
+
+
+@pytest.mark.parametrize(("name", "value", "integer", "code"), [
+    ("MIS_TAKEOFF_ALT", float("nan"), False, ParameterError.VALUE_OUT_OF_RANGE),
+    ("MIS_TAKEOFF_ALT", 1e6, False, ParameterError.VALUE_OUT_OF_RANGE),
+    ("MIS_TAKEOFF_ALT", 3.0, True, ParameterError.TYPE_MISMATCH),
+    ("MAV_SYS_ID", 2.5, True, ParameterError.TYPE_MISMATCH),
+    ("NO_SUCH_PARAM", 1.0, False, ParameterError.DOES_NOT_EXIST),
+])
+def test_refused_writes_keep_the_old_value(table, name, value, integer, code):
+    before = table.value(name) if name in table.index else None
+    with pytest.raises(ParameterError) as err:
+        table.set(name, value, integer)
+    assert err.value.code == code
+    if before is not None:
+        assert table.value(name) == before
+
+
+def test_weights_redesign_the_gains_live(table):
+    vehicle = table.autopilot.vehicle
+    k_before = vehicle.controller.K.copy()
+    table.set("BIC_TOL_POS", 0.1)
+    assert not np.allclose(vehicle.controller.K, k_before)
+    assert vehicle.controller.stable and vehicle.config.controller.flight.position_m == 0.1
+
+
+def test_switching_to_lqr_and_back(table):
+    table.set("BIC_LQG", 0, True)
+    assert table.autopilot.vehicle.controller.observer is None
+    table.set("BIC_LQG", 1, True)
+    assert table.autopilot.vehicle.controller.observer is not None
+
+
+def test_unstabilising_design_is_refused():
+    config = load_config(overrides={"controller": {"mode": "paper", "estimator": "none",
+                                                   "paper": {"discretisation": "continuous"}}})
+    vehicle = Vehicle(load_config(), seed=1)
+    assert not vehicle.set_controller(config)
+    assert vehicle.config.controller.mode == "flight"
+
+
+def test_payload_parameter_changes_the_plant(table):
+    vehicle = table.autopilot.vehicle
+    table.set("BIC_PAYLOAD", 1, True)
+    assert vehicle.payload.attached and table.value("BIC_PAYLOAD") == 1
+    table.set("BIC_PAYLOAD_KG", 0.5)
+    assert vehicle.payload.mass_kg == 0.5
+
+
+@pytest.mark.parametrize("value", [0, 1, 7, 255, -3, 2**31 - 1])
+def test_int32_travels_bytewise(value):
+    raw = encode_value(value, True)
+    assert decode_value(raw, True) == value
+    assert encode_value(2.5, False) == 2.5
