@@ -1,0 +1,14 @@
+"""The vehicle against an unchanged MAVSDK-Python 4.x program (see mavsdk_flight.py)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+from mavclient import INSTANCE
+
+
+def test_mavsdk_connects_arms_takes_off_lands_and_disarms(sitl_process):
+    script = Path(__file__).with_name("mavsdk_flight.py")
+    done = subprocess.run([sys.executable, str(script), f"udpin://0.0.0.0:{14540 + INSTANCE}"],
+                          capture_output=True, text=True, timeout=200)
+    assert done.stdout.strip().splitlines()[-1:] == ["PASS"], done.stdout + done.stderr[-2000:]
