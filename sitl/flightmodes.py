@@ -21,6 +21,19 @@ from enum import Enum, IntEnum
 import numpy as np
 
 from .controller import R_POS, R_VEL, R_YAW, REF_SIZE
+from .geo import Home
+from .mission import (
+    DO_CHANGE_SPEED,
+    NAV_LAND,
+    NAV_LOITER_TIME,
+    NAV_LOITER_UNLIM,
+    NAV_RETURN_TO_LAUNCH,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+    POSITIONAL,
+    MissionItem,
+    item_target,
+)
 from .trajectories import WaypointPath
 from .vehicle import Vehicle
 
@@ -64,6 +77,16 @@ class LandedState(IntEnum):
     IN_AIR = 2
     TAKEOFF = 3
     LANDING = 4
+
+
+class MissionState(IntEnum):
+    """MISSION_STATE of MISSION_CURRENT."""
+
+    NO_MISSION = 1
+    NOT_STARTED = 2
+    ACTIVE = 3
+    PAUSED = 4
+    COMPLETE = 5
 
 
 @dataclass
@@ -132,9 +155,11 @@ class Autopilot:
     ----------
     vehicle : Vehicle
     params : AutopilotParams, optional
+    home : Home, optional
+        Geodetic origin of the local frame, for mission items.
     """
 
-    def __init__(self, vehicle: Vehicle, params: AutopilotParams | None = None) -> None:
+    def __init__(self, vehicle: Vehicle, params: AutopilotParams | None = None, home: Home | None = None) -> None:
         self.vehicle = vehicle
         self.params = params or AutopilotParams()
         self.mode = Mode.HOLD
@@ -146,6 +171,17 @@ class Autopilot:
         self._touchdown_s: float | None = None
         self._setpoint: Setpoint | None = None
         self._rtl_leg = ""
+        self._landing_leg = ""
+        self.home = home or Home()
+        self.mission: list[MissionItem] = []
+        self.mission_seq = 0
+        self.mission_state = MissionState.NO_MISSION
+        self.reached: list[int] = []
+        """Sequence numbers of mission items completed, in order (for MISSION_ITEM_REACHED)."""
+        self._item_started = False
+        self._climbing = False
+        self._item_target: np.ndarray | None = None
+        self._hold_until: float | None = None
         self._hold_here()
 
     # ---------------------------------------------------------------- state
@@ -228,6 +264,9 @@ class Autopilot:
         self._hold_here()
         self.vehicle.arm(self.reference())
         self._armed_at_s = self.t_s
+        if self.mode is Mode.MISSION and self.mission:
+            self.mission_state = MissionState.ACTIVE  # arming in MISSION mode starts it, as in PX4
+            self._item_started = False
         return self._say("Armed")
 
     def disarm(self, force: bool = False, reason: str = "by request") -> Outcome:
@@ -239,7 +278,10 @@ class Autopilot:
         self.vehicle.disarm()
         self._armed_at_s = None
         self._touchdown_s = None
-        self.mode = Mode.HOLD
+        if self.mode is not Mode.MISSION:  # a finished mission stays reported as MISSION, COMPLETE
+            self._enter(Mode.HOLD)
+        elif self.mission_state is MissionState.ACTIVE:
+            self.mission_state = MissionState.PAUSED
         self._hold_here()
         return self._say(f"Disarmed ({reason})")
 
@@ -258,8 +300,8 @@ class Autopilot:
         if mode is Mode.RTL:
             return self.return_to_launch()
         if mode is Mode.MISSION:
-            return self._refuse("Mission denied: no mission stored")
-        self.mode = mode
+            return self._start_mission()
+        self._enter(mode)
         self._hold_here()
         return self._say(f"Mode {mode.name}")
 
@@ -273,7 +315,7 @@ class Autopilot:
         if self.mode is Mode.TAKEOFF:
             return Outcome(True, "takeoff in progress")
         here = self._position()
-        self.mode = Mode.TAKEOFF
+        self._enter(Mode.TAKEOFF)
         if self.landed_state is LandedState.ON_GROUND:
             self.landed_state = LandedState.TAKEOFF
         self._fly_to(np.array([here[0], here[1], -altitude]), self.params.climb_speed_m_s)
@@ -286,7 +328,7 @@ class Autopilot:
         if self.mode is Mode.LAND:
             return Outcome(True, "landing in progress")
         here = self._position()
-        self.mode = Mode.LAND
+        self._enter(Mode.LAND)
         if self.landed_state is not LandedState.ON_GROUND:
             self.landed_state = LandedState.LANDING
         self._fly_to(np.array([here[0], here[1], GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s)
@@ -300,7 +342,7 @@ class Autopilot:
             return Outcome(True, "returning")
         here = self._position()
         altitude = max(-here[2], self.params.rtl_return_altitude_m)
-        self.mode = Mode.RTL
+        self._enter(Mode.RTL)
         self._rtl_leg = "climb"
         self._fly_to(np.array([here[0], here[1], -altitude]), self.params.climb_speed_m_s)
         return self._say("Returning to launch")
@@ -317,20 +359,161 @@ class Autopilot:
         """A valid setpoint arrived less than ``offboard_loss_s`` ago."""
         return self._setpoint is not None and self.t_s - self._setpoint.received_s < self.params.offboard_loss_s
 
+
+    # ---------------------------------------------------------------- missions
+    def _enter(self, mode: Mode) -> None:
+        """Change mode; leaving an active mission pauses it (contract section 10.5)."""
+        if self.mode is Mode.MISSION and mode is not Mode.MISSION and self.mission_state is MissionState.ACTIVE:
+            self.mission_state = MissionState.PAUSED
+        self.mode = mode
+
+    def set_mission(self, items: list[MissionItem]) -> None:
+        """Replace the mission (after a complete upload); a mission being flown restarts at item 0."""
+        self.mission = list(items)
+        self.mission_seq = 0
+        self._item_started = False
+        flying = self.mode is Mode.MISSION and self.mission_state is MissionState.ACTIVE
+        self.mission_state = MissionState.NOT_STARTED if items else MissionState.NO_MISSION
+        if flying and items:
+            self.mission_state = MissionState.ACTIVE
+        elif flying:
+            self._enter(Mode.HOLD)
+            self._hold_here()
+
+    def set_current_item(self, seq: int) -> bool:
+        """DO_SET_MISSION_CURRENT; a complete mission becomes not started."""
+        if not 0 <= seq < len(self.mission):
+            return False
+        self.mission_seq = seq
+        self._item_started = False
+        if self.mission_state is MissionState.COMPLETE:
+            self.mission_state = MissionState.NOT_STARTED
+        return True
+
+    def _start_mission(self) -> Outcome:
+        if not self.mission:
+            return self._refuse("Mission denied: no mission stored")
+        if not self.armed and not self.vehicle.landed:
+            return self._refuse("Mission denied: not armed")
+        if self.mission_state is MissionState.COMPLETE:
+            self.mission_seq = 0
+        self._enter(Mode.MISSION)
+        self.mission_state = MissionState.ACTIVE if self.armed else MissionState.NOT_STARTED
+        self._item_started = False
+        self._hold_here()
+        return self._say("Mission started" if self.armed else "Mode MISSION")
+
+    def _mission_step(self) -> None:
+        if self.mission_seq >= len(self.mission):
+            self._mission_complete()
+            return
+        item = self.mission[self.mission_seq]
+        if self._climbing:
+            if not self._path_done():
+                return
+            self._climbing = False
+        if not self._item_started:
+            self._begin_item(item)
+            return
+        if self._item_done(item):
+            self.reached.append(item.seq)
+            self.mission_seq += 1
+            self._item_started = False
+            if self.mission_seq >= len(self.mission):
+                self._mission_complete()
+
+    def _mission_complete(self) -> None:
+        if self.mission_state is not MissionState.COMPLETE:
+            self.mission_state = MissionState.COMPLETE
+            self.mission_seq = max(len(self.mission) - 1, 0)
+            if self.landed_state is not LandedState.ON_GROUND:
+                self._hold_here()
+            self._say("Mission complete")
+
+    def _begin_item(self, item: MissionItem) -> None:
+        self._item_started = True
+        self._hold_until = None
+        here = self._position()
+        on_ground = self.landed_state is LandedState.ON_GROUND
+        if on_ground and item.command in POSITIONAL and item.command not in (NAV_TAKEOFF, NAV_LAND):
+            # Started on the ground: climb over here to the item's altitude first (PX4), then fly it.
+            target = item_target(item, self.home, tuple(here))
+            self.landed_state = LandedState.TAKEOFF
+            self._fly_to(np.array([here[0], here[1], target[2]]), self.params.climb_speed_m_s)
+            self._climbing = True
+            self._item_started = False
+            return
+        if on_ground and item.command == NAV_TAKEOFF:
+            self.landed_state = LandedState.TAKEOFF
+        if item.command == NAV_TAKEOFF:
+            target = item_target(item, self.home, tuple(here))
+            self._item_target = np.array([here[0], here[1], target[2]])
+            self._fly_to(self._item_target, self.params.climb_speed_m_s)
+        elif item.command in (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM):
+            self._item_target = np.array(item_target(item, self.home, tuple(here)))
+            self._fly_to(self._item_target, self.params.cruise_speed_m_s)
+        elif item.command == NAV_LAND:
+            target = item_target(item, self.home, tuple(here))
+            self._item_target = np.array([target[0], target[1], here[2]])
+            self._fly_to(self._item_target, self.params.cruise_speed_m_s)
+            self._landing_leg = "approach"
+        elif item.command == NAV_RETURN_TO_LAUNCH:
+            self._item_target = np.array([0.0, 0.0, -max(-here[2], self.params.rtl_return_altitude_m)])
+            self._fly_to(np.array([here[0], here[1], self._item_target[2]]), self.params.climb_speed_m_s)
+            self._landing_leg = "climb"
+        else:
+            if item.command == DO_CHANGE_SPEED and item.param2 > 0:
+                self.params.cruise_speed_m_s = float(item.param2)
+            self._item_target = None
+
+    def _item_done(self, item: MissionItem) -> bool:
+        if item.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
+            return self._landing_item_done(item)
+        if self._item_target is None:
+            return True  # DO_ items and items the vehicle cannot execute
+        if not self._path_done():
+            return False
+        radius = item.param2 if item.command == NAV_WAYPOINT and item.param2 > 0 else self.params.acceptance_radius_m
+        if np.linalg.norm(self._position() - self._item_target) > radius:
+            return False
+        if item.command == NAV_LOITER_UNLIM:
+            return False
+        hold = item.param1 if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) and item.param1 > 0 else 0.0
+        if self._hold_until is None:
+            self._hold_until = self.t_s + hold
+        return self.t_s >= self._hold_until
+
+    def _landing_item_done(self, item: MissionItem) -> bool:
+        if self._landing_leg == "down":
+            return self.landed_state is LandedState.ON_GROUND
+        if not self._path_done():
+            return False
+        here = self._position()
+        if self._landing_leg == "climb":
+            self._landing_leg = "approach"
+            self._fly_to(self._item_target, self.params.cruise_speed_m_s)
+        else:
+            self._landing_leg = "down"
+            self.landed_state = LandedState.LANDING
+            self._fly_to(np.array([here[0], here[1], GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s)
+        return False
+
     # ---------------------------------------------------------------- time
     def tick(self) -> None:
         """Advance the vehicle one control period and the mode logic with it."""
         self.vehicle.step(self.reference())
         self._update_landed_state()
         if self.mode is Mode.OFFBOARD and not self.offboard_stream_live():
-            self.mode = Mode.HOLD
+            self._enter(Mode.HOLD)
             self._hold_here()
             self._say("Failsafe: offboard setpoints lost, holding")
         elif self.mode is Mode.TAKEOFF and self._path_done():
-            self.mode = Mode.HOLD
+            self._enter(Mode.HOLD)
             self._say("Takeoff complete")
         elif self.mode is Mode.RTL and self._path_done() and self._rtl_leg != "land":
             self._rtl_step()
+        elif self.mode is Mode.MISSION and self.mission_state is MissionState.ACTIVE:
+            self._mission_step()
         self._auto_disarm()
 
     def _rtl_step(self) -> None:

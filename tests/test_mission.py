@@ -1,0 +1,111 @@
+import math
+
+import numpy as np
+import pytest
+
+from sitl.flightmodes import Autopilot, LandedState, MissionState, Mode
+from sitl.geo import Home
+from sitl.mission import (ACCEPTED, DO_CHANGE_SPEED, INVALID_PARAM5_X, INVALID_PARAM7, NAV_LAND, NAV_TAKEOFF,
+                          NAV_WAYPOINT, UNSUPPORTED_FRAME, MissionItem, item_target, validate)
+from sitl.params import load_config
+from sitl.vehicle import Vehicle
+
+HOME = Home()
+
+
+def item(seq, command, north=0.0, east=0.0, altitude=2.0, frame=3, p1=0.0, p2=0.0):
+    if command in (NAV_WAYPOINT,):
+        lat, lon, _ = HOME.to_global(north, east, 0.0)
+        x, y = round(lat * 1e7), round(lon * 1e7)
+    else:
+        x = y = 0
+    return MissionItem(seq, frame, command, int(seq == 0), 1, p1, p2, 0.0, math.nan, x, y, altitude)
+
+
+def test_validation():
+    assert validate(item(0, NAV_WAYPOINT, 1.0, 1.0)) == ACCEPTED
+    assert validate(item(0, NAV_WAYPOINT, 1.0, 1.0, frame=1)) == UNSUPPORTED_FRAME
+    assert validate(item(0, NAV_WAYPOINT, 1.0, 1.0, altitude=math.nan)) == INVALID_PARAM7
+    bad = MissionItem(0, 3, NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 0, 0, 2.0)
+    assert validate(bad) == INVALID_PARAM5_X
+    assert validate(MissionItem(0, 2, DO_CHANGE_SPEED, 0, 1, 1, 3, -1, 0, 0, 0, 0.0)) == ACCEPTED
+
+
+def test_item_targets_in_both_altitude_frames():
+    wp = item(0, NAV_WAYPOINT, 10.0, -5.0, altitude=3.0)
+    n, e, d = item_target(wp, HOME, (0.0, 0.0, 0.0))
+    assert (n, e, d) == pytest.approx((10.0, -5.0, -3.0), abs=2e-2)
+    amsl = MissionItem(0, 0, NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, wp.x, wp.y, HOME.altitude_amsl_m + 4.0)
+    assert item_target(amsl, HOME, (0.0, 0.0, 0.0))[2] == pytest.approx(-4.0)
+
+
+def square_mission():
+    return [item(0, NAV_TAKEOFF, altitude=2.0), item(1, NAV_WAYPOINT, 2.0, 0.0, p2=0.2),
+            MissionItem(2, 2, DO_CHANGE_SPEED, 0, 1, 1.0, 1.5, -1.0, 0.0, 0, 0, 0.0),
+            item(3, NAV_WAYPOINT, 2.0, 2.0, p1=1.0), item(4, NAV_WAYPOINT, 0.0, 2.0),
+            item(5, NAV_LAND)]
+
+
+def run_until(ap, condition, timeout_s):
+    for _ in range(round(timeout_s / ap.vehicle.dt_s)):
+        ap.tick()
+        if condition():
+            return True
+    return False
+
+
+def test_mission_from_the_ground_to_landing():
+    ap = Autopilot(Vehicle(load_config(), seed=4), home=HOME)
+    assert not ap.set_mode(Mode.MISSION).accepted  # nothing stored
+    ap.set_mission(square_mission())
+    assert ap.mission_state is MissionState.NOT_STARTED
+    assert ap.arm().accepted
+    assert ap.set_mode(Mode.MISSION).accepted and ap.mission_state is MissionState.ACTIVE
+    visited = []
+    for _ in range(round(60.0 / ap.vehicle.dt_s)):
+        ap.tick()
+        if ap.mission_seq in (1, 3, 4) and ap.mission_seq not in visited:
+            visited.append(ap.mission_seq)
+        if not ap.armed:
+            break
+    assert ap.reached == [0, 1, 2, 3, 4, 5]
+    assert ap.mission_state is MissionState.COMPLETE and ap.mode is Mode.MISSION
+    assert not ap.armed and ap.landed_state is LandedState.ON_GROUND
+    assert np.linalg.norm(ap.vehicle.x[[0, 2]] - [0.0, 2.0]) < 0.2
+    assert ap.params.cruise_speed_m_s == 1.5
+
+
+def test_mission_pauses_and_resumes():
+    ap = Autopilot(Vehicle(load_config(), seed=5), home=HOME)
+    ap.set_mission(square_mission())
+    ap.arm()
+    ap.set_mode(Mode.MISSION)
+    assert run_until(ap, lambda: ap.mission_seq == 3, 40.0)
+    assert ap.set_mode(Mode.HOLD).accepted
+    assert ap.mission_state is MissionState.PAUSED
+    assert ap.set_mode(Mode.MISSION).accepted
+    assert ap.mission_state is MissionState.ACTIVE and ap.mission_seq == 3
+    assert run_until(ap, lambda: ap.mission_state is MissionState.COMPLETE, 60.0)
+
+
+def test_waypoint_mission_started_on_the_ground_climbs_first_and_holds_at_the_end():
+    ap = Autopilot(Vehicle(load_config(), seed=6), home=HOME)
+    ap.set_mission([item(0, NAV_WAYPOINT, 1.0, 1.0, altitude=1.5), item(1, NAV_WAYPOINT, 0.0, 1.0, altitude=1.5)])
+    ap.set_mode(Mode.MISSION)
+    ap.arm()  # arming in MISSION mode starts it
+    assert ap.mission_state is MissionState.ACTIVE
+    assert run_until(ap, lambda: ap.mission_state is MissionState.COMPLETE, 40.0)
+    for _ in range(250):
+        ap.tick()
+    assert ap.mode is Mode.MISSION and ap.armed
+    assert np.linalg.norm(ap.vehicle.x[[0, 2, 4]] - [0.0, 1.0, -1.5]) < 0.1
+
+
+def test_clearing_the_mission_while_flying_it_holds():
+    ap = Autopilot(Vehicle(load_config(), seed=7), home=HOME)
+    ap.set_mission(square_mission())
+    ap.arm()
+    ap.set_mode(Mode.MISSION)
+    assert run_until(ap, lambda: ap.mission_seq == 1, 20.0)
+    ap.set_mission([])
+    assert ap.mode is Mode.HOLD and ap.mission_state is MissionState.NO_MISSION
