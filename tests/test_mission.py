@@ -5,8 +5,19 @@ import pytest
 
 from sitl.flightmodes import Autopilot, LandedState, MissionState, Mode
 from sitl.geo import Home
-from sitl.mission import (ACCEPTED, DO_CHANGE_SPEED, INVALID_PARAM5_X, INVALID_PARAM7, NAV_LAND, NAV_TAKEOFF,
-                          NAV_WAYPOINT, UNSUPPORTED_FRAME, MissionItem, item_target, validate)
+from sitl.mission import (
+    ACCEPTED,
+    DO_CHANGE_SPEED,
+    INVALID_PARAM5_X,
+    INVALID_PARAM7,
+    NAV_LAND,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+    UNSUPPORTED_FRAME,
+    MissionItem,
+    item_target,
+    validate,
+)
 from sitl.params import load_config
 from sitl.vehicle import Vehicle
 
