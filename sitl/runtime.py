@@ -74,7 +74,7 @@ class Sitl:
         self.settings = settings
         self.vehicle = Vehicle(config, settings.seed)
         self.vehicle.warm_up()
-        self.autopilot = Autopilot(self.vehicle)
+        self.autopilot = Autopilot(self.vehicle, home=settings.home)
         self.encoder = mavlink.MAVLink(None, srcSystem=settings.system_id, srcComponent=1)
         self.links = open_links(settings, self.encoder)
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home)

@@ -5,7 +5,7 @@ link the request came on; streams go to every link's remote and peers. Stream pe
 log of a run is the same at any speed-up); the heartbeat is also sent at least once a second of wall
 time, so that clients never see a silent vehicle while the simulation is slow or paused.
 
-Not yet served (later work): the mission protocol, signing, Zenoh.
+Not yet served (later work): signing, Zenoh, failsafes on GCS link loss.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from ..flightmodes import Autopilot, Mode
 from ..geo import Home
 from ..parameters import ParameterTable
 from .link import UdpLink
+from .mission import MissionService
 from .params import ParamService
 
 MAV_TYPE_QUADROTOR = 2
@@ -37,13 +38,16 @@ OFFBOARD_POSITION_IGNORED = 0x7
 OFFBOARD_VELOCITY_IGNORED = 0x38
 OFFBOARD_YAW_IGNORED = 0x400
 WALL_HEARTBEAT_S = 1.0
+MAX_CRUISE_SPEED_M_S = 10.0
+MISSION_MESSAGES = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
+                    "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL"}
 
 # Default stream rates [Hz of sim time] (contract section 6).
 DEFAULT_RATES_HZ = {
     "HEARTBEAT": 1.0, "SYS_STATUS": 2.0, "GPS_RAW_INT": 5.0, "GLOBAL_POSITION_INT": 20.0,
     "LOCAL_POSITION_NED": 20.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0, "EXTENDED_SYS_STATE": 2.0,
     "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
-    "SIM_STATE": 20.0,
+    "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0,
 }
 MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
 MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
@@ -74,6 +78,7 @@ class VehicleServer:
         self.autopilot = autopilot
         self.links = links
         self.params = ParamService(ParameterTable(autopilot, sysid), self._broadcast)
+        self.missions = MissionService(autopilot, self._broadcast)
         self.sysid = sysid
         self.home = home
         self.rates_hz = dict(DEFAULT_RATES_HZ)
@@ -111,6 +116,9 @@ class VehicleServer:
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             if self._addressed_to_us(msg):
                 self._setpoint(msg)
+        elif kind in MISSION_MESSAGES:
+            if self._addressed_to_us(msg):
+                self.missions.handle(msg, link, addr)
         elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             if self._addressed_to_us(msg):
                 self.params.handle(msg, link, addr)
@@ -159,6 +167,17 @@ class VehicleServer:
             self._ack(msg, accepted if name else denied, link, addr)
             if name:
                 link.send(self._build(name), addr)
+        elif c == mavlink.MAV_CMD_MISSION_START:
+            self._outcome(msg, ap.set_mode(Mode.MISSION) if ap.mission else None, link, addr)
+        elif c == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            ok = ap.set_current_item(int(p[0]))
+            self._ack(msg, accepted if ok else denied, link, addr)
+            self.missions.report(force=True)
+        elif c == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            ok = 0 < p[1] <= MAX_CRUISE_SPEED_M_S
+            if ok:
+                ap.params.cruise_speed_m_s = float(p[1])
+            self._ack(msg, accepted if ok else denied, link, addr)
         elif c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             self._ack(msg, accepted if self._set_interval(int(p[0]), p[1]) else denied, link, addr)
         else:
@@ -245,7 +264,8 @@ class VehicleServer:
         self._last_heartbeat_wall = time.monotonic()
 
     def service_wall_clock(self) -> None:
-        """Heartbeat at least once a second of wall time, whatever the simulation does."""
+        """Heartbeat at least once a second of wall time, whatever the simulation does; protocol retries."""
+        self.missions.service()
         if time.monotonic() - self._last_heartbeat_wall >= WALL_HEARTBEAT_S:
             self._send_heartbeat()
 
@@ -253,6 +273,7 @@ class VehicleServer:
         """Send every stream that is due at the current sim time."""
         now = self.autopilot.t_s
         self.params.pump()
+        self.missions.report()
         self.flush_messages()
         self.heartbeat_if_changed()
         for name, rate in self.rates_hz.items():
@@ -316,6 +337,8 @@ class VehicleServer:
             return mavlink.MAVLink_sim_state_message(
                 *q, x[6], x[8], x[10], 0.0, 0.0, 9.81, x[7], x[9], x[11], t_lat, t_lon, t_alt, 0.0, 0.0,
                 x[1], x[3], x[5], round(t_lat * 1e7), round(t_lon * 1e7))
+        if name == "MISSION_CURRENT":
+            return self.missions.current_message()
         if name == "AUTOPILOT_VERSION":
             return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
                                                              [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
