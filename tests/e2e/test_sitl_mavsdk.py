@@ -7,8 +7,16 @@ from pathlib import Path
 from mavclient import INSTANCE
 
 
-def test_mavsdk_connects_arms_takes_off_lands_and_disarms(sitl_process):
+def run_scenario(name: str) -> None:
     script = Path(__file__).with_name("mavsdk_flight.py")
-    done = subprocess.run([sys.executable, str(script), f"udpin://0.0.0.0:{14540 + INSTANCE}"],
+    done = subprocess.run([sys.executable, str(script), f"udpin://0.0.0.0:{14540 + INSTANCE}", name],
                           capture_output=True, text=True, timeout=200)
     assert done.stdout.strip().splitlines()[-1:] == ["PASS"], done.stdout + done.stderr[-2000:]
+
+
+def test_mavsdk_connects_arms_takes_off_lands_and_disarms(sitl_process):
+    run_scenario("takeoff_land")
+
+
+def test_mavsdk_uploads_and_flies_a_mission_with_speed_items(sitl_process):
+    run_scenario("mission")
