@@ -209,7 +209,7 @@ class Autopilot:
         """The flat reference (14,) the closed loop flies now."""
         if self.mode is Mode.OFFBOARD and self._setpoint is not None:
             return self._setpoint_reference()
-        ref = self._path.sample(np.array([self.t_s]))[0]
+        ref = self._path.sample_one(self.t_s)
         ref[R_YAW] = self._yaw
         return ref
 
@@ -227,7 +227,7 @@ class Autopilot:
         return ref
 
     def _fly_to(self, target: np.ndarray, speed_m_s: float, hold_s: float = 0.0) -> None:
-        start = self._path.sample(np.array([self.t_s]))[0][R_POS:R_POS + 3] if self._path else self._position()
+        start = self._path.sample_one(self.t_s)[R_POS:R_POS + 3] if self._path else self._position()
         self._path = WaypointPath([start, target], speed_m_s=speed_m_s, accel_m_s2=self.params.accel_m_s2,
                                   hold_s=[0.0, hold_s], start_time_s=self.t_s)
 

@@ -8,6 +8,7 @@ trajectories give altitude z = 2 m up, i.e. NED z = -2 (:func:`sitl.frames.altit
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -159,6 +160,38 @@ class WaypointPath:
         self.segment_start_s = np.asarray(starts[:-1]) if k > 1 else np.zeros(0)
         self.end_time_s = starts[-1]
         self.period_s = 0.0
+        self._starts = [float(v) for v in self.segment_start_s]
+        self._durations = [float(v) for v in self.durations]
+        self._deltas = list(np.diff(points, axis=0))
+
+    def sample_one(self, t: float) -> np.ndarray:
+        """The reference (14,) at one time: the same values as ``sample``, without array overhead.
+
+        The SITL asks for one instant per control tick; this is its cheap path.
+        """
+        out = np.zeros(REF_SIZE)
+        index = bisect.bisect_right(self._starts, t) - 1
+        if index < 0:
+            out[R_POS:R_POS + 3] = self.points[0]
+            out[R_YAW] = self.yaw_rad[0]
+            return out
+        t0, dur = self._starts[index], self._durations[index]
+        if t >= t0 + dur or dur <= 0.0:
+            out[R_POS:R_POS + 3] = self.points[index + 1]
+            out[R_YAW] = self.yaw_rad[index + 1]
+            return out
+        tau = (t - t0) / dur
+        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        ds = 30 * tau**2 * (1 - tau) ** 2 / dur
+        dds = 60 * tau * (1 - 3 * tau + 2 * tau**2) / dur**2
+        ddds = 60 * (1 - 6 * tau + 6 * tau**2) / dur**3
+        start, delta = self.points[index], self._deltas[index]
+        out[R_POS:R_POS + 3] = start + s * delta
+        out[R_VEL:R_VEL + 3] = ds * delta
+        out[R_ACC:R_ACC + 3] = dds * delta
+        out[R_JERK:R_JERK + 3] = ddds * delta
+        out[R_YAW] = self.yaw_rad[index]
+        return out
 
     def sample(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, float).reshape(-1)

@@ -56,3 +56,12 @@ def test_step_and_hover():
     assert list(s[:, R_POS + 2]) == [0.0, -2.0]
     h = Hover((1.0, 2.0, -3.0)).sample(np.array([0.0, 10.0]))
     assert np.all(h[:, R_POS:R_POS + 3] == [1.0, 2.0, -3.0])
+
+
+def test_sample_one_equals_sample():
+    path = WaypointPath([[0, 0, 0], [2, 1, -2], [2, 3, -2]], speed_m_s=1.0, hold_s=[0.5, 1.0, 0.0],
+                        yaw_rad=[0.0, 0.5, 1.0], start_time_s=1.0)
+    t = np.linspace(0.0, path.end_time_s + 1.0, 777)
+    batch = path.sample(t)
+    for i, ti in enumerate(t):
+        assert np.allclose(path.sample_one(float(ti)), batch[i], atol=1e-12, rtol=0)

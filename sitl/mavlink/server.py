@@ -83,6 +83,7 @@ class VehicleServer:
         self.home = home
         self.rates_hz = dict(DEFAULT_RATES_HZ)
         self._next_due_s = {name: 0.0 for name in self.rates_hz}
+        self._earliest_due_s = 0.0
         self._last_heartbeat_wall = -math.inf
         self._reported = (self.autopilot.mode, self.autopilot.armed)
         self._messages_sent = 0
@@ -207,6 +208,8 @@ class VehicleServer:
             self.rates_hz[name] = 0.0
         else:
             self.rates_hz[name] = min(1e6 / interval_us, 250.0)
+        self._next_due_s[name] = self.autopilot.t_s
+        self._earliest_due_s = min(self._earliest_due_s, self.autopilot.t_s)
         return True
 
     def _setpoint(self, msg) -> None:
@@ -276,6 +279,8 @@ class VehicleServer:
         self.missions.report()
         self.flush_messages()
         self.heartbeat_if_changed()
+        if now + 1e-9 < self._earliest_due_s:
+            return
         for name, rate in self.rates_hz.items():
             if rate <= 0 or now + 1e-9 < self._next_due_s[name]:
                 continue
@@ -284,6 +289,7 @@ class VehicleServer:
                 self._send_heartbeat()
             else:
                 self._broadcast(self._build(name))
+        self._earliest_due_s = min(due for name, due in self._next_due_s.items() if self.rates_hz[name] > 0)
 
     def _build(self, name: str):
         ap, v = self.autopilot, self.autopilot.vehicle
