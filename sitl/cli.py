@@ -154,6 +154,13 @@ def sitl_main(argv: list[str] | None = None) -> int:
                         help="home position (default: 47.397742,8.545594,488)")
     parser.add_argument("--seed", type=_seed, help="noise seed (default: the vehicle file's)")
     parser.add_argument("--duration", type=_positive_float, help="stop after this many sim seconds")
+    zenoh_group = parser.add_mutually_exclusive_group()
+    zenoh_group.add_argument("--zenoh-config", type=Path, metavar="FILE",
+                             help="Zenoh JSON5 session config (default: peer on tcp/127.0.0.1:7447+instance, "
+                                  "multicast scouting off)")
+    zenoh_group.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh")
+    parser.add_argument("--zenoh-rate", type=_positive_float, default=20.0,
+                        help="Zenoh samples per sim second (default: 20)")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
@@ -166,7 +173,8 @@ def sitl_main(argv: list[str] | None = None) -> int:
         return 2
     settings = SitlSettings(speedup=0.0 if args.lockstep else args.speedup, instance=args.instance, sysid=args.sysid,
                             outs=args.out, listens=args.listen, home=args.home, seed=args.seed,
-                            duration_s=args.duration)
+                            duration_s=args.duration, zenoh=not args.no_zenoh, zenoh_config=args.zenoh_config,
+                            zenoh_rate_hz=args.zenoh_rate)
     try:
         sitl = Sitl(config, settings)
     except (OSError, ValueError) as exc:
@@ -177,6 +185,8 @@ def sitl_main(argv: list[str] | None = None) -> int:
           f"controller {config.controller.mode}/{config.controller.estimator}", flush=True)
     for link in sitl.links:
         print(link.describe(), flush=True)
+    if sitl.telemetry is not None:
+        print(sitl.telemetry.describe(), flush=True)
     install_signal_handlers(sitl)
     sitl.run()
     print("bicopter-sitl: stopped", flush=True)

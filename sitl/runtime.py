@@ -13,6 +13,7 @@ import select
 import signal
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -23,6 +24,7 @@ from .mavlink.link import UdpLink, parse_address
 from .mavlink.server import VehicleServer
 from .params import SimConfig
 from .vehicle import Vehicle
+from .zenoh_telemetry import ZenohTelemetry, default_config, load_config_file
 
 log = logging.getLogger("bicopter-sitl")
 STATUS_PERIOD_S = 5.0
@@ -41,6 +43,9 @@ class SitlSettings:
     home: Home = field(default_factory=Home)
     seed: int | None = None
     duration_s: float | None = None
+    zenoh: bool = True
+    zenoh_config: Path | None = None
+    zenoh_rate_hz: float = 20.0
 
     @property
     def system_id(self) -> int:
@@ -78,6 +83,17 @@ class Sitl:
         self.encoder = mavlink.MAVLink(None, srcSystem=settings.system_id, srcComponent=1)
         self.links = open_links(settings, self.encoder)
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home)
+        self.telemetry = None
+        if settings.zenoh:
+            try:
+                zconfig = (load_config_file(settings.zenoh_config) if settings.zenoh_config
+                           else default_config(settings.instance))
+                self.telemetry = ZenohTelemetry(self.autopilot, self.server.params.table, settings.system_id,
+                                                zconfig, settings.zenoh_rate_hz)
+            except (OSError, ValueError):
+                for link in self.links:
+                    link.close()
+                raise
         self.clock = TickClock(config.timing.control_dt_s, settings.speedup)
         self.stopping = False
 
@@ -97,6 +113,8 @@ class Sitl:
             self.server.poll()
             self.autopilot.tick()
             self.server.stream()
+            if self.telemetry is not None:
+                self.telemetry.publish()
             self.server.service_wall_clock()
             self.clock.tick_done()
             if time.monotonic() >= next_status:
@@ -121,6 +139,8 @@ class Sitl:
         self.server.heartbeat_if_changed()
         for link in self.links:
             link.close()
+        if self.telemetry is not None:
+            self.telemetry.close()
 
 
 def install_signal_handlers(sitl: Sitl) -> None:

@@ -5,7 +5,7 @@ link the request came on; streams go to every link's remote and peers. Stream pe
 log of a run is the same at any speed-up); the heartbeat is also sent at least once a second of wall
 time, so that clients never see a silent vehicle while the simulation is slow or paused.
 
-Not yet served (later work): signing, Zenoh, failsafes on GCS link loss.
+Not yet served (later work): signing, failsafes on GCS link loss.
 """
 
 from __future__ import annotations

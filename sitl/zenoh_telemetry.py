@@ -1,0 +1,127 @@
+"""Telemetry on Eclipse Zenoh, for any number of subscribers on this machine or others.
+
+Key space (``<sysid>`` is the MAVLink system id)::
+
+    bicopter/<sysid>/truth       float64 LE [t_s, x(12)]             the simulator's true state (NED)
+    bicopter/<sysid>/estimate    float64 LE [t_s, x(12)]             what the control law used
+    bicopter/<sysid>/reference   float64 LE [t_s, x(12)]             the reference state being flown
+    bicopter/<sysid>/input       float64 LE [t_s, u_cmd(4), u_app(4)] commanded and applied u1..u4 [N]
+    bicopter/<sysid>/status      JSON: t_s, mode, armed, landed_state, crashed, mission_seq, mission_state
+    bicopter/<sysid>/state       queryable: JSON of all of the above
+    bicopter/<sysid>/params      queryable: JSON {name: value}
+
+States are in the order of :mod:`sitl.frames`. Samples are published every ``1 / rate_hz`` of sim time.
+The default session is a peer that listens on ``tcp/127.0.0.1:7447 + instance`` with multicast scouting
+off (no traffic leaves the machine unless a config file says so); ``--zenoh-config FILE`` replaces it
+(routers, LANs).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from .flightmodes import Autopilot
+from .parameters import ParameterTable
+
+STATE_FORMAT = "<13d"
+INPUT_FORMAT = "<9d"
+DEFAULT_PORT = 7447
+
+
+def default_config(instance: int = 0) -> zenoh.Config:
+    """Peer, listening on loopback only, multicast scouting off."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{DEFAULT_PORT + instance}"]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config
+
+
+def client_config(endpoint: str) -> zenoh.Config:
+    """A session that connects to ``endpoint`` (e.g. ``tcp/127.0.0.1:7447``), multicast scouting off."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    config.insert_json5("listen/endpoints", "[]")
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config
+
+
+def load_config_file(path: Path) -> zenoh.Config:
+    """A Zenoh JSON5 configuration file; a clear error if it cannot be read."""
+    try:
+        return zenoh.Config.from_file(str(path))
+    except Exception as exc:  # noqa: BLE001 - zenoh raises its own ZError for every kind of bad file
+        raise ValueError(f"zenoh config {path}: {exc}") from None
+
+
+def decode_state(payload: bytes) -> tuple[float, np.ndarray]:
+    """``(t_s, x(12))`` from a truth / estimate / reference sample."""
+    values = struct.unpack(STATE_FORMAT, payload)
+    return values[0], np.array(values[1:])
+
+
+class ZenohTelemetry:
+    """Publishes one vehicle's state and serves queries for it and its parameters."""
+
+    def __init__(self, autopilot: Autopilot, params: ParameterTable, sysid: int, config: zenoh.Config,
+                 rate_hz: float = 20.0) -> None:
+        if not rate_hz > 0:
+            raise ValueError(f"zenoh rate must be > 0, got {rate_hz!r}")
+        self.autopilot = autopilot
+        self.params = params
+        self.prefix = f"bicopter/{sysid}"
+        self.period_s = 1.0 / rate_hz
+        self._next_s = 0.0
+        try:
+            self.session = zenoh.open(config)
+        except Exception as exc:  # noqa: BLE001 - e.g. the listen port is busy
+            raise OSError(f"zenoh: cannot open the session: {exc}") from None
+        self._publishers = {name: self.session.declare_publisher(f"{self.prefix}/{name}")
+                            for name in ("truth", "estimate", "reference", "input", "status")}
+        self._snapshot = "{}"
+        self._queryables = [self.session.declare_queryable(f"{self.prefix}/state", self._answer_state),
+                            self.session.declare_queryable(f"{self.prefix}/params", self._answer_params)]
+
+    def describe(self) -> str:
+        return f"zenoh: key space {self.prefix}/** (truth, estimate, reference, input, status; state, params)"
+
+    def _status(self) -> dict:
+        ap, v = self.autopilot, self.autopilot.vehicle
+        return {"t_s": ap.t_s, "mode": ap.mode.name, "armed": ap.armed, "landed_state": ap.landed_state.name,
+                "crashed": v.crashed, "mission_seq": ap.mission_seq, "mission_state": ap.mission_state.name}
+
+    def publish(self) -> None:
+        """Publish if a period of sim time has passed since the last samples."""
+        ap = self.autopilot
+        t = ap.t_s
+        if t + 1e-9 < self._next_s:
+            return
+        self._next_s = max(self._next_s + self.period_s, t)
+        v = ap.vehicle
+        pubs = self._publishers
+        pubs["truth"].put(struct.pack(STATE_FORMAT, t, *v.x))
+        pubs["estimate"].put(struct.pack(STATE_FORMAT, t, *v.estimate))
+        pubs["reference"].put(struct.pack(STATE_FORMAT, t, *v.reference))
+        pubs["input"].put(struct.pack(INPUT_FORMAT, t, *v.u_commanded, *v.u_applied))
+        status = self._status()
+        pubs["status"].put(json.dumps(status))
+        self._snapshot = json.dumps({**status, "truth": list(v.x), "estimate": list(v.estimate),
+                                     "reference": list(v.reference), "u_commanded": list(v.u_commanded),
+                                     "u_applied": list(v.u_applied)})
+
+    def _answer_state(self, query) -> None:
+        query.reply(f"{self.prefix}/state", self._snapshot)
+
+    def _answer_params(self, query) -> None:
+        query.reply(f"{self.prefix}/params", json.dumps({p.name: p.get() for p in self.params.entries}))
+
+    def close(self) -> None:
+        for item in [*self._queryables, *self._publishers.values()]:
+            item.undeclare()
+        self.session.close()
