@@ -161,6 +161,9 @@ def sitl_main(argv: list[str] | None = None) -> int:
     zenoh_group.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh")
     parser.add_argument("--zenoh-rate", type=_positive_float, default=20.0,
                         help="Zenoh samples per sim second (default: 20)")
+    parser.add_argument("--signing-passphrase", metavar="P",
+                        help="sign everything sent and drop unsigned, wrong-key and replayed messages "
+                             "(key sha256(P), as MAVProxy's 'signing key P'); MAVSDK 4 cannot sign")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
@@ -174,7 +177,7 @@ def sitl_main(argv: list[str] | None = None) -> int:
     settings = SitlSettings(speedup=0.0 if args.lockstep else args.speedup, instance=args.instance, sysid=args.sysid,
                             outs=args.out, listens=args.listen, home=args.home, seed=args.seed,
                             duration_s=args.duration, zenoh=not args.no_zenoh, zenoh_config=args.zenoh_config,
-                            zenoh_rate_hz=args.zenoh_rate)
+                            zenoh_rate_hz=args.zenoh_rate, signing_passphrase=args.signing_passphrase)
     try:
         sitl = Sitl(config, settings)
     except (OSError, ValueError) as exc:
@@ -182,7 +185,8 @@ def sitl_main(argv: list[str] | None = None) -> int:
         return 1
     pace = "lockstep" if not settings.speedup else f"{settings.speedup:g}x real time"
     print(f"bicopter-sitl {__version__}: sysid {settings.system_id}, {pace}, "
-          f"controller {config.controller.mode}/{config.controller.estimator}", flush=True)
+          f"controller {config.controller.mode}/{config.controller.estimator}"
+          f"{', MAVLink signing on' if settings.signing_passphrase else ''}", flush=True)
     for link in sitl.links:
         print(link.describe(), flush=True)
     if sitl.telemetry is not None:

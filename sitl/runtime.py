@@ -22,6 +22,7 @@ from .flightmodes import Autopilot
 from .geo import Home
 from .mavlink.link import UdpLink, parse_address
 from .mavlink.server import VehicleServer
+from .mavlink.signing import SigningPolicy
 from .params import SimConfig
 from .vehicle import Vehicle
 from .zenoh_telemetry import ZenohTelemetry, default_config, load_config_file
@@ -46,6 +47,7 @@ class SitlSettings:
     zenoh: bool = True
     zenoh_config: Path | None = None
     zenoh_rate_hz: float = 20.0
+    signing_passphrase: str | None = None
 
     @property
     def system_id(self) -> int:
@@ -81,8 +83,11 @@ class Sitl:
         self.vehicle.warm_up()
         self.autopilot = Autopilot(self.vehicle, home=settings.home)
         self.encoder = mavlink.MAVLink(None, srcSystem=settings.system_id, srcComponent=1)
+        self.signing = SigningPolicy(settings.signing_passphrase) if settings.signing_passphrase else None
+        if self.signing is not None:
+            self.signing.sign_outgoing(self.encoder)
         self.links = open_links(settings, self.encoder)
-        self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home)
+        self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing)
         self.telemetry = None
         if settings.zenoh:
             try:
@@ -124,9 +129,10 @@ class Sitl:
 
     def _status_line(self) -> None:
         r = self.clock.report()
-        log.info("t=%.1f s sim, speed-up %.1fx, tick lateness p50 %.2f ms p99 %.2f ms max %.2f ms, mode %s%s",
+        log.info("t=%.1f s sim, speed-up %.1fx, tick lateness p50 %.2f ms p99 %.2f ms max %.2f ms, mode %s%s%s",
                  r.sim_time_s, r.achieved_speedup, r.lateness_p50_ms, r.lateness_p99_ms, r.lateness_max_ms,
-                 self.autopilot.mode.name, ", armed" if self.autopilot.armed else "")
+                 self.autopilot.mode.name, ", armed" if self.autopilot.armed else "",
+                 f"; {self.signing.summary()}" if self.signing else "")
 
     def stop(self, *_args) -> None:
         self.stopping = True

@@ -5,7 +5,7 @@ link the request came on; streams go to every link's remote and peers. Stream pe
 log of a run is the same at any speed-up); the heartbeat is also sent at least once a second of wall
 time, so that clients never see a silent vehicle while the simulation is slow or paused.
 
-Not yet served (later work): signing, failsafes on GCS link loss.
+Not yet served (later work): failsafes on GCS link loss, geofence.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from ..parameters import ParameterTable
 from .link import UdpLink
 from .mission import MissionService
 from .params import ParamService
+from .signing import SigningPolicy
 
 MAV_TYPE_QUADROTOR = 2
 MAV_AUTOPILOT_PX4 = 12
@@ -38,6 +39,7 @@ OFFBOARD_POSITION_IGNORED = 0x7
 OFFBOARD_VELOCITY_IGNORED = 0x38
 OFFBOARD_YAW_IGNORED = 0x400
 WALL_HEARTBEAT_S = 1.0
+SIGNING_REPORT_S = 10.0
 MAX_CRUISE_SPEED_M_S = 10.0
 MISSION_MESSAGES = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
                     "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL"}
@@ -72,11 +74,16 @@ class VehicleServer:
     sysid : int
         System id (component id is always 1, MAV_COMP_ID_AUTOPILOT1).
     home : Home
+    signing : SigningPolicy, optional
+        With one, only validly signed messages are handled (the encoder is expected to sign).
     """
 
-    def __init__(self, autopilot: Autopilot, links: list[UdpLink], sysid: int, home: Home) -> None:
+    def __init__(self, autopilot: Autopilot, links: list[UdpLink], sysid: int, home: Home,
+                 signing: SigningPolicy | None = None) -> None:
         self.autopilot = autopilot
         self.links = links
+        self.signing = signing
+        self._signing_reported = (0, 0)
         self.params = ParamService(ParameterTable(autopilot, sysid), self._broadcast)
         self.missions = MissionService(autopilot, self._broadcast)
         self.sysid = sysid
@@ -96,6 +103,8 @@ class VehicleServer:
         handled = 0
         for link in self.links:
             for msg, addr in link.receive():
+                if self.signing is not None and not self.signing.accept(msg):
+                    continue  # dropped: no effect, no answer
                 self.handle(msg, link, addr)
                 handled += 1
         return handled
@@ -261,6 +270,16 @@ class VehicleServer:
         if state != self._reported:
             self._send_heartbeat()
 
+    def _report_signing(self) -> None:
+        """STATUSTEXT with the signing counts whenever drops happened, at most every 10 s of sim time."""
+        if self.signing is None:
+            return
+        dropped = self.signing.counters.dropped
+        last_dropped, last_time = self._signing_reported
+        if dropped != last_dropped and self.autopilot.t_s - last_time >= SIGNING_REPORT_S:
+            self._signing_reported = (dropped, self.autopilot.t_s)
+            self._statustext(self.signing.summary(), mavlink.MAV_SEVERITY_WARNING)
+
     def _send_heartbeat(self) -> None:
         self._broadcast(self._build("HEARTBEAT"))
         self._reported = (self.autopilot.mode, self.autopilot.armed)
@@ -279,6 +298,7 @@ class VehicleServer:
         self.missions.report()
         self.flush_messages()
         self.heartbeat_if_changed()
+        self._report_signing()
         if now + 1e-9 < self._earliest_due_s:
             return
         for name, rate in self.rates_hz.items():

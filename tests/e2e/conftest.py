@@ -17,17 +17,30 @@ def compiled_kernels():
 
 
 @pytest.fixture
-def sitl_process(compiled_kernels):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "--instance", str(INSTANCE), "--speedup", "8", "--seed", "3",
-         "--log-level", "warning"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    yield proc
-    proc.terminate()
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
+def start_sitl(compiled_kernels):
+    """Start a vehicle process with extra command-line arguments; every one started is stopped after."""
+    started = []
+
+    def start(*extra_args):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "sitl", "--instance", str(INSTANCE), "--speedup", "8", "--seed", "3",
+             "--log-level", "warning", *extra_args],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        started.append(proc)
+        return proc
+
+    yield start
+    for proc in started:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+@pytest.fixture
+def sitl_process(start_sitl):
+    return start_sitl()
 
 
 @pytest.fixture
