@@ -126,13 +126,9 @@ def _system_id(text: str) -> int:
     return value
 
 
-def sitl_main(argv: list[str] | None = None) -> int:
-    """Run the MAVLink vehicle."""
-    import logging
-
+def sitl_parser() -> argparse.ArgumentParser:
+    """The command line of `bicopter-sitl`."""
     from .geo import Home
-    from .params import ConfigError, load_config
-    from .runtime import Sitl, SitlSettings, install_signal_handlers
 
     parser = argparse.ArgumentParser(
         prog="bicopter-sitl",
@@ -166,6 +162,17 @@ def sitl_main(argv: list[str] | None = None) -> int:
                              "(key sha256(P), as MAVProxy's 'signing key P'); MAVSDK 4 cannot sign")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    return parser
+
+
+def sitl_main(argv: list[str] | None = None) -> int:
+    """Run the MAVLink vehicle."""
+    import logging
+
+    from .params import ConfigError, load_config
+    from .runtime import Sitl, SitlSettings, install_signal_handlers
+
+    parser = sitl_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
 

@@ -12,6 +12,7 @@ import logging
 import select
 import signal
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,18 +89,18 @@ class Sitl:
             self.signing.sign_outgoing(self.encoder)
         self.links = open_links(settings, self.encoder)
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing)
+        self.clock = TickClock(config.timing.control_dt_s, settings.speedup)
         self.telemetry = None
         if settings.zenoh:
             try:
                 zconfig = (load_config_file(settings.zenoh_config) if settings.zenoh_config
                            else default_config(settings.instance))
                 self.telemetry = ZenohTelemetry(self.autopilot, self.server.params.table, settings.system_id,
-                                                zconfig, settings.zenoh_rate_hz)
+                                                zconfig, settings.zenoh_rate_hz, self.clock)
             except (OSError, ValueError):
                 for link in self.links:
                     link.close()
                 raise
-        self.clock = TickClock(config.timing.control_dt_s, settings.speedup)
         self.stopping = False
 
     def _service(self, timeout_s: float) -> None:
@@ -109,13 +110,19 @@ class Sitl:
             self.server.poll()
         self.server.service_wall_clock()
 
-    def run(self) -> None:
-        """Run until stopped (SIGINT/SIGTERM, :meth:`stop`) or ``settings.duration_s`` of sim time."""
+    def run(self, before_tick: Callable[[int], None] | None = None) -> None:
+        """Run until stopped (SIGINT/SIGTERM, :meth:`stop`) or ``settings.duration_s`` of sim time.
+
+        ``before_tick(tick)``, if given, runs after the network input of each tick and before the tick
+        itself: a command timeline in sim time (used by scripted runs and the determinism tests).
+        """
         next_status = time.monotonic() + STATUS_PERIOD_S
         ticks_limit = None if self.settings.duration_s is None else round(self.settings.duration_s / self.clock.dt_s)
         while not self.stopping and (ticks_limit is None or self.clock.ticks < ticks_limit):
             self.clock.wait(self._service)
             self.server.poll()
+            if before_tick is not None:
+                before_tick(self.clock.ticks)
             self.autopilot.tick()
             self.server.stream()
             if self.telemetry is not None:

@@ -6,7 +6,8 @@ Key space (``<sysid>`` is the MAVLink system id)::
     bicopter/<sysid>/estimate    float64 LE [t_s, x(12)]             what the control law used
     bicopter/<sysid>/reference   float64 LE [t_s, x(12)]             the reference state being flown
     bicopter/<sysid>/input       float64 LE [t_s, u_cmd(4), u_app(4)] commanded and applied u1..u4 [N]
-    bicopter/<sysid>/status      JSON: t_s, mode, armed, landed_state, crashed, mission_seq, mission_state
+    bicopter/<sysid>/status      JSON: t_s, mode, armed, landed_state, crashed, mission_seq, mission_state,
+                                 achieved_speedup, lateness_p99_ms, lateness_max_ms (pacing of the loop)
     bicopter/<sysid>/state       queryable: JSON of all of the above
     bicopter/<sysid>/params      queryable: JSON {name: value}
 
@@ -70,11 +71,12 @@ class ZenohTelemetry:
     """Publishes one vehicle's state and serves queries for it and its parameters."""
 
     def __init__(self, autopilot: Autopilot, params: ParameterTable, sysid: int, config: zenoh.Config,
-                 rate_hz: float = 20.0) -> None:
+                 rate_hz: float = 20.0, clock=None) -> None:
         if not rate_hz > 0:
             raise ValueError(f"zenoh rate must be > 0, got {rate_hz!r}")
         self.autopilot = autopilot
         self.params = params
+        self.clock = clock
         self.prefix = f"bicopter/{sysid}"
         self.period_s = 1.0 / rate_hz
         self._next_s = 0.0
@@ -93,8 +95,13 @@ class ZenohTelemetry:
 
     def _status(self) -> dict:
         ap, v = self.autopilot, self.autopilot.vehicle
-        return {"t_s": ap.t_s, "mode": ap.mode.name, "armed": ap.armed, "landed_state": ap.landed_state.name,
-                "crashed": v.crashed, "mission_seq": ap.mission_seq, "mission_state": ap.mission_state.name}
+        status = {"t_s": ap.t_s, "mode": ap.mode.name, "armed": ap.armed, "landed_state": ap.landed_state.name,
+                  "crashed": v.crashed, "mission_seq": ap.mission_seq, "mission_state": ap.mission_state.name}
+        if self.clock is not None:
+            r = self.clock.report()
+            status.update(achieved_speedup=r.achieved_speedup, lateness_p99_ms=r.lateness_p99_ms,
+                          lateness_max_ms=r.lateness_max_ms)
+        return status
 
     def publish(self) -> None:
         """Publish if a period of sim time has passed since the last samples."""

@@ -1,0 +1,32 @@
+import tomllib
+from pathlib import Path
+
+import yaml
+
+from sitl.cli import sitl_parser
+from sitl.zenoh_telemetry import load_config_file
+
+DOCKER = Path(__file__).resolve().parent.parent / "docker"
+
+
+def test_compose_file_parses_and_runs_what_the_package_has():
+    compose = yaml.safe_load((DOCKER / "compose.yaml").read_text())
+    assert set(compose["services"]) >= {"sitl", "zenoh"}
+    assert compose["services"]["zenoh"]["image"].startswith("eclipse/zenoh")
+    sitl = compose["services"]["sitl"]
+    assert sitl["build"]["dockerfile"] == "docker/Dockerfile"
+    args = sitl_parser().parse_args(sitl["command"])  # exits on anything bicopter-sitl would refuse
+    assert args.zenoh_config is not None
+    mounted = sitl["volumes"][0].split(":")[0]
+    assert (DOCKER / mounted).is_file()
+    load_config_file(DOCKER / mounted)
+
+
+def test_dockerfile_runs_the_packaged_entry_point():
+    text = (DOCKER / "Dockerfile").read_text()
+    scripts = tomllib.loads((DOCKER.parent / "pyproject.toml").read_text())["project"]["scripts"]
+    assert 'ENTRYPOINT ["bicopter-sitl"]' in text and "bicopter-sitl" in scripts
+    for port in ("14580/udp", "18570/udp", "7447/tcp"):
+        assert port in text
+    for copied in ("pyproject.toml", "sitl", "gcs_tools"):
+        assert (DOCKER.parent / copied).exists()
