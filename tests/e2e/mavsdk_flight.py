@@ -12,7 +12,8 @@ import time
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
-from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
+from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 HOME_LAT, HOME_LON = 47.397742, 8.545594
 
@@ -87,7 +88,40 @@ async def mission(url: str) -> None:
     await land_and_disarm(action, telemetry)
 
 
-SCENARIOS = {"takeoff_land": takeoff_land, "mission": mission}
+async def offboard_square(url: str) -> None:
+    _, system, telemetry = await connect(url)
+    action, offboard = ActionAsync(system), OffboardAsync(system)
+    await action.set_takeoff_altitude(2.0)
+    await action.arm()
+    await action.takeoff()
+
+    async def hovering():
+        return abs((await telemetry.position()).relative_altitude_m - 2.0) < 0.15
+    await until(hovering, "hover at 2 m", 30)
+    here = await telemetry.position_velocity_ned()
+    await offboard.set_position_ned(PositionNedYaw(here.position.north_m, here.position.east_m, -2.0, 0.0))
+    await offboard.start()
+
+    async def in_offboard():
+        return await telemetry.flight_mode() == FlightMode.OFFBOARD
+    await until(in_offboard, "OFFBOARD reported", 3)
+    for north, east in ((1.5, 0.0), (1.5, 1.5), (0.0, 1.5), (0.0, 0.0)):
+        await offboard.set_position_ned(PositionNedYaw(north, east, -2.0, 0.0))
+
+        async def at_corner(n=north, e=east):
+            p = (await telemetry.position_velocity_ned()).position
+            return abs(p.north_m - n) < 0.15 and abs(p.east_m - e) < 0.15 and abs(p.down_m + 2.0) < 0.15
+        await until(at_corner, f"corner {north}, {east}", 20)
+        assert await telemetry.flight_mode() == FlightMode.OFFBOARD
+    await offboard.stop()
+
+    async def holding():
+        return await telemetry.flight_mode() == FlightMode.HOLD
+    await until(holding, "HOLD after offboard stop", 5)
+    await land_and_disarm(action, telemetry)
+
+
+SCENARIOS = {"takeoff_land": takeoff_land, "mission": mission, "offboard_square": offboard_square}
 
 
 def main() -> None:

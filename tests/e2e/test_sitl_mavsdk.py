@@ -20,3 +20,7 @@ def test_mavsdk_connects_arms_takes_off_lands_and_disarms(sitl_process):
 
 def test_mavsdk_uploads_and_flies_a_mission_with_speed_items(sitl_process):
     run_scenario("mission")
+
+
+def test_mavsdk_flies_an_offboard_square(sitl_process):
+    run_scenario("offboard_square")
