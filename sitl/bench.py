@@ -7,7 +7,9 @@ Scenario: the paper's circle, flight-mode LQG with the payload, default noise, 2
   (RK45, MATLAB ode45's method and default tolerances) over each control period;
 * ``python_control``: the same closed loop with the plant as a python-control ``NonlinearIOSystem``
   integrated by ``input_output_response`` over each control period;
-* batches of N vehicles (metrics only) for vehicle-seconds per wall-second.
+* batches of N vehicles (metrics only) for vehicle-seconds per wall-second;
+* the vehicle process (:func:`sitl_benchmark`): lockstep speed with a client parsing every message,
+  real-time tick lateness at 400 Hz control, COMMAND_LONG -> COMMAND_ACK latency.
 
 The peers use our controller, estimator, sensors and noise streams (:func:`sitl.loop.autopilot_step`)
 and our dynamics (:func:`sitl.dynamics.state_derivative`); only the integrator and its driver differ,
@@ -16,6 +18,7 @@ so their RMSE shows whether like is compared with like.
 
 from __future__ import annotations
 
+import re
 import resource
 import statistics
 import time
@@ -43,10 +46,14 @@ class BenchSettings:
     repeats: int = 5
     peer_repeats: int = 3
     batch_sizes: tuple[int, ...] = (1, 100, 10_000)
+    sitl_sim_s: float = 60.0
+    sitl_realtime_s: float = 10.0
+    sitl_acks: int = 100
 
     @classmethod
     def quick(cls) -> BenchSettings:
-        return cls(duration_s=2.0, peer_duration_s=1.0, repeats=3, peer_repeats=1, batch_sizes=(1, 10, 100))
+        return cls(duration_s=2.0, peer_duration_s=1.0, repeats=3, peer_repeats=1, batch_sizes=(1, 10, 100),
+                   sitl_sim_s=5.0, sitl_realtime_s=1.0, sitl_acks=10)
 
 
 def scenario_config() -> SimConfig:
@@ -163,5 +170,81 @@ def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = pri
         batch_wall = time.perf_counter() - start
         batch.append({"n": n, "wall_s": batch_wall, "vehicle_seconds_per_s": n * settings.duration_s / batch_wall,
                       "crashed": int(out.crashed.sum()), "peak_rss_mb": peak_rss_mb()})
+    sitl = sitl_benchmark(settings.sitl_sim_s, settings.sitl_realtime_s, settings.sitl_acks, progress=progress)
     return {"scenario": "paper circle, flight-mode LQG, payload, default noise, 1 kHz RK4 / 250 Hz control",
-            "single": single, "peers": peers, "batch": batch, "peak_rss_mb": peak_rss_mb()}
+            "single": single, "peers": peers, "batch": batch, "sitl": sitl, "peak_rss_mb": peak_rss_mb()}
+
+
+def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, instance: int = 15,
+                   progress: Callable[[str], None] = print) -> dict:
+    """The vehicle process: lockstep speed with a parsing client, real-time tick lateness, ACK latency.
+
+    * lockstep: ``bicopter-sitl --lockstep`` flying ``sim_seconds`` with every default stream, while a
+      pymavlink client parses everything it sends;
+    * real time at 400 Hz control (2 kHz physics): release lateness of the ticks;
+    * COMMAND_LONG -> COMMAND_ACK round trips over loopback against the real-time vehicle.
+    """
+    import subprocess
+    import sys
+
+    from pymavlink import mavutil
+
+    from .params import load_config
+    from .runtime import Sitl, SitlSettings
+
+    progress(f"sitl: lockstep, {sim_seconds:g} s with a parsing pymavlink client")
+    port, sysid = 14580 + instance, instance + 1
+    # Listen where the vehicle's API link sends unprompted (PX4 style), so nothing from the start is missed.
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + instance}", source_system=245,
+                                        source_component=190)
+    proc = subprocess.Popen([sys.executable, "-m", "sitl", "--lockstep", "--instance", str(instance), "--duration",
+                             str(sim_seconds), "--no-zenoh", "--log-level", "warning"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    parsed, last_boot_ms = 0, 0
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            msg = client.recv_match(blocking=True, timeout=0.5)
+            if msg is None:
+                if proc.poll() is not None:
+                    break
+                continue
+            parsed += 1
+            last_boot_ms = max(last_boot_ms, getattr(msg, "time_boot_ms", 0))
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+        client.close()
+    # The vehicle reports its own pace: "ran S s of sim time in W s of wall time".
+    match = re.search(r"ran ([0-9.]+) s of sim time in ([0-9.]+) s of wall time", err or "")
+    sim_span, wall = (float(match.group(1)), float(match.group(2))) if match else (0.0, 0.0)
+    lockstep = {"sim_s": sim_span, "wall_s": wall, "rtf": sim_span / wall if wall > 0 else 0.0,
+                "messages_parsed": parsed, "last_time_boot_ms": last_boot_ms}
+
+    progress(f"sitl: real time, 400 Hz control, {realtime_seconds:g} s, {acks} command round trips")
+    config = load_config(overrides={"timing": {"physics_hz": 2000.0, "control_hz": 400.0}})
+    sitl = Sitl(config, SitlSettings(speedup=1.0, instance=instance, duration_s=realtime_seconds, zenoh=False))
+    client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=245, source_component=190)
+    latencies: list[float] = []
+    sent_at: dict[int, float] = {}
+
+    def exchange(tick: int) -> None:
+        if tick % 20 == 0 and len(sent_at) < acks:
+            client.mav.command_long_send(sysid, 1, 512, len(sent_at), 148, 0, 0, 0, 0, 0, 0)
+            sent_at[len(sent_at)] = time.monotonic()
+        while client.recv_match(type="COMMAND_ACK", blocking=False) is not None:
+            latencies.append(time.monotonic() - sent_at[len(latencies)])
+
+    client.mav.heartbeat_send(6, 8, 0, 0, 0)
+    sitl.run(exchange)
+    report = sitl.clock.report()
+    client.close()
+    return {
+        "lockstep": lockstep,
+        "realtime_400hz": {"sim_s": realtime_seconds, "lateness_p50_ms": report.lateness_p50_ms,
+                           "lateness_p99_ms": report.lateness_p99_ms, "lateness_max_ms": report.lateness_max_ms,
+                           "achieved_speedup": report.achieved_speedup},
+        "command_ack": {"round_trips": len(latencies),
+                        "median_ms": 1e3 * statistics.median(latencies) if latencies else None,
+                        "max_ms": 1e3 * max(latencies) if latencies else None},
+    }

@@ -105,6 +105,15 @@ def bench_main(argv: list[str] | None = None) -> int:
     print(text_table(["vehicles", "wall [s]", "vehicle-s per s", "crashed", "peak RSS [MB]"],
                      [[b["n"], b["wall_s"], b["vehicle_seconds_per_s"], b["crashed"], b["peak_rss_mb"]]
                       for b in results["batch"]]))
+    lock, rt, ack = results["sitl"]["lockstep"], results["sitl"]["realtime_400hz"], results["sitl"]["command_ack"]
+    print()
+    print(text_table(["vehicle process", "figure"], [
+        ["lockstep, x real time (client parsing all)", lock["rtf"]],
+        ["messages parsed by the client", lock["messages_parsed"]],
+        ["real time 400 Hz: tick lateness p99 [ms]", rt["lateness_p99_ms"]],
+        ["real time 400 Hz: tick lateness max [ms]", rt["lateness_max_ms"]],
+        ["COMMAND_LONG -> ACK median [ms]", ack["median_ms"]],
+    ]))
     print(f"\npeak RSS {results['peak_rss_mb']:.0f} MB")
     return 0
 

@@ -102,6 +102,7 @@ class Sitl:
                     link.close()
                 raise
         self.stopping = False
+        self.run_summary: tuple[float, float] | None = None
 
     def _service(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for datagrams and handle them (wall-clock protocol service)."""
@@ -116,7 +117,8 @@ class Sitl:
         ``before_tick(tick)``, if given, runs after the network input of each tick and before the tick
         itself: a command timeline in sim time (used by scripted runs and the determinism tests).
         """
-        next_status = time.monotonic() + STATUS_PERIOD_S
+        started = time.monotonic()
+        next_status = started + STATUS_PERIOD_S
         ticks_limit = None if self.settings.duration_s is None else round(self.settings.duration_s / self.clock.dt_s)
         while not self.stopping and (ticks_limit is None or self.clock.ticks < ticks_limit):
             self.clock.wait(self._service)
@@ -132,6 +134,10 @@ class Sitl:
             if time.monotonic() >= next_status:
                 next_status += STATUS_PERIOD_S
                 self._status_line()
+        wall = time.monotonic() - started
+        self.run_summary = (self.clock.sim_time_s, wall)
+        log.warning("ran %.3f s of sim time in %.3f s of wall time (%.1fx real time)", self.clock.sim_time_s, wall,
+                    self.clock.sim_time_s / wall if wall > 0 else float("inf"))
         self.shutdown()
 
     def _status_line(self) -> None:
