@@ -21,7 +21,7 @@ def test_quick_benchmark_reports_every_field(capsys):
         assert b["wall_s"] > 0 and b["vehicle_seconds_per_s"] > 0 and b["crashed"] == 0
     sitl = results["sitl"]
     assert sitl["lockstep"]["messages_parsed"] > 0 and sitl["lockstep"]["rtf"] > 0
-    assert sitl["lockstep"]["last_time_boot_ms"] >= 4000  # the client saw the whole 5 s run
+    assert sitl["lockstep"]["sim_s"] == 5.0  # as the vehicle itself reported it
     assert sitl["realtime_400hz"]["lateness_p99_ms"] >= 0
     assert sitl["command_ack"]["round_trips"] == 10 and sitl["command_ack"]["median_ms"] > 0
 
