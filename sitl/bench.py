@@ -126,7 +126,11 @@ def python_control(p: np.ndarray) -> Callable:
 
 
 def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = print) -> dict:
-    """All measurements, in the layout of ``bicopter-bench --json``."""
+    """All measurements, in the layout of ``bicopter-bench --json``.
+
+    The batches run before the peers: scipy's and python-control's BLAS threads keep spinning for a while
+    after their calls and would take CPU from the batch's threads.
+    """
     config = scenario_config()
     ctrl = design(config)
     trajectory = Circle()
@@ -146,6 +150,15 @@ def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = pri
     same_span = sim.run(config, trajectory, settings.peer_duration_s, controller=ctrl)
     ours_peer_rmse = float(np.sqrt(np.sum(same_span.rmse_m**2)))
 
+    batch = []
+    for n in settings.batch_sizes:
+        progress(f"batch: {n} vehicles x {settings.duration_s:g} s")
+        sim.run_batch(config, trajectory, 0.1, n, record_every=0, controller=ctrl)
+        start = time.perf_counter()
+        out = sim.run_batch(config, trajectory, settings.duration_s, n, record_every=0, controller=ctrl)
+        batch_wall = time.perf_counter() - start
+        batch.append({"n": n, "wall_s": batch_wall, "vehicle_seconds_per_s": n * settings.duration_s / batch_wall,
+                      "crashed": int(out.crashed.sum()), "peak_rss_mb": peak_rss_mb()})
     peers = {}
     p = plant_row(config.plant, config.actuators, config.noise)
     for name, make in (("scipy_rk45", scipy_rk45), ("python_control", python_control)):
@@ -161,15 +174,6 @@ def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = pri
                        "ours_rmse_same_span_m": ours_peer_rmse, "our_speedup": single["rtf"] / peer_rtf,
                        "peak_rss_mb": peak_rss_mb()}
 
-    batch = []
-    for n in settings.batch_sizes:
-        progress(f"batch: {n} vehicles x {settings.duration_s:g} s")
-        sim.run_batch(config, trajectory, 0.1, n, record_every=0, controller=ctrl)
-        start = time.perf_counter()
-        out = sim.run_batch(config, trajectory, settings.duration_s, n, record_every=0, controller=ctrl)
-        batch_wall = time.perf_counter() - start
-        batch.append({"n": n, "wall_s": batch_wall, "vehicle_seconds_per_s": n * settings.duration_s / batch_wall,
-                      "crashed": int(out.crashed.sum()), "peak_rss_mb": peak_rss_mb()})
     sitl = sitl_benchmark(settings.sitl_sim_s, settings.sitl_realtime_s, settings.sitl_acks, progress=progress)
     return {"scenario": "paper circle, flight-mode LQG, payload, default noise, 1 kHz RK4 / 250 Hz control",
             "single": single, "peers": peers, "batch": batch, "sitl": sitl, "peak_rss_mb": peak_rss_mb()}
