@@ -88,6 +88,12 @@ class ParameterTable:
             ("BIC_TOL_RATE", "rate_rad_s", 0.01, 50.0, "flight LQR: rate tolerance [rad/s]"),
             ("BIC_TOL_THRUST", "thrust_n", 0.01, 50.0, "flight LQR: u1 scale [N]"),
         ]
+        noise = [
+            ("BIC_NOISE_POS", "position_std_m", 0.0, 10.0, "sensor noise: position std [m]"),
+            ("BIC_NOISE_VEL", "velocity_std_m_s", 0.0, 10.0, "sensor noise: velocity std [m/s]"),
+            ("BIC_NOISE_ANG", "angle_std_rad", 0.0, 1.0, "sensor noise: angle std [rad]"),
+            ("BIC_NOISE_RATE", "rate_std_rad_s", 0.0, 10.0, "sensor noise: rate std [rad/s]"),
+        ]
         return [
             field("MIS_TAKEOFF_ALT", "takeoff_altitude_m", 0.5, p.max_altitude_m, "takeoff altitude above home [m]"),
             field("MPC_XY_CRUISE", "cruise_speed_m_s", 0.1, 10.0, "horizontal cruise speed [m/s]"),
@@ -112,6 +118,23 @@ class ParameterTable:
                       "1: LQG (Kalman filter in the loop), 0: LQR on the measured state"),
             *[Parameter(name, False, lo, hi, self._flight_getter(attr), self._flight_setter(attr), text)
               for name, attr, lo, hi, text in flight],
+            Parameter("BIC_KF_ACC", False, 0.01, 100.0, self._flight_getter("model_accel_std_m_s2"),
+                      self._flight_setter("model_accel_std_m_s2"), "flight Kalman: model acceleration noise"),
+            Parameter("BIC_PAPER_MODE", True, 0, 1, lambda: float(self._controller().mode == "paper"),
+                      lambda v: self._redesign(mode="paper" if v else "flight"),
+                      "1: the paper's controller (as printed: no hover thrust), 0: flight mode"),
+            Parameter("BIC_PAPER_Q", True, 1, 5, lambda: float(self._controller().paper.q_variant),
+                      self._paper_setter("q_variant", int), "paper: Q variant 1..5"),
+            Parameter("BIC_PAPER_R", False, 1e-6, 1e3, lambda: self._controller().paper.r_weight,
+                      self._paper_setter("r_weight", float), "paper: R = r I"),
+            Parameter("BIC_PAPER_W", False, 1e-6, 1e3, lambda: self._controller().paper.observer_w,
+                      self._paper_setter("observer_w", float), "paper: lqe process noise w"),
+            Parameter("BIC_PAPER_V", False, 1e-6, 1e3, lambda: self._controller().paper.observer_v,
+                      self._paper_setter("observer_v", float), "paper: lqe measurement noise v"),
+            *[Parameter(name, False, lo, hi, self._noise_getter(attr), self._noise_setter(attr), text)
+              for name, attr, lo, hi, text in noise],
+            Parameter("BIC_PAYLOAD_SIZE", False, 0.0, 1.0, lambda: ap.vehicle.payload.length_m,
+                      self._set_payload_size, "payload cube edge [m] (the paper's: 0.08)"),
         ]
 
     def _set_sysid(self, value: float) -> None:
@@ -126,8 +149,32 @@ class ParameterTable:
             self._redesign(flight=flight)
         return apply
 
+    def _controller(self):
+        return self.autopilot.vehicle.config.controller
+
+    def _paper_setter(self, attr: str, kind: type) -> Callable[[float], None]:
+        def apply(value: float) -> None:
+            self._redesign(paper=replace(self._controller().paper, **{attr: kind(value)}))
+        return apply
+
+    def _noise_getter(self, attr: str) -> Callable[[], float]:
+        return lambda: getattr(self.autopilot.vehicle.config.noise, attr)
+
+    def _noise_setter(self, attr: str) -> Callable[[float], None]:
+        def apply(value: float) -> None:
+            vehicle = self.autopilot.vehicle
+            self._apply(replace(vehicle.config, noise=replace(vehicle.config.noise, **{attr: float(value)})))
+        return apply
+
+    def _set_payload_size(self, value: float) -> None:
+        vehicle = self.autopilot.vehicle
+        edge = float(value)
+        vehicle.set_payload(replace(vehicle.payload, length_m=edge, width_m=edge, height_m=edge))
+
     def _redesign(self, **controller_changes) -> None:
         vehicle = self.autopilot.vehicle
-        config = replace(vehicle.config, controller=replace(vehicle.config.controller, **controller_changes))
-        if not vehicle.set_controller(config):
+        self._apply(replace(vehicle.config, controller=replace(vehicle.config.controller, **controller_changes)))
+
+    def _apply(self, config) -> None:
+        if not self.autopilot.vehicle.set_controller(config):
             raise ParameterError(ParameterError.VALUE_OUT_OF_RANGE, "new controller design is not stabilising")

@@ -118,17 +118,20 @@ class Vehicle:
         self.u_applied[:] = 0.0
 
     def set_controller(self, config: SimConfig) -> bool:
-        """Re-design the controller for ``config`` (same vehicle) and fly it from the next step.
+        """Re-design the controller for ``config`` and fly it from the next step.
 
+        ``config`` may also change the noise levels (the plant's sensors and the Kalman design follow).
         Returns False, changing nothing, when the new design is not stabilising. The integrators carry
-        over; the estimator is re-aligned only if its kind changes.
+        over; the estimator is re-aligned when its kind or its coordinates change.
         """
         candidate = design(config)
         if not candidate.stable:
             return False
-        estimator_changed = config.controller.estimator != self.config.controller.estimator
+        realign = (config.controller.estimator != self.config.controller.estimator
+                   or config.controller.mode != self.config.controller.mode)
         self.config, self.controller, self._arrays = config, candidate, candidate.loop_arrays()
-        if estimator_changed and self.armed:
+        self.set_payload(self.payload)  # rebuilds the plant row: noise levels or the mode's payload model
+        if realign and self.armed:
             self._align_estimator()
         return True
 

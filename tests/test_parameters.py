@@ -79,3 +79,35 @@ def test_int32_travels_bytewise(value):
     raw = encode_value(value, True)
     assert decode_value(raw, True) == value
     assert encode_value(2.5, False) == 2.5
+
+
+def test_paper_mode_q_r_and_observer_noise_are_parameters(table):
+    vehicle = table.autopilot.vehicle
+    table.set("BIC_PAPER_MODE", 1, True)
+    assert vehicle.controller.mode == "paper"
+    k5 = vehicle.controller.K.copy()
+    table.set("BIC_PAPER_Q", 2, True)
+    assert vehicle.config.controller.paper.q_variant == 2 and not np.allclose(vehicle.controller.K, k5)
+    table.set("BIC_PAPER_R", 0.01)
+    assert vehicle.config.controller.paper.r_weight == 0.01
+    table.set("BIC_LQG", 1, True)
+    table.set("BIC_PAPER_V", 1.0)
+    assert vehicle.controller.observer is not None and vehicle.config.controller.paper.observer_v == 1.0
+    table.set("BIC_PAPER_MODE", 0, True)
+    assert vehicle.controller.mode == "flight"
+
+
+def test_noise_levels_reach_the_plant_and_the_filter(table):
+    vehicle = table.autopilot.vehicle
+    m_before = vehicle.controller.observer.M.copy()
+    table.set("BIC_NOISE_POS", 0.1)
+    assert vehicle.config.noise.position_std_m == 0.1
+    assert vehicle._plant[12] == 0.1  # sensor std of x in the plant row
+    assert not np.allclose(vehicle.controller.observer.M, m_before)
+
+
+def test_payload_size_parameter_uses_the_cube_formula(table):
+    table.set("BIC_PAYLOAD", 1, True)
+    table.set("BIC_PAYLOAD_SIZE", 0.1)
+    payload = table.autopilot.vehicle.payload
+    assert payload.inertia_kg_m2[0] == pytest.approx(0.2 / 12 * 2 * 0.1**2)
