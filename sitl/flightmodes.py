@@ -170,8 +170,8 @@ class Autopilot:
         self._armed_at_s: float | None = None
         self._touchdown_s: float | None = None
         self._setpoint: Setpoint | None = None
-        self._rtl_leg = ""
-        self._landing_leg = ""
+        self._legs: list = []
+        self._descending = False
         self.home = home or Home()
         self.mission: list[MissionItem] = []
         self.mission_seq = 0
@@ -340,12 +340,39 @@ class Autopilot:
             return self._refuse("RTL denied: disarmed")
         if self.mode is Mode.RTL:
             return Outcome(True, "returning")
-        here = self._position()
-        altitude = max(-here[2], self.params.rtl_return_altitude_m)
         self._enter(Mode.RTL)
-        self._rtl_leg = "climb"
-        self._fly_to(np.array([here[0], here[1], -altitude]), self.params.climb_speed_m_s)
+        self._fly_legs(self._return_legs(0.0, 0.0))
         return self._say("Returning to launch")
+
+    def _return_legs(self, north: float, east: float) -> list:
+        """Climb over here to the return altitude (if lower), cruise over (north, east), land there."""
+        here = self._position()
+        down = -max(-here[2], self.params.rtl_return_altitude_m)
+        return [(np.array([here[0], here[1], down]), self.params.climb_speed_m_s, False),
+                (np.array([north, east, down]), self.params.cruise_speed_m_s, False),
+                (np.array([north, east, GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s, True)]
+
+    def _fly_legs(self, legs: list) -> None:
+        """Fly ``(target, speed, descending)`` legs one after the other (RTL, mission RTL and LAND items)."""
+        self._legs = list(legs)
+        self._next_leg()
+
+    def _next_leg(self) -> None:
+        target, speed, self._descending = self._legs.pop(0)
+        if self._descending and self.landed_state is not LandedState.ON_GROUND:
+            self.landed_state = LandedState.LANDING
+        self._fly_to(target, speed)
+
+    def _legs_done(self) -> bool:
+        """Start the next leg when the current one is flown; True once the descent has touched down."""
+        if self._descending and self.landed_state is LandedState.ON_GROUND:
+            return True  # the descent aims below the ground: touchdown ends it
+        if not self._path_done():
+            return False
+        if self._legs:
+            self._next_leg()
+            return False
+        return self.landed_state is LandedState.ON_GROUND
 
     def offboard_setpoint(self, position=None, velocity=None, yaw=None) -> Outcome:
         """Take an offboard setpoint (NED); invalid ones are ignored and do not refresh the stream."""
@@ -453,14 +480,13 @@ class Autopilot:
             self._item_target = np.array(item_target(item, self.home, tuple(here)))
             self._fly_to(self._item_target, self.params.cruise_speed_m_s)
         elif item.command == NAV_LAND:
-            target = item_target(item, self.home, tuple(here))
-            self._item_target = np.array([target[0], target[1], here[2]])
-            self._fly_to(self._item_target, self.params.cruise_speed_m_s)
-            self._landing_leg = "approach"
+            north, east, _ = item_target(item, self.home, tuple(here))
+            self._item_target = np.array([north, east, GROUND_HOLD_DEPTH_M])
+            self._fly_legs([(np.array([north, east, here[2]]), self.params.cruise_speed_m_s, False),
+                            (self._item_target, self.params.land_speed_m_s, True)])
         elif item.command == NAV_RETURN_TO_LAUNCH:
-            self._item_target = np.array([0.0, 0.0, -max(-here[2], self.params.rtl_return_altitude_m)])
-            self._fly_to(np.array([here[0], here[1], self._item_target[2]]), self.params.climb_speed_m_s)
-            self._landing_leg = "climb"
+            self._item_target = np.array([0.0, 0.0, GROUND_HOLD_DEPTH_M])
+            self._fly_legs(self._return_legs(0.0, 0.0))
         else:
             if item.command == DO_CHANGE_SPEED and item.param2 > 0:
                 self.params.cruise_speed_m_s = float(item.param2)
@@ -468,7 +494,7 @@ class Autopilot:
 
     def _item_done(self, item: MissionItem) -> bool:
         if item.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
-            return self._landing_item_done(item)
+            return self._legs_done()
         if self._item_target is None:
             return True  # DO_ items and items the vehicle cannot execute
         if not self._path_done():
@@ -483,21 +509,6 @@ class Autopilot:
             self._hold_until = self.t_s + hold
         return self.t_s >= self._hold_until
 
-    def _landing_item_done(self, item: MissionItem) -> bool:
-        if self._landing_leg == "down":
-            return self.landed_state is LandedState.ON_GROUND
-        if not self._path_done():
-            return False
-        here = self._position()
-        if self._landing_leg == "climb":
-            self._landing_leg = "approach"
-            self._fly_to(self._item_target, self.params.cruise_speed_m_s)
-        else:
-            self._landing_leg = "down"
-            self.landed_state = LandedState.LANDING
-            self._fly_to(np.array([here[0], here[1], GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s)
-        return False
-
     # ---------------------------------------------------------------- time
     def tick(self) -> None:
         """Advance the vehicle one control period and the mode logic with it."""
@@ -510,20 +521,11 @@ class Autopilot:
         elif self.mode is Mode.TAKEOFF and self._path_done():
             self._enter(Mode.HOLD)
             self._say("Takeoff complete")
-        elif self.mode is Mode.RTL and self._path_done() and self._rtl_leg != "land":
-            self._rtl_step()
+        elif self.mode is Mode.RTL:
+            self._legs_done()
         elif self.mode is Mode.MISSION and self.mission_state is MissionState.ACTIVE:
             self._mission_step()
         self._auto_disarm()
-
-    def _rtl_step(self) -> None:
-        if self._rtl_leg == "climb":
-            self._rtl_leg = "home"
-            self._fly_to(np.array([0.0, 0.0, self._path.points[-1][2]]), self.params.cruise_speed_m_s)
-        else:
-            self._rtl_leg = "land"
-            self.landed_state = LandedState.LANDING
-            self._fly_to(np.array([0.0, 0.0, GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s)
 
     def _update_landed_state(self) -> None:
         on_ground = self.vehicle.landed
