@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .controller import CF_DEVIATION, CF_ESTIMATOR, REF_SIZE, ControllerDesign, design, reference_state
-from .dynamics import FLAG_CRASHED, FLAG_LANDED, plant_row, rk4_step
+from .dynamics import FLAG_CRASHED, FLAG_LANDED, P_THRUST_MAX, plant_row, rk4_step
 from .frames import N_INPUTS, N_STATES
 from .jit import kernel
 from .loop import BUFFER_ROWS, closed_loop_step
@@ -83,6 +83,11 @@ class Vehicle:
     def t_s(self) -> float:
         """Sim time [s] at the start of the next control period."""
         return self.ticks * self.dt_s
+
+    @property
+    def thrust_max_n(self) -> float:
+        """Largest total thrust the two rotors can give [N]."""
+        return 2.0 * float(self._plant[P_THRUST_MAX])
 
     @property
     def landed(self) -> bool:

@@ -350,7 +350,7 @@ class VehicleServer:
         if name == "VFR_HUD":
             return mavlink.MAVLink_vfr_hud_message(math.hypot(est[1], est[3]), math.hypot(est[1], est[3]),
                                                    round(math.degrees(est[10]) % 360),
-                                                   min(100, round(100 * v.u_applied[0] / (2 * 9.9))), alt, -est[5])
+                                                   min(100, round(100 * v.u_applied[0] / v.thrust_max_n)), alt, -est[5])
         if name == "SYSTEM_TIME":
             return mavlink.MAVLink_system_time_message(int(time.time() * 1e6), boot_ms)
         if name == "POSITION_TARGET_LOCAL_NED":
