@@ -88,6 +88,11 @@ class ParameterTable:
             ("BIC_TOL_RATE", "rate_rad_s", 0.01, 50.0, "flight LQR: rate tolerance [rad/s]"),
             ("BIC_TOL_THRUST", "thrust_n", 0.01, 50.0, "flight LQR: u1 scale [N]"),
         ]
+        timing = ap.vehicle.config.timing
+        # Read-only (their range is their value): the rates are set in the vehicle file, because the
+        # clock, the discrete gains and every timer are built on them.
+        rates = [("BIC_PHYS_HZ", timing.physics_hz, "physics (RK4) rate [Hz], read-only"),
+                 ("BIC_CTRL_HZ", timing.control_hz, "control rate [Hz], read-only")]
         noise = [
             ("BIC_NOISE_POS", "position_std_m", 0.0, 10.0, "sensor noise: position std [m]"),
             ("BIC_NOISE_VEL", "velocity_std_m_s", 0.0, 10.0, "sensor noise: velocity std [m/s]"),
@@ -135,6 +140,8 @@ class ParameterTable:
               for name, attr, lo, hi, text in noise],
             Parameter("BIC_PAYLOAD_SIZE", False, 0.0, 1.0, lambda: ap.vehicle.payload.length_m,
                       self._set_payload_size, "payload cube edge [m] (the paper's: 0.08)"),
+            *[Parameter(name, False, rate, rate, lambda r=rate: r, lambda v: None, text)
+              for name, rate, text in rates],
         ]
 
     def _set_sysid(self, value: float) -> None:

@@ -111,3 +111,11 @@ def test_payload_size_parameter_uses_the_cube_formula(table):
     table.set("BIC_PAYLOAD_SIZE", 0.1)
     payload = table.autopilot.vehicle.payload
     assert payload.inertia_kg_m2[0] == pytest.approx(0.2 / 12 * 2 * 0.1**2)
+
+
+def test_rates_are_reported_and_read_only(table):
+    assert table.value("BIC_PHYS_HZ") == 1000.0 and table.value("BIC_CTRL_HZ") == 250.0
+    with pytest.raises(ParameterError) as err:
+        table.set("BIC_CTRL_HZ", 500.0)
+    assert err.value.code == ParameterError.VALUE_OUT_OF_RANGE
+    assert table.set("BIC_CTRL_HZ", 250.0) == 250.0

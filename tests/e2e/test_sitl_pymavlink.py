@@ -6,7 +6,10 @@ import time
 from mavclient import API_PORT, NAN, SYSID, Client
 from pymavlink import mavutil
 
+from sitl.mavlink.params import encode_value
+
 m = mavutil.mavlink
+HOME_ALT_M = 488.0
 
 
 def test_identity_and_default_streams(client):
@@ -86,3 +89,49 @@ def test_two_clients_on_one_port_are_both_answered(client):
         client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)
     finally:
         second.conn.close()
+
+
+def takeoff(client, altitude=2.0):
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+    client.command(m.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
+    assert client.ack(m.MAV_CMD_NAV_TAKEOFF).result == m.MAV_RESULT_ACCEPTED
+    client.wait("HEARTBEAT", lambda msg: msg.custom_mode == 0x03040000, timeout=20)  # Hold after takeoff
+
+
+def setpoint(client, x, y, z):
+    client.conn.mav.set_position_target_local_ned_send(0, SYSID, 1, m.MAV_FRAME_LOCAL_NED, 0x09F8, x, y, z,
+                                                       0, 0, 0, 0, 0, 0, 0.0, 0)
+
+
+def test_nan_and_absurd_setpoints_are_ignored_in_flight(client):
+    takeoff(client)
+    here = client.wait("LOCAL_POSITION_NED")
+    for _ in range(3):
+        setpoint(client, here.x, here.y, -2.5)
+        time.sleep(0.02)
+    client.command(m.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    assert client.ack(m.MAV_CMD_DO_SET_MODE).result == m.MAV_RESULT_ACCEPTED
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:  # keep the stream alive with poison only
+        setpoint(client, float("nan"), 0.0, -2.0)
+        setpoint(client, 5000.0, 0.0, -2.0)
+        setpoint(client, here.x, here.y, float("inf"))
+        time.sleep(0.03)
+    client.wait("STATUSTEXT", lambda msg: "setpoint" in msg.text.lower())
+    client.wait("HEARTBEAT", lambda msg: msg.custom_mode == 0x03040000)  # poison does not feed the stream
+    pos = client.wait("LOCAL_POSITION_NED")
+    assert abs(pos.x - here.x) < 0.3 and abs(pos.y - here.y) < 0.3 and abs(pos.z + 2.5) < 0.3
+
+
+def test_payload_dropped_on_mid_flight_by_parameter(client):
+    takeoff(client, 2.5)
+    client.wait("LOCAL_POSITION_NED", lambda msg: abs(msg.z + 2.5) < 0.05, timeout=20)
+    client.conn.mav.param_set_send(SYSID, 1, b"BIC_PAYLOAD", encode_value(1, True), m.MAV_PARAM_TYPE_INT32)
+    lowest, start = 0.0, time.monotonic()
+    while time.monotonic() - start < 3.0:
+        msg = client.conn.recv_match(type="SIM_STATE", blocking=True, timeout=0.2)
+        if msg is not None:
+            lowest = max(lowest, 2.5 - (msg.alt - HOME_ALT_M))  # metres below 2.5 m (truth)
+    assert lowest > 0.005  # the unmodelled 0.2 kg pulls it down first
+    client.wait("LOCAL_POSITION_NED", lambda msg: abs(msg.z + 2.5) < 0.03, timeout=20)  # then it learns the mass
