@@ -481,11 +481,9 @@ class Autopilot:
             self._fly_to(self._item_target, self.params.cruise_speed_m_s)
         elif item.command == NAV_LAND:
             north, east, _ = item_target(item, self.home, tuple(here))
-            self._item_target = np.array([north, east, GROUND_HOLD_DEPTH_M])
             self._fly_legs([(np.array([north, east, here[2]]), self.params.cruise_speed_m_s, False),
-                            (self._item_target, self.params.land_speed_m_s, True)])
+                            (np.array([north, east, GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s, True)])
         elif item.command == NAV_RETURN_TO_LAUNCH:
-            self._item_target = np.array([0.0, 0.0, GROUND_HOLD_DEPTH_M])
             self._fly_legs(self._return_legs(0.0, 0.0))
         else:
             if item.command == DO_CHANGE_SPEED and item.param2 > 0:

@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+from autopilot_helpers import run_for, run_until
 
 from sitl.flightmodes import Autopilot, AutopilotParams, LandedState, Mode, validate_setpoint
 from sitl.params import Payload, load_config
@@ -13,17 +14,6 @@ def autopilot():
     return Autopilot(Vehicle(load_config(), seed=1))
 
 
-def run_for(ap: Autopilot, seconds: float) -> None:
-    for _ in range(round(seconds / ap.vehicle.dt_s)):
-        ap.tick()
-
-
-def run_until(ap: Autopilot, condition, timeout_s: float) -> bool:
-    for _ in range(round(timeout_s / ap.vehicle.dt_s)):
-        ap.tick()
-        if condition():
-            return True
-    return False
 
 
 def altitude(ap: Autopilot) -> float:

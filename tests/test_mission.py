@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+from autopilot_helpers import run_until
 
 from sitl.flightmodes import Autopilot, LandedState, MissionState, Mode
 from sitl.geo import Home
@@ -56,13 +57,6 @@ def square_mission():
             item(3, NAV_WAYPOINT, 2.0, 2.0, p1=1.0), item(4, NAV_WAYPOINT, 0.0, 2.0),
             item(5, NAV_LAND)]
 
-
-def run_until(ap, condition, timeout_s):
-    for _ in range(round(timeout_s / ap.vehicle.dt_s)):
-        ap.tick()
-        if condition():
-            return True
-    return False
 
 
 def test_mission_from_the_ground_to_landing():
