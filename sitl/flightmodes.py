@@ -20,7 +20,7 @@ from enum import Enum, IntEnum
 
 import numpy as np
 
-from .controller import R_POS, R_VEL, R_YAW, REF_SIZE
+from .controller import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, REF_SIZE
 from .geo import Home
 from .mission import (
     DO_CHANGE_SPEED,
@@ -122,17 +122,23 @@ class Setpoint:
     velocity_m_s: tuple[float, float, float] | None
     yaw_rad: float | None
     received_s: float
+    acceleration_m_s2: tuple[float, float, float] | None = None
 
 
-def validate_setpoint(position, velocity, yaw, now_s: float) -> tuple[Setpoint | None, str]:
+MAX_SETPOINT_ACCEL_M_S2 = 50.0
+
+
+def validate_setpoint(position, velocity, yaw, now_s: float, acceleration=None) -> tuple[Setpoint | None, str]:
     """Check an offboard setpoint as the contract asks (section 12); return it or the reason it is not.
 
     Refused: neither position nor velocity used; a used field not finite; |x| or |y| > 1000 m; z outside
-    [-500, 10] m; a velocity component above 20 m/s; |yaw| > 2 pi.
+    [-500, 10] m; a velocity component above 20 m/s; an acceleration (feed-forward, used only beside a
+    position or velocity) component above 50 m/s^2; |yaw| > 2 pi.
     """
     if position is None and velocity is None:
         return None, "setpoint uses neither position nor velocity"
-    for name, values in (("position", position), ("velocity", velocity), ("yaw", None if yaw is None else [yaw])):
+    for name, values in (("position", position), ("velocity", velocity), ("acceleration", acceleration),
+                         ("yaw", None if yaw is None else [yaw])):
         if values is not None and not all(math.isfinite(v) for v in values):
             return None, f"setpoint {name} is not finite"
     if position is not None:
@@ -141,11 +147,24 @@ def validate_setpoint(position, velocity, yaw, now_s: float) -> tuple[Setpoint |
             return None, "setpoint position out of range"
     if velocity is not None and max(abs(v) for v in velocity) > 20.0:
         return None, "setpoint velocity above 20 m/s"
+    if acceleration is not None and max(abs(a) for a in acceleration) > MAX_SETPOINT_ACCEL_M_S2:
+        return None, "setpoint acceleration above 50 m/s^2"
     if yaw is not None and abs(yaw) > 2 * math.pi:
         return None, "setpoint yaw beyond 2 pi"
     return Setpoint(None if position is None else tuple(map(float, position)),
                     None if velocity is None else tuple(map(float, velocity)),
-                    None if yaw is None else float(yaw), now_s), ""
+                    None if yaw is None else float(yaw), now_s,
+                    None if acceleration is None else tuple(map(float, acceleration))), ""
+
+
+def _jerk_between(previous: Setpoint | None, latest: Setpoint, longest_s: float) -> np.ndarray:
+    """Slope of the acceleration between two setpoints less than ``longest_s`` apart (else zero)."""
+    if previous is None or previous.acceleration_m_s2 is None or latest.acceleration_m_s2 is None:
+        return np.zeros(3)
+    dt = latest.received_s - previous.received_s
+    if not 0 < dt <= longest_s:
+        return np.zeros(3)
+    return (np.asarray(latest.acceleration_m_s2) - np.asarray(previous.acceleration_m_s2)) / dt
 
 
 class Autopilot:
@@ -170,6 +189,7 @@ class Autopilot:
         self._armed_at_s: float | None = None
         self._touchdown_s: float | None = None
         self._setpoint: Setpoint | None = None
+        self._setpoint_jerk = np.zeros(3)
         self._legs: list = []
         self._descending = False
         self.home = home or Home()
@@ -214,15 +234,27 @@ class Autopilot:
         return ref
 
     def _setpoint_reference(self) -> np.ndarray:
-        """Offboard: the setpoint itself, as PX4's position controller takes it (velocity fed forward)."""
+        """Offboard: the latest setpoint, flown as the trajectory sample it is.
+
+        Position only: held, as PX4 holds it. With velocity (and acceleration) fed forward, the setpoint
+        is extrapolated from its arrival to now (at most ``offboard_loss_s``), and the jerk is the slope of
+        the last two accelerations: the flat feed-forward needs the attitude rate that jerk gives, and a
+        stream at tens of hertz would otherwise fly a staircase.
+        """
         sp = self._setpoint
         ref = np.zeros(REF_SIZE)
+        dt = min(self.t_s - sp.received_s, self.params.offboard_loss_s)
         velocity = np.zeros(3) if sp.velocity_m_s is None else np.asarray(sp.velocity_m_s)
+        acceleration = np.zeros(3) if sp.acceleration_m_s2 is None else np.asarray(sp.acceleration_m_s2)
+        jerk = self._setpoint_jerk
         if sp.position_m is None:
             ref[R_POS:R_POS + 3] = self._position() + velocity * self.vehicle.dt_s
         else:
-            ref[R_POS:R_POS + 3] = sp.position_m
-        ref[R_VEL:R_VEL + 3] = velocity
+            ref[R_POS:R_POS + 3] = np.asarray(sp.position_m) + velocity * dt + acceleration * (dt**2 / 2) \
+                + jerk * (dt**3 / 6)
+        ref[R_VEL:R_VEL + 3] = velocity + acceleration * dt + jerk * (dt**2 / 2)
+        ref[R_ACC:R_ACC + 3] = acceleration + jerk * dt
+        ref[R_JERK:R_JERK + 3] = jerk
         ref[R_YAW] = self._yaw if sp.yaw_rad is None else sp.yaw_rad
         return ref
 
@@ -374,11 +406,12 @@ class Autopilot:
             return False
         return self.landed_state is LandedState.ON_GROUND
 
-    def offboard_setpoint(self, position=None, velocity=None, yaw=None) -> Outcome:
+    def offboard_setpoint(self, position=None, velocity=None, yaw=None, acceleration=None) -> Outcome:
         """Take an offboard setpoint (NED); invalid ones are ignored and do not refresh the stream."""
-        setpoint, why = validate_setpoint(position, velocity, yaw, self.t_s)
+        setpoint, why = validate_setpoint(position, velocity, yaw, self.t_s, acceleration)
         if setpoint is None:
             return Outcome(False, f"Offboard setpoint ignored: {why}")
+        self._setpoint_jerk = _jerk_between(self._setpoint, setpoint, self.params.offboard_loss_s)
         self._setpoint = setpoint
         return Outcome(True, "")
 

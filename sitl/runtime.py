@@ -55,18 +55,27 @@ class SitlSettings:
         return self.instance + 1 if self.sysid is None else self.sysid
 
 
-def open_links(settings: SitlSettings, encoder: mavlink.MAVLink) -> list[UdpLink]:
-    """PX4 SITL's two links (API and GCS, ports offset by the instance), plus --out and --listen links."""
+def open_links(settings: SitlSettings, signing: SigningPolicy | None = None) -> list[UdpLink]:
+    """PX4 SITL's two links (API and GCS, ports offset by the instance), plus --out and --listen links.
+
+    Each link has an encoder of its own, so that its sequence numbers count its own frames (a MAVLink
+    channel, as in PX4): a receiver on one link sees no gaps that the other link's traffic made.
+    """
+    def encoder() -> mavlink.MAVLink:
+        enc = mavlink.MAVLink(None, srcSystem=settings.system_id, srcComponent=1)
+        if signing is not None:
+            signing.sign_outgoing(enc, link_id=len(links))
+        return enc
+
     n = settings.instance
-    links = [
-        UdpLink("api", ("0.0.0.0", 14580 + n), (settings.remote_host, 14540 + n), encoder),
-        UdpLink("gcs", ("0.0.0.0", 18570 + n), (settings.remote_host, 14550), encoder),
-    ]
+    links: list[UdpLink] = []
     try:
+        links.append(UdpLink("api", ("0.0.0.0", 14580 + n), (settings.remote_host, 14540 + n), encoder()))
+        links.append(UdpLink("gcs", ("0.0.0.0", 18570 + n), (settings.remote_host, 14550), encoder()))
         for i, text in enumerate(settings.outs):
-            links.append(UdpLink(f"out{i}", ("0.0.0.0", 0), parse_address(text), encoder))
+            links.append(UdpLink(f"out{i}", ("0.0.0.0", 0), parse_address(text), encoder()))
         for i, text in enumerate(settings.listens):
-            links.append(UdpLink(f"listen{i}", parse_address(text), None, encoder))
+            links.append(UdpLink(f"listen{i}", parse_address(text), None, encoder()))
     except (OSError, ValueError):
         for link in links:
             link.close()
@@ -83,11 +92,8 @@ class Sitl:
         self.vehicle = Vehicle(config, settings.seed)
         self.vehicle.warm_up()
         self.autopilot = Autopilot(self.vehicle, home=settings.home)
-        self.encoder = mavlink.MAVLink(None, srcSystem=settings.system_id, srcComponent=1)
         self.signing = SigningPolicy(settings.signing_passphrase) if settings.signing_passphrase else None
-        if self.signing is not None:
-            self.signing.sign_outgoing(self.encoder)
-        self.links = open_links(settings, self.encoder)
+        self.links = open_links(settings, self.signing)
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing)
         self.clock = TickClock(config.timing.control_dt_s, settings.speedup)
         self.telemetry = None
@@ -157,6 +163,9 @@ class Sitl:
         self.server.flush_messages()
         self.server.heartbeat_if_changed()
         for link in self.links:
+            log.warning("%s: sent %d frames (sequence numbers), %d datagrams, received %d messages, %d bad",
+                        link.describe(), link.counters.frames, link.counters.sent, link.counters.messages,
+                        link.counters.bad_data)
             link.close()
         if self.telemetry is not None:
             self.telemetry.close()

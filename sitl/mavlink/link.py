@@ -27,6 +27,7 @@ class LinkCounters:
     datagrams: int = 0
     messages: int = 0
     bad_data: int = 0
+    frames: int = 0
     sent: int = 0
     send_errors: int = 0
     by_type: dict[str, int] = field(default_factory=dict)
@@ -59,7 +60,7 @@ class UdpLink:
     remote : (host, port) or None
         Where to send unprompted; None for a listen-only link.
     encoder : pymavlink MAVLink
-        The vehicle's encoder (its system and component ids and sequence numbers), shared by all links.
+        This link's encoder: the vehicle's system and component ids, the link's own sequence numbers.
     """
 
     def __init__(self, name: str, bind: tuple[str, int], remote: tuple[str, int] | None,
@@ -117,8 +118,9 @@ class UdpLink:
         return list(self.peers)
 
     def send(self, msg: mavlink.MAVLink_message, to: tuple[str, int] | None = None) -> None:
-        """Send to one address, or to the fixed remote and every live peer."""
+        """Send to one address, or to the fixed remote and every live peer (one frame, one sequence number)."""
         data = msg.pack(self.encoder)
+        self.counters.frames += 1
         targets = [to] if to is not None else self._broadcast_targets()
         for addr in targets:
             try:

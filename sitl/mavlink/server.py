@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from ..actuators import SATURATED
+from ..controller import R_ACC, R_POS, R_VEL, R_YAW
 from ..flightmodes import Autopilot, Mode
 from ..geo import Home
 from ..parameters import ParameterTable
@@ -37,7 +39,11 @@ FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 FORCE_DISARM_MAGIC = 21196
 OFFBOARD_POSITION_IGNORED = 0x7
 OFFBOARD_VELOCITY_IGNORED = 0x38
+OFFBOARD_ACCEL_IGNORED = 0x1C0
+OFFBOARD_ACCEL_IS_FORCE = 0x200
 OFFBOARD_YAW_IGNORED = 0x400
+ACTUATOR_CHANNELS = 0x1FF  # ACTUATOR_OUTPUT_STATUS: u applied (4), u commanded (4) [N], saturation bits
+UNKNOWN_COVARIANCE = [math.nan] + [0.0] * 20
 WALL_HEARTBEAT_S = 1.0
 SIGNING_REPORT_S = 10.0
 MAX_CRUISE_SPEED_M_S = 10.0
@@ -49,7 +55,7 @@ DEFAULT_RATES_HZ = {
     "HEARTBEAT": 1.0, "SYS_STATUS": 2.0, "GPS_RAW_INT": 5.0, "GLOBAL_POSITION_INT": 20.0,
     "LOCAL_POSITION_NED": 20.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0, "EXTENDED_SYS_STATE": 2.0,
     "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
-    "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0,
+    "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 20.0, "ACTUATOR_OUTPUT_STATUS": 20.0,
 }
 MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
 MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
@@ -228,8 +234,10 @@ class VehicleServer:
             return
         position = None if mask & OFFBOARD_POSITION_IGNORED == OFFBOARD_POSITION_IGNORED else (msg.x, msg.y, msg.z)
         velocity = None if mask & OFFBOARD_VELOCITY_IGNORED == OFFBOARD_VELOCITY_IGNORED else (msg.vx, msg.vy, msg.vz)
+        accel_used = mask & OFFBOARD_ACCEL_IGNORED != OFFBOARD_ACCEL_IGNORED and not mask & OFFBOARD_ACCEL_IS_FORCE
+        acceleration = (msg.afx, msg.afy, msg.afz) if accel_used else None
         yaw = None if mask & OFFBOARD_YAW_IGNORED else msg.yaw
-        outcome = self.autopilot.offboard_setpoint(position, velocity, yaw)
+        outcome = self.autopilot.offboard_setpoint(position, velocity, yaw, acceleration)
         if not outcome.accepted:
             self.counters.setpoints_ignored += 1
             if self.counters.setpoints_ignored % 50 == 1:  # rate-limited
@@ -313,7 +321,7 @@ class VehicleServer:
 
     def _build(self, name: str):
         ap, v = self.autopilot, self.autopilot.vehicle
-        x, est, ref = v.x, v.estimate, v.reference
+        x, est = v.x, v.estimate
         boot_ms = int(ap.t_s * 1000) & 0xFFFFFFFF
         if name == "HEARTBEAT":
             base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if ap.armed else 0)
@@ -354,9 +362,10 @@ class VehicleServer:
         if name == "SYSTEM_TIME":
             return mavlink.MAVLink_system_time_message(int(time.time() * 1e6), boot_ms)
         if name == "POSITION_TARGET_LOCAL_NED":
+            flat = ap.reference()  # the reference for now, which the state of now is to be compared with
             return mavlink.MAVLink_position_target_local_ned_message(
-                boot_ms, mavlink.MAV_FRAME_LOCAL_NED, 0x0C00 if ap.mode is not Mode.OFFBOARD else 0x0800,
-                ref[0], ref[2], ref[4], ref[1], ref[3], ref[5], 0.0, 0.0, 0.0, ref[10], 0.0)
+                boot_ms, mavlink.MAV_FRAME_LOCAL_NED, 0x0800, *flat[R_POS:R_POS + 3], *flat[R_VEL:R_VEL + 3],
+                *flat[R_ACC:R_ACC + 3], flat[R_YAW], 0.0)
         if name == "SIM_STATE":
             q = euler_to_quaternion(x[6], x[8], x[10])
             t_lat, t_lon, t_alt = self.home.to_global(x[0], x[2], x[4])
@@ -365,6 +374,14 @@ class VehicleServer:
                 x[1], x[3], x[5], round(t_lat * 1e7), round(t_lon * 1e7))
         if name == "MISSION_CURRENT":
             return self.missions.current_message()
+        if name == "ODOMETRY":
+            return mavlink.MAVLink_odometry_message(
+                int(ap.t_s * 1e6), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, x[0], x[2], x[4],
+                euler_to_quaternion(x[6], x[8], x[10]), x[1], x[3], x[5], x[7], x[9], x[11], UNKNOWN_COVARIANCE,
+                UNKNOWN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+        if name == "ACTUATOR_OUTPUT_STATUS":
+            outputs = [*v.u_applied, *v.u_commanded, float(v.status & SATURATED)] + [0.0] * 23
+            return mavlink.MAVLink_actuator_output_status_message(int(ap.t_s * 1e6), ACTUATOR_CHANNELS, outputs)
         if name == "AUTOPILOT_VERSION":
             return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
                                                              [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)

@@ -1,0 +1,227 @@
+"""`bicopter-gcs` (fly, log, score, plot, compare) and `bicopter-demo`.
+
+Exit codes: 0 done, 1 the flight or the log failed (refusal, timeout, lost vehicle, unreadable log),
+2 a bad command line or input file. Errors are one line on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from sitl import __version__
+
+DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def _nonnegative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def _stamp(start: float):
+    def say(message: str) -> None:
+        print(f"[{time.monotonic() - start:6.1f} s] {message}", flush=True)
+    return say
+
+
+def gcs_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="bicopter-gcs",
+        description="Ground-station tools over MAVLink (PX4 conventions): fly scripted missions, log telemetry "
+                    "as .tlog, score tracking, plot and compare flights.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    fly = sub.add_parser("fly", help="fly a mission: circle, figure8, a WPL/.plan file or a CSV of targets",
+                         description="Wait for the vehicle, set parameters, upload or stream the mission, arm, take "
+                                     "off, fly it, land and wait for disarm, printing progress.")
+    fly.add_argument("mission", metavar="MISSION",
+                     help="circle | figure8 | FILE (QGC WPL 110 text, .plan JSON, or .csv of t,x,y,z NED targets)")
+    fly.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
+                     help="udpin:HOST:PORT or udpout:HOST:PORT (default: %(default)s)")
+    fly.add_argument("--controller", choices=("lqr", "lqg"), help="set BIC_LQG before the flight (default: leave)")
+    fly.add_argument("--payload", type=_nonnegative, metavar="KG",
+                     help="attach the paper's payload with this mass (0 drops it; default: leave)")
+    fly.add_argument("--log", type=Path, metavar="FILE", help="record everything received and sent as a .tlog")
+    fly.add_argument("--duration", type=_positive, default=20.0,
+                     help="seconds of circle or figure-8 (default: %(default)s)")
+    fly.add_argument("--scale", type=_positive, default=1.0, help="size factor of the circle/figure-8 (default: 1)")
+    fly.add_argument("--altitude", type=_positive, default=2.0,
+                     help="altitude of the circle/figure-8 above home [m] (default: %(default)s)")
+    fly.add_argument("--rate", type=_positive, default=50.0,
+                     help="setpoint and scored-telemetry rate [Hz of vehicle time] (default: %(default)s)")
+    fly.add_argument("--timeout", type=_positive, default=300.0,
+                     help="longest flight phase [s of vehicle time] (default: %(default)s)")
+    fly.add_argument("--wait", type=_positive, default=30.0,
+                     help="how long to wait for the vehicle [s] (default: %(default)s)")
+
+    log = sub.add_parser("log", help="record the MAVLink stream (and/or Zenoh) to a .tlog until stopped",
+                         description="Record every MAVLink frame as a standard .tlog (flushed every 0.5 s), count "
+                                     "sequence gaps per source, survive vehicle restarts; SIGINT/SIGTERM stop it "
+                                     "cleanly.")
+    log.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
+                     help="udpin:HOST:PORT or udpout:HOST:PORT (default: %(default)s)")
+    log.add_argument("--out", type=Path, required=True, metavar="FILE.tlog", help="the .tlog to write")
+    log.add_argument("--csv", type=Path, metavar="DIR", help="also write one CSV per message type into DIR")
+    log.add_argument("--zenoh", metavar="ENDPOINT",
+                     help="also record the bicopter/** Zenoh key space from this endpoint (e.g. tcp/127.0.0.1:7447) "
+                          "into FILE.zenoh.jsonl")
+    log.add_argument("--zenoh-only", action="store_true", help="record Zenoh only (no MAVLink)")
+    log.add_argument("--duration", type=_positive, help="stop after this many wall seconds")
+
+    score = sub.add_parser("score", help="tracking error of a flight log: RMSE per axis, steps, estimator error",
+                           description="Score a .tlog: position error against the reference the autopilot flew "
+                                       "(POSITION_TARGET_LOCAL_NED) or against the mission geometry.")
+    score.add_argument("log", type=Path, metavar="LOG")
+    score.add_argument("--reference", choices=("target", "mission"), default="target",
+                       help="target: the reference flown, matched in time; mission: distance to the path "
+                            "(default: %(default)s)")
+    score.add_argument("--window", choices=("steady", "all"), default="steady",
+                       help="steady: after the settling period; all: the whole tracking phase (default: %(default)s)")
+    score.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    score.add_argument("--allow-truncated", action="store_true", help="score a log that was cut short")
+
+    plot = sub.add_parser("plot", help="PNG figures of a flight log like the paper's",
+                          description="Trajectory 2D and 3D against the reference, position and attitude against "
+                                      "time, inputs and saturation, estimate against truth.")
+    plot.add_argument("log", type=Path, metavar="LOG")
+    plot.add_argument("--out", type=Path, default=Path("plots"), metavar="DIR", help="(default: %(default)s)")
+    plot.add_argument("--allow-truncated", action="store_true", help="plot a log that was cut short")
+
+    compare = sub.add_parser("compare", help="side-by-side table and overlaid plots of several flight logs",
+                             description="The paper's LQR-vs-LQG table for any set of logs, and overlaid plots.")
+    compare.add_argument("logs", type=Path, nargs="+", metavar="LOG")
+    compare.add_argument("--out", type=Path, metavar="DIR", help="write comparison.json and overlay plots here")
+    compare.add_argument("--window", choices=("steady", "all"), default="steady", help="(default: %(default)s)")
+    compare.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    return parser
+
+
+def gcs_main(argv: list[str] | None = None) -> int:
+    """Entry point of `bicopter-gcs`."""
+    args = gcs_parser().parse_args(argv)
+    from .flightlog import FlightLogError
+    from .link import LinkError
+    from .missions import PlanError
+    from .session import GcsError
+    from .tlog import TlogError
+
+    try:
+        return {"fly": _fly, "log": _log, "score": _score, "plot": _plot, "compare": _compare}[args.command](args)
+    except (PlanError, LinkError) as exc:
+        print(f"bicopter-gcs {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except (GcsError, TlogError, FlightLogError, OSError) as exc:
+        print(f"bicopter-gcs {args.command}: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"bicopter-gcs {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _fly(args) -> int:
+    from .fly import FlightSettings, fly
+    from .missions import load_plan
+
+    plan = load_plan(args.mission, args.duration, args.scale, args.altitude)
+    settings = FlightSettings(connect=args.connect, controller=args.controller, payload_kg=args.payload,
+                              log=args.log, rate_hz=args.rate, timeout_s=args.timeout, wait_s=args.wait)
+    result = fly(plan, settings, _stamp(time.monotonic()))
+    print(f"flight {result.plan}: done in {result.sim_elapsed_s:.1f} s of vehicle time"
+          + (f"; log {args.log}" if args.log else ""), flush=True)
+    return 0
+
+
+def _log(args) -> int:
+    from .logger import LoggerSettings, record
+
+    if args.zenoh_only and not args.zenoh:
+        raise SystemExit("bicopter-gcs log: --zenoh-only needs --zenoh ENDPOINT")
+    settings = LoggerSettings(connect=None if args.zenoh_only else args.connect, out=args.out, csv_dir=args.csv,
+                              zenoh=args.zenoh, duration_s=args.duration)
+    summary = record(settings, _stamp(time.monotonic()))
+    print(summary.describe(), flush=True)
+    return 0
+
+
+def _score(args) -> int:
+    from .flightlog import load_flight
+    from .score import score, score_table
+
+    flight = load_flight(args.log, allow_truncated=args.allow_truncated)
+    result = score(flight, reference=args.reference, window=args.window)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(score_table(result))
+    return 0
+
+
+def _plot(args) -> int:
+    from .flightlog import load_flight
+    from .plot import plot_flight
+
+    flight = load_flight(args.log, allow_truncated=args.allow_truncated)
+    files = plot_flight(flight, args.out)
+    for path in files:
+        print(path)
+    return 0
+
+
+def _compare(args) -> int:
+    from .compare import compare, comparison_table
+    from .flightlog import load_flight
+
+    flights = [load_flight(path) for path in args.logs]
+    result = compare(flights, window=args.window, out=args.out)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(comparison_table(result))
+    return 0
+
+
+def demo_main(argv: list[str] | None = None) -> int:
+    """Entry point of `bicopter-demo`."""
+    parser = argparse.ArgumentParser(
+        prog="bicopter-demo",
+        description="Start bicopter-sitl, fly the paper's circle and figure-8 with the payload under LQR and LQG "
+                    "through bicopter-gcs, log, score, compare against the paper, plot, stop everything.")
+    parser.add_argument("--out", type=Path, default=Path("demo-output"), metavar="DIR", help="(default: %(default)s)")
+    parser.add_argument("--quick", action="store_true", help="short flights (for CI)")
+    parser.add_argument("--speedup", type=_positive, default=10.0,
+                        help="vehicle sim seconds per wall second (default: %(default)s)")
+    parser.add_argument("--instance", type=int, default=0, help="vehicle instance (ports offset; default 0)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    args = parser.parse_args(argv)
+    from .demo import DemoError, run_demo
+
+    try:
+        return run_demo(args.out, quick=args.quick, speedup=args.speedup, instance=args.instance,
+                        say=_stamp(time.monotonic()))
+    except DemoError as exc:
+        print(f"bicopter-demo: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("bicopter-demo: interrupted", file=sys.stderr)
+        return 130
+

@@ -1,0 +1,94 @@
+"""`bicopter-demo`: the whole system in one command, through its public commands only.
+
+Starts the vehicle (`bicopter-sitl` at a speed-up, as ``python -m sitl``), flies the paper's circle and
+figure-8 with the paper's payload under LQR and then LQG (`bicopter-gcs fly`, each flight logged to a
+.tlog), plots each flight (`bicopter-gcs plot`), compares them beside the paper's values
+(`bicopter-gcs compare`), stops the vehicle and writes ``demo.json``. Every step is a separate process,
+as a user would run it; a failing step stops the demo with its command and its last words.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from sitl.params import load_config
+
+FLIGHTS = (("circle", "lqr"), ("circle", "lqg"), ("figure8", "lqr"), ("figure8", "lqg"))
+DURATIONS_S = {"circle": 10.0, "figure8": 16.0}
+QUICK_DURATIONS_S = {"circle": 4.0, "figure8": 8.0}
+API_PORT = 14540
+
+
+class DemoError(Exception):
+    """A step of the demo failed."""
+
+
+def _run(command: list[str], say: Callable[[str], None], prefix: str) -> str:
+    """Run one public command, echo its output with a prefix, return its stdout; raise on failure."""
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        say(f"{prefix}{line.rstrip()}")
+    stderr = proc.stderr.read()
+    if proc.wait() != 0:
+        shown = " ".join(command[2:]) if command[:2] == [sys.executable, "-m"] else " ".join(command)
+        raise DemoError(f"'{shown}' failed (exit {proc.returncode}): {stderr.strip() or 'no message'}")
+    return "".join(lines)
+
+
+def _gcs(*args: str) -> list[str]:
+    return [sys.executable, "-m", "gcs_tools", *args]
+
+
+def run_demo(out: Path, quick: bool = False, speedup: float = 10.0, instance: int = 0,
+             say: Callable[[str], None] = print) -> int:
+    """Run the demo into ``out``; returns 0 (raises :class:`DemoError` on any failure)."""
+    out.mkdir(parents=True, exist_ok=True)
+    payload_kg = load_config().payload.mass_kg
+    durations = QUICK_DURATIONS_S if quick else DURATIONS_S
+    started = time.monotonic()
+    vehicle_log = open(out / "sitl.log", "w")  # noqa: SIM115 - closed below
+    vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--speedup", f"{speedup:g}", "--instance", str(instance),
+                                "--log-level", "warning"], stdout=vehicle_log, stderr=subprocess.STDOUT, text=True)
+    say(f"started bicopter-sitl (pid {vehicle.pid}, instance {instance}, {speedup:g}x real time); "
+        f"its output goes to {out / 'sitl.log'}")
+    connect = f"udpin:127.0.0.1:{API_PORT + instance}"
+    logs = []
+    try:
+        for trajectory, controller in FLIGHTS:
+            name = f"{trajectory}_{controller}"
+            log = out / f"{name}.tlog"
+            say(f"flying {trajectory} with {controller.upper()} and the {payload_kg:g} kg payload")
+            _run(_gcs("fly", trajectory, "--connect", connect, "--controller", controller, "--payload",
+                      f"{payload_kg:g}", "--duration", f"{durations[trajectory]:g}", "--log", str(log)),
+                 say, f"  {name}: ")
+            if vehicle.poll() is not None:
+                raise DemoError(f"bicopter-sitl exited (code {vehicle.returncode}); see {out / 'sitl.log'}")
+            logs.append(log)
+            _run(_gcs("plot", str(log), "--out", str(out / "plots" / name)), lambda _line: None, "")
+        say("comparison (bicopter-gcs compare):")
+        table = _run(_gcs("compare", *map(str, logs), "--out", str(out)), say, "")
+    finally:
+        vehicle.send_signal(signal.SIGINT)
+        try:
+            vehicle.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            vehicle.kill()
+            vehicle.wait()
+        vehicle_log.close()
+    comparison = json.loads((out / "comparison.json").read_text())
+    summary = {"quick": quick, "speedup": speedup, "payload_kg": payload_kg, "wall_s": time.monotonic() - started,
+               "flights": {Path(f["log"]).stem: {"rmse_m": f["rmse_m"], "paper_rmse_m": f["paper_rmse_m"],
+                                                  "max_deviation_m": f["max_deviation_m"]}
+                           for f in comparison["flights"]},
+               "table": table}
+    (out / "demo.json").write_text(json.dumps(summary, indent=2))
+    say(f"done in {summary['wall_s']:.0f} s: logs, plots, comparison.json and demo.json in {out}/")
+    return 0

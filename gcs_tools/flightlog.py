@@ -1,0 +1,260 @@
+"""A flight log as arrays: what a .tlog says the vehicle was asked to do, believed and did.
+
+Every series is on the vehicle's clock (``time_boot_ms`` / ``time_usec`` of its messages, seconds);
+messages without a time field (HEARTBEAT, EXTENDED_SYS_STATE, STATUSTEXT) take the time of the latest
+timed message before them. Sources, all NED:
+
+======================  =============================  ==========================================
+series                  message                        meaning
+======================  =============================  ==========================================
+``reference``           POSITION_TARGET_LOCAL_NED      the setpoint the autopilot is flying
+``estimate``            LOCAL_POSITION_NED, ATTITUDE   the autopilot's estimate
+``truth``               ODOMETRY (estimator MOCAP)     ground truth (bicopter-sitl; absent on PX4)
+``inputs``              ACTUATOR_OUTPUT_STATUS         u applied (4), u commanded (4) [N], saturation
+``setpoints``           SET_POSITION_TARGET_LOCAL_NED  what the ground station sent (its own frames)
+======================  =============================  ==========================================
+
+A vehicle restart shows as its clock jumping back; the log keeps the last boot in which the vehicle
+flew (armed) and says so in ``notes``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.geo import Home
+from sitl.mission import MissionItem
+
+from .tlog import TlogError, read_tlog
+
+RESTART_JUMP_S = 5.0
+TRUTH_ESTIMATOR = mavlink.MAV_ESTIMATOR_TYPE_MOCAP
+
+
+class FlightLogError(Exception):
+    """A log that holds no flight to score or plot."""
+
+
+@dataclass
+class Series:
+    """Samples on the vehicle clock: ``t_s`` (n,) and ``values`` (n, len(columns))."""
+
+    columns: tuple[str, ...]
+    t_s: np.ndarray
+    values: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    def column(self, name: str) -> np.ndarray:
+        return self.values[:, self.columns.index(name)]
+
+    def window(self, start_s: float, end_s: float) -> Series:
+        keep = (self.t_s >= start_s) & (self.t_s <= end_s)
+        return Series(self.columns, self.t_s[keep], self.values[keep])
+
+    def at(self, t_s: np.ndarray, slack_s: float = 0.0015) -> np.ndarray:
+        """The latest sample at or before each time (zero-order hold); NaN before the first."""
+        index = np.searchsorted(self.t_s, np.asarray(t_s) + slack_s, side="right") - 1
+        out = self.values[np.clip(index, 0, None)].astype(float)
+        out[index < 0] = np.nan
+        return out
+
+
+COLUMNS = {
+    "reference": ("x", "y", "z", "vx", "vy", "vz", "yaw"),
+    "estimate": ("x", "y", "z", "vx", "vy", "vz"),
+    "attitude": ("roll", "pitch", "yaw", "p", "q", "r"),
+    "truth": ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r"),
+    "inputs": ("u1", "u2", "u3", "u4", "u1_cmd", "u2_cmd", "u3_cmd", "u4_cmd", "saturation"),
+    "setpoints": ("x", "y", "z"),
+    "modes": ("custom_mode", "armed"),
+    "landed": ("landed_state",),
+}
+
+
+@dataclass
+class FlightLog:
+    """The arrays of one flight (see the module docstring)."""
+
+    path: Path
+    sysid: int
+    series: dict[str, Series]
+    home: Home | None
+    mission: list[MissionItem]
+    statustexts: list[tuple[float, str]]
+    record: dict | None
+    truncated_at: int | None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.path.name.removesuffix(".tlog")
+
+    def __getattr__(self, name: str) -> Series:
+        series = self.__dict__.get("series", {})
+        if name in series:
+            return series[name]
+        raise AttributeError(name)
+
+    @property
+    def flown(self) -> Series:
+        """Where the vehicle was: the truth if the log has it, else the estimate."""
+        return self.truth if len(self.truth) else self.estimate
+
+    def armed_span(self) -> tuple[float, float] | None:
+        armed = self.modes.column("armed") > 0
+        if not armed.any():
+            return None
+        t = self.modes.t_s[armed]
+        return float(t[0]), float(t[-1])
+
+    def mode_spans(self, names: set[str]) -> list[tuple[float, float]]:
+        """Time spans during which the vehicle was armed in one of the PX4 modes ``names``."""
+        from .session import mode_name
+
+        spans = []
+        start = None
+        for t, (custom, armed) in zip(self.modes.t_s, self.modes.values, strict=True):
+            inside = armed > 0 and mode_name(int(custom)) in names
+            if inside and start is None:
+                start = t
+            elif not inside and start is not None:
+                spans.append((float(start), float(t)))
+                start = None
+        if start is not None:
+            spans.append((float(start), float(self.modes.t_s[-1])))
+        return spans
+
+
+def quaternion_to_euler(q: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (roll, pitch, yaw) [rad] of (n, 4) quaternions (w, x, y, z)."""
+    w, x, y, z = q.T
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.column_stack([roll, pitch, yaw])
+
+
+def flight_record_path(log: Path) -> Path:
+    """The JSON record `bicopter-gcs fly` writes beside a flight's .tlog."""
+    return log.with_name(log.name + ".json")
+
+
+def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
+    """Read a .tlog (and the flight record beside it, if any) into a :class:`FlightLog`."""
+    path = Path(path)
+    contents = read_tlog(path)
+    if contents.truncated_at is not None and not allow_truncated:
+        raise TlogError(f"{path}: truncated at byte {contents.truncated_at} (cut inside a record); "
+                        "--allow-truncated uses the part before it")
+    sysid = next((m.get_srcSystem() for _, m in contents.records
+                  if m.get_type() == "HEARTBEAT" and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID), None)
+    if sysid is None:
+        raise FlightLogError(f"{path}: no vehicle heartbeat in the log")
+    rows: dict[str, list] = {name: [] for name in COLUMNS}
+    home = None
+    items: dict[int, MissionItem] = {}
+    mission_count = None
+    texts: list[tuple[float, str]] = []
+    t = 0.0
+    boot = 0
+    for _, msg in contents.records:
+        kind = msg.get_type()
+        from_vehicle = msg.get_srcSystem() == sysid and msg.get_srcComponent() == 1
+        if not from_vehicle:
+            if kind == "SET_POSITION_TARGET_LOCAL_NED" and msg.target_system == sysid and not msg.type_mask & 0x7:
+                rows["setpoints"].append((boot, msg.time_boot_ms / 1000.0, msg.x, msg.y, msg.z))
+            elif kind == "MISSION_COUNT" and msg.mission_type == 0:
+                mission_count, items = msg.count, {}
+            elif kind == "MISSION_ITEM_INT" and msg.mission_type == 0:
+                items[msg.seq] = _item(msg)
+            continue
+        stamp = _vehicle_time(msg)
+        if stamp is not None:
+            if stamp + RESTART_JUMP_S < t:
+                boot += 1
+            t = stamp
+        if kind == "POSITION_TARGET_LOCAL_NED":
+            rows["reference"].append((boot, t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.yaw))
+        elif kind == "LOCAL_POSITION_NED":
+            rows["estimate"].append((boot, t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
+        elif kind == "ATTITUDE":
+            rows["attitude"].append((boot, t, msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed,
+                                     msg.yawspeed))
+        elif kind == "ODOMETRY" and msg.estimator_type == TRUTH_ESTIMATOR:
+            roll, pitch, yaw = quaternion_to_euler(np.array([msg.q]))[0]
+            rows["truth"].append((boot, t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, roll, pitch, yaw,
+                                  msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+        elif kind == "ACTUATOR_OUTPUT_STATUS":
+            rows["inputs"].append((boot, t, *msg.actuator[:9]))
+        elif kind == "HEARTBEAT":
+            rows["modes"].append((boot, t, msg.custom_mode, msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
+        elif kind == "EXTENDED_SYS_STATE":
+            rows["landed"].append((boot, t, msg.landed_state))
+        elif kind == "HOME_POSITION":
+            home = Home(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        elif kind == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            texts.append((t, text.rstrip("\x00")))
+        elif kind == "MISSION_COUNT" and msg.mission_type == 0:
+            mission_count, items = msg.count, {}
+        elif kind == "MISSION_ITEM_INT" and msg.mission_type == 0:
+            items[msg.seq] = _item(msg)
+    chosen, notes = _choose_boot(rows, boot)
+    series = {}
+    for name, columns in COLUMNS.items():
+        data = np.array([r[1:] for r in rows[name] if r[0] == chosen], dtype=float).reshape(-1, len(columns) + 1)
+        order = np.argsort(data[:, 0], kind="stable")
+        series[name] = Series(columns, data[order, 0], data[order, 1:])
+    mission = [items[i] for i in range(mission_count or 0) if i in items]
+    record = _read_record(path)
+    if contents.truncated_at is not None:
+        notes.append(f"log truncated at byte {contents.truncated_at}; read up to there")
+    return FlightLog(path, sysid, series, home, mission, texts, record, contents.truncated_at, notes)
+
+
+def _vehicle_time(msg) -> float | None:
+    boot_ms = getattr(msg, "time_boot_ms", None)
+    if boot_ms is not None:
+        return boot_ms / 1000.0
+    usec = getattr(msg, "time_usec", None)
+    if usec is not None and msg.get_type() in ("ODOMETRY", "ACTUATOR_OUTPUT_STATUS"):
+        return usec / 1e6
+    return None
+
+
+def _choose_boot(rows: dict[str, list], last_boot: int) -> tuple[int, list[str]]:
+    if last_boot == 0:
+        return 0, []
+    flown = [r[0] for r in rows["modes"] if r[3]]
+    chosen = max(flown) if flown else last_boot
+    return chosen, [f"the vehicle restarted {last_boot} time(s) during the log; using boot {chosen + 1}"]
+
+
+def _item(msg) -> MissionItem:
+    return MissionItem(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
+                       msg.param3, msg.param4, msg.x, msg.y, msg.z, msg.mission_type)
+
+
+def _read_record(path: Path) -> dict | None:
+    record_path = flight_record_path(path)
+    if not record_path.exists():
+        return None
+    try:
+        record = json.loads(record_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise FlightLogError(f"{record_path}: unreadable flight record: {exc}") from None
+    if not isinstance(record, dict):
+        raise FlightLogError(f"{record_path}: the flight record is not a JSON object")
+    window = record.get("tracking_window_s")
+    if window is not None and not (isinstance(window, list) and len(window) == 2
+                                   and all(isinstance(v, int | float) and math.isfinite(v) for v in window)):
+        raise FlightLogError(f"{record_path}: tracking_window_s must be two finite numbers")
+    return record

@@ -1,0 +1,281 @@
+"""`bicopter-gcs fly`: one scripted flight, from parameters to disarm, over MAVLink only.
+
+Sequence: wait for the vehicle, check it is disarmed on the ground, set the parameters asked for, raise
+the telemetry rates the score needs, then
+
+- a mission plan: upload it, arm, switch to Mission, follow it to MISSION_STATE complete, land if the
+  mission did not, wait for the auto-disarm;
+- an offboard plan: arm, take off to the plan's altitude, stream setpoints (a minimum-jerk leg to the
+  plan's start, a short settle, the plan itself, a hold at its end) in Offboard mode, land, wait for the
+  auto-disarm.
+
+Setpoints are clocked by the vehicle's own time (``time_boot_ms`` of its telemetry), so the stream has
+the same sim-time rate at any speed-up; each one is sampled one control tick ahead of the vehicle's
+latest time, when it will arrive (the vehicle flies a setpoint with velocity and acceleration as a
+trajectory sample from its arrival on). Everything received and sent goes to the
+.tlog, and a ``.json`` beside it records the plan and the tracking window for `score`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.controller import R_ACC, R_POS, R_VEL
+from sitl.flightmodes import LandedState, Mode
+from sitl.mission import item_target
+from sitl.trajectories import WaypointPath
+
+from .flightlog import flight_record_path
+from .link import GcsLink
+from .missions import MissionPlan, OffboardPlan, Setpoint
+from .session import GcsError, VehicleSession
+from .tlog import TlogWriter
+
+SCORED_STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "POSITION_TARGET_LOCAL_NED", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS")
+OPTIONAL_STREAMS = {"ODOMETRY", "ACTUATOR_OUTPUT_STATUS"}  # a real PX4 may not stream these on request
+SETTLE_S = 1.5
+HOLD_END_S = 1.5
+TICK_LEAD_S = 0.004
+PROGRESS_PERIOD_S = 2.0
+MASK_YAW_RATE = 0x800
+MASK_NO_VELOCITY = 0x38
+MASK_NO_ACCELERATION = 0x1C0
+
+
+@dataclass
+class FlightSettings:
+    """What `bicopter-gcs fly` was asked for (see its ``--help``)."""
+
+    connect: str = "udpin:0.0.0.0:14550"
+    controller: str | None = None
+    payload_kg: float | None = None
+    log: Path | None = None
+    rate_hz: float = 50.0
+    timeout_s: float = 300.0
+    wait_s: float = 30.0
+
+
+@dataclass
+class FlightResult:
+    plan: str
+    completed: bool
+    sim_elapsed_s: float
+    tracking_window_s: tuple[float, float] | None
+    steady_from_s: float | None
+    messages: dict = field(default_factory=dict)
+
+
+class Flight:
+    """One flight of one plan. Use :func:`fly`."""
+
+    def __init__(self, plan, settings: FlightSettings, say: Callable[[str], None]) -> None:
+        self.plan = plan
+        self.settings = settings
+        self.say = say
+        self.link = GcsLink(settings.connect)
+        self.writer = TlogWriter(settings.log) if settings.log else None
+        if self.writer is not None:
+            self.link.listeners.append(lambda frame, _msg, _sent: self.writer.write(frame))
+        self.session = VehicleSession(self.link, on_statustext=lambda text: say(f"vehicle: {text}"))
+        self._next_progress = 0.0
+        self._window: tuple[float, float] | None = None
+        self._steady_from: float | None = None
+
+    # ---------------------------------------------------------------- steps
+    def run(self) -> FlightResult:
+        s = self.session
+        sysid = s.wait_for_vehicle(self.settings.wait_s)
+        self.say(f"vehicle {sysid} on {self.link.endpoint}: mode {s.state.mode}, "
+                 f"{'armed' if s.state.armed else 'disarmed'}")
+        s.pump(0.3)
+        if s.state.armed or not s.state.on_ground:
+            raise GcsError("the vehicle is armed or flying: land and disarm it before a scripted flight")
+        self._configure()
+        start = s.state.time_boot_s
+        if isinstance(self.plan, MissionPlan):
+            self._fly_mission()
+        else:
+            self._fly_offboard()
+        self._wait_disarmed()
+        self._restore_rates()
+        return FlightResult(self.plan.name, True, s.state.time_boot_s - start, self._window, self._steady_from)
+
+    def _configure(self) -> None:
+        s = self.session
+        if self.settings.controller is not None:
+            s.set_param("BIC_LQG", 1.0 if self.settings.controller == "lqg" else 0.0)
+            self.say(f"controller {self.settings.controller.upper()}")
+        if self.settings.payload_kg is not None:
+            if self.settings.payload_kg > 0:
+                s.set_param("BIC_PAYLOAD_KG", self.settings.payload_kg)
+            s.set_param("BIC_PAYLOAD", 1.0 if self.settings.payload_kg > 0 else 0.0)
+            self.say(f"payload {self.settings.payload_kg:g} kg")
+        for name in SCORED_STREAMS:
+            try:
+                s.set_rate(name, self.settings.rate_hz)
+            except GcsError as exc:
+                if name not in OPTIONAL_STREAMS:
+                    raise
+                self.say(f"note: {exc}")
+
+    def _restore_rates(self) -> None:
+        for name in SCORED_STREAMS:
+            try:
+                self.session.set_rate(name, 0)
+            except GcsError:
+                self.say(f"note: could not restore the default rate of {name}")
+
+    def _fly_mission(self) -> None:
+        s = self.session
+        items = self.plan.items
+        s.upload_mission(items)
+        self.say(f"uploaded {len(items)} mission items")
+        s.arm()
+        s.set_mode(Mode.MISSION)
+        self._window = (s.state.time_boot_s, math.nan)
+        self._steady_from = s.state.time_boot_s
+        self.say("mission started")
+        s.wait_until(lambda st: st.mission_state == mavlink.MISSION_STATE_COMPLETE, "the mission to complete",
+                     self.settings.timeout_s, self._mission_progress)
+        self._window = (self._window[0], s.state.time_boot_s)
+        self.say(f"mission complete at t = {s.state.time_boot_s:.1f} s")
+        if not s.state.on_ground:
+            s.land()
+            self.say("landing")
+
+    def _mission_progress(self, st) -> None:
+        if st.time_boot_s < self._next_progress or st.position_ned_m is None or st.home is None:
+            return
+        self._next_progress = st.time_boot_s + PROGRESS_PERIOD_S
+        items = self.plan.items
+        seq = min(st.mission_seq, len(items) - 1)
+        target = item_target(items[seq], st.home, st.position_ned_m)
+        distance = math.dist(target, st.position_ned_m)
+        self.say(f"t = {st.time_boot_s:7.1f} s  item {seq + 1}/{len(items)} (command {items[seq].command})  "
+                 f"{distance:6.2f} m to go  mode {st.mode}")
+
+    def _fly_offboard(self) -> None:
+        s = self.session
+        plan: OffboardPlan = self.plan
+        start = plan.start
+        s.arm()
+        s.takeoff(-start.position_m[2])
+        self.say(f"taking off to {-start.position_m[2]:.2f} m")
+        s.wait_until(lambda st: st.landed_state == LandedState.IN_AIR and st.mode == "HOLD", "the takeoff",
+                     self.settings.timeout_s)
+        here = s.state.position_ned_m
+        leg = WaypointPath([here, start.position_m], speed_m_s=1.0, accel_m_s2=1.0)
+        lead = TICK_LEAD_S
+
+        def setpoint(t: float) -> Setpoint:
+            if t < leg.end_time_s + SETTLE_S:
+                ref = leg.sample_one(t)
+                return Setpoint(tuple(ref[R_POS:R_POS + 3]), tuple(ref[R_VEL:R_VEL + 3]),
+                                tuple(ref[R_ACC:R_ACC + 3]), start.yaw_rad)
+            t_plan = t - leg.end_time_s - SETTLE_S
+            if t_plan <= plan.duration_s:
+                return plan.setpoint(t_plan)
+            end = plan.setpoint(plan.duration_s)
+            return Setpoint(end.position_m, None, None, end.yaw_rad)
+
+        total = leg.end_time_s + SETTLE_S + plan.duration_s + HOLD_END_S
+        t0 = s.state.time_boot_s
+        self._send_setpoint(setpoint(lead))
+        self._stream(setpoint, t0, lead, min(0.3, total), switch=False)
+        s.set_mode(Mode.OFFBOARD)
+        self.say(f"offboard: {plan.name}, {plan.duration_s:g} s after a {leg.end_time_s:.1f} s leg to its start")
+        plan_start = t0 + leg.end_time_s + SETTLE_S
+        self._window = (plan_start, plan_start + plan.duration_s)
+        self._steady_from = plan_start + plan.settle_s
+        self._stream(setpoint, t0, lead, total, switch=True)
+        s.land()
+        self.say("landing")
+
+    def _stream(self, setpoint: Callable[[float], Setpoint], t0: float, lead: float, until: float,
+                switch: bool) -> None:
+        """Send ``setpoint(t - t0 + lead)`` at the setpoint rate of vehicle time until ``t - t0 >= until``."""
+        s = self.session
+        period = 1.0 / self.settings.rate_hz
+        next_send = s.state.time_boot_s
+        while s.state.time_boot_s - t0 < until:
+            s.pump(0.002)
+            s.check_alive()
+            now = s.state.time_boot_s
+            if now >= next_send:
+                self._send_setpoint(setpoint(now - t0 + lead))
+                next_send = max(next_send + period, now)
+            if switch and s.state.mode != "OFFBOARD":
+                raise GcsError(f"the vehicle left Offboard (now {s.state.mode}){s.last_text()}")
+            if switch and now >= self._next_progress and self._window is not None:
+                self._next_progress = now + PROGRESS_PERIOD_S
+                done = min(max((now - self._window[0]) / (self._window[1] - self._window[0]), 0.0), 1.0)
+                here = s.state.position_ned_m
+                self.say(f"t = {now:7.1f} s  {self.plan.name} {100 * done:3.0f} %  at "
+                         f"({here[0]:+.2f}, {here[1]:+.2f}, {here[2]:+.2f}) m NED")
+
+    def _send_setpoint(self, sp: Setpoint) -> None:
+        mask = MASK_YAW_RATE
+        velocity, acceleration = sp.velocity_m_s or (0.0, 0.0, 0.0), sp.acceleration_m_s2 or (0.0, 0.0, 0.0)
+        if sp.velocity_m_s is None:
+            mask |= MASK_NO_VELOCITY
+        if sp.acceleration_m_s2 is None:
+            mask |= MASK_NO_ACCELERATION
+        self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
+            int(self.session.state.time_boot_s * 1000), self.session.state.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED,
+            mask, *sp.position_m, *velocity, *acceleration, sp.yaw_rad, 0.0))
+
+    def _wait_disarmed(self) -> None:
+        self.session.wait_until(lambda st: st.on_ground and not st.armed, "landing and disarm",
+                                self.settings.timeout_s)
+        self.say(f"landed and disarmed at t = {self.session.state.time_boot_s:.1f} s")
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            self.session.pump(0.05)
+
+    def abort(self) -> None:
+        """After a failure in the air: ask the vehicle to land (best effort)."""
+        s = self.session
+        if s.state.sysid is not None and s.state.armed and not s.state.on_ground:
+            try:
+                s.land()
+                self.say("asked the vehicle to land")
+            except GcsError as exc:
+                self.say(f"could not command a landing: {exc}")
+
+    def close(self) -> None:
+        self.link.close()
+        if self.writer is not None:
+            self.writer.close()
+
+
+def fly(plan, settings: FlightSettings, say: Callable[[str], None] = print) -> FlightResult:
+    """Fly ``plan`` (a :class:`~gcs_tools.missions.MissionPlan` or :class:`~gcs_tools.missions.OffboardPlan`)."""
+    flight = Flight(plan, settings, say)
+    try:
+        result = flight.run()
+    except BaseException:
+        flight.abort()
+        flight.close()
+        raise
+    flight.close()
+    if settings.log is not None:
+        write_flight_record(settings.log, plan, settings, result)
+    return result
+
+
+def write_flight_record(log: Path, plan, settings: FlightSettings, result: FlightResult) -> Path:
+    path = flight_record_path(log)
+    described = plan.describe() if isinstance(plan, OffboardPlan) else {"name": plan.name, "kind": "mission",
+                                                                        "items": len(plan.items)}
+    record = {"plan": described, "controller": settings.controller, "payload_kg": settings.payload_kg,
+              "rate_hz": settings.rate_hz, "completed": result.completed, "sim_elapsed_s": result.sim_elapsed_s,
+              "tracking_window_s": result.tracking_window_s, "steady_from_s": result.steady_from_s}
+    path.write_text(json.dumps(record, indent=2, default=float))
+    return path

@@ -1,0 +1,212 @@
+"""`bicopter-gcs score`: how well a logged flight tracked, in the numbers a paper or a CI job needs.
+
+Tracking error is the flown position (ground truth where the log has it, else the estimate) minus
+
+- ``target``: the reference the autopilot was flying at the same instant (POSITION_TARGET_LOCAL_NED),
+- ``mission``: the nearest point of the mission's geometry (the polyline through the mission's
+  waypoints, or through the setpoints the ground station streamed), i.e. the cross-track deviation.
+
+over a window: ``all`` is the tracking phase (the plan's stream, or the time in Mission or Offboard),
+``steady`` starts after the settling time (one period of a periodic trajectory; else 2 s or a quarter of
+the phase, whichever is shorter). Step characteristics (python-control's ``step_info``: rise 10-90 %,
+2 % settling) are given for the take-off and every jump of the reference altitude; estimator error is
+the estimate minus the truth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+
+from sitl.mission import POSITIONAL, item_target
+from sitl.tables import text_table
+
+from .flightlog import FlightLog, FlightLogError
+
+STEP_JUMP_M = 0.2
+DEFAULT_SETTLE_S = 2.0
+TRACKING_MODES = {"OFFBOARD", "MISSION"}
+
+
+def tracking_window(flight: FlightLog, window: str) -> tuple[float, float]:
+    """(start, end) [s of vehicle time] of the tracking phase, or of its steady part."""
+    record = flight.record or {}
+    span = record.get("tracking_window_s")
+    if span is not None:
+        start, end = span
+        steady = record.get("steady_from_s", start)
+    else:
+        spans = flight.mode_spans(TRACKING_MODES)
+        if not spans:
+            raise FlightLogError(f"{flight.path}: no Mission or Offboard flight in the log to score")
+        start, end = max(spans, key=lambda s: s[1] - s[0])
+        steady = start + min(DEFAULT_SETTLE_S, (end - start) / 4)
+    return (float(steady) if window == "steady" else float(start)), float(end)
+
+
+def _rmse(error: np.ndarray) -> dict[str, float]:
+    out = {axis: float(np.sqrt(np.mean(error[:, i] ** 2))) for i, axis in enumerate("xyz")}
+    out["3d"] = float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+    return out
+
+
+def mission_geometry(flight: FlightLog, start_s: float, end_s: float) -> np.ndarray:
+    """(K, 3) NED polyline of the mission: its positional items, or the setpoints streamed in the window."""
+    if flight.mission and flight.home is not None:
+        here = (0.0, 0.0, 0.0)
+        points = []
+        for item in flight.mission:
+            if item.command in POSITIONAL:
+                here = item_target(item, flight.home, here)
+                points.append(here)
+        if points:
+            return np.array(points)
+    sent = flight.setpoints.window(start_s, end_s)
+    if len(sent):
+        return sent.values[:, :3]
+    raise FlightLogError(f"{flight.path}: no mission geometry in the log (no mission items, no setpoints sent)")
+
+
+def nearest_on_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """For each point (n, 3), the nearest point (n, 3) of the polyline (K, 3)."""
+    if len(polyline) == 1:
+        return np.broadcast_to(polyline[0], points.shape).copy()
+    a, b = polyline[:-1], polyline[1:]
+    d = b - a
+    length2 = np.maximum(np.sum(d * d, axis=1), 1e-12)
+    out = np.empty_like(points)
+    for start in range(0, len(points), 256):
+        p = points[start:start + 256, None, :]
+        s = np.clip(np.sum((p - a) * d, axis=2) / length2, 0.0, 1.0)
+        candidates = a + s[..., None] * d
+        best = np.argmin(np.sum((p - candidates) ** 2, axis=2), axis=1)
+        out[start:start + 256] = candidates[np.arange(len(best)), best]
+    return out
+
+
+def step_characteristics(t: np.ndarray, altitude: np.ndarray, start_m: float, target_m: float, kind: str) -> dict:
+    """python-control ``step_info`` of an altitude response from ``start_m`` to ``target_m``."""
+    info = control.step_info(altitude - start_m, T=t - t[0], yfinal=target_m - start_m)
+    start_m += 0.0  # no "-0.0" in tables
+    return {"kind": kind, "from_m": start_m, "to_m": target_m, "t_s": float(t[0]),
+            "rise_time_s": float(info["RiseTime"]), "settling_time_s": float(info["SettlingTime"]),
+            "overshoot_pct": float(info["Overshoot"]), "settling_min_m": float(info["SettlingMin"] + start_m),
+            "settling_max_m": float(info["SettlingMax"] + start_m), "peak_m": float(info["Peak"] + start_m)}
+
+
+def altitude_steps(flight: FlightLog) -> list[dict]:
+    """Take-off and reference-altitude jumps, each with its step characteristics."""
+    flown, ref = flight.flown, flight.reference
+    steps: list[dict] = []
+    segments = []
+    for start, end in flight.mode_spans({"TAKEOFF"}):
+        following = [s for s, _ in flight.mode_spans(TRACKING_MODES | {"LAND", "RTL"}) if s > start]
+        stop = min([*following, end + 10.0])
+        target = -ref.at(np.array([end]))[0, 2]
+        segments.append(("takeoff", start, stop, target))
+    for span_start, span_end in flight.mode_spans(TRACKING_MODES):
+        part = ref.window(span_start, span_end)
+        z = -part.values[:, 2]
+        jumps = np.flatnonzero(np.abs(np.diff(z)) >= STEP_JUMP_M) + 1
+        for i, j in enumerate(jumps):
+            stop = part.t_s[jumps[i + 1]] if i + 1 < len(jumps) else span_end
+            segments.append(("reference step", part.t_s[j], stop, float(z[j])))
+    for kind, start, stop, target in segments:
+        part = flown.window(start, stop)
+        if len(part) < 5 or not math.isfinite(target):
+            continue
+        altitude = -part.column("z")
+        initial = -flown.at(np.array([start]))[0, 2]
+        if not math.isfinite(initial) or abs(target - initial) < STEP_JUMP_M:
+            continue
+        steps.append(step_characteristics(part.t_s, altitude, float(initial), float(target), kind))
+    return steps
+
+
+def estimator_error(flight: FlightLog, start_s: float, end_s: float) -> dict | None:
+    """RMSE of the estimate against the truth (position [m] and attitude [deg]), or None without truth."""
+    truth = flight.truth.window(start_s, end_s)
+    if not len(truth) or not len(flight.estimate):
+        return None
+    est = flight.estimate.at(truth.t_s)
+    keep = np.all(np.isfinite(est), axis=1)
+    out = {"position_rmse_m": _rmse(est[keep, :3] - truth.values[keep, :3])}
+    if len(flight.attitude):
+        att = flight.attitude.at(truth.t_s)
+        ok = np.all(np.isfinite(att), axis=1)
+        diff = np.angle(np.exp(1j * (att[ok, :3] - truth.values[ok, 6:9])))
+        out["attitude_rmse_deg"] = {axis: float(np.degrees(np.sqrt(np.mean(diff[:, i] ** 2))))
+                                    for i, axis in enumerate(("roll", "pitch", "yaw"))}
+    return out
+
+
+def score(flight: FlightLog, reference: str = "target", window: str = "steady") -> dict:
+    """Score one flight; returns a JSON-ready dict (see the module docstring)."""
+    start, end = tracking_window(flight, window)
+    flown = flight.flown.window(start, end)
+    if len(flown) < 2:
+        raise FlightLogError(f"{flight.path}: fewer than 2 position samples in the {window} window "
+                             f"[{start:.2f}, {end:.2f}] s")
+    position = flown.values[:, :3]
+    if reference == "target":
+        if not len(flight.reference):
+            raise FlightLogError(f"{flight.path}: no POSITION_TARGET_LOCAL_NED in the log (try --reference mission)")
+        wanted = flight.reference.at(flown.t_s)[:, :3]
+    else:
+        wanted = nearest_on_polyline(position, mission_geometry(flight, start, end))
+    keep = np.all(np.isfinite(wanted), axis=1)
+    error = position[keep] - wanted[keep]
+    record = flight.record or {}
+    armed = flight.armed_span()
+    tracking_start, tracking_end = tracking_window(flight, "all")
+    return {
+        "log": str(flight.path), "vehicle": flight.sysid,
+        "plan": (record.get("plan") or {}).get("name"), "controller": record.get("controller"),
+        "payload_kg": record.get("payload_kg"),
+        "reference": reference, "window": window, "window_s": [start, end], "samples": int(keep.sum()),
+        "position_source": "truth" if len(flight.truth) else "estimate",
+        "rmse_m": _rmse(error), "max_deviation_m": float(np.max(np.linalg.norm(error, axis=1))),
+        "mean_error_m": {axis: float(np.mean(error[:, i])) for i, axis in enumerate("xyz")},
+        "time_to_complete_s": tracking_end - tracking_start,
+        "flight_time_s": None if armed is None else armed[1] - armed[0],
+        "steps": altitude_steps(flight),
+        "estimator": estimator_error(flight, start, end),
+        "notes": flight.notes,
+    }
+
+
+def score_table(result: dict) -> str:
+    """The terminal form of :func:`score`'s result."""
+    r = result["rmse_m"]
+    payload = "-" if result["payload_kg"] is None else f"{result['payload_kg']:g}"
+    flight_time = "-" if result["flight_time_s"] is None else f"{result['flight_time_s']:.2f}"
+    rows = [
+        ["plan / controller / payload [kg]", f"{result['plan'] or '-'} / {result['controller'] or '-'} / {payload}"],
+        ["reference, window", f"{result['reference']}, {result['window']} "
+                              f"[{result['window_s'][0]:.2f}, {result['window_s'][1]:.2f}] s"],
+        ["samples (position from)", f"{result['samples']} ({result['position_source']})"],
+        ["RMSE x / y / z [m]", f"{r['x']:.4f} / {r['y']:.4f} / {r['z']:.4f}"],
+        ["RMSE 3D [m]", f"{r['3d']:.4f}"],
+        ["max deviation [m]", f"{result['max_deviation_m']:.4f}"],
+        ["time to complete [s]", f"{result['time_to_complete_s']:.2f}"],
+        ["flight time, arm to disarm [s]", flight_time],
+    ]
+    est = result["estimator"]
+    if est is not None:
+        e = est["position_rmse_m"]
+        rows.append(["estimator RMSE x / y / z [m]", f"{e['x']:.4f} / {e['y']:.4f} / {e['z']:.4f}"])
+        if "attitude_rmse_deg" in est:
+            a = est["attitude_rmse_deg"]
+            rows.append(["estimator RMSE roll / pitch / yaw [deg]",
+                         f"{a['roll']:.3f} / {a['pitch']:.3f} / {a['yaw']:.3f}"])
+    out = text_table(["metric", "value"], rows)
+    if result["steps"]:
+        out += "\n\n" + text_table(
+            ["altitude step", "from [m]", "to [m]", "rise [s]", "settling [s]", "overshoot [%]", "peak [m]"],
+            [[s["kind"], s["from_m"], s["to_m"], s["rise_time_s"], s["settling_time_s"], s["overshoot_pct"],
+              s["peak_m"]] for s in result["steps"]])
+    for note in result["notes"]:
+        out += f"\nnote: {note}"
+    return out

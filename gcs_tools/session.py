@@ -1,0 +1,347 @@
+"""One vehicle as a ground station sees it over MAVLink: its state, and the protocols to command it.
+
+:class:`VehicleSession` keeps the vehicle's state from what it streams (heartbeat mode and arming,
+landed state, local position, home, mission progress, its clock from ``time_boot_ms``) and runs the
+client side of the command, parameter and mission protocols with timeouts and retries, as QGroundControl
+and MAVSDK do. PX4 conventions throughout (``shared/mavlink/CONTRACT.md``). Every refusal raises
+:class:`GcsError` with a one-line reason that includes the vehicle's own STATUSTEXT when it sent one.
+Protocol timeouts are wall time (the link's latency is); flight-phase timeouts are the vehicle's sim time,
+so a script behaves the same at any speed-up.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.flightmodes import LandedState, Mode
+from sitl.geo import Home
+from sitl.mavlink.params import decode_value, encode_value
+from sitl.mission import MissionItem
+
+from .link import GcsLink
+
+HEARTBEAT_PERIOD_S = 1.0
+ACK_TIMEOUT_S = 1.0
+RETRIES = 5
+MISSION_TIMEOUT_S = 1.5
+MISSION_RETRIES = 10
+SILENCE_S = 10.0
+INBOX_SIZE = 512
+PROTOCOL_REPLIES = {"COMMAND_ACK", "PARAM_VALUE", "PARAM_ERROR", "MISSION_REQUEST_INT", "MISSION_REQUEST",
+                    "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT"}
+INTEGER_TYPES = {mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
+                 mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8}
+MISSION_RESULTS = {k: v.name.removeprefix("MAV_MISSION_") for k, v in mavlink.enums["MAV_MISSION_RESULT"].items()}
+ACK_RESULTS = {k: v.name.removeprefix("MAV_RESULT_") for k, v in mavlink.enums["MAV_RESULT"].items()}
+
+
+class GcsError(Exception):
+    """A refusal, a timeout or a lost vehicle: the one-line reason a script stops."""
+
+
+def mode_name(custom_mode: int) -> str:
+    """PX4 mode name of a heartbeat's ``custom_mode`` (e.g. ``OFFBOARD``), or ``main/sub``."""
+    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+    mode = Mode.from_px4(main, sub)
+    return mode.name if mode is not None else f"{main}/{sub}"
+
+
+@dataclass
+class VehicleState:
+    """The latest of what the vehicle reported."""
+
+    sysid: int | None = None
+    custom_mode: int = 0
+    armed: bool = False
+    landed_state: int = 0
+    time_boot_s: float = 0.0
+    position_ned_m: tuple[float, float, float] | None = None
+    home: Home | None = None
+    mission_seq: int = 0
+    mission_total: int = 0
+    mission_state: int = 0
+    reached: list[int] = field(default_factory=list)
+    statustexts: list[str] = field(default_factory=list)
+    boots: int = 0
+    last_heard_wall: float = 0.0
+
+    @property
+    def mode(self) -> str:
+        return mode_name(self.custom_mode)
+
+    @property
+    def on_ground(self) -> bool:
+        return self.landed_state == LandedState.ON_GROUND
+
+    @property
+    def altitude_m(self) -> float:
+        return math.nan if self.position_ned_m is None else -self.position_ned_m[2]
+
+
+class VehicleSession:
+    """The ground station's side of one vehicle on a :class:`~gcs_tools.link.GcsLink`.
+
+    Parameters
+    ----------
+    link : GcsLink
+    on_statustext : callable, optional
+        Called with each STATUSTEXT the vehicle sends (progress printing).
+    """
+
+    def __init__(self, link: GcsLink, on_statustext: Callable[[str], None] | None = None) -> None:
+        self.link = link
+        self.state = VehicleState()
+        self.on_statustext = on_statustext
+        self._next_heartbeat = 0.0
+        self._inbox: deque[mavlink.MAVLink_message] = deque(maxlen=INBOX_SIZE)
+
+    # ---------------------------------------------------------------- receiving
+    def pump(self, timeout_s: float = 0.0) -> list[mavlink.MAVLink_message]:
+        """Receive what is waiting, update the state, keep our heartbeat going; returns the vehicle's messages."""
+        now = time.monotonic()
+        if now >= self._next_heartbeat and self.link.heartbeat():
+            self._next_heartbeat = now + HEARTBEAT_PERIOD_S
+        messages = [m for m in self.link.receive(timeout_s) if self._from_vehicle(m)]
+        for msg in messages:
+            self._update(msg)
+        self._inbox.extend(m for m in messages if m.get_type() in PROTOCOL_REPLIES)
+        return messages
+
+    def _from_vehicle(self, msg) -> bool:
+        if (msg.get_type() == "HEARTBEAT" and self.state.sysid is None
+                and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID):
+            self.state.sysid = msg.get_srcSystem()
+        return msg.get_srcSystem() == self.state.sysid and msg.get_srcComponent() == 1
+
+    def _update(self, msg) -> None:
+        s = self.state
+        s.last_heard_wall = time.monotonic()
+        kind = msg.get_type()
+        boot_ms = getattr(msg, "time_boot_ms", None)
+        if boot_ms is not None:
+            t = boot_ms / 1000.0
+            if t + 5.0 < s.time_boot_s:
+                s.boots += 1
+            s.time_boot_s = t
+        if kind == "HEARTBEAT":
+            s.custom_mode, s.armed = msg.custom_mode, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        elif kind == "EXTENDED_SYS_STATE":
+            s.landed_state = msg.landed_state
+        elif kind == "LOCAL_POSITION_NED":
+            s.position_ned_m = (msg.x, msg.y, msg.z)
+        elif kind == "HOME_POSITION":
+            s.home = Home(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        elif kind == "MISSION_CURRENT":
+            s.mission_seq, s.mission_total, s.mission_state = msg.seq, msg.total, msg.mission_state
+        elif kind == "MISSION_ITEM_REACHED":
+            s.reached.append(msg.seq)
+        elif kind == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            text = text.rstrip("\x00")
+            s.statustexts.append(text)
+            if self.on_statustext is not None:
+                self.on_statustext(text)
+
+    def _take(self, match: Callable[[mavlink.MAVLink_message], bool]):
+        for i, msg in enumerate(self._inbox):
+            if match(msg):
+                del self._inbox[i]
+                return msg
+        return None
+
+    def _await(self, match: Callable, timeout_s: float):
+        """The first message (already received or arriving within ``timeout_s``) that ``match`` accepts."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            found = self._take(match)
+            if found is not None:
+                return found
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            self.pump(min(left, 0.05))
+
+    def check_alive(self) -> None:
+        if time.monotonic() - self.state.last_heard_wall > SILENCE_S:
+            raise GcsError(f"lost the vehicle: nothing heard for {SILENCE_S:g} s on {self.link.endpoint}")
+
+    def wait_for_vehicle(self, timeout_s: float = 30.0) -> int:
+        """Wait for an autopilot's heartbeat (and its home position); returns its system id."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.pump(0.1)
+            if self.state.sysid is not None and self.state.home is not None and self.state.position_ned_m:
+                return self.state.sysid
+        raise GcsError(f"no vehicle heard on {self.link.endpoint} within {timeout_s:g} s "
+                       "(is bicopter-sitl running, and is this its port?)")
+
+    def wait_until(self, condition: Callable[[VehicleState], bool], what: str, sim_timeout_s: float,
+                   progress: Callable[[VehicleState], None] | None = None) -> None:
+        """Wait until ``condition(state)``, at most ``sim_timeout_s`` of the vehicle's time."""
+        start = self.state.time_boot_s
+        while not condition(self.state):
+            self.check_alive()
+            if self.state.time_boot_s - start > sim_timeout_s:
+                raise GcsError(f"timed out after {sim_timeout_s:g} s (vehicle time) waiting for {what}; "
+                               f"mode {self.state.mode}{self.last_text()}")
+            self.pump(0.05)
+            if progress is not None:
+                progress(self.state)
+
+    def last_text(self) -> str:
+        """``; vehicle said: '...'`` with its latest STATUSTEXT, for error messages (empty if none)."""
+        return f"; vehicle said: {self.state.statustexts[-1]!r}" if self.state.statustexts else ""
+
+    # ---------------------------------------------------------------- commands
+    def command(self, command: int, *params: float, what: str = "") -> None:
+        """COMMAND_LONG with retries (confirmation counter incremented, as MAVSDK); raise unless ACCEPTED."""
+        p = (list(params) + [0.0] * 7)[:7]
+        name = what or (mavlink.enums["MAV_CMD"][command].name if command in mavlink.enums["MAV_CMD"] else str(command))
+        texts_before = len(self.state.statustexts)
+        for attempt in range(RETRIES):
+            self.link.send(mavlink.MAVLink_command_long_message(self.state.sysid, 1, command, attempt, *p))
+            ack = self._await(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, ACK_TIMEOUT_S)
+            if ack is None:
+                continue
+            if ack.result == mavlink.MAV_RESULT_ACCEPTED:
+                return
+            self.pump(0.05)
+            said = self.state.statustexts[texts_before:]
+            reason = f": {said[-1]}" if said else ""
+            raise GcsError(f"{name} refused ({ACK_RESULTS.get(ack.result, ack.result)}){reason}")
+        raise GcsError(f"{name}: no COMMAND_ACK after {RETRIES} tries")
+
+    def set_mode(self, mode: Mode) -> None:
+        main, sub = mode.value
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub,
+                     what=f"mode {mode.name}")
+
+    def arm(self) -> None:
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+
+    def takeoff(self, altitude_m: float) -> None:
+        """NAV_TAKEOFF to ``altitude_m`` above home (sent AMSL, PX4 semantics)."""
+        amsl = self.state.home.altitude_amsl_m + altitude_m
+        self.command(mavlink.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan, math.nan, amsl, what="takeoff")
+
+    def land(self) -> None:
+        self.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan, what="land")
+
+    def set_rate(self, message_name: str, rate_hz: float) -> None:
+        """SET_MESSAGE_INTERVAL; ``rate_hz`` 0 restores the vehicle's default."""
+        interval = 0 if rate_hz == 0 else 1e6 / rate_hz
+        self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, getattr(mavlink, f"MAVLINK_MSG_ID_{message_name}"),
+                     interval, what=f"rate of {message_name}")
+
+    # ---------------------------------------------------------------- parameters
+    def get_param(self, name: str) -> tuple[float, int]:
+        """PARAM_REQUEST_READ by name with retries; returns (value, MAV_PARAM_TYPE), INT32 decoded byte-wise."""
+        for _ in range(RETRIES):
+            self.link.send(mavlink.MAVLink_param_request_read_message(self.state.sysid, 1, name.encode(), -1))
+            reply = self._await(lambda m: m.get_type() in ("PARAM_VALUE", "PARAM_ERROR") and _param_id(m) == name,
+                                ACK_TIMEOUT_S)
+            if reply is None:
+                continue
+            if reply.get_type() == "PARAM_ERROR":
+                raise GcsError(f"parameter {name}: the vehicle has no such parameter (error {reply.error})")
+            return decode_value(reply.param_value, reply.param_type in INTEGER_TYPES), reply.param_type
+        raise GcsError(f"parameter {name}: no answer after {RETRIES} tries")
+
+    def set_param(self, name: str, value: float) -> float:
+        """Read the parameter's type, PARAM_SET it, retry until echoed; returns the value the vehicle holds."""
+        _, kind = self.get_param(name)
+        integer = kind in INTEGER_TYPES
+        texts_before = len(self.state.statustexts)
+        for _ in range(RETRIES):
+            self.link.send(mavlink.MAVLink_param_set_message(self.state.sysid, 1, name.encode(),
+                                                             encode_value(value, integer), kind))
+            echo = self._await(lambda m: m.get_type() in ("PARAM_VALUE", "PARAM_ERROR")
+                               and _param_id(m) == name, ACK_TIMEOUT_S)
+            if echo is None:
+                continue
+            said = self.state.statustexts[texts_before:]
+            because = f": {said[-1]}" if said else ""
+            if echo.get_type() == "PARAM_ERROR":
+                raise GcsError(f"parameter {name} = {value:g} refused (error {echo.error}){because}")
+            held = decode_value(echo.param_value, integer)
+            if not math.isclose(held, value, rel_tol=1e-6, abs_tol=1e-9):
+                raise GcsError(f"parameter {name} = {value:g} refused: the vehicle kept {held:g}{because}")
+            return held
+        raise GcsError(f"parameter {name}: no answer after {RETRIES} tries")
+
+    # ---------------------------------------------------------------- missions
+    def upload_mission(self, items: list[MissionItem], mission_type: int = 0) -> None:
+        """MISSION_COUNT, then each item as the vehicle asks, until MISSION_ACK; retries on silence."""
+        sysid = self.state.sysid
+        count = mavlink.MAVLink_mission_count_message(sysid, 1, len(items), mission_type)
+        self.link.send(count)
+        sent_any = False
+        misses = 0
+        while True:
+            reply = self._await(lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
+                                and m.mission_type == mission_type, MISSION_TIMEOUT_S)
+            if reply is None:
+                misses += 1
+                if misses > MISSION_RETRIES:
+                    raise GcsError(f"mission upload: the vehicle stopped answering ({len(items)} items)")
+                if not sent_any:
+                    self.link.send(count)
+                continue
+            misses = 0
+            if reply.get_type() == "MISSION_ACK":
+                if reply.type == mavlink.MAV_MISSION_ACCEPTED:
+                    if len(items) == 0 or sent_any:
+                        return
+                    continue  # an ACK left over from an earlier transfer
+                raise GcsError(f"mission upload refused: {MISSION_RESULTS.get(reply.type, reply.type)}"
+                               f"{self.last_text()}")
+            if not 0 <= reply.seq < len(items):
+                raise GcsError(f"mission upload: the vehicle asked for item {reply.seq} of {len(items)}")
+            sent_any = True
+            self.link.send(_item_message(items[reply.seq], sysid))
+
+    def download_mission(self, mission_type: int = 0) -> list[MissionItem]:
+        """MISSION_REQUEST_LIST, then every item by MISSION_REQUEST_INT, with retries; ACKs at the end."""
+        sysid = self.state.sysid
+        count = None
+        for _ in range(MISSION_RETRIES):
+            self.link.send(mavlink.MAVLink_mission_request_list_message(sysid, 1, mission_type))
+            count = self._await(lambda m: m.get_type() == "MISSION_COUNT" and m.mission_type == mission_type,
+                                MISSION_TIMEOUT_S)
+            if count is not None:
+                break
+        if count is None:
+            raise GcsError("mission download: no MISSION_COUNT from the vehicle")
+        items: list[MissionItem] = []
+        while len(items) < count.count:
+            seq = len(items)
+            for _ in range(MISSION_RETRIES):
+                self.link.send(mavlink.MAVLink_mission_request_int_message(sysid, 1, seq, mission_type))
+                msg = self._await(lambda m, seq=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq
+                                  and m.mission_type == mission_type, MISSION_TIMEOUT_S)
+                if msg is not None:
+                    items.append(MissionItem(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue,
+                                             msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z,
+                                             msg.mission_type))
+                    break
+            else:
+                raise GcsError(f"mission download: item {seq} of {count.count} never arrived")
+        self.link.send(mavlink.MAVLink_mission_ack_message(sysid, 1, mavlink.MAV_MISSION_ACCEPTED, mission_type))
+        return items
+
+
+def _param_id(msg) -> str:
+    pid = msg.param_id
+    return (pid if isinstance(pid, str) else pid.decode(errors="replace")).rstrip("\x00")
+
+
+def _item_message(item: MissionItem, sysid: int) -> mavlink.MAVLink_mission_item_int_message:
+    return mavlink.MAVLink_mission_item_int_message(
+        sysid, 1, item.seq, item.frame, item.command, item.current, item.autocontinue, item.param1, item.param2,
+        item.param3, item.param4, item.x, item.y, item.z, item.mission_type)
