@@ -1,5 +1,5 @@
-# The SITL and a Zenoh router (docker compose -f docker/compose.yaml up).
-# The ground-station logger joins with bicopter-gcs (issue 5).
+# The SITL, a Zenoh router and the ground-station logger (docker compose -f docker/compose.yaml up).
+# The logger writes docker/logs/flight.tlog (MAVLink) and flight.zenoh.jsonl (the Zenoh key space).
 services:
   zenoh:
     image: eclipse/zenoh:latest
@@ -16,4 +16,15 @@ services:
       - "14580:14580/udp"
       - "18570:18570/udp"
     depends_on:
+      - zenoh
+  logger:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    entrypoint: ["bicopter-gcs"]
+    command: ["log", "--connect", "udpout:sitl:18570", "--out", "/logs/flight.tlog", "--zenoh", "tcp/zenoh:7447"]
+    volumes:
+      - ./logs:/logs
+    depends_on:
+      - sitl
       - zenoh

@@ -34,6 +34,7 @@ from sitl.mission import MissionItem
 from .tlog import TlogError, read_tlog
 
 RESTART_JUMP_S = 5.0
+AFTER_S = 1e-6
 TRUTH_ESTIMATOR = mavlink.MAV_ESTIMATOR_TYPE_MOCAP
 
 
@@ -56,7 +57,8 @@ class Series:
         return self.values[:, self.columns.index(name)]
 
     def window(self, start_s: float, end_s: float) -> Series:
-        keep = (self.t_s >= start_s) & (self.t_s <= end_s)
+        """The samples with start_s <= t < end_s."""
+        keep = (self.t_s >= start_s) & (self.t_s < end_s)
         return Series(self.columns, self.t_s[keep], self.values[keep])
 
     def at(self, t_s: np.ndarray, slack_s: float = 0.0015) -> np.ndarray:
@@ -116,7 +118,11 @@ class FlightLog:
         return float(t[0]), float(t[-1])
 
     def mode_spans(self, names: set[str]) -> list[tuple[float, float]]:
-        """Time spans during which the vehicle was armed in one of the PX4 modes ``names``."""
+        """Time spans during which the vehicle was armed in one of the PX4 modes ``names``.
+
+        A heartbeat carries the time of the last timed message before it: the samples of that time were
+        made before the change, so a span covers the times just after its heartbeats' stamps.
+        """
         from .session import mode_name
 
         spans = []
@@ -124,12 +130,12 @@ class FlightLog:
         for t, (custom, armed) in zip(self.modes.t_s, self.modes.values, strict=True):
             inside = armed > 0 and mode_name(int(custom)) in names
             if inside and start is None:
-                start = t
+                start = t + AFTER_S
             elif not inside and start is not None:
-                spans.append((float(start), float(t)))
+                spans.append((float(start), float(t + AFTER_S)))
                 start = None
         if start is not None:
-            spans.append((float(start), float(self.modes.t_s[-1])))
+            spans.append((float(start), float(self.modes.t_s[-1] + AFTER_S)))
         return spans
 
 

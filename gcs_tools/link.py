@@ -163,6 +163,7 @@ class GcsLink:
         if self.peer is None:
             return False
         frame = msg.pack(self.encoder)
+        self.encoder.seq = (self.encoder.seq + 1) % 256  # pack() leaves it to send(), which we do not use
         try:
             self.sock.sendto(frame, self.peer)
             self.stats.sent += 1

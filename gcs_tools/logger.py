@@ -215,6 +215,7 @@ class Recorder:
         text = f"logger: {source[0]}/{source[1]} restarted at t={before_s:.1f}s"
         note = mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_NOTICE, text.encode()[:50])
         self.writer.write(note.pack(self._encoder))
+        self._encoder.seq = (self._encoder.seq + 1) % 256
 
     def run(self, stop: threading.Event) -> LogSummary:
         start = time.monotonic()

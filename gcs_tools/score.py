@@ -6,7 +6,8 @@ Tracking error is the flown position (ground truth where the log has it, else th
 - ``mission``: the nearest point of the mission's geometry (the polyline through the mission's
   waypoints, or through the setpoints the ground station streamed), i.e. the cross-track deviation.
 
-over a window: ``all`` is the tracking phase (the plan's stream, or the time in Mission or Offboard),
+over a window, while the vehicle is off the ground: ``all`` is the tracking phase (the plan's stream, or
+the time in Mission or Offboard),
 ``steady`` starts after the settling time (one period of a periodic trajectory; else 2 s or a quarter of
 the phase, whichever is shorter). Step characteristics (python-control's ``step_info``: rise 10-90 %,
 2 % settling) are given for the take-off and every jump of the reference altitude; estimator error is
@@ -20,14 +21,16 @@ import math
 import control
 import numpy as np
 
-from sitl.mission import POSITIONAL, item_target
+from sitl.mission import NAV_RETURN_TO_LAUNCH, POSITIONAL, item_target
 from sitl.tables import text_table
 
-from .flightlog import FlightLog, FlightLogError
+from .flightlog import FlightLog, FlightLogError, Series
 
 STEP_JUMP_M = 0.2
 DEFAULT_SETTLE_S = 2.0
 TRACKING_MODES = {"OFFBOARD", "MISSION"}
+LANDED_ON_GROUND, LANDED_TAKEOFF = 1, 3
+STEP_HOLD_S = 5.0
 
 
 def tracking_window(flight: FlightLog, window: str) -> tuple[float, float]:
@@ -53,15 +56,24 @@ def _rmse(error: np.ndarray) -> dict[str, float]:
 
 
 def mission_geometry(flight: FlightLog, start_s: float, end_s: float) -> np.ndarray:
-    """(K, 3) NED polyline of the mission: its positional items, or the setpoints streamed in the window."""
+    """(K, 3) NED polyline of the mission, or of the setpoints streamed in the window.
+
+    A mission's polyline starts where the vehicle was when the window opened and visits each positional
+    item's target (take-off and land over the previous point, return-to-launch over home, then down).
+    """
     if flight.mission and flight.home is not None:
-        here = (0.0, 0.0, 0.0)
-        points = []
+        here = tuple(flight.flown.at(np.array([start_s]))[0, :3])
+        if not all(map(math.isfinite, here)):
+            here = (0.0, 0.0, 0.0)
+        points = [here]
         for item in flight.mission:
             if item.command in POSITIONAL:
                 here = item_target(item, flight.home, here)
                 points.append(here)
-        if points:
+            elif item.command == NAV_RETURN_TO_LAUNCH:
+                points += [(0.0, 0.0, here[2]), (0.0, 0.0, 0.0)]
+                here = points[-1]
+        if len(points) > 1:
             return np.array(points)
     sent = flight.setpoints.window(start_s, end_s)
     if len(sent):
@@ -96,16 +108,43 @@ def step_characteristics(t: np.ndarray, altitude: np.ndarray, start_m: float, ta
             "settling_max_m": float(info["SettlingMax"] + start_m), "peak_m": float(info["Peak"] + start_m)}
 
 
+def takeoff_starts(flight: FlightLog) -> list[float]:
+    """Times at which the landed state became TAKEOFF (in Takeoff mode or at a mission's start)."""
+    landed = flight.landed
+    if not len(landed):
+        return [start for start, _ in flight.mode_spans({"TAKEOFF"})]
+    state = landed.values[:, 0]
+    rising = np.flatnonzero((state[1:] == LANDED_TAKEOFF) & (state[:-1] != LANDED_TAKEOFF)) + 1
+    return [float(landed.t_s[i]) for i in rising]
+
+
+def takeoff_segment(ref: Series, start_s: float) -> tuple[float, float] | None:
+    """(end, target altitude) of the climb that starts at ``start_s``: the reference's altitude once it
+    stops rising, held until it moves again (at most :data:`STEP_HOLD_S` later)."""
+    after = ref.window(start_s, math.inf)
+    altitude, climb = -after.column("z"), -after.column("vz")
+    level = np.flatnonzero((altitude > STEP_JUMP_M) & (np.abs(climb) < 0.01))
+    if not len(level):
+        return None
+    i = level[0]
+    target = altitude[i]
+    moved = np.linalg.norm(after.values[i:, :2] - after.values[i, :2], axis=1) > 0.05
+    moved |= np.abs(altitude[i:] - target) > 0.05
+    stop = after.t_s[i] + STEP_HOLD_S
+    if moved.any():
+        stop = min(stop, after.t_s[i + np.argmax(moved)])
+    return float(stop), float(target)
+
+
 def altitude_steps(flight: FlightLog) -> list[dict]:
     """Take-off and reference-altitude jumps, each with its step characteristics."""
     flown, ref = flight.flown, flight.reference
     steps: list[dict] = []
     segments = []
-    for start, end in flight.mode_spans({"TAKEOFF"}):
-        following = [s for s, _ in flight.mode_spans(TRACKING_MODES | {"LAND", "RTL"}) if s > start]
-        stop = min([*following, end + 10.0])
-        target = -ref.at(np.array([end]))[0, 2]
-        segments.append(("takeoff", start, stop, target))
+    for start in takeoff_starts(flight):
+        segment = takeoff_segment(ref, start)
+        if segment is not None:
+            segments.append(("takeoff", start, *segment))
     for span_start, span_end in flight.mode_spans(TRACKING_MODES):
         part = ref.window(span_start, span_end)
         z = -part.values[:, 2]
@@ -146,6 +185,9 @@ def score(flight: FlightLog, reference: str = "target", window: str = "steady") 
     """Score one flight; returns a JSON-ready dict (see the module docstring)."""
     start, end = tracking_window(flight, window)
     flown = flight.flown.window(start, end)
+    if len(flight.landed):  # on the ground the reference aims below it (to stay down): not tracking
+        airborne = flight.landed.at(flown.t_s)[:, 0] != LANDED_ON_GROUND
+        flown = Series(flown.columns, flown.t_s[airborne], flown.values[airborne])
     if len(flown) < 2:
         raise FlightLogError(f"{flight.path}: fewer than 2 position samples in the {window} window "
                              f"[{start:.2f}, {end:.2f}] s")

@@ -32,6 +32,7 @@ RETRIES = 5
 MISSION_TIMEOUT_S = 1.5
 MISSION_RETRIES = 10
 SILENCE_S = 10.0
+MODE_REPORT_S = 3.0
 INBOX_SIZE = 512
 PROTOCOL_REPLIES = {"COMMAND_ACK", "PARAM_VALUE", "PARAM_ERROR", "MISSION_REQUEST_INT", "MISSION_REQUEST",
                     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT"}
@@ -218,9 +219,11 @@ class VehicleSession:
         raise GcsError(f"{name}: no COMMAND_ACK after {RETRIES} tries")
 
     def set_mode(self, mode: Mode) -> None:
+        """DO_SET_MODE, then wait for the heartbeat to report the mode (what MAVSDK waits for too)."""
         main, sub = mode.value
         self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub,
                      what=f"mode {mode.name}")
+        self.wait_until(lambda st: st.mode == mode.name, f"the heartbeat to report {mode.name}", MODE_REPORT_S)
 
     def arm(self) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")

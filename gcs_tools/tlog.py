@@ -146,13 +146,15 @@ def read_tlog(path: str | Path) -> TlogContents:
     parser = mavlink.MAVLink(None)
     offset = 0
     while offset < len(data):
-        if offset + TIMESTAMP.size + 1 > len(data):
+        stamp = TIMESTAMP.unpack_from(data, offset)[0] if offset + TIMESTAMP.size <= len(data) else None
+        if stamp is not None and not PLAUSIBLE_US[0] <= stamp < PLAUSIBLE_US[1]:
+            raise TlogError(f"{path}: not a MAVLink .tlog (no timestamped frame at byte {offset})")
+        if stamp is None or offset + TIMESTAMP.size + 1 > len(data):
             out.truncated_at = offset
             break
-        (stamp,) = TIMESTAMP.unpack_from(data, offset)
         start = offset + TIMESTAMP.size
         length = frame_length(data, start)
-        if length == 0 or not PLAUSIBLE_US[0] <= stamp < PLAUSIBLE_US[1]:
+        if length == 0:
             raise TlogError(f"{path}: not a MAVLink .tlog (no timestamped frame at byte {offset})")
         if length < 0 or start + length > len(data):
             out.truncated_at = offset

@@ -260,6 +260,7 @@ class Autopilot:
 
     def _fly_to(self, target: np.ndarray, speed_m_s: float, hold_s: float = 0.0) -> None:
         start = self._path.sample_one(self.t_s)[R_POS:R_POS + 3] if self._path else self._position()
+        start[2] = min(start[2], 0.0)  # a reference held below the ground (to stay down) leaves from the ground
         self._path = WaypointPath([start, target], speed_m_s=speed_m_s, accel_m_s2=self.params.accel_m_s2,
                                   hold_s=[0.0, hold_s], start_time_s=self.t_s)
 

@@ -3,6 +3,8 @@ from pathlib import Path
 
 import yaml
 
+from gcs_tools.cli import gcs_parser
+from gcs_tools.link import Endpoint, parse_url
 from sitl.cli import sitl_parser
 from sitl.zenoh_telemetry import load_config_file
 
@@ -20,6 +22,14 @@ def test_compose_file_parses_and_runs_what_the_package_has():
     mounted = sitl["volumes"][0].split(":")[0]
     assert (DOCKER / mounted).is_file()
     load_config_file(DOCKER / mounted)
+
+
+def test_compose_logger_runs_bicopter_gcs_log_against_the_sitl_service():
+    logger = yaml.safe_load((DOCKER / "compose.yaml").read_text())["services"]["logger"]
+    assert logger["entrypoint"] == ["bicopter-gcs"] and set(logger["depends_on"]) == {"sitl", "zenoh"}
+    args = gcs_parser().parse_args(logger["command"])
+    assert args.command == "log" and parse_url(args.connect) == Endpoint(False, "sitl", 18570)
+    assert args.zenoh == "tcp/zenoh:7447" and str(args.out).startswith(logger["volumes"][0].split(":")[1])
 
 
 def test_dockerfile_runs_the_packaged_entry_point():

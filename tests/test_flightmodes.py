@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 from autopilot_helpers import run_for, run_until
 
+from sitl.controller import R_ACC, R_JERK, R_POS, R_VEL
 from sitl.flightmodes import Autopilot, AutopilotParams, LandedState, Mode, validate_setpoint
 from sitl.params import Payload, load_config
+from sitl.trajectories import Circle
 from sitl.vehicle import Vehicle
 
 
@@ -115,6 +117,53 @@ def test_offboard_square_and_setpoint_loss(autopilot):
     run_for(autopilot, 0.6)
     assert autopilot.mode is Mode.HOLD
     assert any("offboard setpoints lost" in m for m in autopilot.messages)
+
+
+def test_offboard_setpoint_with_feed_forward_is_flown_as_a_trajectory_sample(autopilot):
+    fly_up(autopilot)
+    autopilot.offboard_setpoint(position=(0.0, 0.0, -2.0), velocity=(1.0, 0.0, 0.0), yaw=0.0,
+                                acceleration=(0.0, 2.0, 0.0))
+    assert autopilot.set_mode(Mode.OFFBOARD).accepted
+    run_for(autopilot, 0.1)
+    ref = autopilot.reference()
+    dt = autopilot.t_s - autopilot._setpoint.received_s
+    assert ref[R_POS:R_POS + 3] == pytest.approx([dt, dt**2, -2.0])
+    assert ref[R_VEL:R_VEL + 3] == pytest.approx([1.0, 2 * dt, 0.0])
+    assert ref[R_ACC:R_ACC + 3] == pytest.approx([0.0, 2.0, 0.0])
+    # A second setpoint: the acceleration's slope is the jerk fed forward.
+    autopilot.offboard_setpoint(position=(0.1, 0.0, -2.0), velocity=(1.0, 0.0, 0.0), yaw=0.0,
+                                acceleration=(0.0, 3.0, 0.0))
+    assert autopilot.reference()[R_JERK + 1] == pytest.approx(1.0 / dt)
+    autopilot.offboard_setpoint(position=(0.1, 0.0, -2.0), yaw=0.0)  # position only: held, no feed-forward
+    run_for(autopilot, 0.1)
+    assert autopilot.reference()[R_POS:R_POS + 3] == pytest.approx([0.1, 0.0, -2.0])
+    assert not np.any(autopilot.reference()[R_VEL:R_JERK + 3])
+    assert not autopilot.offboard_setpoint(position=(0, 0, -2), acceleration=(0, 60.0, 0)).accepted
+
+
+def test_offboard_circle_at_50_hz_with_feed_forward_tracks_like_the_offline_loop(autopilot):
+    circle = Circle()
+    fly_up(autopilot)
+
+    def send(t):
+        r = circle.sample(np.array([t]))[0]
+        autopilot.offboard_setpoint(tuple(r[R_POS:R_POS + 3]), tuple(r[R_VEL:R_VEL + 3]), 0.0,
+                                    tuple(r[R_ACC:R_ACC + 3]))
+
+    for _ in range(50):
+        send(0.0)
+        autopilot.tick()
+    assert autopilot.set_mode(Mode.OFFBOARD).accepted
+    t0, errors = autopilot.t_s, []
+    for k in range(round(6.0 / autopilot.vehicle.dt_s)):
+        if k % 5 == 0:  # 50 Hz of a 250 Hz loop
+            send(autopilot.t_s - t0)
+        autopilot.tick()
+        if autopilot.t_s - t0 > 2.0:
+            wanted = circle.sample(np.array([autopilot.t_s - t0]))[0][R_POS:R_POS + 3]
+            errors.append(autopilot.vehicle.x[[0, 2, 4]] - wanted)
+    rmse = np.sqrt(np.mean(np.square(errors), axis=0))
+    assert np.all(rmse < 0.08), rmse  # 1.2 m without the jerk, 0.55 m position and velocity only
 
 
 def test_offboard_velocity_setpoint(autopilot):

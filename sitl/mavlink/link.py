@@ -120,6 +120,7 @@ class UdpLink:
     def send(self, msg: mavlink.MAVLink_message, to: tuple[str, int] | None = None) -> None:
         """Send to one address, or to the fixed remote and every live peer (one frame, one sequence number)."""
         data = msg.pack(self.encoder)
+        self.encoder.seq = (self.encoder.seq + 1) % 256  # pack() leaves it to send(), which we do not use
         self.counters.frames += 1
         targets = [to] if to is not None else self._broadcast_targets()
         for addr in targets:

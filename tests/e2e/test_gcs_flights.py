@@ -1,0 +1,155 @@
+"""`bicopter-gcs` against a real vehicle process: missions, timed targets, the logger, and the demo."""
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mavclient import INSTANCE, SYSID
+from pymavlink import mavutil
+
+from sitl.zenoh_telemetry import DEFAULT_PORT
+
+CONNECT = f"udpin:127.0.0.1:{14540 + INSTANCE}"
+WPL = """QGC WPL 110
+0\t1\t3\t22\t0\t0\t0\t0\t0\t0\t2.0\t1
+1\t0\t3\t16\t0\t0.3\t0\t0\t47.3977600\t8.5456200\t2.0\t1
+2\t0\t3\t16\t0\t0.3\t0\t0\t47.3977600\t8.5456000\t2.5\t1
+3\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1
+"""
+
+
+def gcs(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "gcs_tools", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def score_json(log, *extra):
+    proc = gcs("score", str(log), "--json", *extra)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_fly_a_waypoint_file_and_score_it_against_the_path(start_sitl, tmp_path):
+    start_sitl()
+    (tmp_path / "square.waypoints").write_text(WPL)
+    log = tmp_path / "square.tlog"
+    proc = gcs("fly", str(tmp_path / "square.waypoints"), "--connect", CONNECT, "--log", str(log))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "uploaded 4 mission items" in proc.stdout and "mission complete" in proc.stdout
+    assert re.search(r"item 2/4 \(command 16\)\s+\d+\.\d+ m to go", proc.stdout)
+    assert "landed and disarmed" in proc.stdout
+    path = score_json(log, "--reference", "mission", "--window", "all")
+    assert path["samples"] > 100 and path["time_to_complete_s"] > 5
+    assert path["rmse_m"]["3d"] < 0.15  # minimum-jerk legs along straight lines
+    target = score_json(log)
+    assert target["rmse_m"]["3d"] < 0.1 and target["estimator"]["position_rmse_m"]["3d"] < 0.1
+    assert any(step["kind"] == "takeoff" and abs(step["to_m"] - 2.0) < 0.05 for step in target["steps"])
+
+
+def test_fly_timed_targets_with_an_altitude_step(start_sitl, tmp_path):
+    start_sitl()
+    (tmp_path / "step.csv").write_text("t,x,y,z\n0,0,0,-2\n3,0,0,-3\n9,0,0,-3\n")
+    log = tmp_path / "step.tlog"
+    proc = gcs("fly", str(tmp_path / "step.csv"), "--connect", CONNECT, "--log", str(log), "--controller", "lqr")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    result = score_json(log, "--window", "all")
+    steps = [s for s in result["steps"] if s["kind"] == "reference step"]
+    assert len(steps) == 1 and steps[0]["to_m"] == pytest.approx(3.0)
+    assert 0.2 < steps[0]["rise_time_s"] < 3.0 and steps[0]["settling_time_s"] < 6.0
+    assert result["controller"] == "lqr"
+
+
+def test_fly_refusal_is_a_clear_error(start_sitl, tmp_path):
+    start_sitl()
+    proc = gcs("fly", "circle", "--connect", CONNECT, "--payload", "5", "--wait", "20")
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert "parameter BIC_PAYLOAD_KG = 5 refused" in proc.stderr
+
+
+def frames_sent(vehicle_stderr: str, link: str) -> int:
+    return int(re.search(rf"link {link}: .*: sent (\d+) frames", vehicle_stderr).group(1))
+
+
+def start_logger(tmp_path, *extra):
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tools", "log", "--out", str(tmp_path / "all.tlog"), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert "recording" in proc.stdout.readline()
+    return proc
+
+
+def stop_logger(proc) -> str:
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    return out
+
+
+def received_and_lost(summary: str) -> tuple[int, int]:
+    match = re.search(rf"source {SYSID}/1: (\d+) frames received, (\d+) lost", summary)
+    return int(match.group(1)), int(match.group(2))
+
+
+def test_the_logger_loses_no_frame_and_survives_a_vehicle_restart(start_sitl, tmp_path):
+    logger = start_logger(tmp_path, "--connect", CONNECT, "--csv", str(tmp_path / "csv"))
+    sent = 0
+    for _ in range(2):
+        vehicle = start_sitl("--duration", "12")
+        _, err = vehicle.communicate(timeout=60)
+        sent += frames_sent(err, "api")
+    summary = stop_logger(logger)
+    received, lost = received_and_lost(summary)
+    assert received == sent and lost == 0
+    assert "1 vehicle restart(s)" in summary
+    mlog = mavutil.mavlink_connection(str(tmp_path / "all.tlog"))
+    seqs, notes = [], []
+    while (msg := mlog.recv_msg()) is not None:
+        if msg.get_srcSystem() == SYSID:
+            seqs.append(msg.get_seq())
+        elif msg.get_type() == "STATUSTEXT":
+            notes.append(msg.text)
+    assert len(seqs) == sent
+    breaks = [i for i in range(1, len(seqs)) if seqs[i] != (seqs[i - 1] + 1) % 256]
+    assert len(breaks) == 1 and seqs[breaks[0]] == 0  # the restart, and nothing else
+    assert len(notes) == 1 and "restarted" in notes[0]
+    heartbeats = (tmp_path / "csv" / "HEARTBEAT.csv").read_text().splitlines()
+    assert heartbeats[0].startswith("time_unix_s,sysid,compid,type,autopilot") and len(heartbeats) > 20
+
+
+def test_the_logger_records_the_zenoh_key_space(start_sitl, tmp_path):
+    start_sitl()
+    time.sleep(2.0)
+    logger = start_logger(tmp_path, "--zenoh", f"tcp/127.0.0.1:{DEFAULT_PORT + INSTANCE}", "--zenoh-only",
+                          "--duration", "3")
+    out, err = logger.communicate(timeout=30)
+    assert logger.returncode == 0, err
+    lines = [json.loads(line) for line in (tmp_path / "all.zenoh.jsonl").read_text().splitlines()]
+    keys = {line["key"].rsplit("/", 1)[-1] for line in lines}
+    assert {"truth", "estimate", "reference", "input", "status"} <= keys
+    truth = [line["value"] for line in lines if line["key"] == f"bicopter/{SYSID}/truth"]
+    assert len(truth) > 20 and all(len(v) == 13 for v in truth)
+    assert f"{len(lines)} samples" in out
+
+
+def test_the_demo_flies_scores_and_compares(compiled_kernels, tmp_path):
+    out = tmp_path / "demo"
+    demo = Path(sys.executable).with_name("bicopter-demo")  # the console script, as the README runs it
+    proc = subprocess.run([str(demo), "--quick", "--out", str(out),
+                           "--instance", str(INSTANCE), "--speedup", "10"],
+                          capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr
+    comparison = json.loads((out / "comparison.json").read_text())
+    names = [f["log"].rsplit("/", 1)[-1] for f in comparison["flights"]]
+    assert names == ["circle_lqr.tlog", "circle_lqg.tlog", "figure8_lqr.tlog", "figure8_lqg.tlog"]
+    for flight in comparison["flights"]:
+        assert flight["rmse_m"]["3d"] < 0.1 and flight["payload_kg"] == 0.2
+        assert flight["paper_rmse_m"] is not None
+    assert "paper x" in proc.stdout and "circle_lqg" in proc.stdout
+    for name in ("circle_lqr", "figure8_lqg"):
+        assert (out / "plots" / name / "trajectory_2d.png").stat().st_size > 10_000
+    summary = json.loads((out / "demo.json").read_text())
+    assert set(summary["flights"]) == {"circle_lqr", "circle_lqg", "figure8_lqr", "figure8_lqg"}

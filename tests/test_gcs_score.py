@@ -1,0 +1,105 @@
+"""Scores of synthetic logs whose answers are known exactly."""
+
+import math
+
+import numpy as np
+import pytest
+from gcs_logs import SyntheticLog, offset_circle_log
+from pymavlink.dialects.v20 import common as mavlink
+
+from gcs_tools.flightlog import FlightLogError, load_flight
+from gcs_tools.score import altitude_steps, nearest_on_polyline, score, tracking_window
+from sitl.flightmodes import Mode
+
+
+def test_constant_offset_has_that_rmse_per_axis_and_3d(tmp_path):
+    offset = (0.1, -0.2, 0.05)
+    flight = load_flight(offset_circle_log(tmp_path / "c.tlog", offset))
+    for window in ("all", "steady"):
+        result = score(flight, "target", window)
+        for axis, value in zip("xyz", offset, strict=True):
+            assert result["rmse_m"][axis] == pytest.approx(abs(value), abs=1e-6)
+            assert result["mean_error_m"][axis] == pytest.approx(value, abs=1e-6)
+        assert result["rmse_m"]["3d"] == pytest.approx(math.hypot(*offset), abs=1e-6)
+        assert result["max_deviation_m"] == pytest.approx(math.hypot(*offset), abs=1e-6)
+        assert result["position_source"] == "truth"
+    assert score(flight, "target", "all")["time_to_complete_s"] == pytest.approx(8.0, abs=0.03)
+
+
+def test_windows_come_from_the_modes_or_the_flight_record(tmp_path):
+    flight = load_flight(offset_circle_log(tmp_path / "c.tlog"))
+    assert tracking_window(flight, "all") == pytest.approx((1.0, 9.0), abs=0.03)
+    assert tracking_window(flight, "steady") == pytest.approx((3.0, 9.0), abs=0.03)
+    record = {"plan": {"name": "circle"}, "controller": "lqr", "payload_kg": 0.2,
+              "tracking_window_s": [2.0, 6.0], "steady_from_s": 4.0}
+    flight = load_flight(offset_circle_log(tmp_path / "r.tlog", record=record))
+    assert tracking_window(flight, "steady") == (4.0, 6.0)
+    result = score(flight, "target", "steady")
+    assert result["samples"] == 100 and result["plan"] == "circle" and result["controller"] == "lqr"
+
+
+def test_mission_reference_measures_distance_to_the_path(tmp_path):
+    # A radial offset of 0.1 m from a circle is 0.1 m from the path, whatever the timing.
+    offset = 0.1
+    path = tmp_path / "radial.tlog"
+    log = SyntheticLog(path)
+    t = np.arange(0.0, 4.0, 0.02)
+    for ti in t:
+        on_path = np.array([-1.3 * math.cos(math.pi * ti), 1.3 * math.sin(math.pi * ti), -2.0])
+        late = np.array([-1.3 * math.cos(math.pi * (ti - 0.1)), 1.3 * math.sin(math.pi * (ti - 0.1)), -2.0])
+        truth = late * (1.3 + offset) / 1.3
+        truth[2] = -2.0
+        log.sample(ti, Mode.OFFBOARD, True, on_path, truth)
+        log.add(mavlink.MAVLink_set_position_target_local_ned_message(
+            int(round(ti * 1000)), 1, 1, 1, 0x0DF8, *on_path, 0, 0, 0, 0, 0, 0, 0, 0), ti, from_gcs=True)
+    log.sample(4.0, Mode.HOLD, True, (0, 0, -2), (0, 0, -2))
+    log.close()
+    result = score(load_flight(path), "mission", "all")
+    assert result["rmse_m"]["3d"] == pytest.approx(offset, abs=2e-3)  # polyline chords cost < 1 mm
+    assert score(load_flight(path), "target", "all")["rmse_m"]["3d"] > 0.3  # late: far from the target in time
+
+
+def test_nearest_point_on_a_polyline():
+    line = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 10.0, 0.0]])
+    points = np.array([[5.0, 1.0, 0.0], [11.0, 5.0, 0.0], [-3.0, 0.0, 0.0]])
+    assert nearest_on_polyline(points, line) == pytest.approx(np.array([[5, 0, 0], [10, 5, 0], [0, 0, 0]]))
+
+
+def test_estimator_error_is_estimate_minus_truth(tmp_path):
+    flight = load_flight(offset_circle_log(tmp_path / "e.tlog", estimate_offset=(0.0, 0.03, -0.04)))
+    est = score(flight, "target", "all")["estimator"]["position_rmse_m"]
+    assert est["x"] == pytest.approx(0.0, abs=1e-6)
+    assert est["y"] == pytest.approx(0.03, abs=1e-6)
+    assert est["3d"] == pytest.approx(0.05, abs=1e-6)
+
+
+def test_takeoff_step_characteristics_match_python_control(tmp_path):
+    import control
+
+    path = tmp_path / "takeoff.tlog"
+    log = SyntheticLog(path)
+    t = np.arange(0.0, 8.0, 0.02)
+    altitude = 2.0 * (1 - np.exp(-t / 0.8))
+    log.sample(0.0, Mode.HOLD, False, (0, 0, 0.5), (0, 0, 0))
+    for ti, h in zip(t, altitude, strict=True):
+        log.sample(ti + 0.02, Mode.TAKEOFF, True, (0, 0, -2.0), (0, 0, -h), landed=3 if h < 0.3 else 2)
+    log.sample(8.02, Mode.HOLD, True, (0, 0, -2.0), (0, 0, -2.0))
+    log.close()
+    steps = altitude_steps(load_flight(path))
+    assert len(steps) == 1 and steps[0]["kind"] == "takeoff"
+    expected = control.step_info(altitude, T=t, yfinal=2.0)
+    assert steps[0]["rise_time_s"] == pytest.approx(expected["RiseTime"], abs=0.021)
+    assert steps[0]["settling_time_s"] == pytest.approx(expected["SettlingTime"], abs=0.021)
+    assert steps[0]["rise_time_s"] == pytest.approx(0.8 * math.log(9), abs=0.03)  # 10-90 % of a first-order lag
+    assert steps[0]["to_m"] == pytest.approx(2.0)
+    assert steps[0]["overshoot_pct"] == pytest.approx(0.0)
+
+
+def test_a_log_without_a_tracking_phase_is_refused(tmp_path):
+    path = tmp_path / "ground.tlog"
+    log = SyntheticLog(path)
+    for ti in np.arange(0.0, 2.0, 0.02):
+        log.sample(ti, Mode.HOLD, False, (0, 0, 0), (0, 0, 0))
+    log.close()
+    with pytest.raises(FlightLogError, match="no Mission or Offboard"):
+        score(load_flight(path))
