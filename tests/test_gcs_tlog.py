@@ -1,6 +1,9 @@
 """The .tlog writer and reader: standard format, whole records only, clear errors."""
 
 import errno
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
@@ -31,6 +34,9 @@ def test_round_trip_through_our_reader_and_pymavlink(tmp_path):
     while (msg := mlog.recv_match(type="HEARTBEAT")) is not None:
         seen.append((msg.custom_mode, round(msg._timestamp * 1e6)))
     assert seen == [(i, T0 + i * 1000) for i in range(300)]
+    dump = subprocess.run([sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--types",
+                           "HEARTBEAT", str(path)], capture_output=True, text=True, timeout=60)
+    assert dump.returncode == 0 and dump.stdout.count("HEARTBEAT {") == 300
 
 
 def test_records_reach_the_file_within_the_flush_period(tmp_path):
