@@ -27,6 +27,8 @@ from sitl.mission import MissionItem
 from .link import GcsLink
 
 HEARTBEAT_PERIOD_S = 1.0
+HEARTBEAT_VEHICLE_PERIOD_S = 0.5
+"""Also heartbeat every half second of the vehicle's time: its link-loss failsafe counts sim time."""
 ACK_TIMEOUT_S = 1.0
 RETRIES = 5
 MISSION_TIMEOUT_S = 1.5
@@ -100,14 +102,17 @@ class VehicleSession:
         self.state = VehicleState()
         self.on_statustext = on_statustext
         self._next_heartbeat = 0.0
+        self._heartbeat_vehicle_s = 0.0
         self._inbox: deque[mavlink.MAVLink_message] = deque(maxlen=INBOX_SIZE)
 
     # ---------------------------------------------------------------- receiving
     def pump(self, timeout_s: float = 0.0) -> list[mavlink.MAVLink_message]:
         """Receive what is waiting, update the state, keep our heartbeat going; returns the vehicle's messages."""
         now = time.monotonic()
-        if now >= self._next_heartbeat and self.link.heartbeat():
+        vehicle_due = self.state.time_boot_s - self._heartbeat_vehicle_s >= HEARTBEAT_VEHICLE_PERIOD_S
+        if (now >= self._next_heartbeat or vehicle_due) and self.link.heartbeat():
             self._next_heartbeat = now + HEARTBEAT_PERIOD_S
+            self._heartbeat_vehicle_s = self.state.time_boot_s
         messages = [m for m in self.link.receive(timeout_s) if self._from_vehicle(m)]
         for msg in messages:
             self._update(msg)
@@ -129,6 +134,7 @@ class VehicleSession:
             t = boot_ms / 1000.0
             if t + 5.0 < s.time_boot_s:
                 s.boots += 1
+                self._heartbeat_vehicle_s = t
             s.time_boot_s = t
         if kind == "HEARTBEAT":
             s.custom_mode, s.armed = msg.custom_mode, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)

@@ -1,4 +1,4 @@
-"""Console entry points: `bicopter-paper`, `bicopter-bench` and `bicopter-sitl`."""
+"""Console entry points: `bicopter-paper`, `bicopter-bench`, `bicopter-sitl` and `bicopter-fuzz`."""
 
 from __future__ import annotations
 
@@ -211,3 +211,40 @@ def sitl_main(argv: list[str] | None = None) -> int:
     sitl.run()
     print("bicopter-sitl: stopped", flush=True)
     return 0
+
+
+def fuzz_main(argv: list[str] | None = None) -> int:
+    """Fuzz a vehicle's MAVLink input; exit 1 on any fault, state change or heartbeat gap."""
+    parser = argparse.ArgumentParser(
+        prog="bicopter-fuzz",
+        description="Send a vehicle (in this process, lockstep, real UDP on loopback) hostile datagrams of seven "
+                    "kinds and check after each that it did not raise, that stray datagrams changed nothing, and "
+                    "that its heartbeat never stopped for more than 1.5 s.")
+    parser.add_argument("--datagrams", type=int, default=1_000_000, help="how many (default: %(default)s)")
+    parser.add_argument("--seed", type=_seed, default=0, help="generator seed (default: 0)")
+    parser.add_argument("--instance", type=_seed, default=40, help="port offset of the vehicle (default: 40)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    args = parser.parse_args(argv)
+    if args.datagrams < 1:
+        parser.error("--datagrams must be >= 1")
+    from .fuzz import run_campaign
+
+    start = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+    try:
+        report = run_campaign(args.datagrams, args.seed, args.instance, progress=progress)
+    except OSError as exc:
+        print(f"bicopter-fuzz: {exc}", file=sys.stderr)
+        return 1
+    from .tables import text_table
+
+    print(text_table(["datagram kind", "count"], sorted(report.by_kind.items())))
+    print(f"\n{report.datagrams} datagrams in {report.wall_s:.1f} s ({report.datagrams / report.wall_s:.0f}/s): "
+          f"{len(report.faults)} faults, {len(report.state_changes)} state changes from stray datagrams, "
+          f"{report.heartbeats} heartbeats, longest gap {report.max_heartbeat_gap_s:.2f} s")
+    for line in (report.faults + report.state_changes)[:20]:
+        print(f"  {line[:300]}")
+    return 0 if report.ok else 1

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum, IntEnum
 
 import numpy as np
 
 from .controller import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, REF_SIZE
+from .failsafe import Failsafes
 from .geo import Home
 from .mission import (
     DO_CHANGE_SPEED,
@@ -34,59 +34,15 @@ from .mission import (
     MissionItem,
     item_target,
 )
+from .modes import LandedState, MissionState, Mode
 from .trajectories import WaypointPath
 from .vehicle import Vehicle
 
 GROUND_HOLD_DEPTH_M = 0.5
 """Landing and holding on the ground aim this far below the ground, so that thrust stays below weight."""
 AIRBORNE_ALTITUDE_M = 0.3
+SEVERITY_INFO = 6
 """Above this altitude (estimated) a vehicle that left the ground counts as in the air."""
-
-
-class Mode(Enum):
-    """Flight modes, with their PX4 (main, sub) custom-mode numbers."""
-
-    POSITION = (3, 0)
-    TAKEOFF = (4, 2)
-    HOLD = (4, 3)
-    MISSION = (4, 4)
-    RTL = (4, 5)
-    LAND = (4, 6)
-    OFFBOARD = (6, 0)
-
-    @property
-    def custom_mode(self) -> int:
-        """PX4 ``custom_mode`` of the heartbeat: ``(main << 16) | (sub << 24)``."""
-        main, sub = self.value
-        return (main << 16) | (sub << 24)
-
-    @classmethod
-    def from_px4(cls, main: int, sub: int) -> Mode | None:
-        """The mode for a DO_SET_MODE (main, sub) pair; the sub mode matters only for main mode 4."""
-        for mode in cls:
-            m, s = mode.value
-            if m == main and (m != 4 or s == sub):
-                return mode
-        return None
-
-
-class LandedState(IntEnum):
-    """MAV_LANDED_STATE."""
-
-    ON_GROUND = 1
-    IN_AIR = 2
-    TAKEOFF = 3
-    LANDING = 4
-
-
-class MissionState(IntEnum):
-    """MISSION_STATE of MISSION_CURRENT."""
-
-    NO_MISSION = 1
-    NOT_STARTED = 2
-    ACTIVE = 3
-    PAUSED = 4
-    COMPLETE = 5
 
 
 @dataclass
@@ -103,6 +59,12 @@ class AutopilotParams:
     disarm_land_s: float = 2.0              # COM_DISARM_LAND
     disarm_preflight_s: float = 10.0        # COM_DISARM_PRFLT
     offboard_loss_s: float = 0.5            # COM_OF_LOSS_T
+    gcs_loss_action: int = 1                # NAV_DLL_ACT: 0 off, 1 hold then land, 2 RTL, 3 land
+    gcs_loss_s: float = 10.0                # COM_DL_LOSS_T
+    gcs_loss_land_s: float = 20.0           # BIC_DLL_LAND_T: time held after a link loss before landing
+    fence_action: int = 3                   # GF_ACTION: 0 none, 1 warn, 2 hold, 3 RTL, 5 land
+    fence_max_radius_m: float = 0.0         # GF_MAX_HOR_DIST (0: off)
+    fence_max_altitude_m: float = 0.0       # GF_MAX_VER_DIST (0: off)
     max_altitude_m: float = 120.0           # takeoff altitudes above this are refused
 
 
@@ -184,6 +146,8 @@ class Autopilot:
         self.mode = Mode.HOLD
         self.landed_state = LandedState.ON_GROUND
         self.messages: list[str] = []
+        self.severities: list[int] = []
+        """MAV_SEVERITY of each message (6, INFO, unless a failsafe says otherwise)."""
         self._path: WaypointPath | None = None
         self._yaw = 0.0
         self._armed_at_s: float | None = None
@@ -203,6 +167,7 @@ class Autopilot:
         self._item_target: np.ndarray | None = None
         self._hold_until: float | None = None
         self._hold_here()
+        self.failsafes = Failsafes(self)
 
     # ---------------------------------------------------------------- state
     @property
@@ -217,12 +182,17 @@ class Autopilot:
         """Where the autopilot believes it is (the estimate), NED."""
         return self.vehicle.estimate[[0, 2, 4]].copy()
 
-    def _say(self, message: str) -> Outcome:
+    def announce(self, message: str, severity: int = SEVERITY_INFO) -> None:
+        """Queue a STATUSTEXT (MAV_SEVERITY ``severity``)."""
         self.messages.append(message)
+        self.severities.append(severity)
+
+    def _say(self, message: str) -> Outcome:
+        self.announce(message)
         return Outcome(True, message)
 
     def _refuse(self, message: str) -> Outcome:
-        self.messages.append(message)
+        self.announce(message)
         return Outcome(False, message)
 
     def reference(self) -> np.ndarray:
@@ -367,20 +337,21 @@ class Autopilot:
         self._fly_to(np.array([here[0], here[1], GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s)
         return self._say("Landing")
 
-    def return_to_launch(self) -> Outcome:
-        """Climb to the return altitude if lower, fly home, land."""
+    def return_to_launch(self, ceiling_m: float | None = None) -> Outcome:
+        """Climb to the return altitude if lower (never above ``ceiling_m``), fly home, land."""
         if not self.armed:
             return self._refuse("RTL denied: disarmed")
         if self.mode is Mode.RTL:
             return Outcome(True, "returning")
         self._enter(Mode.RTL)
-        self._fly_legs(self._return_legs(0.0, 0.0))
+        self._fly_legs(self._return_legs(0.0, 0.0, ceiling_m))
         return self._say("Returning to launch")
 
-    def _return_legs(self, north: float, east: float) -> list:
+    def _return_legs(self, north: float, east: float, ceiling_m: float | None = None) -> list:
         """Climb over here to the return altitude (if lower), cruise over (north, east), land there."""
         here = self._position()
-        down = -max(-here[2], self.params.rtl_return_altitude_m)
+        altitude = max(-here[2], self.params.rtl_return_altitude_m)
+        down = -(altitude if ceiling_m is None else min(altitude, ceiling_m))
         return [(np.array([here[0], here[1], down]), self.params.climb_speed_m_s, False),
                 (np.array([north, east, down]), self.params.cruise_speed_m_s, False),
                 (np.array([north, east, GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s, True)]
@@ -557,6 +528,7 @@ class Autopilot:
             self._legs_done()
         elif self.mode is Mode.MISSION and self.mission_state is MissionState.ACTIVE:
             self._mission_step()
+        self.failsafes.check()
         self._auto_disarm()
 
     def _update_landed_state(self) -> None:

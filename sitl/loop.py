@@ -23,6 +23,7 @@ from .controller import (
     CF_ESTIMATOR_ENDS,
     CF_INTEGRAL,
     CF_LIMITS,
+    R_ACC,
     control_law,
     integrate,
     reference_state,
@@ -38,8 +39,12 @@ FLAG_COMMAND_FAULT = 32
 """The control law produced a non-finite command; zero thrust was applied instead."""
 
 # Rows of the per-vehicle scratch buffer.
-B_Y, B_NOISE, B_XH, B_ERR, B_UFF, B_DIST, B_CMD, B_DU, B_FLAT, B_RK4 = range(10)
+B_Y, B_NOISE, B_XH, B_ERR, B_UFF, B_DIST, B_CMD, B_DU, B_FLAT, B_PREV_XR, B_PREV_ACC, B_RK4 = range(12)
 BUFFER_ROWS = B_RK4 + 5
+HAS_PREVIOUS = 3
+"""Column of the ``B_PREV_ACC`` row that says the previous reference is valid (0 after arming)."""
+JUMP_THRESHOLDS = np.array([0.01, 0.1, 0.01, 0.1, 0.01, 0.1, 0.02, 0.5, 0.02, 0.5, 0.02, 0.5])
+"""A reference moving by more than this beyond its own rates in one tick has jumped (NED units)."""
 
 
 def new_buffer() -> np.ndarray:
@@ -115,6 +120,8 @@ def autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, ti
         for i in range(N_STATES):
             y[i] -= xr[i]
         y[YAW] = wrap_angle(y[YAW])
+        if buf[B_PREV_ACC, HAS_PREVIOUS] > 0.0:
+            shift_for_reference_jump(xp, xr, buf[B_PREV_XR], buf[B_PREV_ACC], cscal[2])
     if cflags[CF_ESTIMATOR]:
         correct(est_index, est_value, cflags[CF_ESTIMATOR_ENDS:], xp, y, xh)
         for i in range(N_STATES):
@@ -144,7 +151,41 @@ def autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, ti
         for i in range(N_INPUTS):
             du[i] = u_app[i] - uff[i] if deviation else u_app[i]
         predict(est_index, est_value, cflags[CF_ESTIMATOR_ENDS:], xh, du, y, xp)
+        if deviation:
+            for i in range(N_STATES):
+                buf[B_PREV_XR, i] = xr[i]
+            for axis in range(3):
+                buf[B_PREV_ACC, axis] = ref[R_ACC + axis]
+            buf[B_PREV_ACC, HAS_PREVIOUS] = 1.0
     return flags
+
+
+@kernel
+def shift_for_reference_jump(xp, xr, previous, previous_acc, dt):
+    """Re-express the predicted deviation ``xp`` about a reference that jumped since the last tick.
+
+    The filter predicts the deviation from a reference that moves on its own rates (and, for the
+    positions, its acceleration). Where the new reference differs from that by more than
+    :data:`JUMP_THRESHOLDS` (a new offboard setpoint, a mode change), the vehicle itself did not jump:
+    the difference is taken out of the deviation, so that the absolute estimate stays where it was.
+    """
+    for axis in range(3):
+        pos, vel = 2 * axis, 2 * axis + 1
+        expected_pos = previous[pos] + dt * previous[vel] + 0.5 * dt * dt * previous_acc[axis]
+        expected_vel = previous[vel] + dt * previous_acc[axis]
+        for i, expected in ((pos, expected_pos), (vel, expected_vel)):
+            jump = xr[i] - expected
+            if abs(jump) > JUMP_THRESHOLDS[i]:
+                xp[i] -= jump
+        angle, rate = 6 + 2 * axis, 7 + 2 * axis
+        jump = xr[angle] - (previous[angle] + dt * previous[rate])
+        if angle == YAW:
+            jump = wrap_angle(jump)
+        if abs(jump) > JUMP_THRESHOLDS[angle]:
+            xp[angle] -= jump
+        jump = xr[rate] - previous[rate]
+        if abs(jump) > JUMP_THRESHOLDS[rate]:
+            xp[rate] -= jump
 
 
 @kernel(parallel=True)

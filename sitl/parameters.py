@@ -81,6 +81,10 @@ class ParameterTable:
             return Parameter(name, False, lo, hi, lambda: getattr(p, attr),
                              lambda v: setattr(p, attr, float(v)), text)
 
+        def integer(name: str, attr: str, lo: int, hi: int, text: str) -> Parameter:
+            return Parameter(name, True, lo, hi, lambda: float(getattr(p, attr)),
+                             lambda v: setattr(p, attr, int(v)), text)
+
         flight = [
             ("BIC_TOL_POS", "position_m", 0.005, 10.0, "flight LQR: position tolerance [m] (Bryson)"),
             ("BIC_TOL_VEL", "velocity_m_s", 0.01, 20.0, "flight LQR: velocity tolerance [m/s]"),
@@ -110,6 +114,12 @@ class ParameterTable:
             field("COM_DISARM_LAND", "disarm_land_s", 0.0, 60.0, "auto-disarm delay after landing [s]"),
             field("COM_DISARM_PRFLT", "disarm_preflight_s", 0.0, 600.0, "auto-disarm without takeoff [s]"),
             field("COM_OF_LOSS_T", "offboard_loss_s", 0.1, 60.0, "offboard setpoint-loss timeout [s]"),
+            integer("NAV_DLL_ACT", "gcs_loss_action", 0, 3, "GCS link loss: 0 off, 1 hold then land, 2 RTL, 3 land"),
+            integer("COM_DL_LOSS_T", "gcs_loss_s", 1, 300, "GCS link-loss timeout [s]"),
+            field("BIC_DLL_LAND_T", "gcs_loss_land_s", 0.0, 600.0, "GCS link loss: hold this long, then land [s]"),
+            integer("GF_ACTION", "fence_action", 0, 5, "geofence breach: 0 none, 1 warn, 2 hold, 3 RTL, 4/5 land"),
+            field("GF_MAX_HOR_DIST", "fence_max_radius_m", 0.0, 10_000.0, "geofence radius from home [m], 0 off"),
+            field("GF_MAX_VER_DIST", "fence_max_altitude_m", 0.0, 10_000.0, "geofence ceiling above home [m], 0 off"),
             Parameter("MAV_SYS_ID", True, 1, 255, lambda: float(self._sysid), self._set_sysid,
                       "system id (takes effect at the next start)"),
             Parameter("BIC_PAYLOAD", True, 0, 1, lambda: float(ap.vehicle.payload.attached),

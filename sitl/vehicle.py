@@ -14,7 +14,7 @@ from .controller import CF_DEVIATION, CF_ESTIMATOR, REF_SIZE, ControllerDesign, 
 from .dynamics import FLAG_CRASHED, FLAG_LANDED, P_THRUST_MAX, plant_row, rk4_step
 from .frames import N_INPUTS, N_STATES
 from .jit import kernel
-from .loop import BUFFER_ROWS, closed_loop_step
+from .loop import B_PREV_ACC, BUFFER_ROWS, HAS_PREVIOUS, closed_loop_step
 from .params import Payload, SimConfig, with_payload
 from .sensors import rng_states
 
@@ -28,6 +28,10 @@ def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work):
         if contact & FLAG_CRASHED:
             break
     return contact
+
+
+ESTIMATE_LIMITS = np.array([1e5, 200.0, 1e5, 200.0, 1e5, 200.0, 2 * np.pi, 200.0, 2 * np.pi, 200.0, 1e3, 200.0])
+"""Bounds of a sane estimate (NED position [m], velocity [m/s], angles [rad], rates [rad/s])."""
 
 
 class Vehicle:
@@ -63,6 +67,11 @@ class Vehicle:
         self.status = FLAG_LANDED
         self.armed = False
         self.ticks = 0
+        self.estimator_faults = 0
+        """Times the estimate was found non-finite or absurd and replaced by dead reckoning."""
+        self._last_good = np.zeros(N_STATES)
+        self._abs = np.zeros(N_STATES)
+        self._within = np.zeros(N_STATES, dtype=bool)
 
     def warm_up(self) -> None:
         """Compile (or load from the cache) every kernel a flight needs, on scratch copies of the state.
@@ -111,10 +120,29 @@ class Vehicle:
         self._zi[:] = 0.0
         self.armed = True
 
-    def _align_estimator(self) -> None:
+    def _align_estimator(self, on: np.ndarray | None = None) -> None:
+        """Restart the estimator's state at ``on`` (the true state by default, as at arming)."""
         cflags = self._arrays[3]
         deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
-        self._xp[:] = self.x - self.reference if deviation else self.x
+        state = self.x if on is None else on
+        self._xp[:] = state - self.reference if deviation else state
+        self._last_good[:] = state
+        self._buf[B_PREV_ACC, HAS_PREVIOUS] = 0.0  # no reference jump to account for before the next tick
+
+    def _estimate_is_sane(self) -> bool:
+        """Finite and within :data:`ESTIMATE_LIMITS` (no allocation: this runs every tick)."""
+        np.abs(self.estimate, out=self._abs)
+        np.less_equal(self._abs, ESTIMATE_LIMITS, out=self._within)
+        return bool(self._within.all())
+
+    def _dead_reckon(self) -> None:
+        """Replace a broken estimate by the last good one carried forward by its velocities; restart the filter."""
+        self.estimator_faults += 1
+        self.estimate[:] = self._last_good
+        dt = self.config.timing.control_dt_s
+        for position, velocity in ((0, 1), (2, 3), (4, 5), (6, 7), (8, 9), (10, 11)):
+            self.estimate[position] += self.estimate[velocity] * dt
+        self._align_estimator(self.estimate.copy())
 
     def disarm(self) -> None:
         """Stop the motors."""
@@ -160,6 +188,10 @@ class Vehicle:
                                            np.asarray(reference, float), substeps, dt_phys, self.x, self._xp,
                                            self._zi, self._tilt, self._rng, 0, self.status, self._buf,
                                            self.estimate, self.reference, self.u_commanded, self.u_applied)
+            if self._estimate_is_sane():
+                self._last_good[:] = self.estimate
+            else:
+                self._dead_reckon()
         elif not self.crashed:
             self.status = motors_off_step(self.x, self._plant, substeps, dt_phys, self._zero_u,
                                           self._zero_disturbance, self._buf[-5:])

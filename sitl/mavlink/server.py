@@ -5,7 +5,7 @@ link the request came on; streams go to every link's remote and peers. Stream pe
 log of a run is the same at any speed-up); the heartbeat is also sent at least once a second of wall
 time, so that clients never see a silent vehicle while the simulation is slow or paused.
 
-Not yet served (later work): failsafes on GCS link loss, geofence.
+Ground stations' heartbeats (MAV_TYPE_GCS) feed the link-loss failsafe (:mod:`sitl.failsafe`).
 """
 
 from __future__ import annotations
@@ -126,7 +126,10 @@ class VehicleServer:
     def handle(self, msg, link: UdpLink, addr: tuple[str, int]) -> None:
         """Dispatch one received message."""
         kind = msg.get_type()
-        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+        if kind == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                self.autopilot.failsafes.gcs_heartbeat()
+        elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._addressed_to_us(msg):
                 self._command(msg, link, addr)
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
@@ -266,11 +269,12 @@ class VehicleServer:
         self._broadcast(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
 
     def flush_messages(self) -> None:
-        """Send the autopilot's new announcements as STATUSTEXT."""
-        messages = self.autopilot.messages
-        for text in messages[self._messages_sent:]:
-            self._statustext(text)
-        self._messages_sent = len(messages)
+        """Send the autopilot's new announcements as STATUSTEXT, with their severities."""
+        ap = self.autopilot
+        for text, severity in zip(ap.messages[self._messages_sent:], ap.severities[self._messages_sent:],
+                                  strict=True):
+            self._statustext(text, severity)
+        self._messages_sent = len(ap.messages)
 
     def heartbeat_if_changed(self) -> None:
         """A mode or arming change goes out in a heartbeat at once (contract section 4)."""

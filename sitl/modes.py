@@ -1,0 +1,51 @@
+"""Flight modes (PX4 numbering), landed states and mission states, shared by the autopilot and its failsafes."""
+
+from __future__ import annotations
+
+from enum import Enum, IntEnum
+
+
+class Mode(Enum):
+    """Flight modes, with their PX4 (main, sub) custom-mode numbers."""
+
+    POSITION = (3, 0)
+    TAKEOFF = (4, 2)
+    HOLD = (4, 3)
+    MISSION = (4, 4)
+    RTL = (4, 5)
+    LAND = (4, 6)
+    OFFBOARD = (6, 0)
+
+    @property
+    def custom_mode(self) -> int:
+        """PX4 ``custom_mode`` of the heartbeat: ``(main << 16) | (sub << 24)``."""
+        main, sub = self.value
+        return (main << 16) | (sub << 24)
+
+    @classmethod
+    def from_px4(cls, main: int, sub: int) -> Mode | None:
+        """The mode for a DO_SET_MODE (main, sub) pair; the sub mode matters only for main mode 4."""
+        for mode in cls:
+            m, s = mode.value
+            if m == main and (m != 4 or s == sub):
+                return mode
+        return None
+
+
+class LandedState(IntEnum):
+    """MAV_LANDED_STATE."""
+
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class MissionState(IntEnum):
+    """MISSION_STATE of MISSION_CURRENT."""
+
+    NO_MISSION = 1
+    NOT_STARTED = 2
+    ACTIVE = 3
+    PAUSED = 4
+    COMPLETE = 5

@@ -1,0 +1,57 @@
+"""Fuzzing the vehicle's MAVLink input in-process (bounded here; `bicopter-fuzz` runs the long campaign)."""
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from sitl.fuzz import KINDS, DatagramFuzzer, FuzzHarness, run_campaign
+from sitl.mavlink.link import parse_datagram
+
+
+@pytest.fixture(scope="module")
+def harness():
+    h = FuzzHarness(instance=42, seed=1)
+    for _ in range(10):
+        h.step()
+    yield h
+    h.close()
+
+
+def check(h: FuzzHarness) -> None:
+    assert not h.report.faults, h.report.faults[:3]
+    assert not h.report.state_changes, h.report.state_changes[:3]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(kind=st.sampled_from(KINDS), seed=st.integers(0, 2**32 - 1))
+def test_generated_datagrams_never_raise_and_stray_ones_change_nothing(harness, kind, seed):
+    harness.feed(DatagramFuzzer(harness.sysid, seed).datagram(kind), kind)
+    harness.step()
+    check(harness)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.binary(max_size=600))
+def test_arbitrary_bytes_never_raise_and_change_nothing(harness, data):
+    harness.feed(data, "random_bytes")
+    check(harness)
+
+
+def test_the_generator_makes_what_it_says():
+    fuzzer = DatagramFuzzer(sysid=1, seed=3)
+    for kind in ("foreign", "addressed"):
+        messages = [parse_datagram(fuzzer.datagram(kind))[0] for _ in range(200)]
+        assert all(m.get_type() != "BAD_DATA" for m in messages)
+        targeted = [m for m in messages if hasattr(m, "target_system")]
+        assert len({m.get_type() for m in messages}) > 30 and len(targeted) > 50
+        ours = [m.target_system in (0, 1) for m in targeted]
+        assert all(ours) if kind == "addressed" else not any(ours)
+    for kind in ("truncated", "bad_crc", "corrupted"):
+        parsed = [m for _ in range(200) for m in parse_datagram(fuzzer.datagram(kind))]
+        assert all(m.get_type() == "BAD_DATA" for m in parsed)
+
+
+def test_a_short_campaign_finds_nothing():
+    report = run_campaign(7000, seed=5, instance=43)
+    assert report.ok and report.datagrams == 7000 and set(report.by_kind) == set(KINDS)
+    assert report.heartbeats > 0
