@@ -290,7 +290,7 @@ class VehicleServer:
         last_dropped, last_time = self._signing_reported
         if dropped != last_dropped and self.autopilot.t_s - last_time >= SIGNING_REPORT_S:
             self._signing_reported = (dropped, self.autopilot.t_s)
-            self._statustext(self.signing.summary(), mavlink.MAV_SEVERITY_WARNING)
+            self._statustext(self.signing.status_text(), mavlink.MAV_SEVERITY_WARNING)
 
     def _send_heartbeat(self) -> None:
         self._broadcast(self._build("HEARTBEAT"))

@@ -87,5 +87,11 @@ class SigningPolicy:
         return True
 
     def summary(self) -> str:
+        """For the log: everything counted."""
         c = self.counters
         return f"Signing: {c.accepted} ok, dropped {c.unsigned} unsigned {c.bad_signature} bad {c.replayed} replay"
+
+    def status_text(self) -> str:
+        """For a STATUSTEXT (50 characters): the drops by reason."""
+        c = self.counters
+        return f"Sign drops: {c.unsigned} unsigned {c.bad_signature} key {c.replayed} replay"[:50]

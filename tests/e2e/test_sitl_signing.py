@@ -46,6 +46,6 @@ def test_signing_gates_every_command(start_sitl):
         client.conn.mav.signing.timestamp -= 10**6
         client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0)
         assert no_ack(client, 0.4) and armed(client)  # well inside the 10 s (sim) pre-flight auto-disarm
-        client.wait("STATUSTEXT", lambda x: x.text.startswith("Signing:"), timeout=15)
+        client.wait("STATUSTEXT", lambda x: x.text.startswith("Sign drops:"), timeout=15)
     finally:
         client.conn.close()

@@ -1,0 +1,149 @@
+"""A real vehicle process under hostile input, lossy links and intruders."""
+
+import hashlib
+import os
+import socket
+import threading
+import time
+
+import pytest
+from mavclient import API_PORT, INSTANCE, SYSID, Client
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as v2
+
+from sitl.fuzz import KINDS, DatagramFuzzer
+
+m = mavutil.mavlink
+
+
+class HeartbeatWatch:
+    """Listens where the vehicle's API link sends (its fixed remote) and records heartbeat wall times."""
+
+    def __init__(self):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 14540 + INSTANCE))
+        self.sock.settimeout(0.1)
+        self.times: list[float] = []
+        self.modes: list[int] = []
+        self.running = True
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        parser = m.MAVLink(None)
+        while self.running:
+            try:
+                data = self.sock.recv(65535)
+            except OSError:
+                continue
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_type() == "HEARTBEAT":
+                    self.times.append(time.monotonic())
+                    self.modes.append(msg.custom_mode | (msg.base_mode & 128))
+
+    def max_gap(self, since: float) -> float:
+        times = [t for t in self.times if t >= since]
+        return max((b - a for a, b in zip(times, times[1:], strict=False)), default=float("inf"))
+
+    def close(self):
+        self.running = False
+        self.thread.join()
+        self.sock.close()
+
+
+def test_fuzzing_a_running_vehicle(start_sitl):
+    start_sitl()
+    watch = HeartbeatWatch()
+    try:
+        deadline = time.monotonic() + 20
+        while not watch.times and time.monotonic() < deadline:
+            time.sleep(0.1)
+        start = time.monotonic()
+        fuzzer = DatagramFuzzer(SYSID, seed=11)
+        sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        stray = [k for k in KINDS if k != "addressed"]
+        sent = 0
+        while time.monotonic() - start < 4.0:
+            sender.sendto(fuzzer.datagram(stray[sent % len(stray)]), ("127.0.0.1", API_PORT))
+            sent += 1
+        time.sleep(1.2)
+        assert sent > 5000
+        assert watch.max_gap(start) <= 1.5
+        assert set(watch.modes[-3:]) == {(4 << 16) | (3 << 24)}  # still Hold, disarmed
+        client = Client()
+        client.conn.mav.param_request_read_send(SYSID, 1, b"MIS_TAKEOFF_ALT", -1)
+        assert client.wait("PARAM_VALUE").param_value == pytest.approx(2.5)
+        client.conn.mav.mission_request_list_send(SYSID, 1, 0)
+        assert client.wait("MISSION_COUNT").count == 0
+        # Addressed random traffic may change things, but never stops the vehicle.
+        start = time.monotonic()
+        while time.monotonic() - start < 2.0:
+            sender.sendto(fuzzer.datagram("addressed"), ("127.0.0.1", API_PORT))
+        time.sleep(1.2)
+        assert watch.max_gap(start) <= 1.5
+        client.conn.mav.param_request_read_send(SYSID, 1, b"MAV_SYS_ID", -1)
+        assert client.wait("PARAM_VALUE") is not None
+        sender.close()
+    finally:
+        watch.close()
+
+
+def test_ten_thousand_intruder_commands_do_nothing_and_signed_ones_all_work(start_sitl):
+    start_sitl("--signing-passphrase", "hunter2")
+    key = hashlib.sha256(b"hunter2").digest()
+    # MAVLink 2 from the first frame: mavutil otherwise starts in MAVLink 1 (unsigned) and, when it
+    # switches, replaces its encoder and forgets the signing key.
+    os.environ["MAVLINK20"] = "1"
+    mavutil.set_dialect(mavutil.current_dialect)
+    good = Client(source_system=250)
+    good.conn.setup_signing(key, sign_outgoing=True, link_id=0)
+    good.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID, timeout=30)
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    # A signed ARM of the good client's stream, sent once (it arms), then disarmed: the replays of it later
+    # carry a timestamp the vehicle has seen.
+    recorder = v2.MAVLink(None, srcSystem=250, srcComponent=190)
+    recorder.signing.secret_key, recorder.signing.sign_outgoing, recorder.signing.link_id = key, True, 0
+    recorder.signing.timestamp = good.conn.mav.signing.timestamp + 1
+    replay = v2.MAVLink_command_long_message(SYSID, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
+                                            0).pack(recorder)
+    good.conn.mav.signing.timestamp += 100
+    sender.sendto(replay, ("127.0.0.1", API_PORT))
+    good.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID and msg.base_mode & 128)
+    good.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    good.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID and not msg.base_mode & 128)
+    unsigned = v2.MAVLink(None, srcSystem=251, srcComponent=190)
+    wrong = v2.MAVLink(None, srcSystem=252, srcComponent=190)
+    wrong.signing.secret_key, wrong.signing.sign_outgoing = hashlib.sha256(b"guess").digest(), True
+    wrong.signing.timestamp = 1
+    for i in range(10_002):
+        kind = i % 3
+        if kind == 2:
+            data = replay
+        else:
+            encoder = unsigned if kind == 0 else wrong
+            data = v2.MAVLink_command_long_message(SYSID, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
+                                                  0).pack(encoder)
+            encoder.seq = (encoder.seq + 1) % 256
+        sender.sendto(data, ("127.0.0.1", API_PORT))
+        if i % 50 == 0:
+            time.sleep(0.005)  # let the vehicle keep up: drops must be its decision, not the socket's
+
+    def counts(msg) -> dict:
+        words = msg.text.split()  # "Sign drops: U unsigned K key R replay"
+        return {word: int(n) for n, word in zip(words[2::2], words[3::2], strict=False)}
+
+    # The vehicle reports its drops (at most every 10 s of sim time); the last report has them all.
+    report = good.wait("STATUSTEXT", lambda msg: msg.text.startswith("Sign drops:")
+                       and sum(counts(msg).values()) == 10_002, timeout=30)
+    assert counts(report) == {"unsigned": 3334, "key": 3334, "replay": 3334}, report.text
+    heartbeat = good.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)
+    assert not heartbeat.base_mode & 128  # nothing armed it
+    # Signed commands all take effect: arm and disarm 20 times.
+    for _ in range(20):
+        good.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert good.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+        good.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID and msg.base_mode & 128)
+        good.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        assert good.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+        good.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID and not msg.base_mode & 128)
+    sender.close()
