@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.flightmodes import LandedState, Mode
 from sitl.geo import Home
 from sitl.mavlink.params import decode_value, encode_value
+from sitl.mavlink.retry import RetryTimer
 from sitl.mission import MissionItem
 
 from .link import GcsLink
@@ -31,8 +32,8 @@ HEARTBEAT_VEHICLE_PERIOD_S = 0.5
 """Also heartbeat every half second of the vehicle's time: its link-loss failsafe counts sim time."""
 ACK_TIMEOUT_S = 1.0
 RETRIES = 5
-MISSION_TIMEOUT_S = 1.5
-MISSION_RETRIES = 10
+MISSION_RETRIES = 25
+PARAM_BURST = 10
 SILENCE_S = 10.0
 MODE_REPORT_S = 3.0
 INBOX_SIZE = 512
@@ -104,6 +105,8 @@ class VehicleSession:
         self._next_heartbeat = 0.0
         self._heartbeat_vehicle_s = 0.0
         self._inbox: deque[mavlink.MAVLink_message] = deque(maxlen=INBOX_SIZE)
+        self.retry = RetryTimer()
+        """Round-trip-based timeout of the mission and parameter-list protocols."""
 
     # ---------------------------------------------------------------- receiving
     def pump(self, timeout_s: float = 0.0) -> list[mavlink.MAVLink_message]:
@@ -208,6 +211,7 @@ class VehicleSession:
     # ---------------------------------------------------------------- commands
     def command(self, command: int, *params: float, what: str = "") -> None:
         """COMMAND_LONG with retries (confirmation counter incremented, as MAVSDK); raise unless ACCEPTED."""
+        self._inbox.clear()  # late or duplicated replies to an earlier request must not answer this one
         p = (list(params) + [0.0] * 7)[:7]
         name = what or (mavlink.enums["MAV_CMD"][command].name if command in mavlink.enums["MAV_CMD"] else str(command))
         texts_before = len(self.state.statustexts)
@@ -251,6 +255,7 @@ class VehicleSession:
     # ---------------------------------------------------------------- parameters
     def get_param(self, name: str) -> tuple[float, int]:
         """PARAM_REQUEST_READ by name with retries; returns (value, MAV_PARAM_TYPE), INT32 decoded byte-wise."""
+        self._inbox.clear()  # late or duplicated replies to an earlier request must not answer this one
         for _ in range(RETRIES):
             self.link.send(mavlink.MAVLink_param_request_read_message(self.state.sysid, 1, name.encode(), -1))
             reply = self._await(lambda m: m.get_type() in ("PARAM_VALUE", "PARAM_ERROR") and _param_id(m) == name,
@@ -284,24 +289,61 @@ class VehicleSession:
             return held
         raise GcsError(f"parameter {name}: no answer after {RETRIES} tries")
 
+    def list_params(self) -> dict[str, float]:
+        """PARAM_REQUEST_LIST, then PARAM_REQUEST_READ by index for whatever the stream missed (retries).
+
+        Returns every parameter by name (INT32 decoded byte-wise), as QGroundControl collects them.
+        """
+        self._inbox.clear()
+        values: dict[int, tuple[str, float]] = {}
+        count = None
+        self.link.send(mavlink.MAVLink_param_request_list_message(self.state.sysid, 1))
+        quiet_since = time.monotonic()
+        while count is None or len(values) < count:
+            reply = self._await(lambda m: m.get_type() == "PARAM_VALUE", self.retry.timeout_s)
+            if reply is not None:
+                count = reply.param_count
+                if 0 <= reply.param_index < count and reply.param_index not in values:
+                    values[reply.param_index] = (_param_id(reply), decode_value(reply.param_value,
+                                                                                reply.param_type in INTEGER_TYPES))
+                    quiet_since = time.monotonic()
+                continue
+            if time.monotonic() - quiet_since > self.retry.timeout_s * MISSION_RETRIES:
+                raise GcsError(f"parameter list: {len(values)} of {count or '?'} after {MISSION_RETRIES} tries")
+            if count is None:
+                self.link.send(mavlink.MAVLink_param_request_list_message(self.state.sysid, 1))
+                continue
+            for index in [i for i in range(count) if i not in values][:PARAM_BURST]:
+                self.link.send(mavlink.MAVLink_param_request_read_message(self.state.sysid, 1, b"", index))
+        return dict(values.values())
+
     # ---------------------------------------------------------------- missions
     def upload_mission(self, items: list[MissionItem], mission_type: int = 0) -> None:
-        """MISSION_COUNT, then each item as the vehicle asks, until MISSION_ACK; retries on silence."""
+        """MISSION_COUNT, then each item as the vehicle asks, until MISSION_ACK.
+
+        The vehicle drives the transfer and re-asks for what it lost; on a silence longer than the
+        measured round trip allows, we re-send our last message (the count, or the last item, whose
+        ACK may be what was lost).
+        """
+        self._inbox.clear()
         sysid = self.state.sysid
-        count = mavlink.MAVLink_mission_count_message(sysid, 1, len(items), mission_type)
-        self.link.send(count)
+        last = mavlink.MAVLink_mission_count_message(sysid, 1, len(items), mission_type)
+        self.link.send(last)
+        sent_at, resent = time.monotonic(), False
         sent_any = False
         misses = 0
         while True:
             reply = self._await(lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
-                                and m.mission_type == mission_type, MISSION_TIMEOUT_S)
+                                and m.mission_type == mission_type, 2 * self.retry.timeout_s)
             if reply is None:
                 misses += 1
                 if misses > MISSION_RETRIES:
                     raise GcsError(f"mission upload: the vehicle stopped answering ({len(items)} items)")
-                if not sent_any:
-                    self.link.send(count)
+                self.link.send(last)
+                resent = True
                 continue
+            if not resent:
+                self.retry.sample(time.monotonic() - sent_at)
             misses = 0
             if reply.get_type() == "MISSION_ACK":
                 if reply.type == mavlink.MAV_MISSION_ACCEPTED:
@@ -313,34 +355,36 @@ class VehicleSession:
             if not 0 <= reply.seq < len(items):
                 raise GcsError(f"mission upload: the vehicle asked for item {reply.seq} of {len(items)}")
             sent_any = True
-            self.link.send(_item_message(items[reply.seq], sysid))
+            last = _item_message(items[reply.seq], sysid)
+            self.link.send(last)
+            sent_at, resent = time.monotonic(), False
+
+    def _exchange(self, request, match: Callable, what: str):
+        """Send ``request`` until a reply ``match`` accepts arrives (timeouts from the measured round trip)."""
+        for attempt in range(MISSION_RETRIES):
+            self.link.send(request)
+            sent_at = time.monotonic()
+            reply = self._await(match, self.retry.timeout_s)
+            if reply is not None:
+                if attempt == 0:
+                    self.retry.sample(time.monotonic() - sent_at)
+                return reply
+        raise GcsError(f"{what}: no answer after {MISSION_RETRIES} tries")
 
     def download_mission(self, mission_type: int = 0) -> list[MissionItem]:
         """MISSION_REQUEST_LIST, then every item by MISSION_REQUEST_INT, with retries; ACKs at the end."""
+        self._inbox.clear()
         sysid = self.state.sysid
-        count = None
-        for _ in range(MISSION_RETRIES):
-            self.link.send(mavlink.MAVLink_mission_request_list_message(sysid, 1, mission_type))
-            count = self._await(lambda m: m.get_type() == "MISSION_COUNT" and m.mission_type == mission_type,
-                                MISSION_TIMEOUT_S)
-            if count is not None:
-                break
-        if count is None:
-            raise GcsError("mission download: no MISSION_COUNT from the vehicle")
+        count = self._exchange(mavlink.MAVLink_mission_request_list_message(sysid, 1, mission_type),
+                               lambda m: m.get_type() == "MISSION_COUNT" and m.mission_type == mission_type,
+                               "mission download")
         items: list[MissionItem] = []
-        while len(items) < count.count:
-            seq = len(items)
-            for _ in range(MISSION_RETRIES):
-                self.link.send(mavlink.MAVLink_mission_request_int_message(sysid, 1, seq, mission_type))
-                msg = self._await(lambda m, seq=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq
-                                  and m.mission_type == mission_type, MISSION_TIMEOUT_S)
-                if msg is not None:
-                    items.append(MissionItem(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue,
-                                             msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z,
-                                             msg.mission_type))
-                    break
-            else:
-                raise GcsError(f"mission download: item {seq} of {count.count} never arrived")
+        for seq in range(count.count):
+            msg = self._exchange(mavlink.MAVLink_mission_request_int_message(sysid, 1, seq, mission_type),
+                                 lambda m, seq=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq
+                                 and m.mission_type == mission_type, f"mission download: item {seq} of {count.count}")
+            items.append(MissionItem(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1,
+                                     msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z, msg.mission_type))
         self.link.send(mavlink.MAVLink_mission_ack_message(sysid, 1, mavlink.MAV_MISSION_ACCEPTED, mission_type))
         return items
 

@@ -1,11 +1,13 @@
 """The MAVLink mission protocol (MISSION_INT), vehicle side (contract section 10).
 
 Upload: MISSION_COUNT starts a transfer with its sender; the vehicle asks for each item with
-MISSION_REQUEST_INT (never the deprecated MISSION_REQUEST), re-asks after 0.5 s of wall time, gives up
-after five tries, and replaces the stored mission only when the last item arrived and validated, all or
-nothing. A repeated last item after completion gets the same ACK again. Download: MISSION_COUNT, then
-items on request, bit-identical to the upload. Fence and rally lists are stored and served the same way
-(not executed). Progress goes out as MISSION_CURRENT (at once on every change) and MISSION_ITEM_REACHED.
+MISSION_REQUEST_INT (never the deprecated MISSION_REQUEST), re-asks when an answer is later than the
+measured round trip allows (:class:`~sitl.mavlink.retry.RetryTimer`: 20 ms on loopback, up to 1.5 s),
+gives up after 25 tries (enough for 30 % loss each way), and replaces the stored mission only when the
+last item arrived and validated, all or nothing. A repeated last item after completion gets the same
+ACK again. Download: MISSION_COUNT, then items on request, bit-identical to the upload. Fence and
+rally lists are stored and served the same way (not executed). Progress goes out as MISSION_CURRENT
+(at once on every change) and MISSION_ITEM_REACHED.
 """
 
 from __future__ import annotations
@@ -28,9 +30,9 @@ from ..mission import (
     validate,
 )
 from .link import UdpLink
+from .retry import RetryTimer
 
-RETRY_S = 0.5
-MAX_TRIES = 5
+MAX_TRIES = 25
 MISSION, FENCE, RALLY = 0, 1, 2
 
 
@@ -59,6 +61,7 @@ class MissionService:
         self._finished: tuple[int, int, int, int] | None = None  # (sysid, compid, type, last seq) of the last upload
         self._reported: tuple | None = None
         self._reached_sent = 0
+        self.retry = RetryTimer()
 
     def items(self, mission_type: int) -> list[MissionItem]:
         return self.autopilot.mission if mission_type == MISSION else self.stores[mission_type]
@@ -120,6 +123,8 @@ class MissionService:
         if msg.seq != len(up.items):
             self._request_next()
             return
+        if up.tries == 1:
+            self.retry.sample(self._now() - up.asked_at)
         item = _from_message(msg)
         result = validate(item)
         if result != ACCEPTED:
@@ -160,9 +165,9 @@ class MissionService:
 
     # ---------------------------------------------------------------- time
     def service(self) -> None:
-        """Re-request an item after a silent 0.5 s; give up after five tries (wall clock)."""
+        """Re-request an item when its answer is overdue; give up after :data:`MAX_TRIES` (wall clock)."""
         up = self._upload
-        if up is None or self._now() - up.asked_at < RETRY_S:
+        if up is None or self._now() - up.asked_at < self.retry.timeout_s:
             return
         if up.tries >= MAX_TRIES:
             self._upload = None

@@ -1,0 +1,104 @@
+"""The mission, parameter and command protocols over a lossy link (tests/lossy_proxy.py).
+
+BICOPTER_LOSSY_TRIALS sets the number of 100-item mission round trips (default 5 here; the README's
+campaign runs 100).
+"""
+
+import os
+import time
+
+import pytest
+from lossy_proxy import Impairment, LossyProxy
+from mavclient import API_PORT, SYSID, Client
+from pymavlink import mavutil
+
+from gcs_tools.link import GcsLink
+from gcs_tools.session import VehicleSession
+from sitl.mission import MissionItem
+
+m = mavutil.mavlink
+TRIALS = int(os.environ.get("BICOPTER_LOSSY_TRIALS", "5"))
+
+
+def hundred_items(trial: int) -> list[MissionItem]:
+    """100 waypoints, different in every trial (values exact in float32, so the round trip is exact)."""
+    return [MissionItem(i, 6, 16, int(i == 0), 1, 0.25 * (i % 4), 0.5, 0.0, 0.0, 473977420 + 10 * i + trial,
+                        85455940 + 7 * i, 2.0 + 0.125 * (i % 8)) for i in range(100)]
+
+
+@pytest.fixture
+def lossy_session(start_sitl, request):
+    start_sitl()
+    uplink, downlink = request.param
+    proxy = LossyProxy(API_PORT, uplink, downlink, seed=7)
+    link = GcsLink(f"udpout:127.0.0.1:{proxy.port}")
+    session = VehicleSession(link)
+    session.wait_for_vehicle(60)
+    yield session, proxy
+    link.close()
+    proxy.close()
+
+
+THIRTY_PERCENT = (Impairment(loss=0.3), Impairment(loss=0.3))
+EVERYTHING = (Impairment(loss=0.1, duplicate=0.1, reorder=0.1, delay_s=(0.0, 0.005)),
+              Impairment(loss=0.1, duplicate=0.1, reorder=0.1, delay_s=(0.0, 0.005)))
+
+
+@pytest.mark.parametrize("lossy_session", [THIRTY_PERCENT], indirect=True)
+def test_100_item_missions_round_trip_at_30_percent_loss_each_way(lossy_session):
+    session, proxy = lossy_session
+    durations = []
+    for trial in range(TRIALS):
+        items = hundred_items(trial)
+        start = time.monotonic()
+        session.upload_mission(items)
+        assert session.download_mission() == items
+        durations.append(time.monotonic() - start)
+    up, down = proxy.stats["up"], proxy.stats["down"]
+    assert up.dropped > 0.25 * up.received and down.dropped > 0.25 * down.received
+    print(f"\n{TRIALS} of {TRIALS} round trips of 100 items at 30 % loss each way, "
+          f"{sum(durations) / len(durations):.1f} s each (max {max(durations):.1f} s); "
+          f"round-trip timeout now {session.retry.timeout_s * 1000:.0f} ms")
+
+
+@pytest.mark.parametrize("lossy_session", [EVERYTHING], indirect=True)
+def test_missions_survive_duplicates_reordering_and_delay(lossy_session):
+    session, proxy = lossy_session
+    for trial in range(3):
+        items = hundred_items(trial)
+        session.upload_mission(items)
+        assert session.download_mission() == items
+    assert all(proxy.stats[d].duplicated and proxy.stats[d].reordered for d in ("up", "down"))
+
+
+@pytest.mark.parametrize("lossy_session", [THIRTY_PERCENT], indirect=True)
+def test_parameter_list_completes_at_30_percent_loss(lossy_session):
+    session, _ = lossy_session
+    lossy = session.list_params()
+    direct = VehicleSession(GcsLink(f"udpout:127.0.0.1:{API_PORT}"))
+    direct.wait_for_vehicle(30)
+    assert lossy == direct.list_params() and len(lossy) > 30
+    direct.link.close()
+
+
+@pytest.mark.parametrize("lossy_session", [THIRTY_PERCENT], indirect=True)
+def test_retried_commands_take_effect_once(lossy_session):
+    session, _ = lossy_session
+    session.arm()
+    session.wait_until(lambda st: st.armed, "armed", 5.0)
+    session.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0, what="disarm")
+    session.wait_until(lambda st: not st.armed, "disarmed", 5.0)
+
+
+def test_each_command_gets_exactly_one_ack(sitl_process):
+    client = Client()
+    client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID, timeout=30)
+    for i in range(100):
+        client.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAVLINK_MSG_ID_ATTITUDE, 50_000 + i)
+    acks = 0
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        ack = client.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.1)
+        if ack is not None and ack.command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
+            acks += 1
+    assert acks == 100
