@@ -225,3 +225,41 @@ def demo_main(argv: list[str] | None = None) -> int:
         print("bicopter-demo: interrupted", file=sys.stderr)
         return 130
 
+
+
+def soak_main(argv: list[str] | None = None) -> int:
+    """Entry point of `bicopter-soak`."""
+    parser = argparse.ArgumentParser(
+        prog="bicopter-soak",
+        description="Fly a waypoint mission again and again on a fast vehicle with a logger attached, for hours of "
+                    "sim time; report memory growth, clock drift and heartbeat gaps (a long run, not for CI).")
+    parser.add_argument("--sim-hours", type=_positive, default=10.0, help="(default: %(default)s)")
+    parser.add_argument("--speedup", type=_positive, default=20.0, help="(default: %(default)s)")
+    parser.add_argument("--instance", type=int, default=20, help="vehicle instance (default: %(default)s)")
+    parser.add_argument("--out", type=Path, default=Path("soak-output"), metavar="DIR", help="(default: %(default)s)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    args = parser.parse_args(argv)
+    from .session import GcsError
+    from .soak import run_soak
+    from .tlog import TlogError
+
+    try:
+        report = run_soak(args.out, args.sim_hours, args.speedup, args.instance, _stamp(time.monotonic()))
+    except (GcsError, TlogError, OSError) as exc:
+        print(f"bicopter-soak: {exc}", file=sys.stderr)
+        return 1
+    from sitl.tables import text_table
+
+    print(text_table(["figure", "value"], [
+        ["sim hours / wall hours", f"{report['sim_hours']:.2f} / {report['wall_hours']:.2f}"],
+        ["missions flown", report["missions"]],
+        ["vehicle RSS first / last [MB]", f"{report['rss_first_mb']:.1f} / {report['rss_last_mb']:.1f}"],
+        ["vehicle RSS growth [MB]", f"{report['rss_growth_mb']:.2f}"],
+        ["clock behind speed-up x wall, max / last [s]",
+         f"{report['clock_behind_max_s']:.3f} / {report['clock_behind_last_s']:.3f}"],
+        ["heartbeats logged", report["heartbeats"]],
+        ["longest heartbeat gap, wall [s]", f"{report['max_wall_gap_s']:.2f}"],
+        ["longest heartbeat gap, vehicle clock [s]", f"{report['max_sim_gap_s']:.2f}"],
+    ]))
+    ok = report["rss_growth_mb"] <= 10 and report["max_wall_gap_s"] <= 1.5
+    return 0 if ok else 1

@@ -22,7 +22,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -69,7 +69,8 @@ class FlightResult:
     sim_elapsed_s: float
     tracking_window_s: tuple[float, float] | None
     steady_from_s: float | None
-    messages: dict = field(default_factory=dict)
+    end_time_s: float
+    """The vehicle's clock when the flight ended (disarmed)."""
 
 
 class Flight:
@@ -105,7 +106,8 @@ class Flight:
             self._fly_offboard()
         self._wait_disarmed()
         self._restore_rates()
-        return FlightResult(self.plan.name, True, s.state.time_boot_s - start, self._window, self._steady_from)
+        return FlightResult(self.plan.name, True, s.state.time_boot_s - start, self._window, self._steady_from,
+                            s.state.time_boot_s)
 
     def _configure(self) -> None:
         s = self.session
