@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from autopilot_helpers import run_for, run_until
+from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.failsafe import SEVERITY_CRITICAL
 from sitl.flightmodes import Autopilot, LandedState, Mode
@@ -193,3 +194,24 @@ def test_failsafe_timings_are_the_same_at_any_speedup():
     assert lockstep == paced
     assert lockstep[0] * 0.004 == pytest.approx(5.0 + 10.0, abs=0.01)  # last heartbeat at 5 s
     assert (lockstep[1] - lockstep[0]) * 0.004 == pytest.approx(20.0, abs=0.01)
+
+
+def test_no_nan_reaches_a_telemetry_field_after_an_estimator_fault(autopilot):
+    from sitl.geo import Home
+    from sitl.mavlink.server import DEFAULT_RATES_HZ, VehicleServer
+
+    ap = autopilot
+    fly_up(ap)
+    server = VehicleServer(ap, [], sysid=1, home=Home())
+    ap.vehicle._xp[:] = np.inf
+    for _ in range(3):
+        ap.tick()
+        for name in [*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION"]:
+            msg = server._build(name)
+            msg.pack(mavlink.MAVLink(None))  # packs: every integer field in range
+            for field in msg.get_fieldnames():
+                if "covariance" in field:  # MAVLink's "unknown" is a NaN in the first element, by definition
+                    continue
+                value = getattr(msg, field)
+                for v in value if isinstance(value, list) else [value]:
+                    assert not isinstance(v, float) or math.isfinite(v), (name, field, v)

@@ -114,3 +114,15 @@ def test_clearing_the_mission_while_flying_it_holds():
     assert run_until(ap, lambda: ap.mission_seq == 1, 20.0)
     ap.set_mission([])
     assert ap.mode is Mode.HOLD and ap.mission_state is MissionState.NO_MISSION
+
+
+def test_a_float_mission_item_with_an_infinite_latitude_is_refused_not_raised():
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from sitl.mavlink.mission import _from_message
+    from sitl.mission import INVALID_PARAM5_X, validate
+
+    msg = mavlink.MAVLink_mission_item_message(1, 1, 0, 3, 16, 0, 1, 0, 0, 0, 0, float("inf"), 8.5, 2.0, 0)
+    assert validate(_from_message(msg)) == INVALID_PARAM5_X
+    msg = mavlink.MAVLink_mission_item_message(1, 1, 0, 3, 16, 0, 1, 0, 0, 0, 0, 47.4, float("nan"), 2.0, 0)
+    assert validate(_from_message(msg)) != 0

@@ -12,6 +12,7 @@ rally lists are stored and served the same way (not executed). Progress goes out
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,6 +34,7 @@ from .link import UdpLink
 from .retry import RetryTimer
 
 MAX_TRIES = 25
+INT32_MAX = 2**31 - 1
 MISSION, FENCE, RALLY = 0, 1, 2
 
 
@@ -197,9 +199,17 @@ class MissionService:
 def _from_message(msg) -> MissionItem:
     """A stored item from MISSION_ITEM_INT (exact) or MISSION_ITEM (degrees converted to deg x 1e7)."""
     if msg.get_type() == "MISSION_ITEM":
-        x, y = round(msg.x * 1e7), round(msg.y * 1e7)
+        x, y = _degrees_e7(msg.x), _degrees_e7(msg.y)
     else:
         x, y = msg.x, msg.y
     return MissionItem(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
                        msg.param3, msg.param4, x, y, msg.z, msg.mission_type)
 
+
+
+def _degrees_e7(degrees: float) -> int:
+    """Degrees x 1e7 as MISSION_ITEM_INT carries them; a non-finite or absurd value becomes one that
+    validation refuses (found by bicopter-fuzz: an infinite latitude used to raise here)."""
+    if not math.isfinite(degrees) or abs(degrees) > 180.0:
+        return INT32_MAX
+    return round(degrees * 1e7)

@@ -12,6 +12,7 @@ import pytest
 from mavclient import INSTANCE, SYSID
 from pymavlink import mavutil
 
+from gcs_tools.tlog import read_tlog
 from sitl.zenoh_telemetry import DEFAULT_PORT
 
 CONNECT = f"udpin:127.0.0.1:{14540 + INSTANCE}"
@@ -118,6 +119,27 @@ def test_the_logger_loses_no_frame_and_survives_a_vehicle_restart(start_sitl, tm
     assert len(notes) == 1 and "restarted" in notes[0]
     heartbeats = (tmp_path / "csv" / "HEARTBEAT.csv").read_text().splitlines()
     assert heartbeats[0].startswith("time_unix_s,sysid,compid,type,autopilot") and len(heartbeats) > 20
+
+
+def test_a_killed_logger_loses_at_most_the_last_second(start_sitl, tmp_path):
+    start_sitl()
+    logger = start_logger(tmp_path, "--connect", CONNECT)
+    time.sleep(3.0)
+    killed_at = time.time()
+    logger.kill()
+    logger.wait(timeout=10)
+    contents = read_tlog(tmp_path / "all.tlog")
+    assert contents.truncated_at is None  # whole records only
+    assert len(contents.records) > 500
+    assert killed_at - contents.records[-1][0] / 1e6 <= 1.0
+
+
+def test_a_full_disk_is_one_clear_line(start_sitl):
+    start_sitl()
+    proc = gcs("log", "--connect", CONNECT, "--out", "/dev/full", "--duration", "10")
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write /dev/full: No space left on device" in lines[0]
 
 
 def test_the_logger_records_the_zenoh_key_space(start_sitl, tmp_path):

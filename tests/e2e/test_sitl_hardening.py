@@ -147,3 +147,32 @@ def test_ten_thousand_intruder_commands_do_nothing_and_signed_ones_all_work(star
         assert good.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
         good.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID and not msg.base_mode & 128)
     sender.close()
+
+
+def test_gcs_link_loss_over_mavlink_holds_then_lands(start_sitl):
+    start_sitl()
+    client = Client()
+    client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID, timeout=30)
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM)
+    client.command(m.MAV_CMD_NAV_TAKEOFF, *[float("nan")] * 7)
+    client.ack(m.MAV_CMD_NAV_TAKEOFF)
+    client.wait("STATUSTEXT", lambda msg: "Takeoff complete" in msg.text, timeout=30)  # heartbeats meanwhile
+    last_heard = client.wait("ATTITUDE").time_boot_ms / 1000
+    texts, clock = [], last_heard
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and not any("still lost, landing" in t for _, t in texts):
+        msg = client.conn.recv_match(blocking=True, timeout=0.1)  # listening only: no heartbeat from us
+        if msg is None:
+            continue
+        if hasattr(msg, "time_boot_ms"):
+            clock = msg.time_boot_ms / 1000
+        if msg.get_type() == "STATUSTEXT":
+            texts.append((clock, msg.text))
+    lost = [t for t, text in texts if "GCS link lost, holding" in text]
+    landing = [t for t, text in texts if "GCS link still lost, landing" in text]
+    assert lost and landing, texts
+    assert lost[0] - last_heard == pytest.approx(10.0, abs=0.6)  # COM_DL_LOSS_T, on the vehicle's clock
+    assert landing[0] - lost[0] == pytest.approx(20.0, abs=0.1)  # BIC_DLL_LAND_T
+    client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)  # our heartbeat again
+    assert client.wait("STATUSTEXT", lambda msg: "GCS link regained" in msg.text, timeout=10)
