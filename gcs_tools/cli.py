@@ -118,7 +118,10 @@ def gcs_parser() -> argparse.ArgumentParser:
 
 def gcs_main(argv: list[str] | None = None) -> int:
     """Entry point of `bicopter-gcs`."""
-    args = gcs_parser().parse_args(argv)
+    parser = gcs_parser()
+    args = parser.parse_args(argv)
+    if args.command == "log" and args.zenoh_only and not args.zenoh:
+        parser.error("--zenoh-only needs --zenoh ENDPOINT")
     from .flightlog import FlightLogError
     from .link import LinkError
     from .missions import PlanError
@@ -154,8 +157,6 @@ def _fly(args) -> int:
 def _log(args) -> int:
     from .logger import LoggerSettings, record
 
-    if args.zenoh_only and not args.zenoh:
-        raise SystemExit("bicopter-gcs log: --zenoh-only needs --zenoh ENDPOINT")
     settings = LoggerSettings(connect=None if args.zenoh_only else args.connect, out=args.out, csv_dir=args.csv,
                               zenoh=args.zenoh, duration_s=args.duration)
     summary = record(settings, _stamp(time.monotonic()))

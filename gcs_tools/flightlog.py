@@ -83,7 +83,8 @@ COLUMNS = {
 
 @dataclass
 class FlightLog:
-    """The arrays of one flight (see the module docstring)."""
+    """The arrays of one flight (see the module docstring); each series is also an attribute
+    (``flight.truth``, ``flight.reference``, ...)."""
 
     path: Path
     sysid: int
