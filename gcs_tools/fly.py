@@ -73,6 +73,22 @@ class FlightResult:
     """The vehicle's clock when the flight ended (disarmed)."""
 
 
+class SetpointStream:
+    """Offboard setpoints ``setpoint(t - t0 + lead)`` at the flight's rate of vehicle time ``t``."""
+
+    def __init__(self, flight: Flight, setpoint: Callable[[float], Setpoint], t0: float, lead: float) -> None:
+        self.flight, self.setpoint, self.t0, self.lead = flight, setpoint, t0, lead
+        self.period = 1.0 / flight.settings.rate_hz
+        self.next_send = t0
+
+    def service(self) -> None:
+        """Send the next setpoint if it is due."""
+        now = self.flight.session.state.time_boot_s
+        if now >= self.next_send:
+            self.flight.send_setpoint(self.setpoint(now - self.t0 + self.lead))
+            self.next_send = max(self.next_send + self.period, now)
+
+
 class Flight:
     """One flight of one plan. Use :func:`fly`."""
 
@@ -174,7 +190,6 @@ class Flight:
                      self.settings.timeout_s)
         here = s.state.position_ned_m
         leg = WaypointPath([here, start.position_m], speed_m_s=1.0, accel_m_s2=1.0)
-        lead = TICK_LEAD_S
 
         def setpoint(t: float) -> Setpoint:
             if t < leg.end_time_s + SETTLE_S:
@@ -188,31 +203,31 @@ class Flight:
             return Setpoint(end.position_m, None, None, end.yaw_rad)
 
         total = leg.end_time_s + SETTLE_S + plan.duration_s + HOLD_END_S
-        t0 = s.state.time_boot_s
-        self._send_setpoint(setpoint(lead))
-        self._stream(setpoint, t0, lead, min(0.3, total), switch=False)
-        s.set_mode(Mode.OFFBOARD)
+        stream = SetpointStream(self, setpoint, s.state.time_boot_s, TICK_LEAD_S)
+        stream.service()
+        self._stream(stream, min(0.3, total), switch=False)
+        s.background = stream.service  # setpoints keep flowing while the mode change is acknowledged
+        try:
+            s.set_mode(Mode.OFFBOARD)
+        finally:
+            s.background = None
         self.say(f"offboard: {plan.name}, {plan.duration_s:g} s after a {leg.end_time_s:.1f} s leg to its start")
-        plan_start = t0 + leg.end_time_s + SETTLE_S
+        plan_start = stream.t0 + leg.end_time_s + SETTLE_S
         self._window = (plan_start, plan_start + plan.duration_s)
         self._steady_from = plan_start + plan.settle_s
-        self._stream(setpoint, t0, lead, total, switch=True)
+        self._stream(stream, total, switch=True)
         s.land()
         self.say("landing")
 
-    def _stream(self, setpoint: Callable[[float], Setpoint], t0: float, lead: float, until: float,
-                switch: bool) -> None:
-        """Send ``setpoint(t - t0 + lead)`` at the setpoint rate of vehicle time until ``t - t0 >= until``."""
+    def _stream(self, stream: SetpointStream, until: float, switch: bool) -> None:
+        """Keep ``stream`` going until ``until`` seconds of vehicle time after it began; with ``switch``,
+        the vehicle must stay in Offboard."""
         s = self.session
-        period = 1.0 / self.settings.rate_hz
-        next_send = s.state.time_boot_s
-        while s.state.time_boot_s - t0 < until:
+        while s.state.time_boot_s - stream.t0 < until:
             s.pump(0.002)
             s.check_alive()
+            stream.service()
             now = s.state.time_boot_s
-            if now >= next_send:
-                self._send_setpoint(setpoint(now - t0 + lead))
-                next_send = max(next_send + period, now)
             if switch and s.state.mode != "OFFBOARD":
                 raise GcsError(f"the vehicle left Offboard (now {s.state.mode}){s.last_text()}")
             if switch and now >= self._next_progress and self._window is not None:
@@ -222,7 +237,8 @@ class Flight:
                 self.say(f"t = {now:7.1f} s  {self.plan.name} {100 * done:3.0f} %  at "
                          f"({here[0]:+.2f}, {here[1]:+.2f}, {here[2]:+.2f}) m NED")
 
-    def _send_setpoint(self, sp: Setpoint) -> None:
+    def send_setpoint(self, sp: Setpoint) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED: position, and velocity and acceleration where the plan has them."""
         mask = MASK_YAW_RATE
         velocity, acceleration = sp.velocity_m_s or (0.0, 0.0, 0.0), sp.acceleration_m_s2 or (0.0, 0.0, 0.0)
         if sp.velocity_m_s is None:

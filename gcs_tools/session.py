@@ -107,6 +107,8 @@ class VehicleSession:
         self._inbox: deque[mavlink.MAVLink_message] = deque(maxlen=INBOX_SIZE)
         self.retry = RetryTimer()
         """Round-trip-based timeout of the mission and parameter-list protocols."""
+        self.background: Callable[[], None] | None = None
+        """Called while waiting for any answer (e.g. to keep an offboard setpoint stream alive)."""
 
     # ---------------------------------------------------------------- receiving
     def pump(self, timeout_s: float = 0.0) -> list[mavlink.MAVLink_message]:
@@ -175,7 +177,9 @@ class VehicleSession:
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            self.pump(min(left, 0.05))
+            self.pump(min(left, 0.002 if self.background else 0.05))
+            if self.background is not None:
+                self.background()
 
     def check_alive(self) -> None:
         if time.monotonic() - self.state.last_heard_wall > SILENCE_S:
@@ -200,7 +204,9 @@ class VehicleSession:
             if self.state.time_boot_s - start > sim_timeout_s:
                 raise GcsError(f"timed out after {sim_timeout_s:g} s (vehicle time) waiting for {what}; "
                                f"mode {self.state.mode}{self.last_text()}")
-            self.pump(0.05)
+            self.pump(0.002 if self.background else 0.05)
+            if self.background is not None:
+                self.background()
             if progress is not None:
                 progress(self.state)
 

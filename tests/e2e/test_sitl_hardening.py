@@ -1,7 +1,6 @@
 """A real vehicle process under hostile input, lossy links and intruders."""
 
 import hashlib
-import os
 import socket
 import threading
 import time
@@ -88,12 +87,13 @@ def test_fuzzing_a_running_vehicle(start_sitl):
         watch.close()
 
 
-def test_ten_thousand_intruder_commands_do_nothing_and_signed_ones_all_work(start_sitl):
+def test_ten_thousand_intruder_commands_do_nothing_and_signed_ones_all_work(start_sitl, monkeypatch):
     start_sitl("--signing-passphrase", "hunter2")
     key = hashlib.sha256(b"hunter2").digest()
     # MAVLink 2 from the first frame: mavutil otherwise starts in MAVLink 1 (unsigned) and, when it
-    # switches, replaces its encoder and forgets the signing key.
-    os.environ["MAVLINK20"] = "1"
+    # switches, replaces its encoder and forgets the signing key. (mavutil makes the same switch for the
+    # whole process the first time any connection hears MAVLink 2.)
+    monkeypatch.setenv("MAVLINK20", "1")
     mavutil.set_dialect(mavutil.current_dialect)
     good = Client(source_system=250)
     good.conn.setup_signing(key, sign_outgoing=True, link_id=0)
