@@ -22,7 +22,7 @@ import numpy as np
 
 from .fly import FlightSettings, fly
 from .missions import load_wpl
-from .tlog import read_tlog
+from .tlog import TlogReader
 
 SQUARE = """QGC WPL 110
 0\t1\t3\t22\t0\t0\t0\t0\t0\t0\t3.0\t1
@@ -47,7 +47,7 @@ def heartbeat_gaps(tlog: Path, sysid: int) -> dict:
     (a heartbeat takes the time of the latest timed message before it)."""
     wall, sim = [], []
     clock = 0.0
-    for stamp, msg in read_tlog(tlog).records:
+    for stamp, msg in TlogReader(tlog):
         if msg.get_srcSystem() != sysid:
             continue
         boot_ms = getattr(msg, "time_boot_ms", None)

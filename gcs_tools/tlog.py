@@ -128,42 +128,58 @@ def frame_length(data: bytes | memoryview, offset: int) -> int:
     return 0
 
 
+class TlogReader:
+    """Iterate over a .tlog's (timestamp [us], message) records one at a time (a long log never sits in
+    memory decoded); afterwards ``undecodable`` and ``truncated_at`` say what could not be read.
+
+    Raises :class:`TlogError` if the file is missing, empty or not a .tlog.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            self.data = self.path.read_bytes()
+        except FileNotFoundError:
+            raise TlogError(f"{self.path}: no such file") from None
+        except OSError as exc:
+            raise TlogError(f"cannot read {self.path}: {exc.strerror}") from None
+        if not self.data:
+            raise TlogError(f"{self.path}: empty file")
+        self.undecodable = 0
+        self.truncated_at: int | None = None
+
+    def __iter__(self):
+        data, path = self.data, self.path
+        parser = mavlink.MAVLink(None)
+        offset = 0
+        while offset < len(data):
+            stamp = TIMESTAMP.unpack_from(data, offset)[0] if offset + TIMESTAMP.size <= len(data) else None
+            if stamp is not None and not PLAUSIBLE_US[0] <= stamp < PLAUSIBLE_US[1]:
+                raise TlogError(f"{path}: not a MAVLink .tlog (no timestamped frame at byte {offset})")
+            if stamp is None or offset + TIMESTAMP.size + 1 > len(data):
+                self.truncated_at = offset
+                return
+            start = offset + TIMESTAMP.size
+            length = frame_length(data, start)
+            if length == 0:
+                raise TlogError(f"{path}: not a MAVLink .tlog (no timestamped frame at byte {offset})")
+            if length < 0 or start + length > len(data):
+                self.truncated_at = offset
+                return
+            try:
+                msg = parser.decode(bytearray(data[start:start + length]))
+            except Exception:  # noqa: BLE001 - pymavlink raises assorted errors for bad CRCs and unknown ids
+                self.undecodable += 1
+            else:
+                yield stamp, msg
+            offset = start + length
+
+
 def read_tlog(path: str | Path) -> TlogContents:
-    """Read a .tlog; raises :class:`TlogError` if it is missing, empty or not a .tlog.
+    """Read a whole .tlog; raises :class:`TlogError` if it is missing, empty or not a .tlog.
 
     A file cut inside its last record reads back up to that record and reports ``truncated_at``.
     """
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise TlogError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise TlogError(f"cannot read {path}: {exc.strerror}") from None
-    if not data:
-        raise TlogError(f"{path}: empty file")
-    out = TlogContents()
-    parser = mavlink.MAVLink(None)
-    offset = 0
-    while offset < len(data):
-        stamp = TIMESTAMP.unpack_from(data, offset)[0] if offset + TIMESTAMP.size <= len(data) else None
-        if stamp is not None and not PLAUSIBLE_US[0] <= stamp < PLAUSIBLE_US[1]:
-            raise TlogError(f"{path}: not a MAVLink .tlog (no timestamped frame at byte {offset})")
-        if stamp is None or offset + TIMESTAMP.size + 1 > len(data):
-            out.truncated_at = offset
-            break
-        start = offset + TIMESTAMP.size
-        length = frame_length(data, start)
-        if length == 0:
-            raise TlogError(f"{path}: not a MAVLink .tlog (no timestamped frame at byte {offset})")
-        if length < 0 or start + length > len(data):
-            out.truncated_at = offset
-            break
-        try:
-            msg = parser.decode(bytearray(data[start:start + length]))
-        except Exception:  # noqa: BLE001 - pymavlink raises assorted errors for bad CRCs and unknown ids
-            out.undecodable += 1
-        else:
-            out.records.append((stamp, msg))
-        offset = start + length
-    return out
+    reader = TlogReader(path)
+    records = list(reader)
+    return TlogContents(records, reader.undecodable, reader.truncated_at)
