@@ -13,28 +13,9 @@ import time
 from pathlib import Path
 
 from sitl import __version__
+from sitl.cli import nonnegative_float, positive_float, whole_number
 
 DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return value
-
-
-def _nonnegative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
 
 
 def _stamp(start: float):
@@ -59,19 +40,20 @@ def gcs_parser() -> argparse.ArgumentParser:
     fly.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
                      help="udpin:HOST:PORT or udpout:HOST:PORT (default: %(default)s)")
     fly.add_argument("--controller", choices=("lqr", "lqg"), help="set BIC_LQG before the flight (default: leave)")
-    fly.add_argument("--payload", type=_nonnegative, metavar="KG",
+    fly.add_argument("--payload", type=nonnegative_float, metavar="KG",
                      help="attach the paper's payload with this mass (0 drops it; default: leave)")
     fly.add_argument("--log", type=Path, metavar="FILE", help="record everything received and sent as a .tlog")
-    fly.add_argument("--duration", type=_positive, default=20.0,
+    fly.add_argument("--duration", type=positive_float, default=20.0,
                      help="seconds of circle or figure-8 (default: %(default)s)")
-    fly.add_argument("--scale", type=_positive, default=1.0, help="size factor of the circle/figure-8 (default: 1)")
-    fly.add_argument("--altitude", type=_positive, default=2.0,
+    fly.add_argument("--scale", type=positive_float, default=1.0,
+                     help="size factor of the circle/figure-8 (default: 1)")
+    fly.add_argument("--altitude", type=positive_float, default=2.0,
                      help="altitude of the circle/figure-8 above home [m] (default: %(default)s)")
-    fly.add_argument("--rate", type=_positive, default=50.0,
+    fly.add_argument("--rate", type=positive_float, default=50.0,
                      help="setpoint and scored-telemetry rate [Hz of vehicle time] (default: %(default)s)")
-    fly.add_argument("--timeout", type=_positive, default=300.0,
+    fly.add_argument("--timeout", type=positive_float, default=300.0,
                      help="longest flight phase [s of vehicle time] (default: %(default)s)")
-    fly.add_argument("--wait", type=_positive, default=30.0,
+    fly.add_argument("--wait", type=positive_float, default=30.0,
                      help="how long to wait for the vehicle [s] (default: %(default)s)")
 
     log = sub.add_parser("log", help="record the MAVLink stream (and/or Zenoh) to a .tlog until stopped",
@@ -86,7 +68,7 @@ def gcs_parser() -> argparse.ArgumentParser:
                      help="also record the bicopter/** Zenoh key space from this endpoint (e.g. tcp/127.0.0.1:7447) "
                           "into FILE.zenoh.jsonl")
     log.add_argument("--zenoh-only", action="store_true", help="record Zenoh only (no MAVLink)")
-    log.add_argument("--duration", type=_positive, help="stop after this many wall seconds")
+    log.add_argument("--duration", type=positive_float, help="stop after this many wall seconds")
 
     score = sub.add_parser("score", help="tracking error of a flight log: RMSE per axis, steps, estimator error",
                            description="Score a .tlog: position error against the reference the autopilot flew "
@@ -209,9 +191,9 @@ def demo_main(argv: list[str] | None = None) -> int:
                     "through bicopter-gcs, log, score, compare against the paper, plot, stop everything.")
     parser.add_argument("--out", type=Path, default=Path("demo-output"), metavar="DIR", help="(default: %(default)s)")
     parser.add_argument("--quick", action="store_true", help="short flights (for CI)")
-    parser.add_argument("--speedup", type=_positive, default=10.0,
+    parser.add_argument("--speedup", type=positive_float, default=10.0,
                         help="vehicle sim seconds per wall second (default: %(default)s)")
-    parser.add_argument("--instance", type=int, default=0, help="vehicle instance (ports offset; default 0)")
+    parser.add_argument("--instance", type=whole_number, default=0, help="vehicle instance (ports offset; default 0)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
     from .demo import DemoError, run_demo
@@ -234,9 +216,9 @@ def soak_main(argv: list[str] | None = None) -> int:
         prog="bicopter-soak",
         description="Fly a waypoint mission again and again on a fast vehicle with a logger attached, for hours of "
                     "sim time; report memory growth, clock drift and heartbeat gaps (a long run, not for CI).")
-    parser.add_argument("--sim-hours", type=_positive, default=10.0, help="(default: %(default)s)")
-    parser.add_argument("--speedup", type=_positive, default=20.0, help="(default: %(default)s)")
-    parser.add_argument("--instance", type=int, default=20, help="vehicle instance (default: %(default)s)")
+    parser.add_argument("--sim-hours", type=positive_float, default=10.0, help="(default: %(default)s)")
+    parser.add_argument("--speedup", type=positive_float, default=20.0, help="(default: %(default)s)")
+    parser.add_argument("--instance", type=whole_number, default=20, help="vehicle instance (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=Path("soak-output"), metavar="DIR", help="(default: %(default)s)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)

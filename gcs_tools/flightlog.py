@@ -29,8 +29,10 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.geo import Home
+from sitl.mavlink.mission import item_from_message
 from sitl.mission import MissionItem
 
+from .session import mode_name
 from .tlog import TlogError, read_tlog
 
 RESTART_JUMP_S = 5.0
@@ -124,8 +126,6 @@ class FlightLog:
         A heartbeat carries the time of the last timed message before it: the samples of that time were
         made before the change, so a span covers the times just after its heartbeats' stamps.
         """
-        from .session import mode_name
-
         spans = []
         start = None
         for t, (custom, armed) in zip(self.modes.t_s, self.modes.values, strict=True):
@@ -181,7 +181,7 @@ def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
             elif kind == "MISSION_COUNT" and msg.mission_type == 0:
                 mission_count, items = msg.count, {}
             elif kind == "MISSION_ITEM_INT" and msg.mission_type == 0:
-                items[msg.seq] = _item(msg)
+                items[msg.seq] = item_from_message(msg)
             continue
         stamp = _vehicle_time(msg)
         if stamp is not None:
@@ -213,7 +213,7 @@ def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
         elif kind == "MISSION_COUNT" and msg.mission_type == 0:
             mission_count, items = msg.count, {}
         elif kind == "MISSION_ITEM_INT" and msg.mission_type == 0:
-            items[msg.seq] = _item(msg)
+            items[msg.seq] = item_from_message(msg)
     chosen, notes = _choose_boot(rows, boot)
     series = {}
     for name, columns in COLUMNS.items():
@@ -243,11 +243,6 @@ def _choose_boot(rows: dict[str, list], last_boot: int) -> tuple[int, list[str]]
     flown = [r[0] for r in rows["modes"] if r[3]]
     chosen = max(flown) if flown else last_boot
     return chosen, [f"the vehicle restarted {last_boot} time(s) during the log; using boot {chosen + 1}"]
-
-
-def _item(msg) -> MissionItem:
-    return MissionItem(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
-                       msg.param3, msg.param4, msg.x, msg.y, msg.z, msg.mission_type)
 
 
 def _read_record(path: Path) -> dict | None:

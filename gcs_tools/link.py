@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.mavlink.link import MAX_DATAGRAM, parse_datagram
+from sitl.mavlink.link import MAX_DATAGRAM, parse_address, parse_datagram
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl and MAVProxy
@@ -44,17 +44,11 @@ def parse_url(text: str) -> Endpoint:
     scheme, sep, rest = text.partition(":")
     if scheme not in ("udpin", "udpout") or not sep:
         raise LinkError(f"connection must be udpin:HOST:PORT or udpout:HOST:PORT, got {text!r}")
-    rest = rest.removeprefix("//")
-    host, sep, port = rest.rpartition(":")
-    if not sep or not host:
-        raise LinkError(f"connection must be {scheme}:HOST:PORT, got {text!r}")
     try:
-        number = int(port)
-    except ValueError:
-        raise LinkError(f"port must be a number in {text!r}") from None
-    if not 0 < number < 65536:
-        raise LinkError(f"port out of range in {text!r}")
-    return Endpoint(scheme == "udpin", host, number)
+        host, port = parse_address(rest.removeprefix("//"))
+    except ValueError as exc:
+        raise LinkError(f"connection must be {scheme}:HOST:PORT: {exc}") from None
+    return Endpoint(scheme == "udpin", host, port)
 
 
 @dataclass

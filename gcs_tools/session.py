@@ -21,7 +21,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.flightmodes import LandedState, Mode
 from sitl.geo import Home
-from sitl.mavlink.params import decode_value, encode_value
+from sitl.mavlink.mission import item_from_message
+from sitl.mavlink.params import decode_value, encode_value, param_name
 from sitl.mavlink.retry import RetryTimer
 from sitl.mission import MissionItem
 
@@ -264,8 +265,8 @@ class VehicleSession:
         self._inbox.clear()  # late or duplicated replies to an earlier request must not answer this one
         for _ in range(RETRIES):
             self.link.send(mavlink.MAVLink_param_request_read_message(self.state.sysid, 1, name.encode(), -1))
-            reply = self._await(lambda m: m.get_type() in ("PARAM_VALUE", "PARAM_ERROR") and _param_id(m) == name,
-                                ACK_TIMEOUT_S)
+            reply = self._await(lambda m: m.get_type() in ("PARAM_VALUE", "PARAM_ERROR")
+                                and param_name(m.param_id) == name, ACK_TIMEOUT_S)
             if reply is None:
                 continue
             if reply.get_type() == "PARAM_ERROR":
@@ -282,7 +283,7 @@ class VehicleSession:
             self.link.send(mavlink.MAVLink_param_set_message(self.state.sysid, 1, name.encode(),
                                                              encode_value(value, integer), kind))
             echo = self._await(lambda m: m.get_type() in ("PARAM_VALUE", "PARAM_ERROR")
-                               and _param_id(m) == name, ACK_TIMEOUT_S)
+                               and param_name(m.param_id) == name, ACK_TIMEOUT_S)
             if echo is None:
                 continue
             said = self.state.statustexts[texts_before:]
@@ -310,7 +311,7 @@ class VehicleSession:
             if reply is not None:
                 count = reply.param_count
                 if 0 <= reply.param_index < count and reply.param_index not in values:
-                    values[reply.param_index] = (_param_id(reply), decode_value(reply.param_value,
+                    values[reply.param_index] = (param_name(reply.param_id), decode_value(reply.param_value,
                                                                                 reply.param_type in INTEGER_TYPES))
                     quiet_since = time.monotonic()
                 continue
@@ -389,15 +390,9 @@ class VehicleSession:
             msg = self._exchange(mavlink.MAVLink_mission_request_int_message(sysid, 1, seq, mission_type),
                                  lambda m, seq=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq
                                  and m.mission_type == mission_type, f"mission download: item {seq} of {count.count}")
-            items.append(MissionItem(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1,
-                                     msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z, msg.mission_type))
+            items.append(item_from_message(msg))
         self.link.send(mavlink.MAVLink_mission_ack_message(sysid, 1, mavlink.MAV_MISSION_ACCEPTED, mission_type))
         return items
-
-
-def _param_id(msg) -> str:
-    pid = msg.param_id
-    return (pid if isinstance(pid, str) else pid.decode(errors="replace")).rstrip("\x00")
 
 
 def _item_message(item: MissionItem, sysid: int) -> mavlink.MAVLink_mission_item_int_message:

@@ -10,7 +10,8 @@ from pathlib import Path
 from . import __version__
 
 
-def _positive_float(text: str) -> float:
+def positive_float(text: str) -> float:
+    """argparse type: a positive finite number (shared by every console script)."""
     try:
         value = float(text)
     except ValueError:
@@ -20,7 +21,8 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _seed(text: str) -> int:
+def whole_number(text: str) -> int:
+    """argparse type: an integer >= 0."""
     try:
         value = int(text)
     except ValueError:
@@ -39,9 +41,9 @@ def paper_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("paper-output"), help="output folder (default: %(default)s)")
     parser.add_argument("--mode", choices=("paper", "flight", "both"), default="both",
                         help="which controller modes to run the tracking tables in (default: %(default)s)")
-    parser.add_argument("--duration", type=_positive_float, default=10.0,
+    parser.add_argument("--duration", type=positive_float, default=10.0,
                         help="simulated seconds of each tracking run (default: %(default)s)")
-    parser.add_argument("--seed", type=_seed, default=0, help="noise seed of the flight-mode runs (default: 0)")
+    parser.add_argument("--seed", type=whole_number, default=0, help="noise seed of the flight-mode runs (default: 0)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
 
@@ -118,7 +120,8 @@ def bench_main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _nonnegative(text: str) -> float:
+def nonnegative_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
     try:
         value = float(text)
     except ValueError:
@@ -129,7 +132,7 @@ def _nonnegative(text: str) -> float:
 
 
 def _system_id(text: str) -> int:
-    value = _seed(text)
+    value = whole_number(text)
     if not 1 <= value <= 255:
         raise argparse.ArgumentTypeError(f"must be 1..255, got {text!r}")
     return value
@@ -146,10 +149,10 @@ def sitl_parser() -> argparse.ArgumentParser:
                     "every peer that writes to it.")
     parser.add_argument("--config", type=Path, help="vehicle TOML file (default: the packaged paper values)")
     pacing = parser.add_mutually_exclusive_group()
-    pacing.add_argument("--speedup", type=_nonnegative, default=1.0,
+    pacing.add_argument("--speedup", type=nonnegative_float, default=1.0,
                         help="sim seconds per wall second; 0 = as fast as possible (default: 1)")
     pacing.add_argument("--lockstep", action="store_true", help="as fast as possible (same as --speedup 0)")
-    parser.add_argument("--instance", type=_seed, default=0, help="offset every port by N and use sysid N+1")
+    parser.add_argument("--instance", type=whole_number, default=0, help="offset every port by N and use sysid N+1")
     parser.add_argument("--sysid", type=_system_id, help="MAVLink system id (default: instance + 1)")
     parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                         help="also send to this address (repeatable)")
@@ -157,14 +160,14 @@ def sitl_parser() -> argparse.ArgumentParser:
                         help="also listen on this address and answer whoever writes (repeatable)")
     parser.add_argument("--home", type=Home.parse, default=Home(), metavar="LAT,LON,ALT",
                         help="home position (default: 47.397742,8.545594,488)")
-    parser.add_argument("--seed", type=_seed, help="noise seed (default: the vehicle file's)")
-    parser.add_argument("--duration", type=_positive_float, help="stop after this many sim seconds")
+    parser.add_argument("--seed", type=whole_number, help="noise seed (default: the vehicle file's)")
+    parser.add_argument("--duration", type=positive_float, help="stop after this many sim seconds")
     zenoh_group = parser.add_mutually_exclusive_group()
     zenoh_group.add_argument("--zenoh-config", type=Path, metavar="FILE",
                              help="Zenoh JSON5 session config (default: peer on tcp/127.0.0.1:7447+instance, "
                                   "multicast scouting off)")
     zenoh_group.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh")
-    parser.add_argument("--zenoh-rate", type=_positive_float, default=20.0,
+    parser.add_argument("--zenoh-rate", type=positive_float, default=20.0,
                         help="Zenoh samples per sim second (default: 20)")
     parser.add_argument("--signing-passphrase", metavar="P",
                         help="sign everything sent and drop unsigned, wrong-key and replayed messages "
@@ -221,8 +224,8 @@ def fuzz_main(argv: list[str] | None = None) -> int:
                     "kinds and check after each that it did not raise, that stray datagrams changed nothing, and "
                     "that its heartbeat never stopped for more than 1.5 s.")
     parser.add_argument("--datagrams", type=int, default=1_000_000, help="how many (default: %(default)s)")
-    parser.add_argument("--seed", type=_seed, default=0, help="generator seed (default: 0)")
-    parser.add_argument("--instance", type=_seed, default=40, help="port offset of the vehicle (default: 40)")
+    parser.add_argument("--seed", type=whole_number, default=0, help="generator seed (default: 0)")
+    parser.add_argument("--instance", type=whole_number, default=40, help="port offset of the vehicle (default: 40)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
     if args.datagrams < 1:

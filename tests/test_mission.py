@@ -119,10 +119,10 @@ def test_clearing_the_mission_while_flying_it_holds():
 def test_a_float_mission_item_with_an_infinite_latitude_is_refused_not_raised():
     from pymavlink.dialects.v20 import common as mavlink
 
-    from sitl.mavlink.mission import _from_message
+    from sitl.mavlink.mission import item_from_message
     from sitl.mission import INVALID_PARAM5_X, validate
 
     msg = mavlink.MAVLink_mission_item_message(1, 1, 0, 3, 16, 0, 1, 0, 0, 0, 0, float("inf"), 8.5, 2.0, 0)
-    assert validate(_from_message(msg)) == INVALID_PARAM5_X
+    assert validate(item_from_message(msg)) == INVALID_PARAM5_X
     msg = mavlink.MAVLink_mission_item_message(1, 1, 0, 3, 16, 0, 1, 0, 0, 0, 0, 47.4, float("nan"), 2.0, 0)
-    assert validate(_from_message(msg)) != 0
+    assert validate(item_from_message(msg)) != 0

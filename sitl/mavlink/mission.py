@@ -127,7 +127,7 @@ class MissionService:
             return
         if up.tries == 1:
             self.retry.sample(self._now() - up.asked_at)
-        item = _from_message(msg)
+        item = item_from_message(msg)
         result = validate(item)
         if result != ACCEPTED:
             self._upload = None
@@ -196,7 +196,7 @@ class MissionService:
             self._broadcast(self.current_message())
 
 
-def _from_message(msg) -> MissionItem:
+def item_from_message(msg) -> MissionItem:
     """A stored item from MISSION_ITEM_INT (exact) or MISSION_ITEM (degrees converted to deg x 1e7)."""
     if msg.get_type() == "MISSION_ITEM":
         x, y = _degrees_e7(msg.x), _degrees_e7(msg.y)

@@ -33,7 +33,8 @@ def decode_value(raw: float, is_integer: bool) -> float:
     return float(raw)
 
 
-def _name(param_id) -> str:
+def param_name(param_id) -> str:
+    """The name in a PARAM_* message's ``param_id`` (bytes or str, NUL-padded)."""
     text = param_id.decode(errors="replace") if isinstance(param_id, bytes) else str(param_id)
     return text.split("\x00", 1)[0]
 
@@ -61,7 +62,7 @@ class ParamService:
         if kind == "PARAM_REQUEST_LIST":
             self._queue.extend((i, link, addr) for i in range(len(self.table)))
         elif kind == "PARAM_REQUEST_READ":
-            name = _name(msg.param_id)
+            name = param_name(msg.param_id)
             index = msg.param_index if msg.param_index >= 0 else self.table.index.get(name, -1)
             if 0 <= index < len(self.table):
                 link.send(self._value(index), addr)
@@ -72,7 +73,7 @@ class ParamService:
             self._set(msg, link, addr)
 
     def _set(self, msg, link: UdpLink, addr) -> None:
-        name = _name(msg.param_id)
+        name = param_name(msg.param_id)
         index = self.table.index.get(name)
         if index is None:
             self._error(msg, name, -1, ParameterError.DOES_NOT_EXIST, link, addr)
