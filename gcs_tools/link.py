@@ -10,6 +10,7 @@ swallows the next datagram, and every frame received or sent goes to the listene
 from __future__ import annotations
 
 import errno
+import logging
 import select
 import socket
 from collections.abc import Callable
@@ -18,6 +19,8 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.mavlink.link import MAX_DATAGRAM, parse_address, parse_datagram
+
+log = logging.getLogger("bicopter-gcs")
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl and MAVProxy
@@ -147,8 +150,7 @@ class GcsLink:
                     stats = self.stats.sources[source] = SourceStats()
                 stats.update(msg.get_seq())
                 frame = bytes(msg.get_msgbuf())
-                for listener in self.listeners:
-                    listener(frame, msg, False)
+                self._notify(frame, msg, False)
                 out.append(msg)
         return out
 
@@ -164,9 +166,14 @@ class GcsLink:
         except OSError:
             self.stats.send_errors += 1
             return False
-        for listener in self.listeners:
-            listener(frame, msg, True)
+        self._notify(frame, msg, True)
         return True
+
+    def _notify(self, frame: bytes, msg, sent: bool) -> None:
+        """Give one frame to every listener (a listener that cannot write, e.g. on a full disk, raises to the
+        caller, which reports it; listeners isolate their own per-message work)."""
+        for listener in self.listeners:
+            listener(frame, msg, sent)
 
     def heartbeat(self) -> bool:
         """A GCS heartbeat (MAV_TYPE_GCS, autopilot INVALID)."""

@@ -24,9 +24,10 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.mavlink.faults import FaultLog
 from sitl.zenoh_telemetry import INPUT_FORMAT, STATE_FORMAT
 
-from .link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink
+from .link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink, log
 from .tlog import TlogWriter
 
 RESTART_JUMP_S = 5.0
@@ -115,7 +116,7 @@ def decode_zenoh(key: str, payload: bytes):
         if leaf == "input":
             return list(struct.unpack(INPUT_FORMAT, payload))
         return json.loads(payload)
-    except (struct.error, ValueError):
+    except (struct.error, ValueError, RecursionError):  # RecursionError: JSON nested beyond Python's limit
         return {"payload_b64": base64.b64encode(payload).decode()}
 
 
@@ -181,6 +182,8 @@ class Recorder:
         self._gap_since_timed: dict[tuple[int, int], int] = {}
         self._lost_seen: dict[tuple[int, int], int] = {}
         self._encoder = mavlink.MAVLink(None, srcSystem=GCS_SYSTEM_ID, srcComponent=GCS_COMPONENT_ID)
+        self.faults = FaultLog(log, "recording")
+        """Received messages whose CSV row or accounting raised, by type (each is in the .tlog all the same)."""
         if self.link is not None:
             self.link.listeners.append(self._on_frame)
 
@@ -188,8 +191,17 @@ class Recorder:
         if sent:
             return  # our own heartbeats (udpout) are not part of the vehicle's stream
         now = time.time()
-        self.writer.write(frame, int(now * 1e6))
+        self.writer.write(frame, int(now * 1e6))  # a write that fails (full disk) stops the logger, loudly
         self.summary.frames += 1
+        try:
+            self._account(msg, now)
+        except OSError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - one odd message is counted; the .tlog already holds it
+            self.faults.record(msg.get_type(), exc, msg)
+
+    def _account(self, msg, now: float) -> None:
+        """The CSV row and the per-source clock and gap accounting of one received message."""
         if self.csv is not None:
             self.csv.write(msg, now)
         source = (msg.get_srcSystem(), msg.get_srcComponent())

@@ -21,12 +21,13 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.flightmodes import LandedState, Mode
 from sitl.geo import Home
+from sitl.mavlink.faults import FaultLog
 from sitl.mavlink.mission import item_from_message
 from sitl.mavlink.params import decode_value, encode_value, param_name
 from sitl.mavlink.retry import RetryTimer
 from sitl.mission import MissionItem
 
-from .link import GcsLink
+from .link import GcsLink, log
 
 HEARTBEAT_PERIOD_S = 1.0
 HEARTBEAT_VEHICLE_PERIOD_S = 0.5
@@ -110,6 +111,8 @@ class VehicleSession:
         """Round-trip-based timeout of the mission and parameter-list protocols."""
         self.background: Callable[[], None] | None = None
         """Called while waiting for any answer (e.g. to keep an offboard setpoint stream alive)."""
+        self.faults = FaultLog(log, "reading")
+        """Received messages whose state update raised, by type."""
 
     # ---------------------------------------------------------------- receiving
     def pump(self, timeout_s: float = 0.0) -> list[mavlink.MAVLink_message]:
@@ -121,7 +124,10 @@ class VehicleSession:
             self._heartbeat_vehicle_s = self.state.time_boot_s
         messages = [m for m in self.link.receive(timeout_s) if self._from_vehicle(m)]
         for msg in messages:
-            self._update(msg)
+            try:
+                self._update(msg)
+            except Exception as exc:  # noqa: BLE001 - one odd message (e.g. an impossible home) is counted, not fatal
+                self.faults.record(msg.get_type(), exc, msg)
         self._inbox.extend(m for m in messages if m.get_type() in PROTOCOL_REPLIES)
         return messages
 

@@ -178,11 +178,11 @@ def sitl_parser() -> argparse.ArgumentParser:
 
 
 def sitl_main(argv: list[str] | None = None) -> int:
-    """Run the MAVLink vehicle."""
+    """Run the MAVLink vehicle; once it runs, the process ends here (see :func:`sitl.runtime.end_process`)."""
     import logging
 
     from .params import ConfigError, load_config
-    from .runtime import Sitl, SitlSettings, install_signal_handlers
+    from .runtime import Sitl, SitlSettings, end_process, exit_after_loop_death, install_signal_handlers
 
     parser = sitl_parser()
     args = parser.parse_args(argv)
@@ -211,43 +211,93 @@ def sitl_main(argv: list[str] | None = None) -> int:
     if sitl.telemetry is not None:
         print(sitl.telemetry.describe(), flush=True)
     install_signal_handlers(sitl)
-    sitl.run()
+    try:
+        sitl.run()
+    except Exception:  # noqa: BLE001 - the loop died: say why on stderr and end the process, never linger
+        exit_after_loop_death(sitl)
     print("bicopter-sitl: stopped", flush=True)
-    return 0
+    end_process(0)
+    return 0  # not reached
+
+
+def _pairs(text: str) -> int | None:
+    """argparse type of ``--pairs``: a count >= 0, or ``all``."""
+    return None if text == "all" else whole_number(text)
 
 
 def fuzz_main(argv: list[str] | None = None) -> int:
     """Fuzz a vehicle's MAVLink input; exit 1 on any fault, state change or heartbeat gap."""
+    from .fuzz_fields import STATES
+
     parser = argparse.ArgumentParser(
         prog="bicopter-fuzz",
-        description="Send a vehicle (in this process, lockstep, real UDP on loopback) hostile datagrams of seven "
-                    "kinds and check after each that it did not raise, that stray datagrams changed nothing, and "
-                    "that its heartbeat never stopped for more than 1.5 s.")
-    parser.add_argument("--datagrams", type=int, default=1_000_000, help="how many (default: %(default)s)")
+        description="Send a vehicle (in this process, lockstep, real UDP on loopback) hostile input and check after "
+                    "each message that it did not raise, that nothing changed that should not have, and that its "
+                    "heartbeat never stopped for more than 1.5 s. By default: random datagrams of seven kinds. "
+                    "With --structured: every numeric field of every message the vehicle handles set to NaN, "
+                    "+-inf, -0.0, +-1e38, 0 and its wire type's extremes, alone and in pairs, in each flight state.")
+    parser.add_argument("--datagrams", type=int, default=1_000_000, help="random datagrams (default: %(default)s)")
+    parser.add_argument("--structured", action="store_true", help="run the structured field campaign instead")
+    parser.add_argument("--pairs", type=_pairs, default=None, metavar="N|all",
+                        help="with --structured: pairs of fields per message, drawn by the seed (default: all)")
+    parser.add_argument("--states", default=",".join(STATES),
+                        help="with --structured: comma-separated flight states (default: %(default)s)")
     parser.add_argument("--seed", type=whole_number, default=0, help="generator seed (default: 0)")
     parser.add_argument("--instance", type=whole_number, default=40, help="port offset of the vehicle (default: 40)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
     if args.datagrams < 1:
         parser.error("--datagrams must be >= 1")
-    from .fuzz import run_campaign
+    states = tuple(s for s in args.states.split(",") if s)
+    if not states or set(states) - set(STATES):
+        parser.error(f"--states takes some of {','.join(STATES)}, got {args.states!r}")
 
     start = time.perf_counter()
 
     def progress(message: str) -> None:
         print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
 
+    from .tables import text_table
+
+    if args.structured:
+        return _structured_fuzz(states, args, progress)
+    from .fuzz import run_campaign
+
     try:
         report = run_campaign(args.datagrams, args.seed, args.instance, progress=progress)
     except OSError as exc:
         print(f"bicopter-fuzz: {exc}", file=sys.stderr)
         return 1
-    from .tables import text_table
-
     print(text_table(["datagram kind", "count"], sorted(report.by_kind.items())))
     print(f"\n{report.datagrams} datagrams in {report.wall_s:.1f} s ({report.datagrams / report.wall_s:.0f}/s): "
           f"{len(report.faults)} faults, {len(report.state_changes)} state changes from stray datagrams, "
           f"{report.heartbeats} heartbeats, longest gap {report.max_heartbeat_gap_s:.2f} s")
     for line in (report.faults + report.state_changes)[:20]:
+        print(f"  {line[:300]}")
+    return 0 if report.ok else 1
+
+
+def _structured_fuzz(states: tuple[str, ...], args, progress) -> int:
+    import json
+
+    from .fuzz_fields import run_structured
+    from .tables import text_table
+
+    try:
+        report = run_structured(states, args.pairs, args.instance, args.seed, progress=progress)
+    except OSError as exc:
+        print(f"bicopter-fuzz: {exc}", file=sys.stderr)
+        return 1
+    rows = []
+    for name, count in sorted(report.cases.items()):
+        acks = report.acks.get(name)
+        rows.append([name, count, ", ".join(f"{k} {v}" for k, v in sorted(acks.items())) if acks else "-"])
+    print(text_table(["message (base)", "cases", "COMMAND_ACK results"], rows))
+    print(f"\nstates {','.join(states)}: {report.total} cases in {report.wall_s:.1f} s, {len(report.faults)} faults, "
+          f"{len(report.illegitimate_changes)} illegitimate state changes, {len(report.unanswered)} commands not "
+          f"answered as the protocol says, {report.heartbeats} heartbeats, longest gap "
+          f"{report.max_heartbeat_gap_s:.2f} s ({report.resets} re-flown states)")
+    print("cases per command: " + json.dumps(report.by_command()))
+    for line in (report.faults + report.illegitimate_changes + report.unanswered)[:20]:
         print(f"  {line[:300]}")
     return 0 if report.ok else 1

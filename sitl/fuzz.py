@@ -67,7 +67,9 @@ class DatagramFuzzer:
             return self._plausible(addressed)
         cls = MESSAGE_CLASSES[self.rng.integers(len(MESSAGE_CLASSES))]
         values = []
-        for name, kind, length in zip(cls.fieldnames, cls.fieldtypes, cls.array_lengths, strict=True):
+        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))  # array_lengths: wire order
+        for name, kind in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+            length = lengths[name]
             if name == "target_system":
                 values.append(int(self.rng.choice([0, self.sysid])) if addressed else self._foreign_system())
             elif name == "target_component":

@@ -19,9 +19,12 @@ FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 5, 6
 GLOBAL_FRAMES = {FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT}
 RELATIVE_FRAMES = {FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT}
 CAPACITY = 1000
+MAX_SPEED_M_S = 10.0
+"""Largest DO_CHANGE_SPEED the vehicle takes (the range of MPC_XY_CRUISE)."""
 
 # MAV_MISSION_RESULT values (contract section 10.1).
 ACCEPTED, ERROR, UNSUPPORTED_FRAME, UNSUPPORTED, NO_SPACE = 0, 1, 2, 3, 4
+INVALID_PARAM1, INVALID_PARAM2 = 6, 7
 INVALID_PARAM5_X, INVALID_PARAM6_Y, INVALID_PARAM7, INVALID_SEQUENCE, OPERATION_CANCELLED = 10, 11, 12, 13, 15
 
 
@@ -57,6 +60,12 @@ def validate(item: MissionItem) -> int:
             return INVALID_PARAM5_X
         if not math.isfinite(item.z):
             return INVALID_PARAM7
+    if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) and math.isinf(item.param1):
+        return INVALID_PARAM1  # hold time; NaN is unset (no hold)
+    if item.command == NAV_WAYPOINT and math.isinf(item.param2):
+        return INVALID_PARAM2  # acceptance radius; NaN is unset (NAV_ACC_RAD)
+    if item.command == DO_CHANGE_SPEED and item.param2 > MAX_SPEED_M_S:
+        return INVALID_PARAM2  # NaN or <= 0 is "no change"; +inf is refused here
     return ACCEPTED
 
 

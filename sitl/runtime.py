@@ -8,10 +8,16 @@ is taken on sim time.
 
 from __future__ import annotations
 
+import faulthandler
 import logging
+import os
 import select
 import signal
+import socket
+import sys
+import threading
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -108,6 +114,7 @@ class Sitl:
                     link.close()
                 raise
         self.stopping = False
+        self._shut_down = False
         self.run_summary: tuple[float, float] | None = None
 
     def _service(self, timeout_s: float) -> None:
@@ -157,11 +164,17 @@ class Sitl:
         self.stopping = True
 
     def shutdown(self) -> None:
-        """Disarm, say so, close the links."""
-        if self.autopilot.armed:
-            self.autopilot.disarm(force=True, reason="shutdown")
-        self.server.flush_messages()
-        self.server.heartbeat_if_changed()
+        """Disarm, say so, close the links (once; also after the loop died, so each step is guarded)."""
+        if self._shut_down:
+            return
+        self._shut_down = True
+        try:
+            if self.autopilot.armed:
+                self.autopilot.disarm(force=True, reason="shutdown")
+            self.server.flush_messages()
+            self.server.heartbeat_if_changed()
+        except Exception:  # noqa: BLE001 - the links and the Zenoh session are closed whatever state this is in
+            log.exception("shutdown: could not disarm and announce it")
         for link in self.links:
             log.warning("%s: sent %d frames (sequence numbers), %d datagrams, received %d messages, %d bad",
                         link.describe(), link.counters.frames, link.counters.sent, link.counters.messages,
@@ -171,6 +184,76 @@ class Sitl:
             self.telemetry.close()
 
 
+STOP_GRACE_S = 1.0
+"""After SIGINT/SIGTERM (or a dead loop), the longest the process takes to end before it is forced."""
+EXIT_LOOP_DIED = 70
+"""Exit code when the simulation loop raised (EX_SOFTWARE)."""
+
+
 def install_signal_handlers(sitl: Sitl) -> None:
-    signal.signal(signal.SIGINT, sitl.stop)
-    signal.signal(signal.SIGTERM, sitl.stop)
+    """SIGINT/SIGTERM end the process, whatever state its threads are in.
+
+    The first signal asks the loop to stop (it shuts down cleanly within a tick) and arms
+    faulthandler's watchdog, a C thread that needs no interpreter lock: if the process has not ended
+    within :data:`STOP_GRACE_S`, it prints every thread's stack and exits 1. A second signal ends the
+    process at once (exit 128 + signal). The signals are watched by a thread of their own, woken through
+    ``signal.set_wakeup_fd``, so that a main thread blocked in a call that never returns to Python is no
+    obstacle; the main-thread handler only sets the stop flag.
+    """
+    reader, writer = socket.socketpair()
+    reader.setblocking(True)
+    writer.setblocking(False)
+    signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+    sitl.signal_sockets = (reader, writer)  # alive as long as the process: the C handler writes to it
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, sitl.stop)
+
+    def watch() -> None:
+        received = 0
+        while True:
+            data = reader.recv(64)
+            for signum in data:
+                if signum not in (signal.SIGINT, signal.SIGTERM):
+                    continue
+                received += 1
+                sitl.stop()
+                if received == 1:
+                    print(f"bicopter-sitl: {signal.Signals(signum).name}, stopping (a second signal forces it)",
+                          file=sys.stderr, flush=True)
+                    faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
+                else:
+                    print(f"bicopter-sitl: second signal ({signal.Signals(signum).name}): exiting now",
+                          file=sys.stderr, flush=True)
+                    faulthandler.dump_traceback(all_threads=True)
+                    os._exit(128 + signum)
+
+    threading.Thread(target=watch, name="signal-watch", daemon=True).start()
+
+
+def exit_after_loop_death(sitl: Sitl) -> None:
+    """The loop raised: traceback on stderr, best-effort shutdown, exit :data:`EXIT_LOOP_DIED` within a second.
+
+    ``os._exit`` rather than ``sys.exit``: no thread the process still has (Zenoh's among them) can keep
+    it alive as a silent zombie, and the watchdog covers a shutdown that hangs.
+    """
+    traceback.print_exc()
+    print("bicopter-sitl: the simulation loop died (traceback above); exiting", file=sys.stderr, flush=True)
+    faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
+    try:
+        sitl.shutdown()
+    except Exception:  # noqa: BLE001 - exiting anyway
+        log.exception("shutdown after the loop died")
+    end_process(EXIT_LOOP_DIED)
+
+
+def end_process(code: int) -> None:
+    """Flush the logs and streams and end the process now, without the interpreter's finalization.
+
+    Everything the vehicle owns is closed by :meth:`Sitl.shutdown` before this; tearing down numba,
+    SciPy and Zenoh module by module takes most of a second more on a loaded machine and can hang on a
+    native thread, which is how a vehicle becomes a process that is alive but silent.
+    """
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

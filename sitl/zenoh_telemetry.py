@@ -20,6 +20,7 @@ off (no traffic leaves the machine unless a config file says so); ``--zenoh-conf
 from __future__ import annotations
 
 import json
+import logging
 import struct
 from pathlib import Path
 
@@ -27,8 +28,10 @@ import numpy as np
 import zenoh
 
 from .flightmodes import Autopilot
+from .mavlink.faults import FaultLog
 from .parameters import ParameterTable
 
+log = logging.getLogger("bicopter-sitl")
 STATE_FORMAT = "<13d"
 INPUT_FORMAT = "<9d"
 DEFAULT_PORT = 7447
@@ -87,8 +90,11 @@ class ZenohTelemetry:
         self._publishers = {name: self.session.declare_publisher(f"{self.prefix}/{name}")
                             for name in ("truth", "estimate", "reference", "input", "status")}
         self._snapshot = "{}"
-        self._queryables = [self.session.declare_queryable(f"{self.prefix}/state", self._answer_state),
-                            self.session.declare_queryable(f"{self.prefix}/params", self._answer_params)]
+        self.faults = FaultLog(log, "answering the zenoh query")
+        """Queries whose handler raised, by queryable (answered with an error reply; see :meth:`_guarded`)."""
+        self._queryables = [
+            self.session.declare_queryable(f"{self.prefix}/state", self._guarded("state", self._answer_state)),
+            self.session.declare_queryable(f"{self.prefix}/params", self._guarded("params", self._answer_params))]
 
     def describe(self) -> str:
         return f"zenoh: key space {self.prefix}/** (truth, estimate, reference, input, status; state, params)"
@@ -121,6 +127,22 @@ class ZenohTelemetry:
         self._snapshot = json.dumps({**status, "truth": list(v.x), "estimate": list(v.estimate),
                                      "reference": list(v.reference), "u_commanded": list(v.u_commanded),
                                      "u_applied": list(v.u_applied)})
+
+    def _guarded(self, name: str, handler):
+        """``handler`` with the same isolation as a MAVLink message (:meth:`VehicleServer.dispatch`):
+        a fault is counted, logged the first time, and answered with an error reply, never raised into
+        Zenoh's thread."""
+        def answer(query) -> None:
+            try:
+                handler(query)
+            except Exception as exc:  # noqa: BLE001 - the isolation boundary of a query
+                self.faults.record(name, exc, query.selector)
+                try:
+                    query.reply_err(json.dumps({"error": f"{type(exc).__name__}: {exc}"}))
+                    query.drop()  # the reply is final now, not when the traceback (which holds it) is freed
+                except Exception:  # noqa: BLE001 - the querier may be gone
+                    log.debug("could not send the error reply", exc_info=True)
+        return answer
 
     def _answer_state(self, query) -> None:
         query.reply(f"{self.prefix}/state", self._snapshot)

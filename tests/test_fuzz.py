@@ -5,6 +5,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sitl.fuzz import KINDS, DatagramFuzzer, FuzzHarness, run_campaign
+from sitl.fuzz_fields import COMMAND_BASES, STATES, bases, run_structured, specials
 from sitl.mavlink.link import parse_datagram
 
 
@@ -55,3 +56,30 @@ def test_a_short_campaign_finds_nothing():
     report = run_campaign(7000, seed=5, instance=43)
     assert report.ok and report.datagrams == 7000 and set(report.by_kind) == set(KINDS)
     assert report.heartbeats > 0
+
+
+def test_structured_fields_in_every_flight_state_find_nothing():
+    """A bounded sample of the structured campaign: every field alone, two pairs per message, four states."""
+    report = run_structured(STATES, pairs_limit=2, instance=46, seed=2)
+    assert report.ok, (report.faults + report.illegitimate_changes + report.unanswered)[:5]
+    handled = {name for name, *_ in COMMAND_BASES} | {b.name for b in bases(1) if "/" not in b.name}
+    assert set(report.by_command()) == handled
+    assert report.heartbeats > 0 and report.max_heartbeat_gap_s <= 1.5
+    # Every state was visited: the commands' answers differ by state (takeoff denied only when disarmed).
+    takeoff = report.acks["takeoff/long"]
+    assert takeoff["DENIED"] > 0 and takeoff["ACCEPTED"] > 0
+    singles = sum(len(specials(kind)) for _, kind in bases(1)[0].fields())
+    assert report.cases["arm/long"] == len(STATES) * (1 + singles + 2)
+
+
+def test_the_structured_campaign_finds_a_planted_conversion_fault(monkeypatch):
+    """int() of the interval of SET_MESSAGE_INTERVAL: the class of fault MAVSDK's NaN disarm hit."""
+    from sitl.mavlink.server import VehicleServer
+
+    original = VehicleServer._set_interval
+    monkeypatch.setattr(VehicleServer, "_set_interval",
+                        lambda self, message_id, interval_us: original(self, message_id, int(interval_us)))
+    report = run_structured(("disarmed",), pairs_limit=0, instance=47, only={"set_message_interval"})
+    assert not report.ok and report.faults
+    assert all("set_message_interval" in fault for fault in report.faults)
+    assert report.acks["set_message_interval/long"]["FAILED"] > 0  # answered, not left to time out

@@ -65,6 +65,14 @@ class MissionService:
         self._reached_sent = 0
         self.retry = RetryTimer()
 
+    @property
+    def upload_in_progress(self) -> bool:
+        return self._upload is not None
+
+    def cancel_upload(self) -> None:
+        """Forget a transfer in progress (its sender will time out), as a new MISSION_COUNT would."""
+        self._upload = None
+
     def items(self, mission_type: int) -> list[MissionItem]:
         return self.autopilot.mission if mission_type == MISSION else self.stores[mission_type]
 

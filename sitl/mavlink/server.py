@@ -10,6 +10,7 @@ Ground stations' heartbeats (MAV_TYPE_GCS) feed the link-loss failsafe (:mod:`si
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -20,12 +21,16 @@ from ..actuators import SATURATED
 from ..controller import R_ACC, R_POS, R_VEL, R_YAW
 from ..flightmodes import Autopilot, Mode
 from ..geo import Home
+from ..mission import MAX_SPEED_M_S
 from ..parameters import ParameterTable
+from .faults import FaultLog
+from .fields import param_int
 from .link import UdpLink
 from .mission import MissionService
 from .params import ParamService
 from .signing import SigningPolicy
 
+log = logging.getLogger("bicopter-sitl")
 MAV_TYPE_QUADROTOR = 2
 MAV_AUTOPILOT_PX4 = 12
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
@@ -46,7 +51,9 @@ ACTUATOR_CHANNELS = 0x1FF  # ACTUATOR_OUTPUT_STATUS: u applied (4), u commanded 
 UNKNOWN_COVARIANCE = [math.nan] + [0.0] * 20
 WALL_HEARTBEAT_S = 1.0
 SIGNING_REPORT_S = 10.0
-MAX_CRUISE_SPEED_M_S = 10.0
+FAULT_TEXT_PERIOD_S = 1.0
+PARAM_ERROR_READ_FAIL = 8  # MAV_PARAM_ERROR_READ_FAIL (newer than pymavlink's enum): "the request failed"
+PARAM_MESSAGES = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
 MISSION_MESSAGES = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
                     "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL"}
 
@@ -101,6 +108,9 @@ class VehicleServer:
         self._reported = (self.autopilot.mode, self.autopilot.armed)
         self._messages_sent = 0
         self.counters = ServerCounters()
+        self.faults = FaultLog(log, "handling")
+        """Faults raised while handling a received message, by message type (see :meth:`dispatch`)."""
+        self._last_fault_text_wall = -math.inf
         self.boot_wall = time.monotonic()
 
     # ---------------------------------------------------------------- input
@@ -111,9 +121,48 @@ class VehicleServer:
             for msg, addr in link.receive():
                 if self.signing is not None and not self.signing.accept(msg):
                     continue  # dropped: no effect, no answer
-                self.handle(msg, link, addr)
+                self.dispatch(msg, link, addr)
                 handled += 1
         return handled
+
+    def dispatch(self, msg, link: UdpLink, addr: tuple[str, int]) -> None:
+        """Handle one received message; nothing it raises gets past here.
+
+        One message must never stop the vehicle: a fault is counted per message type, logged with its
+        traceback the first time for that type, answered where the protocol has an answer (so that the
+        sender does not wait for a timeout) and announced by a STATUSTEXT at most once a second.
+        """
+        try:
+            self.handle(msg, link, addr)
+        except Exception as exc:  # noqa: BLE001 - the isolation boundary: every fault is counted and answered
+            self._handler_fault(msg, exc, link, addr)
+
+    def _handler_fault(self, msg, exc: Exception, link: UdpLink, addr) -> None:
+        kind = msg.get_type()
+        self.faults.record(kind, exc, msg)
+        try:
+            self._answer_fault(msg, kind, link, addr)
+        except Exception:  # noqa: BLE001 - a message too broken to answer is left unanswered
+            log.debug("could not answer the faulty %s", kind, exc_info=True)
+        now = time.monotonic()
+        if now - self._last_fault_text_wall >= FAULT_TEXT_PERIOD_S:
+            self._last_fault_text_wall = now
+            self._statustext(f"Internal error on {kind}: {type(exc).__name__} ({self.faults.total})",
+                             mavlink.MAV_SEVERITY_ERROR)
+
+    def _answer_fault(self, msg, kind: str, link: UdpLink, addr) -> None:
+        """The protocol's own "failed" answer to a message whose handling raised."""
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._ack(msg, mavlink.MAV_RESULT_FAILED, link, addr)
+        elif kind in MISSION_MESSAGES:
+            mission_type = getattr(msg, "mission_type", 0)
+            link.send(mavlink.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                          mavlink.MAV_MISSION_ERROR, mission_type), addr)
+        elif kind in PARAM_MESSAGES:
+            param_id = getattr(msg, "param_id", b"")
+            link.send(mavlink.MAVLink_param_error_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), param_id if isinstance(param_id, bytes) else
+                str(param_id).encode(), getattr(msg, "param_index", -1), PARAM_ERROR_READ_FAIL), addr)
 
     def _addressed_to_us(self, msg) -> bool:
         system = getattr(msg, "target_system", 0)
@@ -138,7 +187,7 @@ class VehicleServer:
         elif kind in MISSION_MESSAGES:
             if self._addressed_to_us(msg):
                 self.missions.handle(msg, link, addr)
-        elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+        elif kind in PARAM_MESSAGES:
             if self._addressed_to_us(msg):
                 self.params.handle(msg, link, addr)
         elif kind == "PING":
@@ -154,23 +203,29 @@ class VehicleServer:
                                                       msg.get_srcComponent()), addr)
 
     def _command(self, msg, link: UdpLink, addr) -> None:
+        """COMMAND_LONG / COMMAND_INT. Integer-valued parameters go through :func:`param_int` (NaN is
+        "unset" and means the default where the command has one; infinities, fractions and values out of
+        range are denied), never through ``int()``."""
         self.counters.commands += 1
         ap = self.autopilot
         c = msg.command
         p = [msg.param1, msg.param2, msg.param3, msg.param4]
         accepted, denied = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED
         if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] == 1:
+            arm = param_int(p[0])
+            if arm == 1:
                 outcome = ap.arm()
-            elif p[0] == 0:
-                outcome = ap.disarm(force=int(p[1]) == FORCE_DISARM_MAGIC)
+            elif arm == 0:
+                outcome = ap.disarm(force=param_int(p[1], default=0) == FORCE_DISARM_MAGIC)
             else:
                 outcome = None
             self._outcome(msg, outcome, link, addr)
         elif c == mavlink.MAV_CMD_DO_SET_MODE:
-            mode = Mode.from_px4(int(p[1]), int(p[2])) if int(p[0]) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
+            base, main, sub = param_int(p[0]), param_int(p[1], low=0, high=255), param_int(p[2], 0, 0, 255)
+            known = base is not None and base & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and main is not None
+            mode = Mode.from_px4(main, sub) if known and sub is not None else None
             if mode is None:
-                self._statustext(f"Mode change denied: {int(p[1])}/{int(p[2])} unknown")
+                self._statustext(f"Mode change denied: {p[1]:g}/{p[2]:g} unknown")
             self._outcome(msg, None if mode is None else ap.set_mode(mode), link, addr)
         elif c == mavlink.MAV_CMD_NAV_TAKEOFF:
             z = msg.z if msg.get_type() == "COMMAND_INT" else msg.param7
@@ -181,7 +236,8 @@ class VehicleServer:
         elif c == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self._outcome(msg, ap.return_to_launch(), link, addr)
         elif c in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
-            wanted = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION if c != mavlink.MAV_CMD_REQUEST_MESSAGE else int(p[0])
+            wanted = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION if c != mavlink.MAV_CMD_REQUEST_MESSAGE
+                      else param_int(p[0]))
             name = NAMES_BY_ID.get(wanted)
             self._ack(msg, accepted if name else denied, link, addr)
             if name:
@@ -189,16 +245,19 @@ class VehicleServer:
         elif c == mavlink.MAV_CMD_MISSION_START:
             self._outcome(msg, ap.set_mode(Mode.MISSION) if ap.mission else None, link, addr)
         elif c == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
-            ok = ap.set_current_item(int(p[0]))
+            seq = param_int(p[0])
+            ok = seq is not None and ap.set_current_item(seq)
             self._ack(msg, accepted if ok else denied, link, addr)
             self.missions.report(force=True)
         elif c == mavlink.MAV_CMD_DO_CHANGE_SPEED:
-            ok = 0 < p[1] <= MAX_CRUISE_SPEED_M_S
+            ok = 0 < p[1] <= MAX_SPEED_M_S  # False for NaN
             if ok:
                 ap.params.cruise_speed_m_s = float(p[1])
             self._ack(msg, accepted if ok else denied, link, addr)
         elif c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            self._ack(msg, accepted if self._set_interval(int(p[0]), p[1]) else denied, link, addr)
+            message_id = param_int(p[0])
+            ok = message_id is not None and self._set_interval(message_id, p[1])
+            self._ack(msg, accepted if ok else denied, link, addr)
         else:
             self.counters.unsupported_commands += 1
             self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)

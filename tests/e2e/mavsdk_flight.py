@@ -121,7 +121,23 @@ async def offboard_square(url: str) -> None:
     await land_and_disarm(action, telemetry)
 
 
-SCENARIOS = {"takeoff_land": takeoff_land, "mission": mission, "offboard_square": offboard_square}
+async def arm_disarm(url: str) -> None:
+    """MAVSDK's plain disarm (COMMAND_LONG ARM_DISARM, param2 NaN), three times: the vehicle answers each
+    and is still there to arm again."""
+    mavsdk, system, telemetry = await connect(url)  # held: the plugins die with it
+    action = ActionAsync(system)
+    for _attempt in range(3):
+        await action.arm()
+        await until(telemetry.armed, "armed", 10)
+        await action.disarm()
+
+        async def disarmed():
+            return not await telemetry.armed()
+        await until(disarmed, "disarmed", 10)
+
+
+SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
+             "offboard_square": offboard_square}
 
 
 def main() -> None:

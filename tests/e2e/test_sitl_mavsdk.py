@@ -14,6 +14,11 @@ def run_scenario(name: str) -> None:
     assert done.stdout.strip().splitlines()[-1:] == ["PASS"], done.stdout + done.stderr[-2000:]
 
 
+def test_mavsdk_plain_disarm_is_answered_and_the_vehicle_lives_on(sitl_process):
+    run_scenario("arm_disarm")
+    assert sitl_process.poll() is None  # still running
+
+
 def test_mavsdk_connects_arms_takes_off_lands_and_disarms(sitl_process):
     run_scenario("takeoff_land")
 

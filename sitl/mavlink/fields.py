@@ -1,0 +1,43 @@
+"""Reading numbers out of received MAVLink fields without trusting them.
+
+Every float of a command may be NaN (MAVLink: "unset, use the default"; MAVSDK sends NaN in every
+parameter it does not use, e.g. param2 of a plain disarm), infinite, or far outside the integer range
+that a field standing for an enum, an id or an index can take. Python's ``int()`` raises on the first
+two and gives an arbitrary integer for the third, so received floats are turned into integers only
+here, and every caller says what an unset value means.
+"""
+
+from __future__ import annotations
+
+import math
+
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
+
+
+class Unset:
+    """Marker type of :data:`UNSET`."""
+
+    def __repr__(self) -> str:
+        return "UNSET"
+
+
+UNSET = Unset()
+"""A parameter that was NaN: the caller's default applies."""
+
+
+def param_int(value: float, default: int | None = None, low: int = INT32_MIN, high: int = INT32_MAX) -> int | None:
+    """The integer a float command parameter carries, or ``None`` where it carries none.
+
+    NaN means unset and gives ``default``; an infinite value, a fraction, or one outside
+    ``[low, high]`` gives ``None`` (the caller answers DENIED).
+    """
+    if math.isnan(value):
+        return default
+    if not math.isfinite(value) or value != math.floor(value) or not low <= value <= high:
+        return None
+    return int(value)
+
+
+def param_float(value: float, default: float) -> float:
+    """A float command parameter with NaN meaning ``default`` (infinities are left for the caller to refuse)."""
+    return default if math.isnan(value) else float(value)
