@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from sitl import __version__
-from sitl.cli import nonnegative_float, positive_float, whole_number
+from sitl.contract.arguments import nonnegative_float, positive_float, whole_number
 
 DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
 
@@ -231,7 +231,7 @@ def soak_main(argv: list[str] | None = None) -> int:
     except (GcsError, TlogError, OSError) as exc:
         print(f"bicopter-soak: {exc}", file=sys.stderr)
         return 1
-    from sitl.tables import text_table
+    from sitl.contract.tables import text_table
 
     print(text_table(["figure", "value"], [
         ["sim hours / wall hours", f"{report['sim_hours']:.2f} / {report['wall_hours']:.2f}"],

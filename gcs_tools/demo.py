@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from sitl.params import load_config
+from sitl.contract.paper_values import PAPER_PAYLOAD_KG
 
 FLIGHTS = (("circle", "lqr"), ("circle", "lqg"), ("figure8", "lqr"), ("figure8", "lqg"))
 DURATIONS_S = {"circle": 10.0, "figure8": 16.0}
@@ -51,7 +51,7 @@ def run_demo(out: Path, quick: bool = False, speedup: float = 10.0, instance: in
              say: Callable[[str], None] = print) -> int:
     """Run the demo into ``out``; returns 0 (raises :class:`DemoError` on any failure)."""
     out.mkdir(parents=True, exist_ok=True)
-    payload_kg = load_config().payload.mass_kg
+    payload_kg = PAPER_PAYLOAD_KG
     durations = QUICK_DURATIONS_S if quick else DURATIONS_S
     started = time.monotonic()
     vehicle_log = open(out / "sitl.log", "w")  # noqa: SIM115 - closed below

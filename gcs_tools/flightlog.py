@@ -28,9 +28,8 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.geo import Home
-from sitl.mavlink.mission import item_from_message
-from sitl.mission import MissionItem
+from sitl.contract.geodesy import Home
+from sitl.contract.mission_items import MissionItem, item_from_message
 
 from .session import mode_name
 from .tlog import TlogError, read_tlog

@@ -27,10 +27,10 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.controller import R_ACC, R_POS, R_VEL
-from sitl.flightmodes import LandedState, Mode
-from sitl.mission import item_target
-from sitl.trajectories import WaypointPath
+from sitl.contract.layout import R_ACC, R_POS, R_VEL
+from sitl.contract.mission_items import item_target
+from sitl.contract.modes import LandedState, Mode
+from sitl.control.trajectories import WaypointPath
 
 from .flightlog import flight_record_path
 from .link import GcsLink

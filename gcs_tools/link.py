@@ -3,7 +3,7 @@
 URLs follow pymavlink and MAVSDK: ``udpin:HOST:PORT`` listens there and answers whoever wrote last (the
 vehicle sends to 14550 and 14540 unprompted, PX4 SITL style); ``udpout:HOST:PORT`` speaks first to that
 address (the vehicle answers every peer). ``udpin://`` and ``udpout://`` (MAVSDK's spelling) are accepted.
-Every datagram is parsed by a fresh parser (:func:`sitl.mavlink.link.parse_datagram`), so garbage never
+Every datagram is parsed by a fresh parser (:func:`sitl.contract.wire.parse_datagram`), so garbage never
 swallows the next datagram, and every frame received or sent goes to the listeners (the .tlog recorder).
 """
 
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.mavlink.link import MAX_DATAGRAM, parse_address, parse_datagram
+from sitl.contract.wire import MAX_DATAGRAM, parse_address, parse_datagram
 
 log = logging.getLogger("bicopter-gcs")
 

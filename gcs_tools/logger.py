@@ -24,8 +24,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.mavlink.faults import FaultLog
-from sitl.zenoh_telemetry import INPUT_FORMAT, STATE_FORMAT
+from sitl.contract.faults import FaultLog
+from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT
 
 from .link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink, log
 from .tlog import TlogWriter
@@ -126,7 +126,7 @@ class ZenohRecorder:
     def __init__(self, endpoint: str, path: Path) -> None:
         import zenoh
 
-        from sitl.zenoh_telemetry import client_config
+        from sitl.contract.zenoh_keys import client_config
 
         self.path = path
         self._queue: deque = deque()

@@ -5,7 +5,7 @@ Two kinds of plan:
 - :class:`MissionPlan`: MAVLink mission items, uploaded with the mission protocol and flown by the
   vehicle in Mission mode. From a QGroundControl ``QGC WPL 110`` text file or a ``.plan`` JSON file.
 - :class:`OffboardPlan`: a setpoint at every instant, streamed as SET_POSITION_TARGET_LOCAL_NED in
-  Offboard mode. ``circle`` and ``figure8`` are the paper's trajectories (:mod:`sitl.trajectories`,
+  Offboard mode. ``circle`` and ``figure8`` are the paper's trajectories (:mod:`sitl.control.trajectories`,
   position, velocity and acceleration fed forward), a CSV file holds time-stamped NED targets (held
   from one row to the next). A timed trajectory cannot be a list of waypoints, which the vehicle flies
   stop and go.
@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl.controller import R_ACC, R_POS, R_VEL, R_YAW
-from sitl.mission import ACCEPTED, MissionItem, validate
-from sitl.trajectories import Circle, FigureEight
+from sitl.contract.layout import R_ACC, R_POS, R_VEL, R_YAW
+from sitl.contract.mission_items import ACCEPTED, MissionItem, validate
+from sitl.control.trajectories import Circle, FigureEight
 
 WPL_HEADER = "QGC WPL 110"
 FRAME_GLOBAL = 0
@@ -87,7 +87,7 @@ class OffboardPlan(ABC):
 
 
 class TrajectoryPlan(OffboardPlan):
-    """One of :mod:`sitl.trajectories` flown by offboard setpoints with velocity and acceleration."""
+    """One of :mod:`sitl.control.trajectories` flown by offboard setpoints with velocity and acceleration."""
 
     def __init__(self, name: str, trajectory, duration_s: float) -> None:
         super().__init__(name, duration_s, min(trajectory.period_s, duration_s / 2))

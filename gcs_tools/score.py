@@ -21,8 +21,8 @@ import math
 import control
 import numpy as np
 
-from sitl.mission import NAV_RETURN_TO_LAUNCH, POSITIONAL, item_target
-from sitl.tables import text_table
+from sitl.contract.mission_items import NAV_RETURN_TO_LAUNCH, POSITIONAL, item_target
+from sitl.contract.tables import text_table
 
 from .flightlog import FlightLog, FlightLogError, Series
 

@@ -19,13 +19,12 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.flightmodes import LandedState, Mode
-from sitl.geo import Home
-from sitl.mavlink.faults import FaultLog
-from sitl.mavlink.mission import item_from_message
-from sitl.mavlink.params import decode_value, encode_value, param_name
-from sitl.mavlink.retry import RetryTimer
-from sitl.mission import MissionItem
+from sitl.contract.faults import FaultLog
+from sitl.contract.geodesy import Home
+from sitl.contract.mission_items import MissionItem, item_from_message
+from sitl.contract.modes import LandedState, Mode
+from sitl.contract.param_encoding import decode_value, encode_value, param_name
+from sitl.contract.retry import RetryTimer
 
 from .link import GcsLink, log
 

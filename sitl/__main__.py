@@ -2,6 +2,6 @@
 
 import sys
 
-from .cli import sitl_main
+from sitl.cli import sitl_main
 
 sys.exit(sitl_main())

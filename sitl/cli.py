@@ -7,29 +7,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import __version__
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a positive finite number (shared by every console script)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return value
-
-
-def whole_number(text: str) -> int:
-    """argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return value
+from sitl import __version__
+from sitl.contract.arguments import nonnegative_float, positive_float, whole_number
 
 
 def paper_main(argv: list[str] | None = None) -> int:
@@ -47,7 +26,7 @@ def paper_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
 
-    from .paper_report import print_tables, reproduce, write_outputs
+    from sitl.tools.paper_report import print_tables, reproduce, write_outputs
 
     modes = ("paper", "flight") if args.mode == "both" else (args.mode,)
     start = time.perf_counter()
@@ -81,8 +60,8 @@ def bench_main(argv: list[str] | None = None) -> int:
 
     import json
 
-    from .bench import BenchSettings, run_benchmark
-    from .tables import text_table
+    from sitl.contract.tables import text_table
+    from sitl.tools.bench import BenchSettings, run_benchmark
 
     settings = BenchSettings.quick() if args.quick else BenchSettings()
     start = time.perf_counter()
@@ -120,15 +99,6 @@ def bench_main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def nonnegative_float(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
 
 
 def _system_id(text: str) -> int:
@@ -140,7 +110,7 @@ def _system_id(text: str) -> int:
 
 def sitl_parser() -> argparse.ArgumentParser:
     """The command line of `bicopter-sitl`."""
-    from .geo import Home
+    from sitl.contract.geodesy import Home
 
     parser = argparse.ArgumentParser(
         prog="bicopter-sitl",
@@ -178,11 +148,11 @@ def sitl_parser() -> argparse.ArgumentParser:
 
 
 def sitl_main(argv: list[str] | None = None) -> int:
-    """Run the MAVLink vehicle; once it runs, the process ends here (see :func:`sitl.runtime.end_process`)."""
+    """Run the MAVLink vehicle; once it runs, the process ends here (see :func:`sitl.link.runtime.end_process`)."""
     import logging
 
-    from .params import ConfigError, load_config
-    from .runtime import Sitl, SitlSettings, end_process, exit_after_loop_death, install_signal_handlers
+    from sitl.link.runtime import Sitl, SitlSettings, end_process, exit_after_loop_death, install_signal_handlers
+    from sitl.model.config import ConfigError, load_config
 
     parser = sitl_parser()
     args = parser.parse_args(argv)
@@ -227,7 +197,7 @@ def _pairs(text: str) -> int | None:
 
 def fuzz_main(argv: list[str] | None = None) -> int:
     """Fuzz a vehicle's MAVLink input; exit 1 on any fault, state change or heartbeat gap."""
-    from .fuzz_fields import STATES
+    from sitl.tools.fuzz_fields import STATES
 
     parser = argparse.ArgumentParser(
         prog="bicopter-fuzz",
@@ -257,11 +227,11 @@ def fuzz_main(argv: list[str] | None = None) -> int:
     def progress(message: str) -> None:
         print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
 
-    from .tables import text_table
+    from sitl.contract.tables import text_table
 
     if args.structured:
         return _structured_fuzz(states, args, progress)
-    from .fuzz import run_campaign
+    from sitl.tools.fuzz import run_campaign
 
     try:
         report = run_campaign(args.datagrams, args.seed, args.instance, progress=progress)
@@ -280,8 +250,8 @@ def fuzz_main(argv: list[str] | None = None) -> int:
 def _structured_fuzz(states: tuple[str, ...], args, progress) -> int:
     import json
 
-    from .fuzz_fields import run_structured
-    from .tables import text_table
+    from sitl.contract.tables import text_table
+    from sitl.tools.fuzz_fields import run_structured
 
     try:
         report = run_structured(states, args.pairs, args.instance, args.seed, progress=progress)

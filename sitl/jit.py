@@ -1,53 +1,70 @@
-"""The one numba decorator the compiled loop uses, so every kernel is compiled the same way.
+"""The one numba decorator the compiled loop uses, so every kernel is compiled and cached the same way.
 
 Fast-math is enabled except for the assumptions that values are finite (``nnan``, ``ninf``): the loop
 relies on ``isfinite`` checks to detect divergence, which those flags would remove. Compiled code is
-cached on disk, so only the first import on a machine pays for compilation.
+cached on disk, so only the first run on a machine pays for compilation.
 
-Numba's cache is keyed on each kernel's own source file, but a kernel also bakes in the constants it
-imports from other modules (state indices, plant-row layout). :func:`drop_stale_cache` therefore keys
-the whole cache on the source of every module of the package and empties it when any of them changes.
+Numba keys a cached kernel on its own source file only, but a kernel also bakes in what it imports from
+other modules: state indices (:mod:`sitl.contract.layout`), the plant-row layout, the kernels it calls in
+other subpackages. :class:`PackageSourceLocator` therefore stamps every kernel of this package with a
+digest of *all* the package's sources: after any change, numba finds the stamp stale and compiles
+afresh, overwriting the old entry. Nothing is deleted, at import or ever.
 """
 
 from __future__ import annotations
 
 import hashlib
+from functools import lru_cache
 from pathlib import Path
 
+from numba import config as numba_config
 from numba import njit
+from numba.core import caching
 
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 PACKAGE_DIR = Path(__file__).parent
-CACHE_DIR = PACKAGE_DIR / "__pycache__"
-STAMP_NAME = "numba-sources.sha256"
+NUMBA_LOCATORS = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator", "IPythonCacheLocator",
+                  "ZipCacheLocator")
+"""Numba's own locators, in its order: they keep serving every function that is not this package's."""
 
 
-def drop_stale_cache(package_dir: Path = PACKAGE_DIR, cache_dir: Path = CACHE_DIR) -> bool:
-    """Delete cached kernels compiled from other sources than the package's current ones.
-
-    Returns True when files were deleted. Silently does nothing where the cache is not writable
-    (numba then compiles without caching, or uses its own fallback directory).
-    """
+def sources_digest(package_dir: Path = PACKAGE_DIR) -> str:
+    """SHA-256 over the names and contents of every ``.py`` file below ``package_dir``, in sorted order."""
     digest = hashlib.sha256()
-    for source in sorted(package_dir.glob("*.py")):
-        digest.update(source.name.encode())
+    for source in sorted(package_dir.rglob("*.py")):
+        digest.update(source.relative_to(package_dir).as_posix().encode())
         digest.update(source.read_bytes())
-    stamp = cache_dir / STAMP_NAME
-    current = digest.hexdigest()
-    try:
-        if stamp.is_file() and stamp.read_text() == current:
-            return False
-        stale = [*cache_dir.glob("*.nbi"), *cache_dir.glob("*.nbc")] if cache_dir.is_dir() else []
-        for path in stale:
-            path.unlink(missing_ok=True)
-        cache_dir.mkdir(exist_ok=True)
-        stamp.write_text(current)
-        return bool(stale)
-    except OSError:
-        return False
+    return digest.hexdigest()
 
 
-drop_stale_cache()
+@lru_cache(maxsize=1)
+def _package_digest() -> str:
+    return sources_digest()
+
+
+class PackageSourceLocator(caching.InTreeCacheLocator):
+    """Numba's in-tree cache (``__pycache__`` beside each module), stamped with the whole package's sources."""
+
+    def get_source_stamp(self):
+        return (super().get_source_stamp(), _package_digest())
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        try:
+            Path(py_file).resolve().relative_to(PACKAGE_DIR.resolve())
+        except ValueError:
+            return None  # not one of ours: numba's own locators take it
+        return super().from_function(py_func, py_file)
+
+
+def _install_locator() -> None:
+    """Put :class:`PackageSourceLocator` first in numba's locator list (``NUMBA_CACHE_LOCATOR_CLASSES``),
+    unless the user chose the locators."""
+    if not numba_config.CACHE_LOCATOR_CLASSES:
+        numba_config.CACHE_LOCATOR_CLASSES = ",".join((f"{__name__}.PackageSourceLocator", *NUMBA_LOCATORS))
+
+
+_install_locator()
 
 
 def kernel(func=None, *, parallel: bool = False):

@@ -1,6 +1,6 @@
 """Drive an Autopilot in sim time from the tests."""
 
-from sitl.flightmodes import Autopilot
+from sitl.autopilot.navigator import Autopilot
 
 
 def run_for(ap: Autopilot, seconds: float) -> None:

@@ -2,7 +2,7 @@
 
 import pytest
 
-from sitl.params import load_config
+from sitl.model.config import load_config
 
 
 @pytest.fixture

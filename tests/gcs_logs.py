@@ -7,8 +7,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.tlog import TlogWriter
-from sitl.flightmodes import Mode
-from sitl.mavlink.server import euler_to_quaternion
+from sitl.autopilot.navigator import Mode
+from sitl.link.server import euler_to_quaternion
 
 SYSID = 1
 HOME = (47.397742, 8.545594, 488.0)

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from sitl.actuators import SAT_ROTOR_SPEED, SAT_TILT_ANGLE, SAT_TILT_RATE, rotor_commands, virtual_inputs
-from sitl.dynamics import plant_row
-from sitl.params import ActuatorLimits
+from sitl.model.actuators import SAT_ROTOR_SPEED, SAT_TILT_ANGLE, SAT_TILT_RATE, rotor_commands, virtual_inputs
+from sitl.model.config import ActuatorLimits
+from sitl.model.dynamics import plant_row
 
 
 @pytest.fixture

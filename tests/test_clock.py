@@ -1,6 +1,6 @@
 import pytest
 
-from sitl.clock import TickClock
+from sitl.link.clock import TickClock
 
 
 class FakeWall:

@@ -2,11 +2,11 @@ import control
 import numpy as np
 import pytest
 
-from sitl.controller import PAPER_Q_SCALES, design, flat_map, paper_q
-from sitl.dynamics import plant_row, state_derivative
-from sitl.frames import PAPER_TO_NED
-from sitl.linear import hover_jacobian, paper_matrices
-from sitl.params import load_config
+from sitl.control.controller import PAPER_Q_SCALES, design, flat_map, paper_q
+from sitl.model.config import load_config
+from sitl.model.dynamics import plant_row, state_derivative
+from sitl.model.frames import PAPER_TO_NED
+from sitl.model.linear import hover_jacobian, paper_matrices
 
 
 def paper_config(**paper):

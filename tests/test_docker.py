@@ -6,7 +6,7 @@ import yaml
 from gcs_tools.cli import gcs_parser
 from gcs_tools.link import Endpoint, parse_url
 from sitl.cli import sitl_parser
-from sitl.zenoh_telemetry import load_config_file
+from sitl.link.zenoh_telemetry import load_config_file
 
 DOCKER = Path(__file__).resolve().parent.parent / "docker"
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from sitl.dynamics import FLAG_CRASHED, FLAG_LANDED, plant_row, rk4_step, state_derivative
-from sitl.frames import PITCH, ROLL, VX, VZ, YAW, Z
+from sitl.model.dynamics import FLAG_CRASHED, FLAG_LANDED, plant_row, rk4_step, state_derivative
+from sitl.model.frames import PITCH, ROLL, VX, VZ, YAW, Z
 
 
 @pytest.fixture

@@ -7,11 +7,11 @@ import pytest
 from autopilot_helpers import run_for, run_until
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.failsafe import SEVERITY_CRITICAL
-from sitl.flightmodes import Autopilot, LandedState, Mode
-from sitl.params import load_config
-from sitl.runtime import Sitl, SitlSettings
-from sitl.vehicle import Vehicle
+from sitl.autopilot.failsafe import SEVERITY_CRITICAL
+from sitl.autopilot.navigator import Autopilot, LandedState, Mode
+from sitl.autopilot.vehicle import Vehicle
+from sitl.link.runtime import Sitl, SitlSettings
+from sitl.model.config import load_config
 
 
 @pytest.fixture
@@ -197,8 +197,8 @@ def test_failsafe_timings_are_the_same_at_any_speedup():
 
 
 def test_no_nan_reaches_a_telemetry_field_after_an_estimator_fault(autopilot):
-    from sitl.geo import Home
-    from sitl.mavlink.server import DEFAULT_RATES_HZ, VehicleServer
+    from sitl.contract.geodesy import Home
+    from sitl.link.server import DEFAULT_RATES_HZ, VehicleServer
 
     ap = autopilot
     fly_up(ap)

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from autopilot_helpers import run_for, run_until
 
-from sitl.controller import R_ACC, R_JERK, R_POS, R_VEL
-from sitl.flightmodes import Autopilot, AutopilotParams, LandedState, Mode, validate_setpoint
-from sitl.params import Payload, load_config
-from sitl.trajectories import Circle
-from sitl.vehicle import Vehicle
+from sitl.autopilot.navigator import Autopilot, AutopilotParams, LandedState, Mode, validate_setpoint
+from sitl.autopilot.vehicle import Vehicle
+from sitl.control.controller import R_ACC, R_JERK, R_POS, R_VEL
+from sitl.control.trajectories import Circle
+from sitl.model.config import Payload, load_config
 
 
 @pytest.fixture

@@ -4,9 +4,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sitl.fuzz import KINDS, DatagramFuzzer, FuzzHarness, run_campaign
-from sitl.fuzz_fields import COMMAND_BASES, STATES, bases, run_structured, specials
-from sitl.mavlink.link import parse_datagram
+from sitl.link.udp import parse_datagram
+from sitl.tools.fuzz import KINDS, DatagramFuzzer, FuzzHarness, run_campaign
+from sitl.tools.fuzz_fields import COMMAND_BASES, STATES, bases, run_structured, specials
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +74,7 @@ def test_structured_fields_in_every_flight_state_find_nothing():
 
 def test_the_structured_campaign_finds_a_planted_conversion_fault(monkeypatch):
     """int() of the interval of SET_MESSAGE_INTERVAL: the class of fault MAVSDK's NaN disarm hit."""
-    from sitl.mavlink.server import VehicleServer
+    from sitl.link.server import VehicleServer
 
     original = VehicleServer._set_interval
     monkeypatch.setattr(VehicleServer, "_set_interval",

@@ -11,8 +11,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.link import GcsLink
 from gcs_tools.session import VehicleSession
-from sitl.mavlink.fields import INT32_MAX, param_float, param_int
-from sitl.mission import (
+from sitl.contract.fields import INT32_MAX, param_float, param_int
+from sitl.contract.mission_items import (
     ACCEPTED,
     DO_CHANGE_SPEED,
     INVALID_PARAM1,
@@ -113,9 +113,9 @@ def test_the_logger_counts_a_message_it_cannot_tabulate_and_keeps_it_in_the_tlog
 
 
 def test_a_faulty_zenoh_query_handler_answers_an_error_and_the_others_still_work(monkeypatch):
-    from sitl.params import load_config
-    from sitl.runtime import Sitl, SitlSettings
-    from sitl.zenoh_telemetry import DEFAULT_PORT, ZenohTelemetry, client_config
+    from sitl.link.runtime import Sitl, SitlSettings
+    from sitl.link.zenoh_telemetry import DEFAULT_PORT, ZenohTelemetry, client_config
+    from sitl.model.config import load_config
 
     def broken(self, query):
         raise RuntimeError("planted fault in a query handler")

@@ -1,17 +1,25 @@
-from sitl.jit import STAMP_NAME, drop_stale_cache
+from sitl.jit import PACKAGE_DIR, PackageSourceLocator, sources_digest
 
 
-def test_cache_is_emptied_when_any_source_changes(tmp_path):
-    package, cache = tmp_path / "pkg", tmp_path / "pkg" / "__pycache__"
-    package.mkdir()
+def test_the_cache_stamp_covers_every_source_of_every_subpackage(tmp_path):
+    package = tmp_path / "pkg"
+    (package / "model").mkdir(parents=True)
     (package / "a.py").write_text("X = 1\n")
-    (package / "b.py").write_text("Y = 2\n")
-    assert drop_stale_cache(package, cache) is False  # first stamp, nothing cached yet
-    (cache / "b.kernel-1.py311.nbi").write_text("index")
-    (cache / "b.kernel-1.py311.1.nbc").write_text("code")
-    assert drop_stale_cache(package, cache) is False  # sources unchanged: cache kept
-    assert (cache / "b.kernel-1.py311.nbi").exists()
-    (package / "a.py").write_text("X = 3\n")  # a constant another module's kernel imports
-    assert drop_stale_cache(package, cache) is True
-    assert not list(cache.glob("*.nb*"))
-    assert (cache / STAMP_NAME).is_file()
+    (package / "model" / "b.py").write_text("Y = 2\n")
+    first = sources_digest(package)
+    assert sources_digest(package) == first  # stable
+    (package / "model" / "b.py").write_text("Y = 3\n")  # a constant a kernel elsewhere imports
+    assert sources_digest(package) != first
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["a.py", "b.py", "model", "pkg"]  # nothing written
+
+
+def test_kernels_of_the_package_use_the_package_locator_and_others_do_not():
+    from sitl.model import dynamics
+
+    kernel = dynamics.rk4_step
+    locator = kernel._cache._impl._locator
+    assert isinstance(locator, PackageSourceLocator)
+    stamp = locator.get_source_stamp()
+    assert stamp[1] == sources_digest(PACKAGE_DIR)
+    assert PackageSourceLocator.from_function(test_kernels_of_the_package_use_the_package_locator_and_others_do_not,
+                                              __file__) is None

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from sitl.dynamics import plant_row
-from sitl.linear import (
+from sitl.model.dynamics import plant_row
+from sitl.model.linear import (
     TEXT_TYPOS,
     compare_with_paper,
     hover_jacobian,

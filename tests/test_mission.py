@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 from autopilot_helpers import run_until
 
-from sitl.flightmodes import Autopilot, LandedState, MissionState, Mode
-from sitl.geo import Home
-from sitl.mission import (
+from sitl.autopilot.navigator import Autopilot, LandedState, MissionState, Mode
+from sitl.autopilot.vehicle import Vehicle
+from sitl.contract.geodesy import Home
+from sitl.contract.mission_items import (
     ACCEPTED,
     DO_CHANGE_SPEED,
     INVALID_PARAM5_X,
@@ -19,8 +20,7 @@ from sitl.mission import (
     item_target,
     validate,
 )
-from sitl.params import load_config
-from sitl.vehicle import Vehicle
+from sitl.model.config import load_config
 
 HOME = Home()
 
@@ -119,8 +119,7 @@ def test_clearing_the_mission_while_flying_it_holds():
 def test_a_float_mission_item_with_an_infinite_latitude_is_refused_not_raised():
     from pymavlink.dialects.v20 import common as mavlink
 
-    from sitl.mavlink.mission import item_from_message
-    from sitl.mission import INVALID_PARAM5_X, validate
+    from sitl.contract.mission_items import INVALID_PARAM5_X, item_from_message, validate
 
     msg = mavlink.MAVLink_mission_item_message(1, 1, 0, 3, 16, 0, 1, 0, 0, 0, 0, float("inf"), 8.5, 2.0, 0)
     assert validate(item_from_message(msg)) == INVALID_PARAM5_X

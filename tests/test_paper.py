@@ -3,8 +3,8 @@ import json
 import numpy as np
 import pytest
 
-from sitl import paper
 from sitl.cli import paper_main
+from sitl.tools import paper
 
 
 @pytest.fixture(scope="module")

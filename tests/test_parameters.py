@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from sitl.flightmodes import Autopilot
-from sitl.mavlink.params import decode_value, encode_value
-from sitl.parameters import ParameterError, ParameterTable
-from sitl.params import load_config
-from sitl.vehicle import Vehicle
+from sitl.autopilot.navigator import Autopilot
+from sitl.autopilot.parameter_table import ParameterError, ParameterTable
+from sitl.autopilot.vehicle import Vehicle
+from sitl.link.param_protocol import decode_value, encode_value
+from sitl.model.config import load_config
 
 
 @pytest.fixture

@@ -2,7 +2,15 @@ import math
 
 import pytest
 
-from sitl.params import ConfigError, Payload, SimConfig, VehicleParams, default_config_path, load_config, with_payload
+from sitl.model.config import (
+    ConfigError,
+    Payload,
+    SimConfig,
+    VehicleParams,
+    default_config_path,
+    load_config,
+    with_payload,
+)
 
 
 def test_defaults_are_the_papers_parameter_table(default_config):

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from sitl.flightmodes import Mode
-from sitl.params import load_config
-from sitl.runtime import Sitl, SitlSettings
+from sitl.autopilot.navigator import Mode
+from sitl.link.runtime import Sitl, SitlSettings
+from sitl.model.config import load_config
 
 
 def fly(speedup: float, instance: int) -> np.ndarray:

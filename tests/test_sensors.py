@@ -1,6 +1,6 @@
 import numpy as np
 
-from sitl.sensors import rng_states, sample_normal
+from sitl.model.sensors import rng_states, sample_normal
 
 
 def test_same_seed_same_numbers_and_different_seeds_differ():

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from sitl import sim
-from sitl.actuators import SATURATED
-from sitl.controller import design
-from sitl.params import Payload, load_config
-from sitl.trajectories import AltitudeStep, Circle, FigureEight, Hover
+from sitl.control.controller import design
+from sitl.control.trajectories import AltitudeStep, Circle, FigureEight, Hover
+from sitl.model.actuators import SATURATED
+from sitl.model.config import Payload, load_config
+from sitl.sim import offline as sim
 
 
 def test_same_seed_gives_identical_arrays(payload_config):

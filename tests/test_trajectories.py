@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from sitl.controller import R_ACC, R_JERK, R_POS, R_VEL
-from sitl.trajectories import AltitudeStep, Circle, FigureEight, Hover, WaypointPath
+from sitl.control.controller import R_ACC, R_JERK, R_POS, R_VEL
+from sitl.control.trajectories import AltitudeStep, Circle, FigureEight, Hover, WaypointPath
 
 
 def test_paper_circle_and_figure8_equations():

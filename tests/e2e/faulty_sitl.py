@@ -14,8 +14,8 @@ import threading
 import time
 
 from sitl import cli
-from sitl.flightmodes import Autopilot
-from sitl.mavlink.server import VehicleServer
+from sitl.autopilot.navigator import Autopilot
+from sitl.link.server import VehicleServer
 
 
 def planted() -> None:

@@ -14,7 +14,7 @@ from pymavlink import mavutil
 
 from gcs_tools.link import GcsLink
 from gcs_tools.session import VehicleSession
-from sitl.mission import MissionItem
+from sitl.contract.mission_items import MissionItem
 
 m = mavutil.mavlink
 TRIALS = int(os.environ.get("BICOPTER_LOSSY_TRIALS", "5"))

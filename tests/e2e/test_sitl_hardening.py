@@ -10,7 +10,7 @@ from mavclient import API_PORT, INSTANCE, SYSID, Client
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as v2
 
-from sitl.fuzz import KINDS, DatagramFuzzer
+from sitl.tools.fuzz import KINDS, DatagramFuzzer
 
 m = mavutil.mavlink
 

@@ -6,7 +6,7 @@ import numpy as np
 from mavclient import SYSID
 from pymavlink import mavutil
 
-from sitl.mavlink.params import decode_value
+from sitl.link.param_protocol import decode_value
 
 m = mavutil.mavlink
 

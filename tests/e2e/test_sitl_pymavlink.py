@@ -6,7 +6,7 @@ import time
 from mavclient import API_PORT, NAN, SYSID, Client
 from pymavlink import mavutil
 
-from sitl.mavlink.params import encode_value
+from sitl.link.param_protocol import encode_value
 
 m = mavutil.mavlink
 HOME_ALT_M = 488.0

@@ -8,7 +8,7 @@ import zenoh
 from mavclient import INSTANCE, SYSID
 from pymavlink import mavutil
 
-from sitl.zenoh_telemetry import DEFAULT_PORT, client_config, decode_state
+from sitl.link.zenoh_telemetry import DEFAULT_PORT, client_config, decode_state
 
 m = mavutil.mavlink
 ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT + INSTANCE}"

@@ -1,0 +1,142 @@
+"""Failsafes, checked once per control tick on sim time (so they act the same at any speed-up).
+
+- **GCS link loss** (PX4's ``NAV_DLL_ACT`` / ``COM_DL_LOSS_T``): once a ground station (a heartbeat of
+  MAV_TYPE_GCS) has been heard, ``COM_DL_LOSS_T`` s without one while flying triggers the action; the
+  default (1) holds, then lands after ``BIC_DLL_LAND_T`` more seconds; a vehicle already returning or
+  landing carries on. A heartbeat coming back is announced and hands control back: the vehicle stays
+  where the failsafe put it and takes commands. The timeout is sim time: a client heartbeating at 1 Hz
+  of wall time looks lost above a speed-up of ``COM_DL_LOSS_T`` (10x by default).
+- **Geofence** (``GF_MAX_HOR_DIST`` from home, ``GF_MAX_VER_DIST`` above home; 0 turns a limit off):
+  leaving the cylinder triggers ``GF_ACTION`` (default 3, RTL, below the fence's ceiling).
+- **Estimator health**: :class:`~sitl.autopilot.vehicle.Vehicle` replaces a non-finite or absurd estimate by dead
+  reckoning from the last good one (no truth used); the vehicle then lands.
+- **Crash** (hard or tilted touchdown, divergence, from :mod:`sitl.model.dynamics`): announced, motors off.
+
+Offboard setpoint loss is part of Offboard mode itself (:mod:`sitl.autopilot.navigator`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from sitl.contract.modes import LandedState, Mode
+
+if TYPE_CHECKING:
+    from sitl.autopilot.navigator import Autopilot
+
+DLL_OFF, DLL_HOLD_THEN_LAND, DLL_RTL, DLL_LAND = 0, 1, 2, 3
+GF_NONE, GF_HOLD, GF_RTL, GF_TERMINATE, GF_LAND = 0, 2, 3, 4, 5  # 1 (and anything else): warn only
+SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE = 2, 4, 5
+FENCE_CEILING_MARGIN_M = 1.0
+
+
+class Failsafes:
+    """The failsafe monitor of one :class:`~sitl.autopilot.navigator.Autopilot` (its ``params`` hold the settings)."""
+
+    def __init__(self, autopilot: Autopilot) -> None:
+        self.autopilot = autopilot
+        self.gcs_heard_s: float | None = None
+        self.link_lost_at_s: float | None = None
+        self._link_landing = False
+        self._outside_fence = False
+        self._estimator_faults_seen = 0
+        self._crash_reported = False
+
+    def gcs_heartbeat(self) -> None:
+        """A ground station's heartbeat arrived (the MAVLink server calls this)."""
+        ap = self.autopilot
+        self.gcs_heard_s = ap.t_s
+        if self.link_lost_at_s is not None:
+            self.link_lost_at_s = None
+            self._link_landing = False
+            ap.announce("GCS link regained", SEVERITY_NOTICE)
+
+    def check(self) -> None:
+        """Run every failsafe once (after the tick's mode logic)."""
+        self._crash()
+        self._estimator()
+        self._link()
+        self._fence()
+
+    def _flying(self) -> bool:
+        ap = self.autopilot
+        return ap.armed and ap.landed_state in (LandedState.IN_AIR, LandedState.TAKEOFF)
+
+    def _crash(self) -> None:
+        ap = self.autopilot
+        if ap.vehicle.crashed and not self._crash_reported:
+            self._crash_reported = True
+            altitude = -ap.vehicle.x[4]
+            tilt = math.degrees(max(abs(ap.vehicle.x[6]), abs(ap.vehicle.x[8])))
+            ap.announce(f"CRASH detected at {altitude:.1f} m, tilt {tilt:.0f} deg: motors off", SEVERITY_CRITICAL)
+            if ap.armed:
+                ap.disarm(force=True, reason="crash")
+
+    def _estimator(self) -> None:
+        ap = self.autopilot
+        faults = ap.vehicle.estimator_faults
+        if faults == self._estimator_faults_seen:
+            return
+        self._estimator_faults_seen = faults
+        if self._flying():
+            ap.announce("Estimator fault: dead reckoning, landing", SEVERITY_CRITICAL)
+            if ap.mode is not Mode.LAND:
+                ap.land()
+        else:
+            ap.announce("Estimator fault: estimate reset", SEVERITY_WARNING)
+
+    def _link(self) -> None:
+        ap, p = self.autopilot, self.autopilot.params
+        if p.gcs_loss_action == DLL_OFF or self.gcs_heard_s is None or not self._flying():
+            return
+        now = ap.t_s
+        if self.link_lost_at_s is None:
+            if now - self.gcs_heard_s < p.gcs_loss_s:
+                return
+            self.link_lost_at_s = now
+            if ap.mode in (Mode.RTL, Mode.LAND):  # already doing what a failsafe would end with
+                self._link_landing = True
+                ap.announce(f"Failsafe: GCS link lost, continuing {ap.mode.name}", SEVERITY_CRITICAL)
+            elif p.gcs_loss_action == DLL_RTL:
+                ap.announce("Failsafe: GCS link lost, returning", SEVERITY_CRITICAL)
+                ap.return_to_launch()
+            elif p.gcs_loss_action == DLL_LAND:
+                ap.announce("Failsafe: GCS link lost, landing", SEVERITY_CRITICAL)
+                ap.land()
+            else:
+                ap.announce("Failsafe: GCS link lost, holding", SEVERITY_CRITICAL)
+                ap.set_mode(Mode.HOLD)
+        elif (p.gcs_loss_action == DLL_HOLD_THEN_LAND and not self._link_landing
+              and now - self.link_lost_at_s >= p.gcs_loss_land_s):
+            self._link_landing = True
+            ap.announce("Failsafe: GCS link still lost, landing", SEVERITY_CRITICAL)
+            ap.land()
+
+    def _fence(self) -> None:
+        ap, p = self.autopilot, self.autopilot.params
+        if p.fence_action == GF_NONE or not (p.fence_max_radius_m > 0 or p.fence_max_altitude_m > 0):
+            return
+        north, east, down = ap.vehicle.estimate[0], ap.vehicle.estimate[2], ap.vehicle.estimate[4]
+        too_far = p.fence_max_radius_m > 0 and math.hypot(north, east) > p.fence_max_radius_m
+        too_high = p.fence_max_altitude_m > 0 and -down > p.fence_max_altitude_m
+        outside = (too_far or too_high) and self._flying()
+        if outside and not self._outside_fence:
+            what = (f"{math.hypot(north, east):.1f} m from home" if too_far else f"{-down:.1f} m high")
+            if p.fence_action == GF_RTL and ap.mode is not Mode.RTL:
+                ap.announce(f"Geofence breached ({what}): returning", SEVERITY_CRITICAL)
+                ap.return_to_launch(ceiling_m=self.ceiling_m())
+            elif p.fence_action in (GF_TERMINATE, GF_LAND) and ap.mode is not Mode.LAND:  # no flight termination here
+                ap.announce(f"Geofence breached ({what}): landing", SEVERITY_CRITICAL)
+                ap.land()
+            elif p.fence_action == GF_HOLD:
+                ap.announce(f"Geofence breached ({what}): holding", SEVERITY_CRITICAL)
+                ap.set_mode(Mode.HOLD)
+            else:
+                ap.announce(f"Geofence breached ({what})", SEVERITY_WARNING)
+        self._outside_fence = outside
+
+    def ceiling_m(self) -> float | None:
+        """Highest altitude an RTL may climb to inside the fence, or None without a ceiling."""
+        p = self.autopilot.params
+        return p.fence_max_altitude_m - FENCE_CEILING_MARGIN_M if p.fence_max_altitude_m > 0 else None

@@ -1,0 +1,197 @@
+"""The vehicle's parameters: PX4 names clients use, and our own (``BIC_*``), with types and ranges.
+
+A :class:`ParameterTable` is the one list the MAVLink parameter protocol serves, in a stable order.
+Setting a value validates it first and never clamps or rounds: out of range, not finite or of the wrong
+type is refused and the old value stays. Controller parameters re-design the gains live
+(python-control); a design that is not stabilising is refused.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from sitl.autopilot.navigator import Autopilot
+
+
+class ParameterError(ValueError):
+    """A parameter write was refused; ``code`` is the MAVLink PARAM_ERROR code."""
+
+    DOES_NOT_EXIST, VALUE_OUT_OF_RANGE, TYPE_MISMATCH = 1, 2, 7
+
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One parameter: name (at most 16 characters), type, range, how to read and write it."""
+
+    name: str
+    is_integer: bool
+    minimum: float
+    maximum: float
+    get: Callable[[], float]
+    apply: Callable[[float], None]
+    description: str
+
+    def __post_init__(self) -> None:
+        if not 0 < len(self.name) <= 16:
+            raise ValueError(f"parameter name {self.name!r} must be 1..16 characters")
+
+
+class ParameterTable:
+    """All parameters of one vehicle, bound to its autopilot."""
+
+    def __init__(self, autopilot: Autopilot, sysid: int) -> None:
+        self.autopilot = autopilot
+        self._sysid = sysid
+        self.entries = self._build()
+        self.index = {p.name: i for i, p in enumerate(self.entries)}
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def value(self, name: str) -> float:
+        return self.entries[self.index[name]].get()
+
+    def set(self, name: str, value: float, is_integer: bool | None = None) -> float:
+        """Write ``value``; returns the value now held. Raises :class:`ParameterError` when refused."""
+        if name not in self.index:
+            raise ParameterError(ParameterError.DOES_NOT_EXIST, f"no parameter {name}")
+        param = self.entries[self.index[name]]
+        if is_integer is not None and is_integer != param.is_integer:
+            raise ParameterError(ParameterError.TYPE_MISMATCH, f"{name} is {'INT32' if param.is_integer else 'REAL32'}")
+        if not math.isfinite(value) or not param.minimum <= value <= param.maximum:
+            raise ParameterError(ParameterError.VALUE_OUT_OF_RANGE,
+                                 f"{name} must be in [{param.minimum:g}, {param.maximum:g}]")
+        if param.is_integer and value != int(value):
+            raise ParameterError(ParameterError.TYPE_MISMATCH, f"{name} is an integer")
+        param.apply(value)
+        return param.get()
+
+    # ------------------------------------------------------------------ the list
+    def _build(self) -> list[Parameter]:
+        ap = self.autopilot
+        p = ap.params
+
+        def field(name: str, attr: str, lo: float, hi: float, text: str) -> Parameter:
+            return Parameter(name, False, lo, hi, lambda: getattr(p, attr),
+                             lambda v: setattr(p, attr, float(v)), text)
+
+        def integer(name: str, attr: str, lo: int, hi: int, text: str) -> Parameter:
+            return Parameter(name, True, lo, hi, lambda: float(getattr(p, attr)),
+                             lambda v: setattr(p, attr, int(v)), text)
+
+        flight = [
+            ("BIC_TOL_POS", "position_m", 0.005, 10.0, "flight LQR: position tolerance [m] (Bryson)"),
+            ("BIC_TOL_VEL", "velocity_m_s", 0.01, 20.0, "flight LQR: velocity tolerance [m/s]"),
+            ("BIC_TOL_ANG", "angle_rad", 0.005, 3.0, "flight LQR: angle tolerance [rad]"),
+            ("BIC_TOL_RATE", "rate_rad_s", 0.01, 50.0, "flight LQR: rate tolerance [rad/s]"),
+            ("BIC_TOL_THRUST", "thrust_n", 0.01, 50.0, "flight LQR: u1 scale [N]"),
+        ]
+        timing = ap.vehicle.config.timing
+        # Read-only (their range is their value): the rates are set in the vehicle file, because the
+        # clock, the discrete gains and every timer are built on them.
+        rates = [("BIC_PHYS_HZ", timing.physics_hz, "physics (RK4) rate [Hz], read-only"),
+                 ("BIC_CTRL_HZ", timing.control_hz, "control rate [Hz], read-only")]
+        noise = [
+            ("BIC_NOISE_POS", "position_std_m", 0.0, 10.0, "sensor noise: position std [m]"),
+            ("BIC_NOISE_VEL", "velocity_std_m_s", 0.0, 10.0, "sensor noise: velocity std [m/s]"),
+            ("BIC_NOISE_ANG", "angle_std_rad", 0.0, 1.0, "sensor noise: angle std [rad]"),
+            ("BIC_NOISE_RATE", "rate_std_rad_s", 0.0, 10.0, "sensor noise: rate std [rad/s]"),
+        ]
+        return [
+            field("MIS_TAKEOFF_ALT", "takeoff_altitude_m", 0.5, p.max_altitude_m, "takeoff altitude above home [m]"),
+            field("MPC_XY_CRUISE", "cruise_speed_m_s", 0.1, 10.0, "horizontal cruise speed [m/s]"),
+            field("MPC_Z_VEL_MAX_UP", "climb_speed_m_s", 0.1, 5.0, "climb speed [m/s]"),
+            field("MPC_LAND_SPEED", "land_speed_m_s", 0.1, 3.0, "landing descent speed [m/s]"),
+            field("MPC_ACC_HOR", "accel_m_s2", 0.1, 10.0, "path acceleration limit [m/s^2]"),
+            field("RTL_RETURN_ALT", "rtl_return_altitude_m", 1.0, p.max_altitude_m, "RTL altitude above home [m]"),
+            field("NAV_ACC_RAD", "acceptance_radius_m", 0.05, 50.0, "default waypoint acceptance radius [m]"),
+            field("COM_DISARM_LAND", "disarm_land_s", 0.0, 60.0, "auto-disarm delay after landing [s]"),
+            field("COM_DISARM_PRFLT", "disarm_preflight_s", 0.0, 600.0, "auto-disarm without takeoff [s]"),
+            field("COM_OF_LOSS_T", "offboard_loss_s", 0.1, 60.0, "offboard setpoint-loss timeout [s]"),
+            integer("NAV_DLL_ACT", "gcs_loss_action", 0, 3, "GCS link loss: 0 off, 1 hold then land, 2 RTL, 3 land"),
+            integer("COM_DL_LOSS_T", "gcs_loss_s", 1, 300, "GCS link-loss timeout [s]"),
+            field("BIC_DLL_LAND_T", "gcs_loss_land_s", 0.0, 600.0, "GCS link loss: hold this long, then land [s]"),
+            integer("GF_ACTION", "fence_action", 0, 5, "geofence breach: 0 none, 1 warn, 2 hold, 3 RTL, 4/5 land"),
+            field("GF_MAX_HOR_DIST", "fence_max_radius_m", 0.0, 10_000.0, "geofence radius from home [m], 0 off"),
+            field("GF_MAX_VER_DIST", "fence_max_altitude_m", 0.0, 10_000.0, "geofence ceiling above home [m], 0 off"),
+            Parameter("MAV_SYS_ID", True, 1, 255, lambda: float(self._sysid), self._set_sysid,
+                      "system id (takes effect at the next start)"),
+            Parameter("BIC_PAYLOAD", True, 0, 1, lambda: float(ap.vehicle.payload.attached),
+                      lambda v: ap.vehicle.set_payload(replace(ap.vehicle.payload, attached=bool(v))),
+                      "payload attached (1) or dropped (0), mid-flight"),
+            Parameter("BIC_PAYLOAD_KG", False, 0.0, 2.0, lambda: ap.vehicle.payload.mass_kg,
+                      lambda v: ap.vehicle.set_payload(replace(ap.vehicle.payload, mass_kg=float(v))),
+                      "payload mass [kg] (the paper's: 0.2)"),
+            Parameter("BIC_LQG", True, 0, 1, lambda: float(ap.vehicle.config.controller.estimator == "kalman"),
+                      lambda v: self._redesign(estimator="kalman" if v else "none"),
+                      "1: LQG (Kalman filter in the loop), 0: LQR on the measured state"),
+            *[Parameter(name, False, lo, hi, self._flight_getter(attr), self._flight_setter(attr), text)
+              for name, attr, lo, hi, text in flight],
+            Parameter("BIC_KF_ACC", False, 0.01, 100.0, self._flight_getter("model_accel_std_m_s2"),
+                      self._flight_setter("model_accel_std_m_s2"), "flight Kalman: model acceleration noise"),
+            Parameter("BIC_PAPER_MODE", True, 0, 1, lambda: float(self._controller().mode == "paper"),
+                      lambda v: self._redesign(mode="paper" if v else "flight"),
+                      "1: the paper's controller (as printed: no hover thrust), 0: flight mode"),
+            Parameter("BIC_PAPER_Q", True, 1, 5, lambda: float(self._controller().paper.q_variant),
+                      self._paper_setter("q_variant", int), "paper: Q variant 1..5"),
+            Parameter("BIC_PAPER_R", False, 1e-6, 1e3, lambda: self._controller().paper.r_weight,
+                      self._paper_setter("r_weight", float), "paper: R = r I"),
+            Parameter("BIC_PAPER_W", False, 1e-6, 1e3, lambda: self._controller().paper.observer_w,
+                      self._paper_setter("observer_w", float), "paper: lqe process noise w"),
+            Parameter("BIC_PAPER_V", False, 1e-6, 1e3, lambda: self._controller().paper.observer_v,
+                      self._paper_setter("observer_v", float), "paper: lqe measurement noise v"),
+            *[Parameter(name, False, lo, hi, self._noise_getter(attr), self._noise_setter(attr), text)
+              for name, attr, lo, hi, text in noise],
+            Parameter("BIC_PAYLOAD_SIZE", False, 0.0, 1.0, lambda: ap.vehicle.payload.length_m,
+                      self._set_payload_size, "payload cube edge [m] (the paper's: 0.08)"),
+            *[Parameter(name, False, rate, rate, lambda r=rate: r, lambda v: None, text)
+              for name, rate, text in rates],
+        ]
+
+    def _set_sysid(self, value: float) -> None:
+        self._sysid = int(value)
+
+    def _flight_getter(self, attr: str) -> Callable[[], float]:
+        return lambda: getattr(self.autopilot.vehicle.config.controller.flight, attr)
+
+    def _flight_setter(self, attr: str) -> Callable[[float], None]:
+        def apply(value: float) -> None:
+            flight = replace(self.autopilot.vehicle.config.controller.flight, **{attr: float(value)})
+            self._redesign(flight=flight)
+        return apply
+
+    def _controller(self):
+        return self.autopilot.vehicle.config.controller
+
+    def _paper_setter(self, attr: str, kind: type) -> Callable[[float], None]:
+        def apply(value: float) -> None:
+            self._redesign(paper=replace(self._controller().paper, **{attr: kind(value)}))
+        return apply
+
+    def _noise_getter(self, attr: str) -> Callable[[], float]:
+        return lambda: getattr(self.autopilot.vehicle.config.noise, attr)
+
+    def _noise_setter(self, attr: str) -> Callable[[float], None]:
+        def apply(value: float) -> None:
+            vehicle = self.autopilot.vehicle
+            self._apply(replace(vehicle.config, noise=replace(vehicle.config.noise, **{attr: float(value)})))
+        return apply
+
+    def _set_payload_size(self, value: float) -> None:
+        vehicle = self.autopilot.vehicle
+        edge = float(value)
+        vehicle.set_payload(replace(vehicle.payload, length_m=edge, width_m=edge, height_m=edge))
+
+    def _redesign(self, **controller_changes) -> None:
+        vehicle = self.autopilot.vehicle
+        self._apply(replace(vehicle.config, controller=replace(vehicle.config.controller, **controller_changes)))
+
+    def _apply(self, config) -> None:
+        if not self.autopilot.vehicle.set_controller(config):
+            raise ParameterError(ParameterError.VALUE_OUT_OF_RANGE, "new controller design is not stabilising")

@@ -1,0 +1,200 @@
+"""One simulated bicopter on sim time: the shared closed loop, motors, arming, payload.
+
+The SITL owns one :class:`Vehicle` and calls :meth:`Vehicle.step` once per control period with the
+reference its flight modes produce; the step is :func:`sitl.sim.tick.closed_loop_step`, the same function the
+offline simulator runs. Disarmed, the motors are off and only the physics runs (the vehicle rests on
+the ground, or falls if it was disarmed in the air).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sitl.control.controller import CF_DEVIATION, CF_ESTIMATOR, REF_SIZE, ControllerDesign, design, reference_state
+from sitl.jit import kernel
+from sitl.model.config import Payload, SimConfig, with_payload
+from sitl.model.dynamics import FLAG_CRASHED, FLAG_LANDED, P_THRUST_MAX, plant_row, rk4_step
+from sitl.model.frames import N_INPUTS, N_STATES
+from sitl.model.sensors import rng_states
+from sitl.sim.tick import B_PREV_ACC, BUFFER_ROWS, HAS_PREVIOUS, closed_loop_step
+
+
+@kernel
+def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work):
+    """One control period of physics with the motors off; returns the contact flags."""
+    contact = 0
+    for _ in range(substeps):
+        contact = rk4_step(x, zero_u, zero_disturbance, p, dt_phys, work)
+        if contact & FLAG_CRASHED:
+            break
+    return contact
+
+
+ESTIMATE_LIMITS = np.array([1e5, 200.0, 1e5, 200.0, 1e5, 200.0, 2 * np.pi, 200.0, 2 * np.pi, 200.0, 1e3, 200.0])
+"""Bounds of a sane estimate (NED position [m], velocity [m/s], angles [rad], rates [rad/s])."""
+
+
+class Vehicle:
+    """The plant and the autopilot's inner loop of one vehicle, advanced in fixed control periods.
+
+    Parameters
+    ----------
+    config : SimConfig
+        Vehicle, limits, noise, timing and controller settings (flight mode for the SITL).
+    seed : int, optional
+        Noise seed (default ``config.noise.seed``).
+    """
+
+    def __init__(self, config: SimConfig, seed: int | None = None) -> None:
+        self.config = config
+        self.controller: ControllerDesign = design(config)
+        self._arrays = self.controller.loop_arrays()
+        self.payload = config.payload
+        self._plant = plant_row(config.plant, config.actuators, config.noise)
+        self._rng = rng_states([config.noise.seed if seed is None else seed])
+        self.x = np.zeros(N_STATES)
+        self._xp = np.zeros(N_STATES)
+        self._zi = np.zeros(3)
+        self._tilt = np.zeros(2)
+        self._buf = np.zeros((BUFFER_ROWS, N_STATES))
+        self._flat = np.zeros(5)
+        self.estimate = np.zeros(N_STATES)
+        self.reference = np.zeros(N_STATES)
+        self.u_commanded = np.zeros(N_INPUTS)
+        self.u_applied = np.zeros(N_INPUTS)
+        self._zero_u = np.zeros(N_INPUTS)
+        self._zero_disturbance = np.zeros(N_STATES)
+        self.status = FLAG_LANDED
+        self.armed = False
+        self.ticks = 0
+        self.estimator_faults = 0
+        """Times the estimate was found non-finite or absurd and replaced by dead reckoning."""
+        self._last_good = np.zeros(N_STATES)
+        self._abs = np.zeros(N_STATES)
+        self._within = np.zeros(N_STATES, dtype=bool)
+
+    def warm_up(self) -> None:
+        """Compile (or load from the cache) every kernel a flight needs, on scratch copies of the state.
+
+        Called at start-up so that the first arming does not stall the loop while numba compiles.
+        """
+        scratch = Vehicle.__new__(Vehicle)
+        scratch.__dict__ = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
+        scratch.step(np.zeros(REF_SIZE))
+        scratch.arm(np.zeros(REF_SIZE))
+        scratch.step(np.zeros(REF_SIZE))
+
+    @property
+    def dt_s(self) -> float:
+        return self.config.timing.control_dt_s
+
+    @property
+    def t_s(self) -> float:
+        """Sim time [s] at the start of the next control period."""
+        return self.ticks * self.dt_s
+
+    @property
+    def thrust_max_n(self) -> float:
+        """Largest total thrust the two rotors can give [N]."""
+        return 2.0 * float(self._plant[P_THRUST_MAX])
+
+    @property
+    def landed(self) -> bool:
+        return bool(self.status & FLAG_LANDED)
+
+    @property
+    def crashed(self) -> bool:
+        return bool(self.status & FLAG_CRASHED)
+
+    def arm(self, reference: np.ndarray) -> None:
+        """Start the motors; the estimator and integrators start from the current state.
+
+        ``reference`` is the flat reference the next step will fly (:data:`sitl.contract.layout.REF_SIZE`).
+        The estimator is aligned on the true state, as a real navigation filter aligns on the ground
+        before take-off.
+        """
+        _, _, _, cflags, cscal = self._arrays
+        uff = np.zeros(N_INPUTS)
+        reference_state(np.asarray(reference, float), cflags, cscal[0], cscal[1], self.reference, uff, self._flat)
+        self._align_estimator()
+        self._zi[:] = 0.0
+        self.armed = True
+
+    def _align_estimator(self, on: np.ndarray | None = None) -> None:
+        """Restart the estimator's state at ``on`` (the true state by default, as at arming)."""
+        cflags = self._arrays[3]
+        deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
+        state = self.x if on is None else on
+        self._xp[:] = state - self.reference if deviation else state
+        self._last_good[:] = state
+        self._buf[B_PREV_ACC, HAS_PREVIOUS] = 0.0  # no reference jump to account for before the next tick
+
+    def _estimate_is_sane(self) -> bool:
+        """Finite and within :data:`ESTIMATE_LIMITS` (no allocation: this runs every tick)."""
+        np.abs(self.estimate, out=self._abs)
+        np.less_equal(self._abs, ESTIMATE_LIMITS, out=self._within)
+        return bool(self._within.all())
+
+    def _dead_reckon(self) -> None:
+        """Replace a broken estimate by the last good one carried forward by its velocities; restart the filter."""
+        self.estimator_faults += 1
+        self.estimate[:] = self._last_good
+        dt = self.config.timing.control_dt_s
+        for position, velocity in ((0, 1), (2, 3), (4, 5), (6, 7), (8, 9), (10, 11)):
+            self.estimate[position] += self.estimate[velocity] * dt
+        self._align_estimator(self.estimate.copy())
+
+    def disarm(self) -> None:
+        """Stop the motors."""
+        self.armed = False
+        self.u_commanded[:] = 0.0
+        self.u_applied[:] = 0.0
+
+    def set_controller(self, config: SimConfig) -> bool:
+        """Re-design the controller for ``config`` and fly it from the next step.
+
+        ``config`` may also change the noise levels (the plant's sensors and the Kalman design follow).
+        Returns False, changing nothing, when the new design is not stabilising. The integrators carry
+        over; the estimator is re-aligned when its kind or its coordinates change.
+        """
+        candidate = design(config)
+        if not candidate.stable:
+            return False
+        realign = (config.controller.estimator != self.config.controller.estimator
+                   or config.controller.mode != self.config.controller.mode)
+        self.config, self.controller, self._arrays = config, candidate, candidate.loop_arrays()
+        self.set_payload(self.payload)  # rebuilds the plant row: noise levels or the mode's payload model
+        if realign and self.armed:
+            self._align_estimator()
+        return True
+
+    def set_payload(self, payload: Payload) -> None:
+        """Attach, change or drop the payload mid-flight: the plant changes, the controller does not.
+
+        The flight controller's z integrator learns the new mass; its gains stay those of the nominal
+        vehicle, which is the paper's inertial-disturbance scenario.
+        """
+        include_mass = self.config.controller.mode == "flight" and payload.mass_in_plant
+        vehicle = with_payload(self.config.vehicle, payload, include_mass)
+        self._plant = plant_row(vehicle, self.config.actuators, self.config.noise)
+        self.payload = payload
+
+    def step(self, reference: np.ndarray) -> int:
+        """Advance one control period towards the flat ``reference`` (14,); return the status flags."""
+        substeps, dt_phys = self.config.timing.substeps, self.config.timing.physics_dt_s
+        if self.armed and not self.crashed:
+            K, index, value, cflags, cscal = self._arrays
+            self.status = closed_loop_step(self._plant, K, index, value, cflags, cscal,
+                                           np.asarray(reference, float), substeps, dt_phys, self.x, self._xp,
+                                           self._zi, self._tilt, self._rng, 0, self.status, self._buf,
+                                           self.estimate, self.reference, self.u_commanded, self.u_applied)
+            if self._estimate_is_sane():
+                self._last_good[:] = self.estimate
+            else:
+                self._dead_reckon()
+        elif not self.crashed:
+            self.status = motors_off_step(self.x, self._plant, substeps, dt_phys, self._zero_u,
+                                          self._zero_disturbance, self._buf[-5:])
+            self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
+        self.ticks += 1
+        return self.status

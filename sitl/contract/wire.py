@@ -1,0 +1,36 @@
+"""MAVLink on the wire, as both sides read it: addresses, and datagrams parsed without trust.
+
+Each datagram is parsed on its own by a fresh parser, so that garbage in one can never swallow the next;
+whatever pymavlink raises on hostile bytes becomes a BAD_DATA entry.
+"""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import common as mavlink
+
+MAX_DATAGRAM = 65535
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    """``udp:HOST:PORT`` (or ``HOST:PORT``) -> (host, port), with a clear error for anything else."""
+    body = text[4:] if text.startswith("udp:") else text
+    host, sep, port = body.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"expected udp:HOST:PORT, got {text!r}")
+    try:
+        number = int(port)
+    except ValueError:
+        raise ValueError(f"port must be a number in {text!r}") from None
+    if not 0 < number < 65536:
+        raise ValueError(f"port out of range in {text!r}")
+    return host, number
+
+
+def parse_datagram(data: bytes) -> list:
+    """The messages of one datagram, parsed by a fresh parser (bad bytes become BAD_DATA entries)."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    try:
+        return parser.parse_buffer(data) or []
+    except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on hostile input; count it as bad data
+        return [mavlink.MAVLink_bad_data(data, "unparseable datagram")]

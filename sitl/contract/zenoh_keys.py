@@ -1,0 +1,38 @@
+"""The Zenoh key space's encodings and session configurations, shared by the vehicle and its clients.
+
+See :mod:`sitl.link.zenoh_telemetry` for the keys. ``zenoh`` is imported only by the functions that
+build a session configuration, so that reading a recorded sample needs no Zenoh.
+"""
+
+from __future__ import annotations
+
+import json
+
+STATE_FORMAT = "<13d"
+"""truth, estimate, reference: t_s then the 12 states, float64 little-endian."""
+INPUT_FORMAT = "<9d"
+"""input: t_s, u commanded (4), u applied (4) [N]."""
+DEFAULT_PORT = 7447
+
+
+def default_config(instance: int = 0):
+    """Peer, listening on loopback only, multicast scouting off."""
+    import zenoh
+
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{DEFAULT_PORT + instance}"]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config
+
+
+def client_config(endpoint: str):
+    """A session that connects to ``endpoint`` (e.g. ``tcp/127.0.0.1:7447``), multicast scouting off."""
+    import zenoh
+
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    config.insert_json5("listen/endpoints", "[]")
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config

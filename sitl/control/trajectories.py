@@ -1,0 +1,222 @@
+"""Reference trajectories: position, velocity, acceleration and jerk (NED) and yaw, at any time.
+
+Every trajectory has ``sample(t) -> (len(t), 14)`` in the flat-reference layout of
+:mod:`sitl.contract.layout` (position, velocity, acceleration, jerk, yaw, yaw rate) and a ``period_s`` (the
+time after which a periodic trajectory repeats; the steady-state window starts there). The paper's
+trajectories give altitude z = 2 m up, i.e. NED z = -2 (:func:`sitl.contract.layout.altitude_to_ned`).
+Numpy only, no numba: the ground station imports it for the paper's circle and figure-8.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, REF_SIZE, altitude_to_ned
+
+
+def _blank(t: np.ndarray) -> np.ndarray:
+    return np.zeros((np.asarray(t).size, REF_SIZE))
+
+
+@dataclass(frozen=True)
+class Hover:
+    """Hold a fixed NED position and yaw."""
+
+    position_ned_m: tuple[float, float, float] = (0.0, 0.0, -2.0)
+    yaw_rad: float = 0.0
+    period_s: float = 0.0
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        out = _blank(t)
+        out[:, R_POS:R_POS + 3] = self.position_ned_m
+        out[:, R_YAW] = self.yaw_rad
+        return out
+
+
+@dataclass(frozen=True)
+class AltitudeStep:
+    """The paper's first scenario: a step of the altitude reference to ``altitude_m`` at ``step_time_s``.
+
+    Position only: a step has no finite derivatives.
+    """
+
+    altitude_m: float = 2.0
+    initial_altitude_m: float = 0.0
+    step_time_s: float = 0.0
+    period_s: float = 0.0
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float).reshape(-1)
+        out = _blank(t)
+        alt = np.where(t >= self.step_time_s, self.altitude_m, self.initial_altitude_m)
+        out[:, R_POS + 2] = altitude_to_ned(alt)
+        return out
+
+
+@dataclass(frozen=True)
+class Circle:
+    """Paper eq. (melingkar): x = -r cos(w t), y = r sin(w t), altitude h, yaw 0 (r = 1.3, w = pi, h = 2)."""
+
+    radius_m: float = 1.3
+    omega_rad_s: float = math.pi
+    altitude_m: float = 2.0
+
+    @property
+    def period_s(self) -> float:
+        return 2.0 * math.pi / self.omega_rad_s
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float).reshape(-1)
+        r, w = self.radius_m, self.omega_rad_s
+        c, s = np.cos(w * t), np.sin(w * t)
+        out = _blank(t)
+        out[:, R_POS], out[:, R_POS + 1] = -r * c, r * s
+        out[:, R_POS + 2] = altitude_to_ned(self.altitude_m)
+        out[:, R_VEL], out[:, R_VEL + 1] = r * w * s, r * w * c
+        out[:, R_ACC], out[:, R_ACC + 1] = r * w**2 * c, -r * w**2 * s
+        out[:, R_JERK], out[:, R_JERK + 1] = -r * w**3 * s, -r * w**3 * c
+        return out
+
+
+@dataclass(frozen=True)
+class FigureEight:
+    """Paper eq. (angka8): x = a sin(w_x t), y = b sin(w_y t), altitude h (a = b = 1, w_x = pi/4, w_y = pi/2)."""
+
+    amplitude_x_m: float = 1.0
+    amplitude_y_m: float = 1.0
+    omega_x_rad_s: float = 0.25 * math.pi
+    omega_y_rad_s: float = 0.5 * math.pi
+    altitude_m: float = 2.0
+
+    @property
+    def period_s(self) -> float:
+        """Common period of both axes (8 s for the paper's figure-8)."""
+        ratio = Fraction(self.omega_x_rad_s / self.omega_y_rad_s).limit_denominator(1000)
+        return 2.0 * math.pi * ratio.numerator / self.omega_x_rad_s
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float).reshape(-1)
+        out = _blank(t)
+        for axis, (a, w) in enumerate(((self.amplitude_x_m, self.omega_x_rad_s),
+                                       (self.amplitude_y_m, self.omega_y_rad_s))):
+            s, c = np.sin(w * t), np.cos(w * t)
+            out[:, R_POS + axis] = a * s
+            out[:, R_VEL + axis] = a * w * c
+            out[:, R_ACC + axis] = -a * w**2 * s
+            out[:, R_JERK + axis] = -a * w**3 * c
+        out[:, R_POS + 2] = altitude_to_ned(self.altitude_m)
+        return out
+
+
+class WaypointPath:
+    """Rest-to-rest minimum-jerk segments through NED waypoints, for missions.
+
+    Each segment follows the quintic s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (zero velocity and
+    acceleration at both ends) and lasts long enough to respect ``speed_m_s`` (peak speed 1.875 D/T)
+    and ``accel_m_s2`` (peak acceleration 5.774 D/T^2). The vehicle holds ``hold_s`` at every waypoint.
+    Before ``start_time_s`` and after the last waypoint it holds position.
+
+    Parameters
+    ----------
+    waypoints_ned_m : (K, 3) array_like
+        Points to visit, the first being the start.
+    speed_m_s, accel_m_s2 : float
+        Peak speed and acceleration along a segment.
+    hold_s : float or sequence of K floats
+        Dwell at each waypoint.
+    yaw_rad : float or sequence of K floats
+        Yaw held along the segment that leaves each waypoint.
+    """
+
+    def __init__(self, waypoints_ned_m, speed_m_s: float = 1.0, accel_m_s2: float = 2.0,
+                 hold_s: float | list[float] = 0.0, yaw_rad: float | list[float] = 0.0,
+                 start_time_s: float = 0.0) -> None:
+        points = np.asarray(waypoints_ned_m, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) < 1:
+            raise ValueError("waypoints must be a (K, 3) array of NED positions with K >= 1")
+        if not np.all(np.isfinite(points)):
+            raise ValueError("waypoints must be finite")
+        if not (speed_m_s > 0 and accel_m_s2 > 0):
+            raise ValueError("speed and acceleration limits must be > 0")
+        k = len(points)
+        self.points = points
+        self.hold_s = np.broadcast_to(np.asarray(hold_s, float), (k,)).copy()
+        self.yaw_rad = np.broadcast_to(np.asarray(yaw_rad, float), (k,)).copy()
+        if np.any(self.hold_s < 0) or not np.all(np.isfinite(self.hold_s)):
+            raise ValueError("hold times must be finite and >= 0")
+        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        self.durations = np.maximum.reduce([1.875 * lengths / speed_m_s,
+                                            np.sqrt(5.7735 * lengths / accel_m_s2),
+                                            np.where(lengths > 0, 0.1, 0.0)]) if k > 1 else np.zeros(0)
+        # Segment i starts after the hold at waypoint i.
+        starts = [start_time_s + self.hold_s[0]]
+        for i in range(1, k - 1 + 1):
+            starts.append(starts[-1] + self.durations[i - 1] + self.hold_s[i])
+        self.segment_start_s = np.asarray(starts[:-1]) if k > 1 else np.zeros(0)
+        self.end_time_s = starts[-1]
+        self.period_s = 0.0
+        self._starts = [float(v) for v in self.segment_start_s]
+        self._durations = [float(v) for v in self.durations]
+        self._deltas = list(np.diff(points, axis=0))
+
+    def sample_one(self, t: float) -> np.ndarray:
+        """The reference (14,) at one time: the same values as ``sample``, without array overhead.
+
+        The SITL asks for one instant per control tick; this is its cheap path.
+        """
+        out = np.zeros(REF_SIZE)
+        index = bisect.bisect_right(self._starts, t) - 1
+        if index < 0:
+            out[R_POS:R_POS + 3] = self.points[0]
+            out[R_YAW] = self.yaw_rad[0]
+            return out
+        t0, dur = self._starts[index], self._durations[index]
+        if t >= t0 + dur or dur <= 0.0:
+            out[R_POS:R_POS + 3] = self.points[index + 1]
+            out[R_YAW] = self.yaw_rad[index + 1]
+            return out
+        tau = (t - t0) / dur
+        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        ds = 30 * tau**2 * (1 - tau) ** 2 / dur
+        dds = 60 * tau * (1 - 3 * tau + 2 * tau**2) / dur**2
+        ddds = 60 * (1 - 6 * tau + 6 * tau**2) / dur**3
+        start, delta = self.points[index], self._deltas[index]
+        out[R_POS:R_POS + 3] = start + s * delta
+        out[R_VEL:R_VEL + 3] = ds * delta
+        out[R_ACC:R_ACC + 3] = dds * delta
+        out[R_JERK:R_JERK + 3] = ddds * delta
+        out[R_YAW] = self.yaw_rad[index]
+        return out
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float).reshape(-1)
+        out = _blank(t)
+        out[:, R_POS:R_POS + 3] = self.points[0]
+        out[:, R_YAW] = self.yaw_rad[0]
+        for i, (t0, dur) in enumerate(zip(self.segment_start_s, self.durations, strict=True)):
+            after = t >= t0
+            out[after, R_POS:R_POS + 3] = self.points[i + 1]
+            out[after, R_YAW] = self.yaw_rad[i + 1] if i + 1 < len(self.yaw_rad) else self.yaw_rad[-1]
+            inside = after & (t < t0 + dur) & (dur > 0)
+            if not np.any(inside):
+                continue
+            tau = (t[inside] - t0) / dur
+            delta = self.points[i + 1] - self.points[i]
+            s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+            ds = 30 * tau**2 * (1 - tau) ** 2 / dur
+            dds = 60 * tau * (1 - 3 * tau + 2 * tau**2) / dur**2
+            ddds = 60 * (1 - 6 * tau + 6 * tau**2) / dur**3
+            out[inside, R_POS:R_POS + 3] = self.points[i] + s[:, None] * delta
+            out[inside, R_VEL:R_VEL + 3] = ds[:, None] * delta
+            out[inside, R_ACC:R_ACC + 3] = dds[:, None] * delta
+            out[inside, R_JERK:R_JERK + 3] = ddds[:, None] * delta
+            out[inside, R_YAW] = self.yaw_rad[i]
+        return out
+
+
+TRAJECTORIES = {"hover": Hover, "step": AltitudeStep, "circle": Circle, "figure8": FigureEight}

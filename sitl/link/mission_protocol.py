@@ -1,0 +1,208 @@
+"""The MAVLink mission protocol (MISSION_INT), vehicle side (contract section 10).
+
+Upload: MISSION_COUNT starts a transfer with its sender; the vehicle asks for each item with
+MISSION_REQUEST_INT (never the deprecated MISSION_REQUEST), re-asks when an answer is later than the
+measured round trip allows (:class:`~sitl.contract.retry.RetryTimer`: 20 ms on loopback, up to 1.5 s),
+gives up after 25 tries (enough for 30 % loss each way), and replaces the stored mission only when the
+last item arrived and validated, all or nothing. A repeated last item after completion gets the same
+ACK again. Download: MISSION_COUNT, then items on request, bit-identical to the upload. Fence and
+rally lists are stored and served the same way (not executed). Progress goes out as MISSION_CURRENT
+(at once on every change) and MISSION_ITEM_REACHED.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.autopilot.navigator import Autopilot, Mode
+from sitl.contract.mission_items import (
+    ACCEPTED,
+    CAPACITY,
+    INVALID_SEQUENCE,
+    NO_SPACE,
+    OPERATION_CANCELLED,
+    UNSUPPORTED,
+    MissionItem,
+    item_from_message,
+    validate,
+)
+from sitl.contract.retry import RetryTimer
+from sitl.link.udp import UdpLink
+
+MAX_TRIES = 25
+MISSION, FENCE, RALLY = 0, 1, 2
+
+
+@dataclass
+class _Upload:
+    link: UdpLink
+    addr: tuple[str, int]
+    sysid: int
+    compid: int
+    mission_type: int
+    count: int
+    items: list[MissionItem] = field(default_factory=list)
+    asked_at: float = 0.0
+    tries: int = 0
+
+
+class MissionService:
+    """Serves uploads, downloads and clears, and reports progress, for one autopilot."""
+
+    def __init__(self, autopilot: Autopilot, broadcast: Callable, now: Callable[[], float] = time.monotonic) -> None:
+        self.autopilot = autopilot
+        self._broadcast = broadcast
+        self._now = now
+        self.stores: dict[int, list[MissionItem]] = {FENCE: [], RALLY: []}
+        self._upload: _Upload | None = None
+        self._finished: tuple[int, int, int, int] | None = None  # (sysid, compid, type, last seq) of the last upload
+        self._reported: tuple | None = None
+        self._reached_sent = 0
+        self.retry = RetryTimer()
+
+    @property
+    def upload_in_progress(self) -> bool:
+        return self._upload is not None
+
+    def cancel_upload(self) -> None:
+        """Forget a transfer in progress (its sender will time out), as a new MISSION_COUNT would."""
+        self._upload = None
+
+    def items(self, mission_type: int) -> list[MissionItem]:
+        return self.autopilot.mission if mission_type == MISSION else self.stores[mission_type]
+
+    # ---------------------------------------------------------------- input
+    def handle(self, msg, link: UdpLink, addr) -> None:
+        kind = msg.get_type()
+        mission_type = getattr(msg, "mission_type", MISSION)
+        if mission_type not in (MISSION, FENCE, RALLY):
+            self._ack(msg, UNSUPPORTED, link, addr, mission_type)
+            return
+        if kind == "MISSION_COUNT":
+            self._begin_upload(msg, link, addr)
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._item(msg, link, addr)
+        elif kind == "MISSION_REQUEST_LIST":
+            link.send(mavlink.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                            len(self.items(mission_type)), mission_type), addr)
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._send_item(msg, link, addr, as_int=kind == "MISSION_REQUEST_INT")
+        elif kind == "MISSION_CLEAR_ALL":
+            self._store(mission_type, [])
+            self._ack(msg, ACCEPTED, link, addr, mission_type)
+
+    def _ack(self, msg, result: int, link: UdpLink, addr, mission_type: int) -> None:
+        link.send(mavlink.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), result,
+                                                      mission_type), addr)
+
+    def _begin_upload(self, msg, link: UdpLink, addr) -> None:
+        self._finished = None
+        if msg.count == 0:
+            self._upload = None
+            self._store(msg.mission_type, [])
+            self._ack(msg, ACCEPTED, link, addr, msg.mission_type)
+            return
+        if msg.count > CAPACITY:
+            self._ack(msg, NO_SPACE, link, addr, msg.mission_type)
+            return
+        self._upload = _Upload(link, addr, msg.get_srcSystem(), msg.get_srcComponent(), msg.mission_type, msg.count)
+        self._request_next()
+
+    def _request_next(self) -> None:
+        up = self._upload
+        up.asked_at = self._now()
+        up.tries += 1
+        up.link.send(mavlink.MAVLink_mission_request_int_message(up.sysid, up.compid, len(up.items),
+                                                                 up.mission_type), up.addr)
+
+    def _item(self, msg, link: UdpLink, addr) -> None:
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
+        finished = self._finished
+        if self._upload is None:
+            if finished is not None and sender == finished[:2] and msg.seq == finished[3]:
+                self._ack(msg, ACCEPTED, link, addr, finished[2])  # our final ACK was lost: say it again
+            return
+        up = self._upload
+        if sender != (up.sysid, up.compid):
+            return  # items from another sender during a transfer are ignored
+        if msg.seq != len(up.items):
+            self._request_next()
+            return
+        if up.tries == 1:
+            self.retry.sample(self._now() - up.asked_at)
+        item = item_from_message(msg)
+        result = validate(item)
+        if result != ACCEPTED:
+            self._upload = None
+            self._ack(msg, result, link, addr, up.mission_type)
+            return
+        up.items.append(item)
+        up.tries = 0
+        if len(up.items) < up.count:
+            self._request_next()
+            return
+        self._upload = None
+        self._store(up.mission_type, up.items)
+        self._finished = (up.sysid, up.compid, up.mission_type, up.count - 1)
+        self._ack(msg, ACCEPTED, link, addr, up.mission_type)
+
+    def _store(self, mission_type: int, items: list[MissionItem]) -> None:
+        if mission_type == MISSION:
+            self.autopilot.set_mission(items)
+            self.report(force=True)
+        else:
+            self.stores[mission_type] = list(items)
+
+    def _send_item(self, msg, link: UdpLink, addr, as_int: bool) -> None:
+        items = self.items(msg.mission_type)
+        if not 0 <= msg.seq < len(items):
+            self._ack(msg, INVALID_SEQUENCE, link, addr, msg.mission_type)
+            return
+        it = items[msg.seq]
+        current = int(msg.mission_type == MISSION and it.seq == self.autopilot.mission_seq)
+        common = (msg.get_srcSystem(), msg.get_srcComponent(), it.seq, it.frame, it.command, current,
+                  it.autocontinue, it.param1, it.param2, it.param3, it.param4)
+        if as_int:
+            link.send(mavlink.MAVLink_mission_item_int_message(*common, it.x, it.y, it.z, it.mission_type), addr)
+        else:
+            link.send(mavlink.MAVLink_mission_item_message(*common, it.x * 1e-7, it.y * 1e-7, it.z, it.mission_type),
+                      addr)
+
+    # ---------------------------------------------------------------- time
+    def service(self) -> None:
+        """Re-request an item when its answer is overdue; give up after :data:`MAX_TRIES` (wall clock)."""
+        up = self._upload
+        if up is None or self._now() - up.asked_at < self.retry.timeout_s:
+            return
+        if up.tries >= MAX_TRIES:
+            self._upload = None
+            up.link.send(mavlink.MAVLink_mission_ack_message(up.sysid, up.compid, OPERATION_CANCELLED,
+                                                             up.mission_type), up.addr)
+            return
+        self._request_next()
+
+    def current_message(self) -> mavlink.MAVLink_mission_current_message:
+        ap = self.autopilot
+        total = len(ap.mission) if ap.mission else 65535
+        mode = 1 if ap.mode is Mode.MISSION else 2
+        return mavlink.MAVLink_mission_current_message(ap.mission_seq, total, int(ap.mission_state), mode)
+
+    def report(self, force: bool = False) -> None:
+        """MISSION_ITEM_REACHED for newly finished items, MISSION_CURRENT at once when anything changed."""
+        ap = self.autopilot
+        for seq in ap.reached[self._reached_sent:]:
+            self._broadcast(mavlink.MAVLink_mission_item_reached_message(seq))
+        self._reached_sent = len(ap.reached)
+        state = (ap.mission_seq, len(ap.mission), ap.mission_state, ap.mode is Mode.MISSION)
+        if force or state != self._reported:
+            self._reported = state
+            self._broadcast(self.current_message())
+
+
+
+
+

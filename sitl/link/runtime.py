@@ -1,0 +1,259 @@
+"""`bicopter-sitl`: the real-time (or faster) MAVLink vehicle process.
+
+One loop, one thread: wait for the next tick (servicing the sockets meanwhile), handle what arrived,
+advance the autopilot and the vehicle by one control period, send what is due. In lockstep the wait is
+empty and the loop runs as fast as it can; the flight is the same either way, because every decision
+is taken on sim time.
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import logging
+import os
+import select
+import signal
+import socket
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.autopilot.navigator import Autopilot
+from sitl.autopilot.vehicle import Vehicle
+from sitl.contract.geodesy import Home
+from sitl.link.clock import TickClock
+from sitl.link.server import VehicleServer
+from sitl.link.signing import SigningPolicy
+from sitl.link.udp import UdpLink, parse_address
+from sitl.link.zenoh_telemetry import ZenohTelemetry, default_config, load_config_file
+from sitl.model.config import SimConfig
+
+log = logging.getLogger("bicopter-sitl")
+STATUS_PERIOD_S = 5.0
+
+
+@dataclass
+class SitlSettings:
+    """What the command line decides (see ``bicopter-sitl --help``)."""
+
+    speedup: float | None = 1.0
+    instance: int = 0
+    sysid: int | None = None
+    outs: list[str] = field(default_factory=list)
+    listens: list[str] = field(default_factory=list)
+    remote_host: str = "127.0.0.1"
+    home: Home = field(default_factory=Home)
+    seed: int | None = None
+    duration_s: float | None = None
+    zenoh: bool = True
+    zenoh_config: Path | None = None
+    zenoh_rate_hz: float = 20.0
+    signing_passphrase: str | None = None
+
+    @property
+    def system_id(self) -> int:
+        return self.instance + 1 if self.sysid is None else self.sysid
+
+
+def open_links(settings: SitlSettings, signing: SigningPolicy | None = None) -> list[UdpLink]:
+    """PX4 SITL's two links (API and GCS, ports offset by the instance), plus --out and --listen links.
+
+    Each link has an encoder of its own, so that its sequence numbers count its own frames (a MAVLink
+    channel, as in PX4): a receiver on one link sees no gaps that the other link's traffic made.
+    """
+    def encoder() -> mavlink.MAVLink:
+        enc = mavlink.MAVLink(None, srcSystem=settings.system_id, srcComponent=1)
+        if signing is not None:
+            signing.sign_outgoing(enc, link_id=len(links))
+        return enc
+
+    n = settings.instance
+    links: list[UdpLink] = []
+    try:
+        links.append(UdpLink("api", ("0.0.0.0", 14580 + n), (settings.remote_host, 14540 + n), encoder()))
+        links.append(UdpLink("gcs", ("0.0.0.0", 18570 + n), (settings.remote_host, 14550), encoder()))
+        for i, text in enumerate(settings.outs):
+            links.append(UdpLink(f"out{i}", ("0.0.0.0", 0), parse_address(text), encoder()))
+        for i, text in enumerate(settings.listens):
+            links.append(UdpLink(f"listen{i}", parse_address(text), None, encoder()))
+    except (OSError, ValueError):
+        for link in links:
+            link.close()
+        raise
+    return links
+
+
+class Sitl:
+    """The vehicle process: vehicle, autopilot, MAVLink server and the tick clock."""
+
+    def __init__(self, config: SimConfig, settings: SitlSettings) -> None:
+        self.config = config
+        self.settings = settings
+        self.vehicle = Vehicle(config, settings.seed)
+        self.vehicle.warm_up()
+        self.autopilot = Autopilot(self.vehicle, home=settings.home)
+        self.signing = SigningPolicy(settings.signing_passphrase) if settings.signing_passphrase else None
+        self.links = open_links(settings, self.signing)
+        self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing)
+        self.clock = TickClock(config.timing.control_dt_s, settings.speedup)
+        self.telemetry = None
+        if settings.zenoh:
+            try:
+                zconfig = (load_config_file(settings.zenoh_config) if settings.zenoh_config
+                           else default_config(settings.instance))
+                self.telemetry = ZenohTelemetry(self.autopilot, self.server.params.table, settings.system_id,
+                                                zconfig, settings.zenoh_rate_hz, self.clock)
+            except (OSError, ValueError):
+                for link in self.links:
+                    link.close()
+                raise
+        self.stopping = False
+        self._shut_down = False
+        self.run_summary: tuple[float, float] | None = None
+
+    def _service(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` for datagrams and handle them (wall-clock protocol service)."""
+        ready, _, _ = select.select([link.sock for link in self.links], [], [], min(timeout_s, 0.05))
+        if ready:
+            self.server.poll()
+        self.server.service_wall_clock()
+
+    def run(self, before_tick: Callable[[int], None] | None = None) -> None:
+        """Run until stopped (SIGINT/SIGTERM, :meth:`stop`) or ``settings.duration_s`` of sim time.
+
+        ``before_tick(tick)``, if given, runs after the network input of each tick and before the tick
+        itself: a command timeline in sim time (used by scripted runs and the determinism tests).
+        """
+        started = time.monotonic()
+        next_status = started + STATUS_PERIOD_S
+        ticks_limit = None if self.settings.duration_s is None else round(self.settings.duration_s / self.clock.dt_s)
+        while not self.stopping and (ticks_limit is None or self.clock.ticks < ticks_limit):
+            self.clock.wait(self._service)
+            self.server.poll()
+            if before_tick is not None:
+                before_tick(self.clock.ticks)
+            self.autopilot.tick()
+            self.server.stream()
+            if self.telemetry is not None:
+                self.telemetry.publish()
+            self.server.service_wall_clock()
+            self.clock.tick_done()
+            if time.monotonic() >= next_status:
+                next_status += STATUS_PERIOD_S
+                self._status_line()
+        wall = time.monotonic() - started
+        self.run_summary = (self.clock.sim_time_s, wall)
+        log.warning("ran %.3f s of sim time in %.3f s of wall time (%.1fx real time)", self.clock.sim_time_s, wall,
+                    self.clock.sim_time_s / wall if wall > 0 else float("inf"))
+        self.shutdown()
+
+    def _status_line(self) -> None:
+        r = self.clock.report()
+        log.info("t=%.1f s sim, speed-up %.1fx, tick lateness p50 %.2f ms p99 %.2f ms max %.2f ms, mode %s%s%s",
+                 r.sim_time_s, r.achieved_speedup, r.lateness_p50_ms, r.lateness_p99_ms, r.lateness_max_ms,
+                 self.autopilot.mode.name, ", armed" if self.autopilot.armed else "",
+                 f"; {self.signing.summary()}" if self.signing else "")
+
+    def stop(self, *_args) -> None:
+        self.stopping = True
+
+    def shutdown(self) -> None:
+        """Disarm, say so, close the links (once; also after the loop died, so each step is guarded)."""
+        if self._shut_down:
+            return
+        self._shut_down = True
+        try:
+            if self.autopilot.armed:
+                self.autopilot.disarm(force=True, reason="shutdown")
+            self.server.flush_messages()
+            self.server.heartbeat_if_changed()
+        except Exception:  # noqa: BLE001 - the links and the Zenoh session are closed whatever state this is in
+            log.exception("shutdown: could not disarm and announce it")
+        for link in self.links:
+            log.warning("%s: sent %d frames (sequence numbers), %d datagrams, received %d messages, %d bad",
+                        link.describe(), link.counters.frames, link.counters.sent, link.counters.messages,
+                        link.counters.bad_data)
+            link.close()
+        if self.telemetry is not None:
+            self.telemetry.close()
+
+
+STOP_GRACE_S = 1.0
+"""After SIGINT/SIGTERM (or a dead loop), the longest the process takes to end before it is forced."""
+EXIT_LOOP_DIED = 70
+"""Exit code when the simulation loop raised (EX_SOFTWARE)."""
+
+
+def install_signal_handlers(sitl: Sitl) -> None:
+    """SIGINT/SIGTERM end the process, whatever state its threads are in.
+
+    The first signal asks the loop to stop (it shuts down cleanly within a tick) and arms
+    faulthandler's watchdog, a C thread that needs no interpreter lock: if the process has not ended
+    within :data:`STOP_GRACE_S`, it prints every thread's stack and exits 1. A second signal ends the
+    process at once (exit 128 + signal). The signals are watched by a thread of their own, woken through
+    ``signal.set_wakeup_fd``, so that a main thread blocked in a call that never returns to Python is no
+    obstacle; the main-thread handler only sets the stop flag.
+    """
+    reader, writer = socket.socketpair()
+    reader.setblocking(True)
+    writer.setblocking(False)
+    signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+    sitl.signal_sockets = (reader, writer)  # alive as long as the process: the C handler writes to it
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, sitl.stop)
+
+    def watch() -> None:
+        received = 0
+        while True:
+            data = reader.recv(64)
+            for signum in data:
+                if signum not in (signal.SIGINT, signal.SIGTERM):
+                    continue
+                received += 1
+                sitl.stop()
+                if received == 1:
+                    print(f"bicopter-sitl: {signal.Signals(signum).name}, stopping (a second signal forces it)",
+                          file=sys.stderr, flush=True)
+                    faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
+                else:
+                    print(f"bicopter-sitl: second signal ({signal.Signals(signum).name}): exiting now",
+                          file=sys.stderr, flush=True)
+                    faulthandler.dump_traceback(all_threads=True)
+                    os._exit(128 + signum)
+
+    threading.Thread(target=watch, name="signal-watch", daemon=True).start()
+
+
+def exit_after_loop_death(sitl: Sitl) -> None:
+    """The loop raised: traceback on stderr, best-effort shutdown, exit :data:`EXIT_LOOP_DIED` within a second.
+
+    ``os._exit`` rather than ``sys.exit``: no thread the process still has (Zenoh's among them) can keep
+    it alive as a silent zombie, and the watchdog covers a shutdown that hangs.
+    """
+    traceback.print_exc()
+    print("bicopter-sitl: the simulation loop died (traceback above); exiting", file=sys.stderr, flush=True)
+    faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
+    try:
+        sitl.shutdown()
+    except Exception:  # noqa: BLE001 - exiting anyway
+        log.exception("shutdown after the loop died")
+    end_process(EXIT_LOOP_DIED)
+
+
+def end_process(code: int) -> None:
+    """Flush the logs and streams and end the process now, without the interpreter's finalization.
+
+    Everything the vehicle owns is closed by :meth:`Sitl.shutdown` before this; tearing down numba,
+    SciPy and Zenoh module by module takes most of a second more on a loaded machine and can hang on a
+    native thread, which is how a vehicle becomes a process that is alive but silent.
+    """
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

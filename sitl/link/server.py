@@ -1,0 +1,460 @@
+"""The vehicle's MAVLink services: heartbeat and modes, commands, offboard setpoints, telemetry streams.
+
+Follows ``shared/mavlink/CONTRACT.md`` (PX4 conventions). Replies go to the sender's address on the
+link the request came on; streams go to every link's remote and peers. Stream periods are sim time (a
+log of a run is the same at any speed-up); the heartbeat is also sent at least once a second of wall
+time, so that clients never see a silent vehicle while the simulation is slow or paused.
+
+Ground stations' heartbeats (MAV_TYPE_GCS) feed the link-loss failsafe (:mod:`sitl.autopilot.failsafe`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.autopilot.navigator import Autopilot, Mode
+from sitl.autopilot.parameter_table import ParameterTable
+from sitl.contract.faults import FaultLog
+from sitl.contract.fields import param_int
+from sitl.contract.geodesy import Home
+from sitl.contract.layout import R_ACC, R_POS, R_VEL, R_YAW
+from sitl.contract.mission_items import MAX_SPEED_M_S
+from sitl.link.mission_protocol import MissionService
+from sitl.link.param_protocol import ParamService
+from sitl.link.signing import SigningPolicy
+from sitl.link.udp import UdpLink
+from sitl.model.actuators import SATURATED
+
+log = logging.getLogger("bicopter-sitl")
+MAV_TYPE_QUADROTOR = 2
+MAV_AUTOPILOT_PX4 = 12
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
+SENSORS_PRESENT = 0x1220FC2F
+SENSORS_HEALTH_OK = SENSORS_PRESENT | 0x100000  # plus GEOFENCE, health only (contract section 7)
+PREARM_CHECK = 0x10000000
+CAPABILITIES = 0x2000 | 0x80 | 0x8 | 0x4  # MAVLINK2, SET_POSITION_TARGET_LOCAL_NED, COMMAND_INT, MISSION_INT
+FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
+FORCE_DISARM_MAGIC = 21196
+OFFBOARD_POSITION_IGNORED = 0x7
+OFFBOARD_VELOCITY_IGNORED = 0x38
+OFFBOARD_ACCEL_IGNORED = 0x1C0
+OFFBOARD_ACCEL_IS_FORCE = 0x200
+OFFBOARD_YAW_IGNORED = 0x400
+ACTUATOR_CHANNELS = 0x1FF  # ACTUATOR_OUTPUT_STATUS: u applied (4), u commanded (4) [N], saturation bits
+UNKNOWN_COVARIANCE = [math.nan] + [0.0] * 20
+WALL_HEARTBEAT_S = 1.0
+SIGNING_REPORT_S = 10.0
+FAULT_TEXT_PERIOD_S = 1.0
+PARAM_ERROR_READ_FAIL = 8  # MAV_PARAM_ERROR_READ_FAIL (newer than pymavlink's enum): "the request failed"
+PARAM_MESSAGES = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
+MISSION_MESSAGES = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
+                    "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL"}
+
+# Default stream rates [Hz of sim time] (contract section 6).
+DEFAULT_RATES_HZ = {
+    "HEARTBEAT": 1.0, "SYS_STATUS": 2.0, "GPS_RAW_INT": 5.0, "GLOBAL_POSITION_INT": 20.0,
+    "LOCAL_POSITION_NED": 20.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0, "EXTENDED_SYS_STATE": 2.0,
+    "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
+    "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
+}
+MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
+MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
+
+
+@dataclass
+class ServerCounters:
+    commands: int = 0
+    unsupported_commands: int = 0
+    foreign_target: int = 0
+    setpoints_ignored: int = 0
+
+
+class VehicleServer:
+    """MAVLink face of one :class:`~sitl.autopilot.navigator.Autopilot`.
+
+    Parameters
+    ----------
+    autopilot : Autopilot
+    links : list of UdpLink
+    sysid : int
+        System id (component id is always 1, MAV_COMP_ID_AUTOPILOT1).
+    home : Home
+    signing : SigningPolicy, optional
+        With one, only validly signed messages are handled (the encoder is expected to sign).
+    """
+
+    def __init__(self, autopilot: Autopilot, links: list[UdpLink], sysid: int, home: Home,
+                 signing: SigningPolicy | None = None) -> None:
+        self.autopilot = autopilot
+        self.links = links
+        self.signing = signing
+        self._signing_reported = (0, 0)
+        self.params = ParamService(ParameterTable(autopilot, sysid), self._broadcast)
+        self.missions = MissionService(autopilot, self._broadcast)
+        self.sysid = sysid
+        self.home = home
+        self.rates_hz = dict(DEFAULT_RATES_HZ)
+        self._next_due_s = {name: 0.0 for name in self.rates_hz}
+        self._earliest_due_s = 0.0
+        self._last_heartbeat_wall = -math.inf
+        self._reported = (self.autopilot.mode, self.autopilot.armed)
+        self._messages_sent = 0
+        self.counters = ServerCounters()
+        self.faults = FaultLog(log, "handling")
+        """Faults raised while handling a received message, by message type (see :meth:`dispatch`)."""
+        self._last_fault_text_wall = -math.inf
+        self.boot_wall = time.monotonic()
+
+    # ---------------------------------------------------------------- input
+    def poll(self) -> int:
+        """Read and handle everything waiting on every link; returns the number of messages handled."""
+        handled = 0
+        for link in self.links:
+            for msg, addr in link.receive():
+                if self.signing is not None and not self.signing.accept(msg):
+                    continue  # dropped: no effect, no answer
+                self.dispatch(msg, link, addr)
+                handled += 1
+        return handled
+
+    def dispatch(self, msg, link: UdpLink, addr: tuple[str, int]) -> None:
+        """Handle one received message; nothing it raises gets past here.
+
+        One message must never stop the vehicle: a fault is counted per message type, logged with its
+        traceback the first time for that type, answered where the protocol has an answer (so that the
+        sender does not wait for a timeout) and announced by a STATUSTEXT at most once a second.
+        """
+        try:
+            self.handle(msg, link, addr)
+        except Exception as exc:  # noqa: BLE001 - the isolation boundary: every fault is counted and answered
+            self._handler_fault(msg, exc, link, addr)
+
+    def _handler_fault(self, msg, exc: Exception, link: UdpLink, addr) -> None:
+        kind = msg.get_type()
+        self.faults.record(kind, exc, msg)
+        try:
+            self._answer_fault(msg, kind, link, addr)
+        except Exception:  # noqa: BLE001 - a message too broken to answer is left unanswered
+            log.debug("could not answer the faulty %s", kind, exc_info=True)
+        now = time.monotonic()
+        if now - self._last_fault_text_wall >= FAULT_TEXT_PERIOD_S:
+            self._last_fault_text_wall = now
+            self._statustext(f"Internal error on {kind}: {type(exc).__name__} ({self.faults.total})",
+                             mavlink.MAV_SEVERITY_ERROR)
+
+    def _answer_fault(self, msg, kind: str, link: UdpLink, addr) -> None:
+        """The protocol's own "failed" answer to a message whose handling raised."""
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._ack(msg, mavlink.MAV_RESULT_FAILED, link, addr)
+        elif kind in MISSION_MESSAGES:
+            mission_type = getattr(msg, "mission_type", 0)
+            link.send(mavlink.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                          mavlink.MAV_MISSION_ERROR, mission_type), addr)
+        elif kind in PARAM_MESSAGES:
+            param_id = getattr(msg, "param_id", b"")
+            link.send(mavlink.MAVLink_param_error_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), param_id if isinstance(param_id, bytes) else
+                str(param_id).encode(), getattr(msg, "param_index", -1), PARAM_ERROR_READ_FAIL), addr)
+
+    def _addressed_to_us(self, msg) -> bool:
+        system = getattr(msg, "target_system", 0)
+        component = getattr(msg, "target_component", 0)
+        ours = system in (0, self.sysid) and component in (0, 1)
+        if not ours:
+            self.counters.foreign_target += 1
+        return ours
+
+    def handle(self, msg, link: UdpLink, addr: tuple[str, int]) -> None:
+        """Dispatch one received message."""
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                self.autopilot.failsafes.gcs_heartbeat()
+        elif kind in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._addressed_to_us(msg):
+                self._command(msg, link, addr)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if self._addressed_to_us(msg):
+                self._setpoint(msg)
+        elif kind in MISSION_MESSAGES:
+            if self._addressed_to_us(msg):
+                self.missions.handle(msg, link, addr)
+        elif kind in PARAM_MESSAGES:
+            if self._addressed_to_us(msg):
+                self.params.handle(msg, link, addr)
+        elif kind == "PING":
+            if msg.target_system == 0 and msg.target_component == 0:
+                link.send(mavlink.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
+                                                       msg.get_srcComponent()), addr)
+        elif kind == "FILE_TRANSFER_PROTOCOL" and self._addressed_to_us(msg):
+            self._ftp_nak(msg, link, addr)
+
+    # ---------------------------------------------------------------- commands
+    def _ack(self, msg, result: int, link: UdpLink, addr) -> None:
+        link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                      msg.get_srcComponent()), addr)
+
+    def _command(self, msg, link: UdpLink, addr) -> None:
+        """COMMAND_LONG / COMMAND_INT. Integer-valued parameters go through :func:`param_int` (NaN is
+        "unset" and means the default where the command has one; infinities, fractions and values out of
+        range are denied), never through ``int()``."""
+        self.counters.commands += 1
+        ap = self.autopilot
+        c = msg.command
+        p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        accepted, denied = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED
+        if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            arm = param_int(p[0])
+            if arm == 1:
+                outcome = ap.arm()
+            elif arm == 0:
+                outcome = ap.disarm(force=param_int(p[1], default=0) == FORCE_DISARM_MAGIC)
+            else:
+                outcome = None
+            self._outcome(msg, outcome, link, addr)
+        elif c == mavlink.MAV_CMD_DO_SET_MODE:
+            base, main, sub = param_int(p[0]), param_int(p[1], low=0, high=255), param_int(p[2], 0, 0, 255)
+            known = base is not None and base & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and main is not None
+            mode = Mode.from_px4(main, sub) if known and sub is not None else None
+            if mode is None:
+                self._statustext(f"Mode change denied: {p[1]:g}/{p[2]:g} unknown")
+            self._outcome(msg, None if mode is None else ap.set_mode(mode), link, addr)
+        elif c == mavlink.MAV_CMD_NAV_TAKEOFF:
+            z = msg.z if msg.get_type() == "COMMAND_INT" else msg.param7
+            altitude = None if math.isnan(z) else self._altitude_above_home(msg, z)
+            self._outcome(msg, ap.takeoff(altitude), link, addr)
+        elif c == mavlink.MAV_CMD_NAV_LAND:
+            self._outcome(msg, ap.land(), link, addr)
+        elif c == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            self._outcome(msg, ap.return_to_launch(), link, addr)
+        elif c in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            wanted = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION if c != mavlink.MAV_CMD_REQUEST_MESSAGE
+                      else param_int(p[0]))
+            name = NAMES_BY_ID.get(wanted)
+            self._ack(msg, accepted if name else denied, link, addr)
+            if name:
+                link.send(self._build(name), addr)
+        elif c == mavlink.MAV_CMD_MISSION_START:
+            self._outcome(msg, ap.set_mode(Mode.MISSION) if ap.mission else None, link, addr)
+        elif c == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = param_int(p[0])
+            ok = seq is not None and ap.set_current_item(seq)
+            self._ack(msg, accepted if ok else denied, link, addr)
+            self.missions.report(force=True)
+        elif c == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            ok = 0 < p[1] <= MAX_SPEED_M_S  # False for NaN
+            if ok:
+                ap.params.cruise_speed_m_s = float(p[1])
+            self._ack(msg, accepted if ok else denied, link, addr)
+        elif c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            message_id = param_int(p[0])
+            ok = message_id is not None and self._set_interval(message_id, p[1])
+            self._ack(msg, accepted if ok else denied, link, addr)
+        else:
+            self.counters.unsupported_commands += 1
+            self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)
+
+    def _outcome(self, msg, outcome, link: UdpLink, addr) -> None:
+        if outcome is None:
+            self._ack(msg, mavlink.MAV_RESULT_DENIED, link, addr)
+            return
+        self._ack(msg, mavlink.MAV_RESULT_ACCEPTED if outcome.accepted else mavlink.MAV_RESULT_DENIED, link, addr)
+        self.flush_messages()
+        self.heartbeat_if_changed()
+
+    def _altitude_above_home(self, msg, z: float) -> float:
+        """NAV_TAKEOFF altitude: COMMAND_INT frames 3/6 are relative, everything else AMSL (PX4)."""
+        relative = msg.get_type() == "COMMAND_INT" and msg.frame in (3, 6)
+        return z if relative else z - self.home.altitude_amsl_m
+
+    def _set_interval(self, message_id: int, interval_us: float) -> bool:
+        name = NAMES_BY_ID.get(message_id)
+        if name is None or name == "AUTOPILOT_VERSION" or not math.isfinite(interval_us):
+            return False
+        if interval_us == 0:
+            self.rates_hz[name] = DEFAULT_RATES_HZ[name]
+        elif interval_us < 0:
+            self.rates_hz[name] = 0.0
+        else:
+            self.rates_hz[name] = min(1e6 / interval_us, 250.0)
+        self._next_due_s[name] = self.autopilot.t_s
+        self._earliest_due_s = min(self._earliest_due_s, self.autopilot.t_s)
+        return True
+
+    def _setpoint(self, msg) -> None:
+        mask = msg.type_mask
+        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
+            self.counters.setpoints_ignored += 1
+            return
+        position = None if mask & OFFBOARD_POSITION_IGNORED == OFFBOARD_POSITION_IGNORED else (msg.x, msg.y, msg.z)
+        velocity = None if mask & OFFBOARD_VELOCITY_IGNORED == OFFBOARD_VELOCITY_IGNORED else (msg.vx, msg.vy, msg.vz)
+        accel_used = mask & OFFBOARD_ACCEL_IGNORED != OFFBOARD_ACCEL_IGNORED and not mask & OFFBOARD_ACCEL_IS_FORCE
+        acceleration = (msg.afx, msg.afy, msg.afz) if accel_used else None
+        yaw = None if mask & OFFBOARD_YAW_IGNORED else msg.yaw
+        outcome = self.autopilot.offboard_setpoint(position, velocity, yaw, acceleration)
+        if not outcome.accepted:
+            self.counters.setpoints_ignored += 1
+            if self.counters.setpoints_ignored % 50 == 1:  # rate-limited
+                self._statustext(outcome.message)
+
+    def _ftp_nak(self, msg, link: UdpLink, addr) -> None:
+        request = bytes(msg.payload)
+        if len(request) < 12 or request[3] in (128, 129):
+            return
+        seq = (int.from_bytes(request[0:2], "little") + 1) & 0xFFFF
+        opcode = request[3]
+        error = 10 if opcode in (4, 6, 11) else 7
+        payload = bytearray(251)
+        payload[0:2] = seq.to_bytes(2, "little")
+        payload[2] = request[2]
+        payload[3], payload[4], payload[5], payload[12] = 129, 1, opcode, error
+        link.send(mavlink.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                                 list(payload)), addr)
+
+    # ---------------------------------------------------------------- output
+    def _broadcast(self, msg) -> None:
+        for link in self.links:
+            link.send(msg)
+
+    def _statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        self._broadcast(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
+
+    def flush_messages(self) -> None:
+        """Send the autopilot's new announcements as STATUSTEXT, with their severities."""
+        ap = self.autopilot
+        for text, severity in zip(ap.messages[self._messages_sent:], ap.severities[self._messages_sent:],
+                                  strict=True):
+            self._statustext(text, severity)
+        self._messages_sent = len(ap.messages)
+
+    def heartbeat_if_changed(self) -> None:
+        """A mode or arming change goes out in a heartbeat at once (contract section 4)."""
+        state = (self.autopilot.mode, self.autopilot.armed)
+        if state != self._reported:
+            self._send_heartbeat()
+
+    def _report_signing(self) -> None:
+        """STATUSTEXT with the signing counts whenever drops happened, at most every 10 s of sim time."""
+        if self.signing is None:
+            return
+        dropped = self.signing.counters.dropped
+        last_dropped, last_time = self._signing_reported
+        if dropped != last_dropped and self.autopilot.t_s - last_time >= SIGNING_REPORT_S:
+            self._signing_reported = (dropped, self.autopilot.t_s)
+            self._statustext(self.signing.status_text(), mavlink.MAV_SEVERITY_WARNING)
+
+    def _send_heartbeat(self) -> None:
+        self._broadcast(self._build("HEARTBEAT"))
+        self._reported = (self.autopilot.mode, self.autopilot.armed)
+        self._last_heartbeat_wall = time.monotonic()
+
+    def service_wall_clock(self) -> None:
+        """Heartbeat at least once a second of wall time, whatever the simulation does; protocol retries."""
+        self.missions.service()
+        if time.monotonic() - self._last_heartbeat_wall >= WALL_HEARTBEAT_S:
+            self._send_heartbeat()
+
+    def stream(self) -> None:
+        """Send every stream that is due at the current sim time."""
+        now = self.autopilot.t_s
+        self.params.pump()
+        self.missions.report()
+        self.flush_messages()
+        self.heartbeat_if_changed()
+        self._report_signing()
+        if now + 1e-9 < self._earliest_due_s:
+            return
+        for name, rate in self.rates_hz.items():
+            if rate <= 0 or now + 1e-9 < self._next_due_s[name]:
+                continue
+            self._next_due_s[name] = max(self._next_due_s[name] + 1.0 / rate, now)
+            if name == "HEARTBEAT":
+                self._send_heartbeat()
+            else:
+                self._broadcast(self._build(name))
+        self._earliest_due_s = min(due for name, due in self._next_due_s.items() if self.rates_hz[name] > 0)
+
+    def _build(self, name: str):
+        ap, v = self.autopilot, self.autopilot.vehicle
+        x, est = v.x, v.estimate
+        boot_ms = int(ap.t_s * 1000) & 0xFFFFFFFF
+        if name == "HEARTBEAT":
+            base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if ap.armed else 0)
+            return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base,
+                                                     ap.mode.custom_mode,
+                                                     MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY, 3)
+        if name == "SYS_STATUS":
+            health = SENSORS_HEALTH_OK & ~PREARM_CHECK if ap.prearm_failure() else SENSORS_HEALTH_OK
+            return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, 12600, -1, 100,
+                                                      0, 0, 0, 0, 0, 0)
+        lat, lon, alt = self.home.to_global(est[0], est[2], est[4])
+        if name == "GPS_RAW_INT":
+            speed = math.hypot(est[1], est[3])
+            return mavlink.MAVLink_gps_raw_int_message(int(ap.t_s * 1e6), 3, round(lat * 1e7), round(lon * 1e7),
+                                                       round(alt * 1000), 80, 120, round(speed * 100), 65535, 12)
+        if name == "GLOBAL_POSITION_INT":
+            heading = round(math.degrees(est[10]) % 360 * 100)
+            return mavlink.MAVLink_global_position_int_message(
+                boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), round(-est[4] * 1000),
+                round(est[1] * 100), round(est[3] * 100), round(est[5] * 100), heading)
+        if name == "LOCAL_POSITION_NED":
+            return mavlink.MAVLink_local_position_ned_message(boot_ms, est[0], est[2], est[4], est[1], est[3], est[5])
+        if name == "ATTITUDE":
+            return mavlink.MAVLink_attitude_message(boot_ms, est[6], est[8], est[10], est[7], est[9], est[11])
+        if name == "ATTITUDE_QUATERNION":
+            return mavlink.MAVLink_attitude_quaternion_message(boot_ms, *euler_to_quaternion(est[6], est[8], est[10]),
+                                                               est[7], est[9], est[11])
+        if name == "EXTENDED_SYS_STATE":
+            return mavlink.MAVLink_extended_sys_state_message(0, int(ap.landed_state))
+        if name == "HOME_POSITION":
+            return mavlink.MAVLink_home_position_message(
+                round(self.home.latitude_deg * 1e7), round(self.home.longitude_deg * 1e7),
+                round(self.home.altitude_amsl_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+        if name == "VFR_HUD":
+            return mavlink.MAVLink_vfr_hud_message(math.hypot(est[1], est[3]), math.hypot(est[1], est[3]),
+                                                   round(math.degrees(est[10]) % 360),
+                                                   min(100, round(100 * v.u_applied[0] / v.thrust_max_n)), alt, -est[5])
+        if name == "SYSTEM_TIME":
+            return mavlink.MAVLink_system_time_message(int(time.time() * 1e6), boot_ms)
+        if name == "POSITION_TARGET_LOCAL_NED":
+            flat = ap.reference()  # the reference for now, which the state of now is to be compared with
+            return mavlink.MAVLink_position_target_local_ned_message(
+                boot_ms, mavlink.MAV_FRAME_LOCAL_NED, 0x0800, *flat[R_POS:R_POS + 3], *flat[R_VEL:R_VEL + 3],
+                *flat[R_ACC:R_ACC + 3], flat[R_YAW], 0.0)
+        if name == "SIM_STATE":
+            q = euler_to_quaternion(x[6], x[8], x[10])
+            t_lat, t_lon, t_alt = self.home.to_global(x[0], x[2], x[4])
+            return mavlink.MAVLink_sim_state_message(
+                *q, x[6], x[8], x[10], 0.0, 0.0, 9.81, x[7], x[9], x[11], t_lat, t_lon, t_alt, 0.0, 0.0,
+                x[1], x[3], x[5], round(t_lat * 1e7), round(t_lon * 1e7))
+        if name == "MISSION_CURRENT":
+            return self.missions.current_message()
+        if name == "ODOMETRY":
+            return mavlink.MAVLink_odometry_message(
+                int(ap.t_s * 1e6), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, x[0], x[2], x[4],
+                euler_to_quaternion(x[6], x[8], x[10]), x[1], x[3], x[5], x[7], x[9], x[11], UNKNOWN_COVARIANCE,
+                UNKNOWN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+        if name == "ACTUATOR_OUTPUT_STATUS":
+            outputs = [*v.u_applied, *v.u_commanded, float(v.status & SATURATED)] + [0.0] * 23
+            return mavlink.MAVLink_actuator_output_status_message(int(ap.t_s * 1e6), ACTUATOR_CHANNELS, outputs)
+        if name == "AUTOPILOT_VERSION":
+            return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
+                                                             [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
+        raise KeyError(name)
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of ZYX Euler angles."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)

@@ -1,0 +1,127 @@
+"""MAVLink 2 over UDP, PX4 SITL style: one socket per link, a fixed remote, and every peer answered.
+
+Each link binds a fixed local port and sends to a fixed remote (``udp:HOST:PORT``) unprompted, and also
+to every peer that has written to it in the last :data:`PEER_TIMEOUT_S` (contract section 3.1), so that
+clients that listen (``udpin``) and clients that speak first (``udpout``) both work, several at once.
+Each datagram is parsed on its own by a fresh parser: garbage in one can never swallow the next. Parse
+failures are counted, never raised. Send errors (nobody listening) are counted and ignored.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+import time
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.contract.wire import MAX_DATAGRAM, parse_address, parse_datagram  # noqa: F401 - parse_address: the links' API
+
+PEER_TIMEOUT_S = 20.0
+
+
+@dataclass
+class LinkCounters:
+    """What a link has seen and done since start."""
+
+    datagrams: int = 0
+    messages: int = 0
+    bad_data: int = 0
+    frames: int = 0
+    sent: int = 0
+    send_errors: int = 0
+    by_type: dict[str, int] = field(default_factory=dict)
+
+
+
+
+class UdpLink:
+    """One MAVLink link: a bound UDP socket, an optional fixed remote, and the peers that wrote to it.
+
+    Parameters
+    ----------
+    name : str
+        For log lines and counters ("api", "gcs", ...).
+    bind : (host, port)
+        Local address; a busy port raises OSError naming it.
+    remote : (host, port) or None
+        Where to send unprompted; None for a listen-only link.
+    encoder : pymavlink MAVLink
+        This link's encoder: the vehicle's system and component ids, the link's own sequence numbers.
+    """
+
+    def __init__(self, name: str, bind: tuple[str, int], remote: tuple[str, int] | None,
+                 encoder: mavlink.MAVLink) -> None:
+        self.name = name
+        self.remote = remote
+        self.encoder = encoder
+        self.peers: dict[tuple[str, int], float] = {}
+        self.counters = LinkCounters()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind(bind)
+        except OSError as exc:
+            self.sock.close()
+            raise OSError(exc.errno, f"link {name}: cannot bind udp:{bind[0]}:{bind[1]}: {exc.strerror}") from None
+        self.sock.setblocking(False)
+        self.local = self.sock.getsockname()
+
+    def describe(self) -> str:
+        target = f"udp:{self.remote[0]}:{self.remote[1]}" if self.remote else "peers only"
+        return f"link {self.name}: udp:{self.local[0]}:{self.local[1]} -> {target}"
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def receive(self, now: float | None = None) -> list[tuple[mavlink.MAVLink_message, tuple[str, int]]]:
+        """Every message waiting on the socket, with the address it came from; never raises on bad input."""
+        now = time.monotonic() if now is None else now
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except BlockingIOError:
+                break
+            except OSError as exc:
+                if exc.errno in (errno.ECONNREFUSED, errno.ECONNRESET):
+                    continue  # ICMP port unreachable from an earlier send: not our problem
+                raise
+            self.counters.datagrams += 1
+            self.peers[addr] = now
+            for msg in parse_datagram(data):
+                if msg.get_type() == "BAD_DATA":
+                    self.counters.bad_data += 1
+                    continue
+                self.counters.messages += 1
+                kind = msg.get_type()
+                self.counters.by_type[kind] = self.counters.by_type.get(kind, 0) + 1
+                out.append((msg, addr))
+        return out
+
+    def live_peers(self, now: float | None = None) -> list[tuple[str, int]]:
+        now = time.monotonic() if now is None else now
+        for addr in [a for a, seen in self.peers.items() if now - seen > PEER_TIMEOUT_S]:
+            del self.peers[addr]
+        return list(self.peers)
+
+    def send(self, msg: mavlink.MAVLink_message, to: tuple[str, int] | None = None) -> None:
+        """Send to one address, or to the fixed remote and every live peer (one frame, one sequence number)."""
+        data = msg.pack(self.encoder)
+        self.encoder.seq = (self.encoder.seq + 1) % 256  # pack() leaves it to send(), which we do not use
+        self.counters.frames += 1
+        targets = [to] if to is not None else self._broadcast_targets()
+        for addr in targets:
+            try:
+                self.sock.sendto(data, addr)
+                self.counters.sent += 1
+            except OSError:
+                self.counters.send_errors += 1
+
+    def _broadcast_targets(self) -> list[tuple[str, int]]:
+        targets = self.live_peers()
+        if self.remote is not None and self.remote not in targets:
+            targets.append(self.remote)
+        return targets
+
+

@@ -1,0 +1,390 @@
+"""Vehicle, payload, actuator, noise, timing and controller parameters.
+
+The defaults live in the packaged ``config/vehicle.toml`` (the paper's parameter table and payload
+table, plus our actuator limits and controller settings). A user file is merged over the defaults and
+validated against them: an unknown key, a wrong type, a NaN or an out-of-range value raises
+:class:`ConfigError` naming the key and the file.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+DEFAULT_CONFIG_NAME = "vehicle.toml"
+
+CHOICES = {
+    "noise.preset": ("realistic", "paper", "none"),
+    "controller.mode": ("flight", "paper"),
+    "controller.estimator": ("kalman", "none"),
+    "controller.paper.lqg_gain": ("paper", "separation"),
+    "controller.paper.discretisation": ("dlqr", "continuous"),
+    "controller.paper.reference": ("position", "position_velocity"),
+}
+
+# Keys that must be > 0; every other number must be >= 0 unless listed in SIGNED.
+STRICTLY_POSITIVE = {
+    "vehicle.mass_kg", "vehicle.gravity_m_s2", "vehicle.rotor_height_m", "vehicle.arm_length_m",
+    "vehicle.thrust_coefficient", "vehicle.ixx_kg_m2", "vehicle.iyy_kg_m2", "vehicle.izz_kg_m2",
+    "actuators.rotor_speed_max", "actuators.tilt_max_rad", "timing.physics_hz", "timing.control_hz",
+    "controller.paper.r_weight", "controller.paper.observer_w", "controller.paper.observer_v",
+}
+SIGNED = {"payload.offset_m"}
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range."""
+
+
+def _default_tree() -> dict[str, Any]:
+    text = resources.files("sitl.model.defaults").joinpath(DEFAULT_CONFIG_NAME).read_text()
+    return tomllib.loads(text)
+
+
+def default_config_path() -> Path:
+    """Path of the packaged default vehicle file (copy it to start your own)."""
+    return Path(str(resources.files("sitl.model.defaults").joinpath(DEFAULT_CONFIG_NAME)))
+
+
+def _check_value(key: str, value: Any, default: Any, source: str) -> Any:
+    def fail(why: str) -> ConfigError:
+        return ConfigError(f"{source}: '{key}' {why}")
+
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise fail(f"must be true or false, got {value!r}")
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise fail(f"must be a string, got {value!r}")
+        if key in CHOICES and value not in CHOICES[key]:
+            raise fail(f"must be one of {', '.join(CHOICES[key])}; got {value!r}")
+        return value
+    if isinstance(default, list):
+        if not isinstance(value, list) or len(value) != len(default):
+            raise fail(f"must be a list of {len(default)} numbers, got {value!r}")
+        return [_check_value(key, v, default[0], source) for v in value]
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise fail(f"must be an integer, got {value!r}")
+    elif isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise fail(f"must be a number, got {value!r}")
+        value = float(value)
+    if not math.isfinite(value):
+        raise fail(f"must be finite, got {value!r}")
+    if key in STRICTLY_POSITIVE and value <= 0:
+        raise fail(f"must be > 0, got {value!r}")
+    if key not in SIGNED and value < 0:
+        raise fail(f"must be >= 0, got {value!r}")
+    return value
+
+
+def _merge(base: dict, update: dict, source: str, prefix: str = "") -> None:
+    for key, value in update.items():
+        path = f"{prefix}{key}"
+        if key not in base:
+            raise ConfigError(f"{source}: unknown key '{path}'")
+        if isinstance(base[key], dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{source}: '{path}' must be a table")
+            _merge(base[key], value, source, path + ".")
+        else:
+            base[key] = _check_value(path, value, base[key], source)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Rigid-body parameters (paper's Table "Bicopter dynamic model parameters")."""
+
+    mass_kg: float = 0.725
+    gravity_m_s2: float = 9.81
+    rotor_height_m: float = 0.042
+    arm_length_m: float = 0.225
+    thrust_coefficient: float = 0.1222
+    ixx_kg_m2: float = 0.116e-3
+    iyy_kg_m2: float = 0.0408e-3
+    izz_kg_m2: float = 0.105e-3
+
+    @property
+    def inertia_kg_m2(self) -> tuple[float, float, float]:
+        return (self.ixx_kg_m2, self.iyy_kg_m2, self.izz_kg_m2)
+
+    @property
+    def hover_thrust_n(self) -> float:
+        return self.mass_kg * self.gravity_m_s2
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Rotor-speed and tilt-servo limits (not in the paper, which applies u unconstrained)."""
+
+    rotor_speed_max: float = 9.0
+    rotor_speed_min: float = 0.0
+    tilt_max_rad: float = 0.5236
+    tilt_rate_max_rad_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A solid block carried at the CoG (paper's Table "Payload specifications").
+
+    ``inertia_kg_m2`` uses the paper's formula (eq. "elemengangguan"):
+    dIxx = m/12 (d^2 + h^2), dIyy = m/12 (d^2 + w^2), dIzz = m/12 (h^2 + w^2), plus the parallel-axis
+    term m (r^2 - r_i^2) for an offset r. The paper's axis assignment is kept as printed.
+    """
+
+    attached: bool = False
+    mass_kg: float = 0.2
+    length_m: float = 0.08
+    width_m: float = 0.08
+    height_m: float = 0.08
+    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mass_in_plant: bool = True
+
+    @property
+    def inertia_kg_m2(self) -> tuple[float, float, float]:
+        m, d, w, h = self.mass_kg, self.length_m, self.width_m, self.height_m
+        ox, oy, oz = self.offset_m
+        return (
+            m / 12.0 * (d * d + h * h) + m * (oy * oy + oz * oz),
+            m / 12.0 * (d * d + w * w) + m * (ox * ox + oz * oz),
+            m / 12.0 * (h * h + w * w) + m * (ox * ox + oy * oy),
+        )
+
+
+def with_payload(vehicle: VehicleParams, payload: Payload, include_mass: bool | None = None) -> VehicleParams:
+    """The plant's parameters with ``payload`` attached (J = J0 + dJ; mass added if asked)."""
+    if not payload.attached:
+        return vehicle
+    if include_mass is None:
+        include_mass = payload.mass_in_plant
+    dixx, diyy, dizz = payload.inertia_kg_m2
+    return replace(
+        vehicle,
+        mass_kg=vehicle.mass_kg + (payload.mass_kg if include_mass else 0.0),
+        ixx_kg_m2=vehicle.ixx_kg_m2 + dixx,
+        iyy_kg_m2=vehicle.iyy_kg_m2 + diyy,
+        izz_kg_m2=vehicle.izz_kg_m2 + dizz,
+    )
+
+
+NOISE_PRESETS: dict[str, dict[str, float]] = {
+    # Realistic: a GNSS/mocap-plus-IMU navigation solution; no smaller than pos 0.02 m, vel 0.05 m/s,
+    # angles 0.5 deg, rates 1 deg/s. Process noise: gusts and vibration as random accelerations.
+    "realistic": dict(
+        position_std_m=0.02, velocity_std_m_s=0.05, angle_std_rad=math.radians(0.5),
+        rate_std_rad_s=math.radians(1.0), process_kinematic_std=0.0, process_accel_std_m_s2=0.05,
+        process_angular_accel_std_rad_s2=0.5,
+    ),
+    # The paper's LQG design values used as the real noise: v = 10 I measurement covariance on every
+    # state, process noise G w with G = w = 0.01 I, i.e. covariance 1e-6 I on every state derivative.
+    "paper": dict(
+        position_std_m=math.sqrt(10.0), velocity_std_m_s=math.sqrt(10.0), angle_std_rad=math.sqrt(10.0),
+        rate_std_rad_s=math.sqrt(10.0), process_kinematic_std=1e-3, process_accel_std_m_s2=1e-3,
+        process_angular_accel_std_rad_s2=1e-3,
+    ),
+    "none": dict(
+        position_std_m=0.0, velocity_std_m_s=0.0, angle_std_rad=0.0, rate_std_rad_s=0.0,
+        process_kinematic_std=0.0, process_accel_std_m_s2=0.0, process_angular_accel_std_rad_s2=0.0,
+    ),
+}
+
+
+@dataclass(frozen=True)
+class NoiseParams:
+    """Sensor (measurement) and process noise standard deviations, and the random seed.
+
+    Sensors measure the full state (C = I, as in the paper) at the control rate. Process noise is a
+    random state-derivative disturbance drawn at the control rate and held over the control period.
+    """
+
+    position_std_m: float = 0.02
+    velocity_std_m_s: float = 0.05
+    angle_std_rad: float = math.radians(0.5)
+    rate_std_rad_s: float = math.radians(1.0)
+    process_kinematic_std: float = 0.0
+    process_accel_std_m_s2: float = 0.05
+    process_angular_accel_std_rad_s2: float = 0.5
+    seed: int = 0
+
+    @classmethod
+    def preset(cls, name: str, seed: int = 0, **overrides: float) -> NoiseParams:
+        """Noise levels of a named preset ("realistic", "paper", "none"), with overrides."""
+        if name not in NOISE_PRESETS:
+            raise ConfigError(f"unknown noise preset {name!r}; choose one of {', '.join(NOISE_PRESETS)}")
+        return cls(**{**NOISE_PRESETS[name], **overrides}, seed=seed)
+
+    def sensor_std(self) -> tuple[float, ...]:
+        """Per-state measurement standard deviation, in the state order."""
+        p, v, a, r = self.position_std_m, self.velocity_std_m_s, self.angle_std_rad, self.rate_std_rad_s
+        return (p, v, p, v, p, v, a, r, a, r, a, r)
+
+    def process_std(self) -> tuple[float, ...]:
+        """Per-state standard deviation of the state-derivative disturbance."""
+        k, t, w = self.process_kinematic_std, self.process_accel_std_m_s2, self.process_angular_accel_std_rad_s2
+        return (k, t, k, t, k, t, k, w, k, w, k, w)
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Fixed-step rates. The controller runs every ``physics_hz / control_hz`` physics steps."""
+
+    physics_hz: float = 1000.0
+    control_hz: float = 250.0
+
+    def __post_init__(self) -> None:
+        ratio = self.physics_hz / self.control_hz
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(
+                f"timing: physics_hz / control_hz must be a whole number >= 1, got "
+                f"{self.physics_hz:g} / {self.control_hz:g}"
+            )
+
+    @property
+    def substeps(self) -> int:
+        return round(self.physics_hz / self.control_hz)
+
+    @property
+    def control_dt_s(self) -> float:
+        return 1.0 / self.control_hz
+
+    @property
+    def physics_dt_s(self) -> float:
+        return 1.0 / self.physics_hz
+
+
+@dataclass(frozen=True)
+class PaperControllerSettings:
+    """The paper's LQR/LQG design and the readings of its ambiguities (see sitl/controller.py)."""
+
+    q_variant: int = 5
+    r_weight: float = 0.001
+    observer_w: float = 0.01
+    observer_v: float = 10.0
+    lqg_gain: str = "paper"
+    discretisation: str = "dlqr"
+    gravity_feedforward: bool = False
+    reference: str = "position"
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.q_variant <= 5:
+            raise ConfigError(f"controller.paper.q_variant must be 1..5, got {self.q_variant}")
+
+
+@dataclass(frozen=True)
+class FlightControllerSettings:
+    """Bryson-rule tolerances of the flight controller and its Kalman model noise."""
+
+    position_m: float = 0.05
+    velocity_m_s: float = 0.5
+    angle_rad: float = 0.1
+    rate_rad_s: float = 2.0
+    yaw_rad: float = 0.1
+    yaw_rate_rad_s: float = 2.0
+    horizontal_integral_m_s: float = 1.0
+    vertical_integral_m_s: float = 0.1
+    position_error_max_m: float = 0.3
+    velocity_error_max_m_s: float = 0.0
+    tilt_max_rad: float = 1.0
+    descent_accel_max_m_s2: float = 3.0
+    integral_gate_speed_m_s: float = 0.5
+    thrust_n: float = 2.0
+    roll_n: float = 0.5
+    pitch_n: float = 0.5
+    yaw_n: float = 0.5
+    model_accel_std_m_s2: float = 1.0
+    model_angular_accel_std_rad_s2: float = 20.0
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    mode: str = "flight"
+    estimator: str = "kalman"
+    paper: PaperControllerSettings = field(default_factory=PaperControllerSettings)
+    flight: FlightControllerSettings = field(default_factory=FlightControllerSettings)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything a closed-loop run needs, as loaded from a vehicle file."""
+
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    actuators: ActuatorLimits = field(default_factory=ActuatorLimits)
+    payload: Payload = field(default_factory=Payload)
+    timing: Timing = field(default_factory=Timing)
+    noise: NoiseParams = field(default_factory=NoiseParams)
+    controller: ControllerSettings = field(default_factory=ControllerSettings)
+
+    @property
+    def plant(self) -> VehicleParams:
+        """The vehicle as flown: with the payload attached when it is.
+
+        Paper mode always treats the payload as an inertial disturbance only, as the paper models it;
+        flight mode adds its mass too unless ``payload.mass_in_plant`` is false.
+        """
+        include_mass = self.payload.mass_in_plant and self.controller.mode == "flight"
+        return with_payload(self.vehicle, self.payload, include_mass)
+
+
+def _build(tree: dict[str, Any], source: str) -> SimConfig:
+    noise_tree = dict(tree["noise"])
+    preset = noise_tree.pop("preset")
+    seed = noise_tree.pop("seed")
+    payload_tree = dict(tree["payload"])
+    payload_tree["offset_m"] = tuple(payload_tree["offset_m"])
+    ctrl = tree["controller"]
+    try:
+        return SimConfig(
+            vehicle=VehicleParams(**tree["vehicle"]),
+            actuators=ActuatorLimits(**tree["actuators"]),
+            payload=Payload(**payload_tree),
+            timing=Timing(**tree["timing"]),
+            noise=NoiseParams.preset(preset, seed=seed, **noise_tree),
+            controller=ControllerSettings(
+                mode=ctrl["mode"],
+                estimator=ctrl["estimator"],
+                paper=PaperControllerSettings(**ctrl["paper"]),
+                flight=FlightControllerSettings(**ctrl["flight"]),
+            ),
+        )
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+
+
+def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SimConfig:
+    """Load a vehicle file merged over the packaged defaults.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A TOML vehicle file. Every key is optional. ``None`` gives the defaults.
+    overrides : dict, optional
+        A nested dict in the file's layout, merged last (e.g. ``{"payload": {"attached": True}}``).
+
+    Raises
+    ------
+    ConfigError
+        Unreadable file, bad TOML, unknown key, wrong type, non-finite or out-of-range value.
+    """
+    tree = _default_tree()
+    source = "defaults"
+    if path is not None:
+        source = str(path)
+        try:
+            user = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"{source}: no such file") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{source}: cannot read: {exc}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+        _merge(tree, user, source)
+    if overrides:
+        _merge(tree, copy.deepcopy(overrides), source if path is None else f"{source} (overrides)")
+    return _build(tree, source)

@@ -1,0 +1,172 @@
+"""The nonlinear bicopter model (paper eq. 3w44), its RK4 step and ground contact: the only copy.
+
+The model is printed in NED (see :mod:`sitl.model.frames`)::
+
+    x_ddot     = -(s_phi s_psi + c_phi s_theta c_psi) u1 / m - c_theta c_psi u3 / m
+    y_ddot     = -(-s_phi c_psi + c_phi s_theta s_psi) u1 / m + c_theta s_psi u3 / m
+    z_ddot     = g - c_phi c_theta u1 / m - s_theta u3 / m
+    phi_ddot   = L / Ixx u2,   theta_ddot = h / Iyy u3,   psi_ddot = L / Izz u4
+
+kept exactly as printed, including its simplifications: the rotational part is three decoupled double
+integrators in the Euler angles (no gyroscopic or kinematic coupling), and the u3 terms have the signs
+the paper gives them. Functions here are numba-compiled and work in place on float64 arrays so that the
+per-tick path allocates nothing; :func:`state_derivative` is the NumPy-facing wrapper.
+
+The plant row ``p`` (see :func:`plant_row`) carries the vehicle's parameters, its actuator limits and
+its noise levels, so that a batch can give every vehicle its own.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sitl.jit import kernel
+from sitl.model.config import ActuatorLimits, NoiseParams, VehicleParams
+from sitl.model.frames import N_STATES, PITCH, ROLL, VX, VY, VZ, YAW, Z
+
+# Plant row layout.
+P_MASS, P_G, P_H, P_L, P_IXX, P_IYY, P_IZZ, P_CT = range(8)
+P_THRUST_MAX, P_THRUST_MIN, P_TILT_MAX, P_TILT_RATE = range(8, 12)  # rotor thrust range C_T Omega^2 [N]
+P_SENSOR_STD = 12  # 12 entries
+P_PROCESS_STD = 24  # 12 entries
+P_INV_MASS, P_ROLL_GAIN, P_PITCH_GAIN, P_YAW_GAIN = range(36, 40)  # derived: 1/m, L/Ixx, h/Iyy, L/Izz
+PLANT_ROW_SIZE = 40
+
+# Ground contact and divergence. The ground is the plane z = 0 (home altitude).
+CRASH_SPEED_M_S = 3.0
+"""Touching down faster than this, or tilted more than CRASH_TILT_RAD, is a crash."""
+CRASH_TILT_RAD = 1.0
+DIVERGED_POSITION_M = 1.0e6
+DIVERGED_SPEED_M_S = 1.0e5
+DIVERGED_ANGLE_RAD = 1.0e4
+DIVERGED_RATE_RAD_S = 1.0e6
+
+# Contact outcome flags (bit mask), also used in the closed-loop flags.
+FLAG_LANDED = 1
+FLAG_CRASHED = 2
+
+
+def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams) -> np.ndarray:
+    """Pack one vehicle's parameters, actuator limits and noise levels for the compiled loop."""
+    row = np.zeros(PLANT_ROW_SIZE)
+    row[:8] = (
+        vehicle.mass_kg, vehicle.gravity_m_s2, vehicle.rotor_height_m, vehicle.arm_length_m,
+        vehicle.ixx_kg_m2, vehicle.iyy_kg_m2, vehicle.izz_kg_m2, vehicle.thrust_coefficient,
+    )
+    ct = vehicle.thrust_coefficient
+    row[8:12] = (ct * limits.rotor_speed_max**2, ct * limits.rotor_speed_min**2, limits.tilt_max_rad,
+                 limits.tilt_rate_max_rad_s)
+    row[P_SENSOR_STD:P_SENSOR_STD + N_STATES] = noise.sensor_std()
+    row[P_PROCESS_STD:P_PROCESS_STD + N_STATES] = noise.process_std()
+    row[P_INV_MASS] = 1.0 / vehicle.mass_kg
+    row[P_ROLL_GAIN] = vehicle.arm_length_m / vehicle.ixx_kg_m2
+    row[P_PITCH_GAIN] = vehicle.rotor_height_m / vehicle.iyy_kg_m2
+    row[P_YAW_GAIN] = vehicle.arm_length_m / vehicle.izz_kg_m2
+    return row
+
+
+@kernel
+def derivative(x, u, disturbance, p, out):
+    """Write ``dx/dt`` of eq. (3w44) plus a state-derivative ``disturbance`` into ``out``."""
+    _derivative(x, u, disturbance, p, np.sin(x[6]), np.cos(x[6]), np.sin(x[8]), np.cos(x[8]),
+                np.sin(x[10]), np.cos(x[10]), out)
+
+
+@kernel
+def _derivative(x, u, disturbance, p, sphi, cphi, sth, cth, spsi, cpsi, out):
+    thrust = u[0] * p[P_INV_MASS]
+    tilt_force = u[2] * p[P_INV_MASS]
+    out[0] = x[1]
+    out[1] = -(sphi * spsi + cphi * sth * cpsi) * thrust - cth * cpsi * tilt_force
+    out[2] = x[3]
+    out[3] = -(-sphi * cpsi + cphi * sth * spsi) * thrust + cth * spsi * tilt_force
+    out[4] = x[5]
+    out[5] = p[P_G] - cphi * cth * thrust - sth * tilt_force
+    out[6] = x[7]
+    out[7] = p[P_ROLL_GAIN] * u[1]
+    out[8] = x[9]
+    out[9] = p[P_PITCH_GAIN] * u[2]
+    out[10] = x[11]
+    out[11] = p[P_YAW_GAIN] * u[3]
+    for i in range(N_STATES):
+        out[i] += disturbance[i]
+
+
+@kernel
+def _is_diverged(x):
+    for i in range(N_STATES):
+        if not np.isfinite(x[i]):
+            return True
+    for i in (0, 2, 4):
+        if abs(x[i]) > DIVERGED_POSITION_M or abs(x[i + 1]) > DIVERGED_SPEED_M_S:
+            return True
+    for i in (6, 8, 10):  # noqa: SIM110 (numba compiles no generator expressions)
+        if abs(x[i]) > DIVERGED_ANGLE_RAD or abs(x[i + 1]) > DIVERGED_RATE_RAD_S:
+            return True
+    return False
+
+
+@kernel
+def ground_contact(x, u, p):
+    """Keep the vehicle on or above the ground plane; return contact flags.
+
+    Below the ground the vehicle is put back on it. Touching down faster than ``CRASH_SPEED_M_S`` or
+    tilted beyond ``CRASH_TILT_RAD`` is a crash. On the ground with thrust not exceeding weight the
+    vehicle is landed: it rests level on its skids (velocities, roll, pitch and rates zero; x, y and
+    yaw kept).
+    """
+    if x[Z] < 0.0:
+        return 0
+    flags = 0
+    if x[VZ] > CRASH_SPEED_M_S or abs(x[ROLL]) > CRASH_TILT_RAD or abs(x[PITCH]) > CRASH_TILT_RAD:
+        flags |= FLAG_CRASHED
+    x[Z] = 0.0
+    if x[VZ] > 0.0:
+        x[VZ] = 0.0
+    lift = np.cos(x[ROLL]) * np.cos(x[PITCH]) * u[0] * p[P_INV_MASS]
+    if lift <= p[P_G]:
+        flags |= FLAG_LANDED
+        x[VX] = 0.0
+        x[VY] = 0.0
+        x[VZ] = 0.0
+        x[ROLL] = 0.0
+        x[PITCH] = 0.0
+        x[ROLL + 1] = 0.0
+        x[PITCH + 1] = 0.0
+        x[YAW + 1] = 0.0
+    return flags
+
+
+@kernel
+def rk4_step(x, u, disturbance, p, dt, work):
+    """Advance ``x`` in place by one RK4 step of ``dt`` s with ``u`` held; return contact flags.
+
+    ``work`` is a (5, 12) scratch array. A step that would leave finite, bounded values is rejected:
+    the state keeps its last good value and the crash flag is returned, so the model never hands out
+    NaN or inf.
+    """
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    derivative(x, u, disturbance, p, k1)
+    for i in range(N_STATES):
+        xs[i] = x[i] + 0.5 * dt * k1[i]
+    derivative(xs, u, disturbance, p, k2)
+    for i in range(N_STATES):
+        xs[i] = x[i] + 0.5 * dt * k2[i]
+    derivative(xs, u, disturbance, p, k3)
+    for i in range(N_STATES):
+        xs[i] = x[i] + dt * k3[i]
+    derivative(xs, u, disturbance, p, k4)
+    for i in range(N_STATES):
+        xs[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    if _is_diverged(xs):
+        return FLAG_CRASHED
+    for i in range(N_STATES):
+        x[i] = xs[i]
+    return ground_contact(x, u, p)
+
+
+def state_derivative(x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``dx/dt`` of the nonlinear model for one state ``x`` (12,) and input ``u`` (4,)."""
+    out = np.empty(N_STATES)
+    derivative(np.asarray(x, float), np.asarray(u, float), np.zeros(N_STATES), np.asarray(p, float), out)
+    return out

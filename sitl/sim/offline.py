@@ -1,0 +1,198 @@
+"""Offline closed-loop runs: one vehicle with full time series, or N vehicles at once.
+
+Both go through :func:`sitl.sim.tick.run_kernel` (and so through the one closed-loop step); ``run`` is a
+batch of one. A batch shares the trajectory and the controller design (made on the nominal vehicle)
+and gives every vehicle its own payload, noise seed and initial state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.control.controller import ControllerDesign, design
+from sitl.model.actuators import SATURATED
+from sitl.model.config import Payload, SimConfig, with_payload
+from sitl.model.dynamics import FLAG_CRASHED, PLANT_ROW_SIZE, plant_row
+from sitl.model.frames import N_INPUTS, N_STATES
+from sitl.model.sensors import rng_states
+from sitl.sim.tick import run_kernel
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Time series of one vehicle, sampled every ``record_every`` control ticks.
+
+    Attributes
+    ----------
+    t_s : (R,) times [s]
+    truth, estimate, reference : (R, 12) NED states (see :mod:`sitl.model.frames`); ``estimate`` is what the
+        control law used (the Kalman estimate for LQG, the measurement for LQR)
+    u_commanded, u_applied : (R, 4) inputs [N]
+    flags : (R,) status bit masks (landed, crashed, saturation)
+    rmse_m, steady_rmse_m : (3,) position RMSE [m] (x, y, z) over the run and from ``steady_from_s``
+    """
+
+    t_s: np.ndarray
+    truth: np.ndarray
+    estimate: np.ndarray
+    reference: np.ndarray
+    u_commanded: np.ndarray
+    u_applied: np.ndarray
+    flags: np.ndarray
+    rmse_m: np.ndarray
+    steady_rmse_m: np.ndarray
+    steady_from_s: float
+    crashed: bool
+    crash_time_s: float | None
+    saturated_fraction: float
+    design: ControllerDesign
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """(R,) True where the actuator allocation clipped the command."""
+        return (self.flags & SATURATED) != 0
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Per-vehicle outcomes of a batch; time series (leading axis N) only when recorded."""
+
+    t_s: np.ndarray
+    truth: np.ndarray
+    estimate: np.ndarray
+    reference: np.ndarray
+    u_commanded: np.ndarray
+    u_applied: np.ndarray
+    flags: np.ndarray
+    rmse_m: np.ndarray
+    steady_rmse_m: np.ndarray
+    steady_from_s: float
+    final_state: np.ndarray
+    crashed: np.ndarray
+    crash_time_s: np.ndarray
+    saturated_fraction: np.ndarray
+    design: ControllerDesign
+
+    def vehicle(self, i: int) -> RunResult:
+        """Vehicle ``i`` as a :class:`RunResult`."""
+        return RunResult(
+            self.t_s, self.truth[i], self.estimate[i], self.reference, self.u_commanded[i], self.u_applied[i],
+            self.flags[i], self.rmse_m[i], self.steady_rmse_m[i], self.steady_from_s, bool(self.crashed[i]),
+            None if np.isnan(self.crash_time_s[i]) else float(self.crash_time_s[i]),
+            float(self.saturated_fraction[i]), self.design,
+        )
+
+
+def _broadcast(values, n: int, name: str) -> list:
+    if values is None:
+        return [None] * n
+    values = list(values)
+    if len(values) != n:
+        raise ValueError(f"{name}: expected {n} entries, got {len(values)}")
+    return values
+
+
+def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = None, *,
+              seeds: Sequence[int] | None = None, payloads: Sequence[Payload | None] | None = None,
+              initial_states: np.ndarray | None = None, record_every: int = 1,
+              steady_from_s: float | None = None, controller: ControllerDesign | None = None) -> BatchResult:
+    """Fly ``n`` vehicles along ``trajectory`` for ``duration_s`` seconds.
+
+    Parameters
+    ----------
+    config : SimConfig
+        Vehicle, limits, noise levels, timing and controller settings shared by all vehicles.
+    trajectory : object with ``sample(t)`` and ``period_s`` (:mod:`sitl.control.trajectories`)
+    duration_s : float
+        Simulated time.
+    n : int, optional
+        Number of vehicles; defaults to the length of ``seeds``, ``payloads`` or ``initial_states``.
+    seeds : sequence of int, optional
+        Noise seed per vehicle (default ``config.noise.seed + i``).
+    payloads : sequence of Payload or None, optional
+        Payload per vehicle (default ``config.payload``); None means no payload.
+    initial_states : (n, 12) array, optional
+        Initial NED states (default: at rest at the origin, on the ground).
+    record_every : int
+        Keep every k-th control tick in the time series; 0 keeps none (metrics only).
+    steady_from_s : float, optional
+        Start of the steady-state window (default: one period of the trajectory).
+    controller : ControllerDesign, optional
+        A precomputed design for ``config`` (default: designed here).
+    """
+    if not np.isfinite(duration_s) or duration_s <= 0:
+        raise ValueError(f"duration_s must be a positive number, got {duration_s!r}")
+    if n is None:
+        n = next((len(v) for v in (seeds, payloads, initial_states) if v is not None), 1)
+    if n < 1:
+        raise ValueError("a batch needs at least one vehicle")
+    record_every = int(record_every)
+    if record_every < 0:
+        raise ValueError("record_every must be >= 0")
+    ctrl = controller if controller is not None else design(config)
+    include_mass = config.payload.mass_in_plant and config.controller.mode == "flight"
+    plants = np.empty((n, PLANT_ROW_SIZE))
+    payload_list = [config.payload] * n if payloads is None else _broadcast(payloads, n, "payloads")
+    for i, payload in enumerate(payload_list):
+        vehicle = config.vehicle if payload is None else with_payload(config.vehicle, payload, include_mass)
+        plants[i] = plant_row(vehicle, config.actuators, config.noise)
+    seed_list = list(seeds) if seeds is not None else [config.noise.seed + i for i in range(n)]
+    if len(seed_list) != n:
+        raise ValueError(f"seeds: expected {n} entries, got {len(seed_list)}")
+    x0 = np.zeros((n, N_STATES)) if initial_states is None else np.array(initial_states, dtype=float, ndmin=2)
+    if x0.shape != (n, N_STATES) or not np.all(np.isfinite(x0)):
+        raise ValueError(f"initial_states must be a finite ({n}, {N_STATES}) array")
+
+    dt = config.timing.control_dt_s
+    n_ticks = max(1, round(duration_s / dt))
+    t = np.arange(n_ticks) * dt
+    refs = np.ascontiguousarray(trajectory.sample(t))
+    if not np.all(np.isfinite(refs)):
+        raise ValueError("the trajectory produced non-finite references")
+    period = getattr(trajectory, "period_s", 0.0) or 0.0
+    steady_from = period if steady_from_s is None else steady_from_s
+    steady_tick = min(n_ticks - 1, max(0, round(steady_from / dt)))
+    n_rec = 0 if record_every == 0 else -(-n_ticks // record_every)
+    rec_x = np.zeros((n, n_rec, N_STATES))
+    rec_xh = np.zeros((n, n_rec, N_STATES))
+    rec_xr = np.zeros((n_rec, N_STATES))
+    rec_uc = np.zeros((n, n_rec, N_INPUTS))
+    rec_ua = np.zeros((n, n_rec, N_INPUTS))
+    rec_flags = np.zeros((n, n_rec), dtype=np.int64)
+    sq_all = np.zeros((n, 3))
+    sq_steady = np.zeros((n, 3))
+    final_x = np.zeros((n, N_STATES))
+    final_status = np.zeros(n, dtype=np.int64)
+    sat_ticks = np.zeros(n, dtype=np.int64)
+    crash_tick = np.zeros(n, dtype=np.int64)
+    K, est_index, est_value, cflags, cscal = ctrl.loop_arrays()
+    run_kernel(plants, K, est_index, est_value, cflags, cscal, refs, config.timing.substeps,
+               config.timing.physics_dt_s, x0, rng_states(seed_list), record_every, steady_tick,
+               rec_x, rec_xh, rec_xr, rec_uc, rec_ua, rec_flags, sq_all, sq_steady, final_x, final_status,
+               sat_ticks, crash_tick)
+    crashed = (final_status & FLAG_CRASHED) != 0
+    return BatchResult(
+        t_s=t[::record_every] if record_every else np.zeros(0),
+        truth=rec_x, estimate=rec_xh, reference=rec_xr, u_commanded=rec_uc, u_applied=rec_ua, flags=rec_flags,
+        rmse_m=np.sqrt(sq_all / n_ticks), steady_rmse_m=np.sqrt(sq_steady / (n_ticks - steady_tick)),
+        steady_from_s=steady_tick * dt, final_state=final_x, crashed=crashed,
+        crash_time_s=np.where(crash_tick >= 0, crash_tick * dt, np.nan),
+        saturated_fraction=sat_ticks / n_ticks, design=ctrl,
+    )
+
+
+def run(config: SimConfig, trajectory, duration_s: float, *, seed: int | None = None,
+        initial_state: np.ndarray | None = None, record_every: int = 1, steady_from_s: float | None = None,
+        controller: ControllerDesign | None = None) -> RunResult:
+    """Fly one vehicle (``config.payload`` attached if it is) and return its time series.
+
+    See :func:`run_batch` for the parameters; ``seed`` defaults to ``config.noise.seed``.
+    """
+    batch = run_batch(config, trajectory, duration_s, 1,
+                      seeds=[config.noise.seed if seed is None else seed],
+                      initial_states=None if initial_state is None else np.asarray(initial_state)[None, :],
+                      record_every=record_every, steady_from_s=steady_from_s, controller=controller)
+    return batch.vehicle(0)

@@ -1,0 +1,254 @@
+"""`bicopter-bench`: our closed loop against the tools a user would use instead, on the same scenario.
+
+Scenario: the paper's circle, flight-mode LQG with the payload, default noise, 20 s (``--quick``: 2 s).
+
+* ours: :func:`sitl.sim.run` (compiled RK4 at 1 kHz, controller at 250 Hz), median of several runs;
+* ``scipy_rk45``: the same closed loop with the plant integrated by ``scipy.integrate.solve_ivp``
+  (RK45, MATLAB ode45's method and default tolerances) over each control period;
+* ``python_control``: the same closed loop with the plant as a python-control ``NonlinearIOSystem``
+  integrated by ``input_output_response`` over each control period;
+* batches of N vehicles (metrics only) for vehicle-seconds per wall-second;
+* the vehicle process (:func:`sitl_benchmark`): lockstep speed with a client parsing every message,
+  real-time tick lateness at 400 Hz control, COMMAND_LONG -> COMMAND_ACK latency.
+
+The peers use our controller, estimator, sensors and noise streams (:func:`sitl.sim.tick.autopilot_step`)
+and our dynamics (:func:`sitl.model.dynamics.state_derivative`); only the integrator and its driver differ,
+so their RMSE shows whether like is compared with like.
+"""
+
+from __future__ import annotations
+
+import re
+import resource
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from sitl.control.controller import design
+from sitl.control.trajectories import Circle
+from sitl.model.config import SimConfig, load_config
+from sitl.model.dynamics import FLAG_CRASHED, P_PROCESS_STD, ground_contact, plant_row, state_derivative
+from sitl.model.frames import N_INPUTS, N_STATES
+from sitl.model.sensors import fill_normal, rng_states
+from sitl.sim import offline as sim
+from sitl.sim.tick import autopilot_step, new_buffer
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    duration_s: float = 20.0
+    peer_duration_s: float = 20.0
+    repeats: int = 5
+    peer_repeats: int = 3
+    batch_sizes: tuple[int, ...] = (1, 100, 10_000)
+    sitl_sim_s: float = 60.0
+    sitl_realtime_s: float = 10.0
+    sitl_acks: int = 100
+
+    @classmethod
+    def quick(cls) -> BenchSettings:
+        return cls(duration_s=2.0, peer_duration_s=1.0, repeats=3, peer_repeats=1, batch_sizes=(1, 10, 100),
+                   sitl_sim_s=5.0, sitl_realtime_s=1.0, sitl_acks=10)
+
+
+def scenario_config() -> SimConfig:
+    """Flight-mode LQG with the paper's payload and default noise."""
+    return load_config(overrides={"payload": {"attached": True}, "controller": {"estimator": "kalman"}})
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far [MB]."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _rmse_3d(truth: np.ndarray, reference_positions: np.ndarray) -> float:
+    """3D position RMSE of NED states ``truth`` (T, 12) against positions (T, 3)."""
+    error = truth[:, [0, 2, 4]] - reference_positions
+    return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+
+
+def peer_run(config: SimConfig, duration_s: float,
+             integrate: Callable[[np.ndarray, np.ndarray, np.ndarray, float, float], np.ndarray]) -> float:
+    """Fly the scenario with our autopilot and ``integrate(x, u, disturbance, t0, dt) -> x``; return RMSE.
+
+    Ground contact is applied after each period as in our loop; a crash stops the run.
+    """
+    ctrl = design(config)
+    K, est_index, est_value, cflags, cscal = ctrl.loop_arrays()
+    p = plant_row(config.plant, config.actuators, config.noise)
+    dt = config.timing.control_dt_s
+    n_ticks = max(1, round(duration_s / dt))
+    refs = Circle().sample(np.arange(n_ticks) * dt)
+    x = np.zeros(N_STATES)
+    xp, zi, tilt = np.zeros(N_STATES), np.zeros(3), np.zeros(2)
+    rng = rng_states([config.noise.seed])
+    buf = new_buffer()
+    xh, xr, u_cmd, u_app = np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS)
+    disturbance = np.zeros(N_STATES)
+    process_std = p[P_PROCESS_STD:P_PROCESS_STD + N_STATES].copy()
+    status = 1
+    truth = np.zeros((n_ticks, N_STATES))
+    for k in range(n_ticks):
+        truth[k] = x
+        flags = autopilot_step(p, K, est_index, est_value, cflags, cscal, refs[k], x, xp, zi, tilt, rng, 0,
+                               status, buf, xh, xr, u_cmd, u_app)
+        if flags & FLAG_CRASHED:
+            break
+        fill_normal(rng, 0, process_std, disturbance)
+        x = integrate(x, u_app.copy(), disturbance.copy(), k * dt, dt)
+        status = flags | ground_contact(x, u_app, p)
+    return _rmse_3d(truth, refs[:, :3])
+
+
+def scipy_rk45(p: np.ndarray) -> Callable:
+    """Period integrator: ``solve_ivp`` RK45 with its (and ode45's) default tolerances."""
+    def integrate(x, u, disturbance, t0, dt):
+        sol = solve_ivp(lambda t, s: state_derivative(s, u, p) + disturbance, (t0, t0 + dt), x, method="RK45")
+        return sol.y[:, -1].copy()
+    return integrate
+
+
+def python_control(p: np.ndarray) -> Callable:
+    """Period integrator: python-control ``input_output_response`` of the plant as a NonlinearIOSystem."""
+    plant = control.nlsys(lambda t, x, u, params: state_derivative(x, u[:N_INPUTS], p) + u[N_INPUTS:], None,
+                          inputs=N_INPUTS + N_STATES, states=N_STATES, outputs=N_STATES, name="bicopter")
+
+    def integrate(x, u, disturbance, t0, dt):
+        inputs = np.concatenate([u, disturbance])
+        resp = control.input_output_response(plant, [t0, t0 + dt], np.column_stack([inputs, inputs]), x)
+        return np.asarray(resp.states)[:, -1].copy()
+    return integrate
+
+
+def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = print) -> dict:
+    """All measurements, in the layout of ``bicopter-bench --json``.
+
+    The batches run before the peers: scipy's and python-control's BLAS threads keep spinning for a while
+    after their calls and would take CPU from the batch's threads.
+    """
+    config = scenario_config()
+    ctrl = design(config)
+    trajectory = Circle()
+    progress("compiling / warming up the loop")
+    sim.run(config, trajectory, 1.0, controller=ctrl)
+
+    progress(f"ours: {settings.repeats} x {settings.duration_s:g} s")
+    walls, result = [], None
+    for _ in range(settings.repeats):
+        start = time.perf_counter()
+        result = sim.run(config, trajectory, settings.duration_s, controller=ctrl)
+        walls.append(time.perf_counter() - start)
+    wall = statistics.median(walls)
+    single = {"wall_s": wall, "rtf": settings.duration_s / wall,
+              "rmse_m": float(np.sqrt(np.sum(result.rmse_m**2))),
+              "sim_s": settings.duration_s, "peak_rss_mb": peak_rss_mb()}
+    same_span = sim.run(config, trajectory, settings.peer_duration_s, controller=ctrl)
+    ours_peer_rmse = float(np.sqrt(np.sum(same_span.rmse_m**2)))
+
+    batch = []
+    for n in settings.batch_sizes:
+        progress(f"batch: {n} vehicles x {settings.duration_s:g} s")
+        sim.run_batch(config, trajectory, 0.1, n, record_every=0, controller=ctrl)
+        start = time.perf_counter()
+        out = sim.run_batch(config, trajectory, settings.duration_s, n, record_every=0, controller=ctrl)
+        batch_wall = time.perf_counter() - start
+        batch.append({"n": n, "wall_s": batch_wall, "vehicle_seconds_per_s": n * settings.duration_s / batch_wall,
+                      "crashed": int(out.crashed.sum()), "peak_rss_mb": peak_rss_mb()})
+    peers = {}
+    p = plant_row(config.plant, config.actuators, config.noise)
+    for name, make in (("scipy_rk45", scipy_rk45), ("python_control", python_control)):
+        progress(f"{name}: {settings.peer_repeats} x {settings.peer_duration_s:g} s")
+        peer_walls, rmse = [], float("nan")
+        for _ in range(settings.peer_repeats):
+            start = time.perf_counter()
+            rmse = peer_run(config, settings.peer_duration_s, make(p))
+            peer_walls.append(time.perf_counter() - start)
+        peer_wall = statistics.median(peer_walls)
+        peer_rtf = settings.peer_duration_s / peer_wall
+        peers[name] = {"wall_s": peer_wall, "rtf": peer_rtf, "rmse_m": rmse, "sim_s": settings.peer_duration_s,
+                       "ours_rmse_same_span_m": ours_peer_rmse, "our_speedup": single["rtf"] / peer_rtf,
+                       "peak_rss_mb": peak_rss_mb()}
+
+    sitl = sitl_benchmark(settings.sitl_sim_s, settings.sitl_realtime_s, settings.sitl_acks, progress=progress)
+    return {"scenario": "paper circle, flight-mode LQG, payload, default noise, 1 kHz RK4 / 250 Hz control",
+            "single": single, "peers": peers, "batch": batch, "sitl": sitl, "peak_rss_mb": peak_rss_mb()}
+
+
+def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, instance: int = 15,
+                   progress: Callable[[str], None] = print) -> dict:
+    """The vehicle process: lockstep speed with a parsing client, real-time tick lateness, ACK latency.
+
+    * lockstep: ``bicopter-sitl --lockstep`` flying ``sim_seconds`` with every default stream, while a
+      pymavlink client parses everything it sends;
+    * real time at 400 Hz control (2 kHz physics): release lateness of the ticks;
+    * COMMAND_LONG -> COMMAND_ACK round trips over loopback against the real-time vehicle.
+    """
+    import subprocess
+    import sys
+
+    from pymavlink import mavutil
+
+    from sitl.link.runtime import Sitl, SitlSettings
+    from sitl.model.config import load_config
+
+    progress(f"sitl: lockstep, {sim_seconds:g} s with a parsing pymavlink client")
+    port, sysid = 14580 + instance, instance + 1
+    # Listen where the vehicle's API link sends unprompted (PX4 style), so nothing from the start is missed.
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + instance}", source_system=245,
+                                        source_component=190)
+    proc = subprocess.Popen([sys.executable, "-m", "sitl", "--lockstep", "--instance", str(instance), "--duration",
+                             str(sim_seconds), "--no-zenoh", "--log-level", "warning"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    parsed, last_boot_ms = 0, 0
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            msg = client.recv_match(blocking=True, timeout=0.5)
+            if msg is None:
+                if proc.poll() is not None:
+                    break
+                continue
+            parsed += 1
+            last_boot_ms = max(last_boot_ms, getattr(msg, "time_boot_ms", 0))
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+        client.close()
+    # The vehicle reports its own pace: "ran S s of sim time in W s of wall time".
+    match = re.search(r"ran ([0-9.]+) s of sim time in ([0-9.]+) s of wall time", err or "")
+    sim_span, wall = (float(match.group(1)), float(match.group(2))) if match else (0.0, 0.0)
+    lockstep = {"sim_s": sim_span, "wall_s": wall, "rtf": sim_span / wall if wall > 0 else 0.0,
+                "messages_parsed": parsed, "last_time_boot_ms": last_boot_ms}
+
+    progress(f"sitl: real time, 400 Hz control, {realtime_seconds:g} s, {acks} command round trips")
+    config = load_config(overrides={"timing": {"physics_hz": 2000.0, "control_hz": 400.0}})
+    sitl = Sitl(config, SitlSettings(speedup=1.0, instance=instance, duration_s=realtime_seconds, zenoh=False))
+    client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=245, source_component=190)
+    latencies: list[float] = []
+    sent_at: dict[int, float] = {}
+
+    def exchange(tick: int) -> None:
+        if tick % 20 == 0 and len(sent_at) < acks:
+            client.mav.command_long_send(sysid, 1, 512, len(sent_at), 148, 0, 0, 0, 0, 0, 0)
+            sent_at[len(sent_at)] = time.monotonic()
+        while client.recv_match(type="COMMAND_ACK", blocking=False) is not None:
+            latencies.append(time.monotonic() - sent_at[len(latencies)])
+
+    client.mav.heartbeat_send(6, 8, 0, 0, 0)
+    sitl.run(exchange)
+    report = sitl.clock.report()
+    client.close()
+    return {
+        "lockstep": lockstep,
+        "realtime_400hz": {"sim_s": realtime_seconds, "lateness_p50_ms": report.lateness_p50_ms,
+                           "lateness_p99_ms": report.lateness_p99_ms, "lateness_max_ms": report.lateness_max_ms,
+                           "achieved_speedup": report.achieved_speedup},
+        "command_ack": {"round_trips": len(latencies),
+                        "median_ms": 1e3 * statistics.median(latencies) if latencies else None,
+                        "max_ms": 1e3 * max(latencies) if latencies else None},
+    }

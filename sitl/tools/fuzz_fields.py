@@ -1,0 +1,476 @@
+"""Structured fuzzing: every numeric field of every message the vehicle handles, set to the values that
+break conversions (`bicopter-fuzz --structured` and the tests).
+
+Random datagrams (:mod:`sitl.tools.fuzz`) almost never hit "the right command with one special float in one
+parameter", which is how MAVSDK's plain disarm (param2 NaN) used to stop the vehicle. Here each case is
+a valid, addressed message of a kind the vehicle acts on (a *base*, with the values a real client sends),
+with one field, or two, replaced by a special value of its wire type: NaN, +-inf, -0.0, +-1e38 and 0 for
+floats; 0 and the extremes of the type for integers. The cases are sent over the vehicle's real UDP
+link in each flight state it can be in (disarmed on the ground, flying in Hold, Offboard, Mission) and
+after each one the harness checks that:
+
+- handling it raised nothing (no fault caught at the dispatch boundary, nothing escaping it);
+- a command was answered with exactly the ACKs the protocol has (ACCEPTED, DENIED, UNSUPPORTED), and
+  never FAILED;
+- the vehicle's state changed only in the part the message governs, and only when it was accepted:
+  a denied command changes nothing, SET_MESSAGE_INTERVAL changes stream rates only, PARAM_SET
+  parameters only, and so on (:data:`MAY_CHANGE`);
+- its heartbeat never stopped for more than 1.5 s of wall time.
+
+Between cases the state is put back: by the autopilot's own calls where that reproduces it exactly
+(a mode, a parameter, a stream rate), otherwise by flying the state up again on a fresh vehicle.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import socket
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.contract.mission_items import MissionItem
+from sitl.tools.fuzz import INT_RANGES
+
+FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, -0.0, 1e38, -1e38, 0.0)
+STATES = ("disarmed", "hold", "offboard", "mission")
+NAN = math.nan
+HEARTBEAT_GAP_LIMIT_S = 1.5
+ACK_RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(mavlink).items()
+               if k.startswith("MAV_RESULT_") and isinstance(v, int) and k != "MAV_RESULT_ENUM_END"}
+ANSWERS = {mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED}
+
+# Commands the vehicle handles, with the parameters (1-7) a real client sends (MAVSDK: NaN where unused).
+COMMAND_BASES: list[tuple[str, int, tuple[float, ...], bool]] = [
+    # (name, command, params, fuzz pairs too)
+    ("arm", 400, (1, NAN, NAN, NAN, NAN, NAN, NAN), True),
+    ("disarm", 400, (0, NAN, NAN, NAN, NAN, NAN, NAN), True),
+    ("kill", 400, (0, 21196, NAN, NAN, NAN, NAN, NAN), False),
+    ("set_mode_hold", 176, (1, 4, 3, NAN, NAN, NAN, NAN), True),
+    ("set_mode_mission", 176, (1, 4, 4, NAN, NAN, NAN, NAN), True),
+    ("set_mode_offboard", 176, (1, 6, 0, NAN, NAN, NAN, NAN), True),
+    ("takeoff", 22, (NAN,) * 7, True),
+    ("land", 21, (0, 0, 0, NAN, NAN, NAN, NAN), True),
+    ("return_to_launch", 20, (0,) * 7, True),
+    ("request_message", 512, (148, 0, 0, 0, 0, 0, 0), True),
+    ("request_capabilities", 520, (1, 0, 0, 0, 0, 0, 0), True),
+    ("mission_start", 300, (0, 0, 0, 0, 0, 0, 0), True),
+    ("set_mission_current", 224, (1, 0, 0, 0, 0, 0, 0), True),
+    ("change_speed", 178, (1, 3.0, -1, 0, 0, 0, 0), True),
+    ("set_message_interval", 511, (33, 100_000, 0, 0, 0, 0, 0), True),
+]
+FLIGHT, MISSION, PROGRESS, PARAMS, RATES, SETPOINT, UPLOAD = (
+    "flight", "mission", "progress", "params", "rates", "setpoint", "upload")
+MAY_CHANGE: dict[str, set[str]] = {
+    # What an accepted message may change (commands: only when ACKed ACCEPTED).
+    "COMMAND/400": {FLIGHT, PROGRESS}, "COMMAND/176": {FLIGHT, PROGRESS}, "COMMAND/22": {FLIGHT, PROGRESS},
+    "COMMAND/21": {FLIGHT, PROGRESS}, "COMMAND/20": {FLIGHT, PROGRESS}, "COMMAND/300": {FLIGHT, PROGRESS},
+    "COMMAND/224": {PROGRESS}, "COMMAND/178": {PARAMS}, "COMMAND/511": {RATES},
+    "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT},
+    "MISSION_COUNT": {MISSION, PROGRESS, UPLOAD, FLIGHT}, "MISSION_ITEM_INT": {MISSION, PROGRESS, UPLOAD, FLIGHT},
+    "MISSION_ITEM": {MISSION, PROGRESS, UPLOAD, FLIGHT}, "MISSION_CLEAR_ALL": {MISSION, PROGRESS, UPLOAD, FLIGHT},
+}
+"""Aspects of the state each message may change; a message not named here must change nothing."""
+FIXED_FIELDS = {"target_system", "target_component", "command"}
+"""Fields that make the case what it is (its address and its command) and are not fuzzed."""
+
+
+@dataclass(frozen=True)
+class Base:
+    """A valid message the vehicle acts on, as a real client sends it: the starting point of cases."""
+
+    name: str
+    cls: type
+    values: dict
+    pairs: bool = True
+    prelude: Callable[[int], list] | None = None
+    """Messages sent before each case (e.g. the MISSION_COUNT that opens an upload for an item)."""
+
+    @property
+    def key(self) -> str:
+        if self.cls in (mavlink.MAVLink_command_long_message, mavlink.MAVLink_command_int_message):
+            return f"COMMAND/{self.values['command']}"
+        return self.cls.msgname
+
+    def fields(self) -> list[tuple[str, str]]:
+        """(name, wire type) of every fuzzed field."""
+        return [(n, t) for n, t in zip(self.cls.fieldnames, self.cls.fieldtypes, strict=True)
+                if n not in FIXED_FIELDS and t != "char"]
+
+
+def specials(wire_type: str) -> tuple:
+    """The values that break conversions, for one wire type."""
+    if wire_type in ("float", "double"):
+        return FLOAT_SPECIALS
+    lo, hi = INT_RANGES[wire_type]
+    return tuple(dict.fromkeys((0, lo, hi)))
+
+
+def bases(sysid: int) -> list[Base]:
+    """Every message the vehicle handles, each with the values a real client sends."""
+    long_cls, int_cls = mavlink.MAVLink_command_long_message, mavlink.MAVLink_command_int_message
+    out = []
+    for name, command, p, pairs in COMMAND_BASES:
+        out.append(Base(f"{name}/long", long_cls, dict(
+            target_system=sysid, target_component=1, command=command, confirmation=0, param1=p[0], param2=p[1],
+            param3=p[2], param4=p[3], param5=p[4], param6=p[5], param7=p[6]), pairs))
+        out.append(Base(f"{name}/int", int_cls, dict(
+            target_system=sysid, target_component=1, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=command,
+            current=0, autocontinue=0, param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=0, y=0, z=p[6]),
+            pairs))
+    addressed = dict(target_system=sysid, target_component=1)
+    item = dict(addressed, seq=0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=16, current=0,
+                autocontinue=1, param1=0.0, param2=0.5, param3=0.0, param4=NAN, x=473977420 + 100,
+                y=85455940 + 100, z=3.0, mission_type=0)
+
+    def open_upload(sysid_: int) -> list:
+        return [mavlink.MAVLink_mission_count_message(sysid_, 1, 1, 0)]
+
+    out += [
+        Base("setpoint", mavlink.MAVLink_set_position_target_local_ned_message, dict(
+            addressed, time_boot_ms=0, coordinate_frame=1, type_mask=0x0DF8, x=1.0, y=-1.0, z=-2.5, vx=0.0, vy=0.0,
+            vz=0.0, afx=0.0, afy=0.0, afz=0.0, yaw=0.0, yaw_rate=0.0)),
+        Base("mission_count", mavlink.MAVLink_mission_count_message, dict(addressed, count=2, mission_type=0)),
+        Base("mission_item_int", mavlink.MAVLink_mission_item_int_message, item, prelude=open_upload),
+        Base("mission_item", mavlink.MAVLink_mission_item_message,
+             dict(item, x=47.3977420 + 1e-5, y=8.5455940 + 1e-5), prelude=open_upload),
+        Base("mission_request_list", mavlink.MAVLink_mission_request_list_message, dict(addressed, mission_type=0)),
+        Base("mission_request_int", mavlink.MAVLink_mission_request_int_message, dict(addressed, seq=0,
+                                                                                      mission_type=0)),
+        Base("mission_request", mavlink.MAVLink_mission_request_message, dict(addressed, seq=0, mission_type=0)),
+        Base("mission_clear_all", mavlink.MAVLink_mission_clear_all_message, dict(addressed, mission_type=1)),
+        Base("param_request_list", mavlink.MAVLink_param_request_list_message, dict(addressed)),
+        Base("param_request_read", mavlink.MAVLink_param_request_read_message,
+             dict(addressed, param_id=b"MPC_XY_CRUISE", param_index=-1)),
+        Base("param_set_real", mavlink.MAVLink_param_set_message,
+             dict(addressed, param_id=b"MPC_XY_CRUISE", param_value=3.0, param_type=mavlink.MAV_PARAM_TYPE_REAL32)),
+        Base("param_set_int", mavlink.MAVLink_param_set_message,
+             dict(addressed, param_id=b"NAV_DLL_ACT", param_value=_int_as_float(2),
+                  param_type=mavlink.MAV_PARAM_TYPE_INT32)),
+        Base("ping", mavlink.MAVLink_ping_message, dict(time_usec=1, seq=1, target_system=0, target_component=0)),
+        Base("heartbeat", mavlink.MAVLink_heartbeat_message, dict(
+            type=mavlink.MAV_TYPE_GCS, autopilot=mavlink.MAV_AUTOPILOT_INVALID, base_mode=0, custom_mode=0,
+            system_status=mavlink.MAV_STATE_ACTIVE, mavlink_version=3)),
+        Base("ftp", mavlink.MAVLink_file_transfer_protocol_message, dict(
+            target_network=0, target_system=sysid, target_component=1, payload=[0, 0, 0, 3] + [0] * 247)),
+    ]
+    return out
+
+
+def _int_as_float(value: int) -> float:
+    """An INT32 parameter value as PARAM_SET carries it (its bytes read as a float)."""
+    from sitl.link.param_protocol import encode_value
+
+    return encode_value(value, True)
+
+
+def cases(base: Base, pairs_limit: int | None = None, rng: np.random.Generator | None = None) -> Iterator[dict]:
+    """The values of every case of ``base``: the base itself, each field alone, then pairs (all, or
+    ``pairs_limit`` of them drawn by ``rng``)."""
+    fields = base.fields()
+    yield {}  # the base itself, as a real client sends it
+    for name, kind in fields:
+        for value in specials(kind):
+            yield {name: value}
+    if not base.pairs:
+        return
+    pair_cases = [((a, va), (b, vb)) for (a, ka), (b, kb) in itertools.combinations(fields, 2)
+                  for va in specials(ka) for vb in specials(kb)]
+    if pairs_limit is not None and pairs_limit < len(pair_cases):
+        chosen = (rng or np.random.default_rng(0)).choice(len(pair_cases), size=pairs_limit, replace=False)
+        pair_cases = [pair_cases[i] for i in sorted(chosen)]
+    for (a, va), (b, vb) in pair_cases:
+        yield {a: va, b: vb}
+
+
+def build(base: Base, change: dict):
+    """The message of one case (array fields take the special value in every element)."""
+    values = dict(base.values)
+    for name, value in change.items():
+        length = base.cls.array_lengths[base.cls.ordered_fieldnames.index(name)]  # lengths are in wire order
+        values[name] = [value] * length if length else value
+    return base.cls(**values)
+
+
+@dataclass
+class StructuredReport:
+    """What a structured campaign sent and found."""
+
+    cases: dict[str, int] = field(default_factory=dict)
+    """Cases sent, by base (``arm/long``, ``setpoint``, ...)."""
+    acks: dict[str, dict[str, int]] = field(default_factory=dict)
+    """COMMAND_ACK results, by base."""
+    faults: list[str] = field(default_factory=list)
+    illegitimate_changes: list[str] = field(default_factory=list)
+    unanswered: list[str] = field(default_factory=list)
+    heartbeats: int = 0
+    max_heartbeat_gap_s: float = 0.0
+    resets: int = 0
+    wall_s: float = 0.0
+
+    @property
+    def total(self) -> int:
+        return sum(self.cases.values())
+
+    @property
+    def ok(self) -> bool:
+        return (not self.faults and not self.illegitimate_changes and not self.unanswered
+                and self.heartbeats > 0 and self.max_heartbeat_gap_s <= HEARTBEAT_GAP_LIMIT_S)
+
+    def by_command(self) -> dict[str, int]:
+        """Cases per command or message type (the two encodings and every base of a command together)."""
+        out: dict[str, int] = {}
+        for name, count in self.cases.items():
+            key = name.split("/")[0]
+            out[key] = out.get(key, 0) + count
+        return out
+
+
+class StructuredHarness:
+    """A real vehicle (in this process, lockstep, its UDP links on loopback) brought into each flight state.
+
+    Parameters
+    ----------
+    instance : int
+        Port offset of the vehicle: pick one no other vehicle uses.
+    """
+
+    def __init__(self, instance: int = 44, seed: int = 0) -> None:
+        from sitl.model.config import load_config
+
+        self.instance = instance
+        self.seed = seed
+        self.config = load_config()
+        self.sitl = None
+        self.state = ""
+        self.baseline: dict = {}
+        self.listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.listener.bind(("127.0.0.1", 14540 + instance))  # the vehicle's API remote: its heartbeats
+        self.listener.setblocking(False)
+        self.sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sender.bind(("127.0.0.1", 0))
+        self.sender.setblocking(False)
+        self.encoder = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
+        self.parser = mavlink.MAVLink(None)
+        self.report = StructuredReport()
+        self._last_heartbeat = time.monotonic()
+
+    @property
+    def sysid(self) -> int:
+        return self.instance + 1
+
+    def close(self) -> None:
+        self._shutdown_quietly()
+        self.listener.close()
+        self.sender.close()
+
+    # ---------------------------------------------------------------- states
+    def enter(self, state: str) -> None:
+        """A fresh vehicle, flown into ``state`` (one of :data:`STATES`) with the autopilot's own calls."""
+        from sitl.autopilot.navigator import Mode
+        from sitl.contract.modes import LandedState
+        from sitl.link.runtime import Sitl, SitlSettings
+
+        self._shutdown_quietly()
+        self.sitl = Sitl(self.config, SitlSettings(speedup=0.0, instance=self.instance, zenoh=False, seed=self.seed))
+        ap = self.sitl.autopilot
+        ap.set_mission(demo_mission())
+        self._ticks(5)
+        if state != "disarmed":
+            must(ap.arm())
+            must(ap.takeoff(2.5))
+            for _ in range(4000):
+                self._ticks(1)
+                if ap.landed_state is LandedState.IN_AIR and ap._path_done():
+                    break
+            must(ap.set_mode(Mode.HOLD))
+            if state == "offboard":
+                must(ap.offboard_setpoint((0.0, 0.0, -2.5), None, 0.0))
+                must(ap.set_mode(Mode.OFFBOARD))
+            elif state == "mission":
+                must(ap.set_mode(Mode.MISSION))
+            self._ticks(2)
+            if ap.mode.name.lower() != state:
+                raise RuntimeError(f"could not bring the vehicle into {state}: it is in {ap.mode.name}")
+        self.state = state
+        self.baseline = self.aspects()
+        self._drain()
+        self._last_heartbeat = time.monotonic()
+
+    def _shutdown_quietly(self) -> None:
+        """Shut the vehicle down without its per-link summary lines (hundreds of re-flown states); errors
+        still show."""
+        if self.sitl is None:
+            return
+        logger = logging.getLogger("bicopter-sitl")
+        level = logger.level
+        logger.setLevel(logging.ERROR)
+        try:
+            self.sitl.shutdown()
+        finally:
+            logger.setLevel(level)
+
+    def _ticks(self, n: int) -> None:
+        sitl = self.sitl
+        for _ in range(n):
+            sitl.server.poll()
+            sitl.autopilot.tick()
+            sitl.server.stream()
+            sitl.server.service_wall_clock()
+
+    def aspects(self) -> dict[str, tuple]:
+        """The vehicle's state, in the parts :data:`MAY_CHANGE` speaks of."""
+        ap, server = self.sitl.autopilot, self.sitl.server
+        sp = ap._setpoint
+        return {
+            FLIGHT: (ap.mode, ap.armed, ap.landed_state),
+            MISSION: (tuple(ap.mission), tuple(tuple(v) for v in server.missions.stores.values())),
+            PROGRESS: (ap.mission_seq, ap.mission_state),
+            PARAMS: tuple(p.get() for p in server.params.table.entries),
+            RATES: tuple(server.rates_hz.items()),
+            SETPOINT: None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad),
+            UPLOAD: server.missions.upload_in_progress,
+        }
+
+    def restore(self) -> None:
+        """Put the state back as it was on entering (cheaply where the autopilot's calls do it exactly)."""
+        now = self.aspects()
+        if now == self.baseline:
+            return
+        server, ap = self.sitl.server, self.sitl.autopilot
+        table = server.params.table
+        for param, value in zip(table.entries, self.baseline[PARAMS], strict=True):
+            if param.get() != value:
+                table.set(param.name, value)
+        server.rates_hz.update(dict(self.baseline[RATES]))
+        server.missions.cancel_upload()
+        if now[MISSION] != self.baseline[MISSION]:
+            mission, stores = self.baseline[MISSION]
+            ap.set_mission(list(mission))
+            server.missions.stores = {kind: list(items) for kind, items in zip(server.missions.stores, stores,
+                                                                               strict=True)}
+        if self.aspects()[PROGRESS] != self.baseline[PROGRESS]:
+            ap.set_current_item(self.baseline[PROGRESS][0])
+        if now[SETPOINT] != self.baseline[SETPOINT]:
+            if self.baseline[SETPOINT] is None:
+                ap._setpoint = None  # a harness's liberty: no public call forgets a setpoint
+            else:
+                ap.offboard_setpoint(*self.baseline[SETPOINT][:2], self.baseline[SETPOINT][3],
+                                     self.baseline[SETPOINT][2])
+        if now[FLIGHT] != self.baseline[FLIGHT]:
+            if ap.armed and not self.baseline[FLIGHT][1]:
+                ap.disarm(reason="fuzz restore")  # armed on the ground by the case
+            if ap.armed == self.baseline[FLIGHT][1]:
+                ap.set_mode(self.baseline[FLIGHT][0])
+        if self.aspects() != self.baseline:
+            self.report.resets += 1
+            self.enter(self.state)
+
+    # ---------------------------------------------------------------- cases
+    def _send(self, msg) -> None:
+        data = msg.pack(self.encoder)
+        self.encoder.seq = (self.encoder.seq + 1) % 256
+        self.sender.sendto(data, ("127.0.0.1", 14580 + self.instance))
+
+    def _drain(self) -> list:
+        """Replies to our sender socket since the last call."""
+        out = []
+        while True:
+            try:
+                data = self.sender.recv(65535)
+            except BlockingIOError:
+                break
+            out += [m for m in (self.parser.parse_buffer(data) or []) if m.get_type() != "BAD_DATA"]
+        return out
+
+    def _watch_heartbeats(self) -> None:
+        while True:
+            try:
+                data = self.listener.recv(65535)
+            except BlockingIOError:
+                return
+            if len(data) > 9 and data[0] == 0xFD and data[7] == 0 and data[8] == 0 and data[9] == 0:
+                now = time.monotonic()
+                gap = now - self._last_heartbeat
+                self.report.max_heartbeat_gap_s = max(self.report.max_heartbeat_gap_s, gap)
+                self._last_heartbeat = now
+                self.report.heartbeats += 1
+
+    def run_case(self, base: Base, change: dict) -> None:
+        """Send one case, let the vehicle handle it, check it, put the state back."""
+        server = self.sitl.server
+        before, faults_before = self.aspects(), server.faults.total
+        label = f"{self.state} {base.name} {change}"
+        self._drain()
+        try:
+            msg = build(base, change)
+            for extra in base.prelude(self.sysid) if base.prelude else []:
+                self._send(extra)
+            self._send(msg)
+            server.poll()
+            server.stream()
+            server.service_wall_clock()
+        except Exception as exc:  # noqa: BLE001 - a fault is what we are looking for
+            self.report.faults.append(f"{label}: {type(exc).__name__}: {exc}")
+            self.enter(self.state)
+            return
+        self.report.cases[base.name] = self.report.cases.get(base.name, 0) + 1
+        if server.faults.total != faults_before:
+            self.report.faults.append(f"{label}: a fault was caught at the dispatch boundary "
+                                      f"({dict(server.faults.by_kind)})")
+        accepted = True
+        if base.key.startswith("COMMAND/"):
+            acks = [m for m in self._drain() if m.get_type() == "COMMAND_ACK" and m.command == msg.command]
+            results = self.report.acks.setdefault(base.name, {})
+            for ack in acks:
+                results[ACK_RESULTS.get(ack.result, str(ack.result))] = results.get(
+                    ACK_RESULTS.get(ack.result, str(ack.result)), 0) + 1
+            if len(acks) != 1 or acks[0].result not in ANSWERS:
+                self.report.unanswered.append(f"{label}: acks {[ACK_RESULTS.get(a.result) for a in acks]}")
+            accepted = bool(acks) and acks[0].result == mavlink.MAV_RESULT_ACCEPTED
+        allowed = MAY_CHANGE.get(base.key, set()) if accepted else set()
+        after = self.aspects()
+        changed = {k for k in after if after[k] != before[k]}
+        if changed - allowed:
+            self.report.illegitimate_changes.append(f"{label}: changed {sorted(changed - allowed)}")
+        self._watch_heartbeats()
+        self.restore()
+
+
+def demo_mission() -> list[MissionItem]:
+    """Two waypoints near home at 3 m: something for the mission commands to act on."""
+    return [MissionItem(0, 6, 16, 1, 1, 0.0, 0.5, 0.0, NAN, 473977420 + 200, 85455940, 3.0),
+            MissionItem(1, 6, 16, 0, 1, 0.0, 0.5, 0.0, NAN, 473977420 + 200, 85455940 + 200, 3.0)]
+
+
+def must(outcome) -> None:
+    if not outcome.accepted:
+        raise RuntimeError(f"setting up the fuzzed state: {outcome.message}")
+
+
+def run_structured(states=STATES, pairs_limit: int | None = None, instance: int = 44, seed: int = 0,
+                   only: set[str] | None = None, progress=None) -> StructuredReport:
+    """Every base's cases in every state; ``pairs_limit`` pairs per base (None: all of them)."""
+    harness = StructuredHarness(instance, seed)
+    rng = np.random.default_rng(seed)
+    start = time.monotonic()
+    try:
+        for state in states:
+            harness.enter(state)
+            for base in bases(harness.sysid):
+                if only is not None and base.name.split("/")[0] not in only:
+                    continue
+                for change in cases(base, pairs_limit, rng):
+                    harness.run_case(base, change)
+                if progress is not None:
+                    progress(f"{state}: {base.name} done, {harness.report.total} cases, "
+                             f"{len(harness.report.faults)} faults, {harness.report.resets} resets")
+        harness.report.wall_s = time.monotonic() - start
+        return harness.report
+    finally:
+        harness.close()

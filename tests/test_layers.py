@@ -1,0 +1,59 @@
+"""The tree is the architecture: the ground station needs no simulator, and imports go one way."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+SITL = Path(__file__).resolve().parents[1] / "sitl"
+LAYERS = ["contract", "model", "control", "sim", "autopilot", "link", "tools"]
+"""Lowest first: a layer imports only from layers before it (and ``sitl.jit``, the kernels' decorator)."""
+
+
+def test_the_ground_station_loads_no_numba_and_only_the_contract_and_trajectories():
+    code = ("import sys, gcs_tools.cli, gcs_tools.demo, gcs_tools.fly, gcs_tools.logger, gcs_tools.score, "
+            "gcs_tools.plot, gcs_tools.compare, gcs_tools.soak; "
+            "print('\\n'.join(sorted(m for m in sys.modules if m.split('.')[0] in ('sitl', 'numba'))))")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert not [m for m in loaded if m.startswith("numba")]
+    outside = [m for m in loaded if m not in ("sitl", "sitl.contract", "sitl.control", "sitl.control.trajectories")
+               and not m.startswith("sitl.contract.")]
+    assert not outside, outside
+    assert "sitl.contract.modes" in loaded  # the check sees what it should
+
+
+def test_the_contract_is_pure_python():
+    code = ("import sys, pkgutil, importlib, sitl.contract as c; "
+            "[importlib.import_module(f'sitl.contract.{m.name}') for m in pkgutil.iter_modules(c.__path__)]; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numpy', 'numba', 'scipy')))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
+def imported_sitl_modules(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("sitl"):
+            out.add(node.module)
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("sitl")}
+    return out
+
+
+def test_imports_go_one_way_between_the_layers():
+    wrong = []
+    for layer_index, layer in enumerate(LAYERS):
+        for path in (SITL / layer).rglob("*.py"):
+            for module in imported_sitl_modules(path):
+                parts = module.split(".")
+                if len(parts) < 2 or parts[1] not in LAYERS:
+                    continue  # sitl, sitl.jit
+                if LAYERS.index(parts[1]) > layer_index:
+                    wrong.append(f"{path.relative_to(SITL)} imports {module}")
+    assert not wrong, wrong
+
+
+def test_no_two_modules_share_a_name():
+    names = [p.stem for p in SITL.rglob("*.py") if p.stem != "__init__"]
+    assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
