@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from sitl.model.actuators import SAT_ROTOR_SPEED, SAT_TILT_ANGLE, SAT_TILT_RATE, rotor_commands, virtual_inputs
+from sitl.contract.status_bits import SAT_ROTOR_SPEED, SAT_TILT_ANGLE, SAT_TILT_RATE
+from sitl.model.actuators import rotor_commands, virtual_inputs
 from sitl.model.config import ActuatorLimits
 from sitl.model.dynamics import plant_row
 

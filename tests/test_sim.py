@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
+from sitl.contract.status_bits import SATURATED
 from sitl.control.controller import design
 from sitl.control.trajectories import AltitudeStep, Circle, FigureEight, Hover
-from sitl.model.actuators import SATURATED
 from sitl.model.config import Payload, load_config
 from sitl.sim import offline as sim
 
@@ -141,3 +141,16 @@ def test_bad_arguments_are_refused(default_config):
         sim.run(default_config, Hover(), 1.0, initial_state=np.full(12, np.nan))
     with pytest.raises(ValueError, match="seeds"):
         sim.run_batch(default_config, Hover(), 1.0, 2, seeds=[1])
+
+
+def test_every_output_of_the_batch_kernel_is_written(default_config):
+    """The final state is the state one tick after the last recorded one (numba once dropped a write
+    into an array reached through a tuple inside the parallel loop: it came back all zeros)."""
+    dt = default_config.timing.control_dt_s
+    short = sim.run_batch(default_config, Circle(), 2.0, n=2, record_every=1)
+    longer = sim.run_batch(default_config, Circle(), 2.0 + dt, n=2, record_every=1)
+    assert np.array_equal(short.final_state, longer.truth[:, -1])
+    assert np.all(short.final_state[:, 4] < -0.5)  # airborne: not a blank array
+    for name in ("truth", "estimate", "u_commanded", "u_applied", "rmse_m", "steady_rmse_m"):
+        assert np.any(getattr(short, name) != 0), name
+    assert np.all(np.isnan(short.crash_time_s)) and np.any(short.reference[-1] != 0)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from sitl.contract.layout import PITCH, ROLL, X, Y, Z
 from sitl.contract.modes import LandedState, Mode
 
 if TYPE_CHECKING:
@@ -67,8 +68,8 @@ class Failsafes:
         ap = self.autopilot
         if ap.vehicle.crashed and not self._crash_reported:
             self._crash_reported = True
-            altitude = -ap.vehicle.x[4]
-            tilt = math.degrees(max(abs(ap.vehicle.x[6]), abs(ap.vehicle.x[8])))
+            altitude = -ap.vehicle.x[Z]
+            tilt = math.degrees(max(abs(ap.vehicle.x[ROLL]), abs(ap.vehicle.x[PITCH])))
             ap.announce(f"CRASH detected at {altitude:.1f} m, tilt {tilt:.0f} deg: motors off", SEVERITY_CRITICAL)
             if ap.armed:
                 ap.disarm(force=True, reason="crash")
@@ -117,7 +118,7 @@ class Failsafes:
         ap, p = self.autopilot, self.autopilot.params
         if p.fence_action == GF_NONE or not (p.fence_max_radius_m > 0 or p.fence_max_altitude_m > 0):
             return
-        north, east, down = ap.vehicle.estimate[0], ap.vehicle.estimate[2], ap.vehicle.estimate[4]
+        north, east, down = ap.vehicle.estimate[X], ap.vehicle.estimate[Y], ap.vehicle.estimate[Z]
         too_far = p.fence_max_radius_m > 0 and math.hypot(north, east) > p.fence_max_radius_m
         too_high = p.fence_max_altitude_m > 0 and -down > p.fence_max_altitude_m
         outside = (too_far or too_high) and self._flying()

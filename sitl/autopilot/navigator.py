@@ -22,6 +22,7 @@ import numpy as np
 from sitl.autopilot.failsafe import Failsafes
 from sitl.autopilot.vehicle import Vehicle
 from sitl.contract.geodesy import Home
+from sitl.contract.layout import POSITION
 from sitl.contract.mission_items import (
     DO_CHANGE_SPEED,
     NAV_LAND,
@@ -180,7 +181,7 @@ class Autopilot:
 
     def _position(self) -> np.ndarray:
         """Where the autopilot believes it is (the estimate), NED."""
-        return self.vehicle.estimate[[0, 2, 4]].copy()
+        return self.vehicle.estimate[list(POSITION)]
 
     def announce(self, message: str, severity: int = SEVERITY_INFO) -> None:
         """Queue a STATUSTEXT (MAV_SEVERITY ``severity``)."""

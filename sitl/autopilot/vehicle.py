@@ -10,13 +10,24 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.control.controller import CF_DEVIATION, CF_ESTIMATOR, REF_SIZE, ControllerDesign, design, reference_state
 from sitl.jit import kernel
 from sitl.model.config import Payload, SimConfig, with_payload
-from sitl.model.dynamics import FLAG_CRASHED, FLAG_LANDED, P_THRUST_MAX, plant_row, rk4_step
+from sitl.model.dynamics import P_THRUST_MAX, plant_row, rk4_step
 from sitl.model.frames import N_INPUTS, N_STATES
 from sitl.model.sensors import rng_states
-from sitl.sim.tick import B_PREV_ACC, BUFFER_ROWS, HAS_PREVIOUS, closed_loop_step
+from sitl.sim.tick import (
+    B_PREV_ACC,
+    B_RK4,
+    BUFFER_ROWS,
+    HAS_PREVIOUS,
+    Noise,
+    Plant,
+    TickOutputs,
+    VehicleState,
+    closed_loop_step,
+)
 
 
 @kernel
@@ -48,7 +59,7 @@ class Vehicle:
     def __init__(self, config: SimConfig, seed: int | None = None) -> None:
         self.config = config
         self.controller: ControllerDesign = design(config)
-        self._arrays = self.controller.loop_arrays()
+        self._gains = self.controller.gains()
         self.payload = config.payload
         self._plant = plant_row(config.plant, config.actuators, config.noise)
         self._rng = rng_states([config.noise.seed if seed is None else seed])
@@ -62,6 +73,7 @@ class Vehicle:
         self.reference = np.zeros(N_STATES)
         self.u_commanded = np.zeros(N_INPUTS)
         self.u_applied = np.zeros(N_INPUTS)
+        self._noise = Noise(self._rng, 0)
         self._zero_u = np.zeros(N_INPUTS)
         self._zero_disturbance = np.zeros(N_STATES)
         self.status = FLAG_LANDED
@@ -80,6 +92,7 @@ class Vehicle:
         """
         scratch = Vehicle.__new__(Vehicle)
         scratch.__dict__ = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
+        scratch._noise = Noise(scratch._rng, 0)
         scratch.step(np.zeros(REF_SIZE))
         scratch.arm(np.zeros(REF_SIZE))
         scratch.step(np.zeros(REF_SIZE))
@@ -113,16 +126,17 @@ class Vehicle:
         The estimator is aligned on the true state, as a real navigation filter aligns on the ground
         before take-off.
         """
-        _, _, _, cflags, cscal = self._arrays
+        gains = self._gains
         uff = np.zeros(N_INPUTS)
-        reference_state(np.asarray(reference, float), cflags, cscal[0], cscal[1], self.reference, uff, self._flat)
+        reference_state(np.asarray(reference, float), gains.flags, gains.scalars[0], gains.scalars[1], self.reference,
+                        uff, self._flat)
         self._align_estimator()
         self._zi[:] = 0.0
         self.armed = True
 
     def _align_estimator(self, on: np.ndarray | None = None) -> None:
         """Restart the estimator's state at ``on`` (the true state by default, as at arming)."""
-        cflags = self._arrays[3]
+        cflags = self._gains.flags
         deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
         state = self.x if on is None else on
         self._xp[:] = state - self.reference if deviation else state
@@ -162,7 +176,7 @@ class Vehicle:
             return False
         realign = (config.controller.estimator != self.config.controller.estimator
                    or config.controller.mode != self.config.controller.mode)
-        self.config, self.controller, self._arrays = config, candidate, candidate.loop_arrays()
+        self.config, self.controller, self._gains = config, candidate, candidate.gains()
         self.set_payload(self.payload)  # rebuilds the plant row: noise levels or the mode's payload model
         if realign and self.armed:
             self._align_estimator()
@@ -183,18 +197,19 @@ class Vehicle:
         """Advance one control period towards the flat ``reference`` (14,); return the status flags."""
         substeps, dt_phys = self.config.timing.substeps, self.config.timing.physics_dt_s
         if self.armed and not self.crashed:
-            K, index, value, cflags, cscal = self._arrays
-            self.status = closed_loop_step(self._plant, K, index, value, cflags, cscal,
-                                           np.asarray(reference, float), substeps, dt_phys, self.x, self._xp,
-                                           self._zi, self._tilt, self._rng, 0, self.status, self._buf,
-                                           self.estimate, self.reference, self.u_commanded, self.u_applied)
+            # The structures are rebuilt each tick (a few tuples, no arrays): every array in them is the
+            # vehicle's own, which warm_up's scratch copies and set_payload's new plant row replace.
+            self.status = closed_loop_step(
+                Plant(self._plant, substeps, dt_phys), self._gains, np.asarray(reference, float),
+                VehicleState(self.x, self._xp, self._zi, self._tilt, self._buf), self._noise, self.status,
+                TickOutputs(self.estimate, self.reference, self.u_commanded, self.u_applied))
             if self._estimate_is_sane():
                 self._last_good[:] = self.estimate
             else:
                 self._dead_reckon()
         elif not self.crashed:
             self.status = motors_off_step(self.x, self._plant, substeps, dt_phys, self._zero_u,
-                                          self._zero_disturbance, self._buf[-5:])
+                                          self._zero_disturbance, self._buf[B_RK4:])
             self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
         self.ticks += 1
         return self.status

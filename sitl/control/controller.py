@@ -25,11 +25,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import control
 import numpy as np
 
-from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE  # noqa: F401
+from sitl.contract.layout import POSITION, R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE, VX, VY, X, Y, Z  # noqa: F401
 from sitl.control.estimator import (
     ObserverDesign,
     discrete_process_covariance,
@@ -53,7 +54,7 @@ N_GAIN_COLUMNS = N_STATES + N_INTEGRALS
 # Control-law flags (int array).
 CF_FLAT, CF_ESTIMATOR, CF_DEVIATION, CF_GRAVITY_FF, CF_REF_VELOCITY, CF_INTEGRAL, CF_LIMITS = range(7)
 N_FLAGS = 7
-CF_ESTIMATOR_ENDS = N_FLAGS  # then 4 entries: see ControllerDesign.loop_arrays
+CF_ESTIMATOR_ENDS = N_FLAGS  # then 4 entries: see ControllerDesign.gains
 
 
 def paper_q(variant: int, C: np.ndarray | None = None) -> np.ndarray:
@@ -64,6 +65,21 @@ def paper_q(variant: int, C: np.ndarray | None = None) -> np.ndarray:
     if variant not in PAPER_Q_SCALES:
         raise ValueError(f"Q variant must be 1..5, got {variant}")
     return PAPER_Q_SCALES[variant] * np.eye(N_STATES)
+
+
+class Gains(NamedTuple):
+    """A controller design as the compiled loop reads it (:meth:`ControllerDesign.gains`)."""
+
+    K: np.ndarray
+    """(4, 15) state-feedback gain on [x - xr, position integrals]."""
+    est_index: np.ndarray
+    """The observer's matrices, sparse (:func:`sitl.control.estimator.sparse_update`): indices ..."""
+    est_value: np.ndarray
+    """... and values."""
+    flags: np.ndarray
+    """The control-law flags (``CF_*``), then where each observer matrix ends in ``est_index``."""
+    scalars: np.ndarray
+    """Nominal mass [kg], gravity [m/s^2], control period [s], then the law's limits."""
 
 
 @dataclass(frozen=True)
@@ -90,16 +106,12 @@ class ControllerDesign:
     def stable(self) -> bool:
         return self.spectral_radius < 1.0
 
-    def loop_arrays(self) -> tuple[np.ndarray, ...]:
-        """``(K, est_index, est_value, flags, scalars)`` for :func:`sitl.sim.tick.closed_loop_step`.
-
-        ``flags`` holds the control-law flags, then where the observer's matrices end in
-        ``est_index`` / ``est_value`` (:func:`sitl.control.estimator.sparse_update`).
-        """
+    def gains(self) -> Gains:
+        """The design as the compiled loop reads it (:func:`sitl.sim.tick.closed_loop_step`)."""
         est_index, est_value, ends = sparse_update(self.observer)
         scalars = np.concatenate([[self.nominal_mass_kg, self.gravity_m_s2, self.dt_s], self.limits])
         flags = np.concatenate([self.flags, ends])
-        return np.ascontiguousarray(self.K, dtype=float), est_index, est_value, flags, scalars
+        return Gains(np.ascontiguousarray(self.K, dtype=float), est_index, est_value, flags, scalars)
 
 
 def _sampled(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -228,7 +240,7 @@ def design_flight(config: SimConfig) -> ControllerDesign:
     flags = _flags(flat=True, estimator=lqg, deviation=lqg, gravity_ff=True, ref_velocity=True,
                    integral=True, limits=True)
     limits = np.zeros(N_LIMITS)
-    limits[[0, 2, 4]] = s.position_error_max_m
+    limits[list(POSITION)] = s.position_error_max_m
     limits[[1, 3, 5]] = s.velocity_error_max_m_s
     limits[N_STATES] = np.tan(s.tilt_max_rad)
     limits[N_STATES + 1] = s.descent_accel_max_m_s2

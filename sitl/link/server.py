@@ -22,13 +22,30 @@ from sitl.autopilot.parameter_table import ParameterTable
 from sitl.contract.faults import FaultLog
 from sitl.contract.fields import param_int
 from sitl.contract.geodesy import Home
-from sitl.contract.layout import R_ACC, R_POS, R_VEL, R_YAW
+from sitl.contract.layout import (
+    PITCH,
+    PITCH_RATE,
+    R_ACC,
+    R_POS,
+    R_VEL,
+    R_YAW,
+    ROLL,
+    ROLL_RATE,
+    VX,
+    VY,
+    VZ,
+    YAW,
+    YAW_RATE,
+    X,
+    Y,
+    Z,
+)
 from sitl.contract.mission_items import MAX_SPEED_M_S
+from sitl.contract.status_bits import SATURATED
 from sitl.link.mission_protocol import MissionService
 from sitl.link.param_protocol import ParamService
 from sitl.link.signing import SigningPolicy
 from sitl.link.udp import UdpLink
-from sitl.model.actuators import SATURATED
 
 log = logging.getLogger("bicopter-sitl")
 MAV_TYPE_QUADROTOR = 2
@@ -395,23 +412,26 @@ class VehicleServer:
             health = SENSORS_HEALTH_OK & ~PREARM_CHECK if ap.prearm_failure() else SENSORS_HEALTH_OK
             return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, 12600, -1, 100,
                                                       0, 0, 0, 0, 0, 0)
-        lat, lon, alt = self.home.to_global(est[0], est[2], est[4])
+        lat, lon, alt = self.home.to_global(est[X], est[Y], est[Z])
         if name == "GPS_RAW_INT":
-            speed = math.hypot(est[1], est[3])
+            speed = math.hypot(est[VX], est[VY])
             return mavlink.MAVLink_gps_raw_int_message(int(ap.t_s * 1e6), 3, round(lat * 1e7), round(lon * 1e7),
                                                        round(alt * 1000), 80, 120, round(speed * 100), 65535, 12)
         if name == "GLOBAL_POSITION_INT":
-            heading = round(math.degrees(est[10]) % 360 * 100)
+            heading = round(math.degrees(est[YAW]) % 360 * 100)
             return mavlink.MAVLink_global_position_int_message(
-                boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), round(-est[4] * 1000),
-                round(est[1] * 100), round(est[3] * 100), round(est[5] * 100), heading)
+                boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), round(-est[Z] * 1000),
+                round(est[VX] * 100), round(est[VY] * 100), round(est[VZ] * 100), heading)
         if name == "LOCAL_POSITION_NED":
-            return mavlink.MAVLink_local_position_ned_message(boot_ms, est[0], est[2], est[4], est[1], est[3], est[5])
+            return mavlink.MAVLink_local_position_ned_message(boot_ms, est[X], est[Y], est[Z], est[VX], est[VY],
+                                                              est[VZ])
         if name == "ATTITUDE":
-            return mavlink.MAVLink_attitude_message(boot_ms, est[6], est[8], est[10], est[7], est[9], est[11])
+            return mavlink.MAVLink_attitude_message(boot_ms, est[ROLL], est[PITCH], est[YAW], est[ROLL_RATE],
+                                                    est[PITCH_RATE], est[YAW_RATE])
         if name == "ATTITUDE_QUATERNION":
-            return mavlink.MAVLink_attitude_quaternion_message(boot_ms, *euler_to_quaternion(est[6], est[8], est[10]),
-                                                               est[7], est[9], est[11])
+            return mavlink.MAVLink_attitude_quaternion_message(boot_ms,
+                                                               *euler_to_quaternion(est[ROLL], est[PITCH], est[YAW]),
+                                                               est[ROLL_RATE], est[PITCH_RATE], est[YAW_RATE])
         if name == "EXTENDED_SYS_STATE":
             return mavlink.MAVLink_extended_sys_state_message(0, int(ap.landed_state))
         if name == "HOME_POSITION":
@@ -419,9 +439,10 @@ class VehicleServer:
                 round(self.home.latitude_deg * 1e7), round(self.home.longitude_deg * 1e7),
                 round(self.home.altitude_amsl_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
         if name == "VFR_HUD":
-            return mavlink.MAVLink_vfr_hud_message(math.hypot(est[1], est[3]), math.hypot(est[1], est[3]),
-                                                   round(math.degrees(est[10]) % 360),
-                                                   min(100, round(100 * v.u_applied[0] / v.thrust_max_n)), alt, -est[5])
+            return mavlink.MAVLink_vfr_hud_message(math.hypot(est[VX], est[VY]), math.hypot(est[VX], est[VY]),
+                                                   round(math.degrees(est[YAW]) % 360),
+                                                   min(100, round(100 * v.u_applied[0] / v.thrust_max_n)), alt,
+                                                   -est[VZ])
         if name == "SYSTEM_TIME":
             return mavlink.MAVLink_system_time_message(int(time.time() * 1e6), boot_ms)
         if name == "POSITION_TARGET_LOCAL_NED":
@@ -430,18 +451,18 @@ class VehicleServer:
                 boot_ms, mavlink.MAV_FRAME_LOCAL_NED, 0x0800, *flat[R_POS:R_POS + 3], *flat[R_VEL:R_VEL + 3],
                 *flat[R_ACC:R_ACC + 3], flat[R_YAW], 0.0)
         if name == "SIM_STATE":
-            q = euler_to_quaternion(x[6], x[8], x[10])
-            t_lat, t_lon, t_alt = self.home.to_global(x[0], x[2], x[4])
+            q = euler_to_quaternion(x[ROLL], x[PITCH], x[YAW])
+            t_lat, t_lon, t_alt = self.home.to_global(x[X], x[Y], x[Z])
             return mavlink.MAVLink_sim_state_message(
-                *q, x[6], x[8], x[10], 0.0, 0.0, 9.81, x[7], x[9], x[11], t_lat, t_lon, t_alt, 0.0, 0.0,
-                x[1], x[3], x[5], round(t_lat * 1e7), round(t_lon * 1e7))
+                *q, x[ROLL], x[PITCH], x[YAW], 0.0, 0.0, 9.81, x[ROLL_RATE], x[PITCH_RATE], x[YAW_RATE], t_lat, t_lon,
+                t_alt, 0.0, 0.0, x[VX], x[VY], x[VZ], round(t_lat * 1e7), round(t_lon * 1e7))
         if name == "MISSION_CURRENT":
             return self.missions.current_message()
         if name == "ODOMETRY":
             return mavlink.MAVLink_odometry_message(
-                int(ap.t_s * 1e6), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, x[0], x[2], x[4],
-                euler_to_quaternion(x[6], x[8], x[10]), x[1], x[3], x[5], x[7], x[9], x[11], UNKNOWN_COVARIANCE,
-                UNKNOWN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+                int(ap.t_s * 1e6), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, x[X], x[Y], x[Z],
+                euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[VX], x[VY], x[VZ], x[ROLL_RATE], x[PITCH_RATE],
+                x[YAW_RATE], UNKNOWN_COVARIANCE, UNKNOWN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
         if name == "ACTUATOR_OUTPUT_STATUS":
             outputs = [*v.u_applied, *v.u_commanded, float(v.status & SATURATED)] + [0.0] * 23
             return mavlink.MAVLink_actuator_output_status_message(int(ap.t_s * 1e6), ACTUATOR_CHANNELS, outputs)

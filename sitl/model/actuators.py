@@ -16,13 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.contract.status_bits import SAT_ROTOR_SPEED, SAT_TILT_ANGLE, SAT_TILT_RATE
 from sitl.jit import kernel
 from sitl.model.dynamics import P_CT, P_THRUST_MAX, P_THRUST_MIN, P_TILT_MAX, P_TILT_RATE
-
-SAT_ROTOR_SPEED = 4
-SAT_TILT_ANGLE = 8
-SAT_TILT_RATE = 16
-SATURATED = SAT_ROTOR_SPEED | SAT_TILT_ANGLE | SAT_TILT_RATE
 
 
 @kernel

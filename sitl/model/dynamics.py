@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.jit import kernel
 from sitl.model.config import ActuatorLimits, NoiseParams, VehicleParams
 from sitl.model.frames import N_STATES, PITCH, ROLL, VX, VY, VZ, YAW, Z
@@ -41,9 +42,6 @@ DIVERGED_SPEED_M_S = 1.0e5
 DIVERGED_ANGLE_RAD = 1.0e4
 DIVERGED_RATE_RAD_S = 1.0e6
 
-# Contact outcome flags (bit mask), also used in the closed-loop flags.
-FLAG_LANDED = 1
-FLAG_CRASHED = 2
 
 
 def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams) -> np.ndarray:

@@ -12,13 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl.contract.status_bits import FLAG_CRASHED, SATURATED
 from sitl.control.controller import ControllerDesign, design
-from sitl.model.actuators import SATURATED
 from sitl.model.config import Payload, SimConfig, with_payload
-from sitl.model.dynamics import FLAG_CRASHED, PLANT_ROW_SIZE, plant_row
+from sitl.model.dynamics import PLANT_ROW_SIZE, plant_row
 from sitl.model.frames import N_INPUTS, N_STATES
 from sitl.model.sensors import rng_states
-from sitl.sim.tick import run_kernel
+from sitl.sim.tick import BatchTotals, Recording, run_kernel
 
 
 @dataclass(frozen=True)
@@ -156,31 +156,22 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     steady_from = period if steady_from_s is None else steady_from_s
     steady_tick = min(n_ticks - 1, max(0, round(steady_from / dt)))
     n_rec = 0 if record_every == 0 else -(-n_ticks // record_every)
-    rec_x = np.zeros((n, n_rec, N_STATES))
-    rec_xh = np.zeros((n, n_rec, N_STATES))
-    rec_xr = np.zeros((n_rec, N_STATES))
-    rec_uc = np.zeros((n, n_rec, N_INPUTS))
-    rec_ua = np.zeros((n, n_rec, N_INPUTS))
-    rec_flags = np.zeros((n, n_rec), dtype=np.int64)
-    sq_all = np.zeros((n, 3))
-    sq_steady = np.zeros((n, 3))
-    final_x = np.zeros((n, N_STATES))
-    final_status = np.zeros(n, dtype=np.int64)
-    sat_ticks = np.zeros(n, dtype=np.int64)
-    crash_tick = np.zeros(n, dtype=np.int64)
-    K, est_index, est_value, cflags, cscal = ctrl.loop_arrays()
-    run_kernel(plants, K, est_index, est_value, cflags, cscal, refs, config.timing.substeps,
-               config.timing.physics_dt_s, x0, rng_states(seed_list), record_every, steady_tick,
-               rec_x, rec_xh, rec_xr, rec_uc, rec_ua, rec_flags, sq_all, sq_steady, final_x, final_status,
-               sat_ticks, crash_tick)
-    crashed = (final_status & FLAG_CRASHED) != 0
+    record = Recording(record_every, np.zeros((n, n_rec, N_STATES)), np.zeros((n, n_rec, N_STATES)),
+                       np.zeros((n_rec, N_STATES)), np.zeros((n, n_rec, N_INPUTS)), np.zeros((n, n_rec, N_INPUTS)),
+                       np.zeros((n, n_rec), dtype=np.int64))
+    totals = BatchTotals(steady_tick, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, N_STATES)),
+                         np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64))
+    run_kernel(plants, config.timing.substeps, config.timing.physics_dt_s, ctrl.gains(), refs, x0,
+               rng_states(seed_list), record, totals)
+    crashed = (totals.final_status & FLAG_CRASHED) != 0
     return BatchResult(
         t_s=t[::record_every] if record_every else np.zeros(0),
-        truth=rec_x, estimate=rec_xh, reference=rec_xr, u_commanded=rec_uc, u_applied=rec_ua, flags=rec_flags,
-        rmse_m=np.sqrt(sq_all / n_ticks), steady_rmse_m=np.sqrt(sq_steady / (n_ticks - steady_tick)),
-        steady_from_s=steady_tick * dt, final_state=final_x, crashed=crashed,
-        crash_time_s=np.where(crash_tick >= 0, crash_tick * dt, np.nan),
-        saturated_fraction=sat_ticks / n_ticks, design=ctrl,
+        truth=record.x, estimate=record.estimate, reference=record.reference, u_commanded=record.u_commanded,
+        u_applied=record.u_applied, flags=record.flags,
+        rmse_m=np.sqrt(totals.sq_all / n_ticks), steady_rmse_m=np.sqrt(totals.sq_steady / (n_ticks - steady_tick)),
+        steady_from_s=steady_tick * dt, final_state=totals.final_x, crashed=crashed,
+        crash_time_s=np.where(totals.crash_tick >= 0, totals.crash_tick * dt, np.nan),
+        saturated_fraction=totals.saturated_ticks / n_ticks, design=ctrl,
     )
 
 

@@ -9,13 +9,23 @@ Every piece it calls lives in its own module (dynamics, actuators, sensors, esti
 this is the only place they are wired together. :func:`run_kernel` repeats it over a reference
 trajectory for N vehicles in parallel (one thread per vehicle chunk, one noise stream per vehicle), so a
 batch and N single runs give the same numbers bit for bit.
+
+The kernels take a few named structures (NamedTuples, which numba passes as tuples of references: the
+arrays in them are updated in place): :class:`Plant` (the physics of one vehicle),
+:class:`~sitl.control.controller.Gains` (the controller), :class:`VehicleState` (what carries over from
+tick to tick), :class:`Noise` (its random stream) and :class:`TickOutputs` (what a tick reports);
+:func:`run_kernel` adds :class:`Recording` and :class:`BatchTotals`.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import prange
 
+from sitl.contract.layout import N_INPUTS, N_STATES, YAW, Z
+from sitl.contract.status_bits import FLAG_COMMAND_FAULT, FLAG_CRASHED, FLAG_LANDED, SATURATED
 from sitl.control.controller import (
     CF_DEVIATION,
     CF_ESTIMATOR,
@@ -23,6 +33,7 @@ from sitl.control.controller import (
     CF_INTEGRAL,
     CF_LIMITS,
     R_ACC,
+    Gains,
     control_law,
     integrate,
     reference_state,
@@ -30,21 +41,103 @@ from sitl.control.controller import (
 )
 from sitl.control.estimator import correct, predict
 from sitl.jit import kernel
-from sitl.model.actuators import SATURATED, allocate
-from sitl.model.dynamics import FLAG_CRASHED, FLAG_LANDED, P_PROCESS_STD, P_SENSOR_STD, rk4_step
-from sitl.model.frames import N_INPUTS, N_STATES, YAW
+from sitl.model.actuators import allocate
+from sitl.model.dynamics import P_PROCESS_STD, P_SENSOR_STD, rk4_step
 from sitl.model.sensors import fill_normal
-
-FLAG_COMMAND_FAULT = 32
-"""The control law produced a non-finite command; zero thrust was applied instead."""
 
 # Rows of the per-vehicle scratch buffer.
 B_Y, B_NOISE, B_XH, B_ERR, B_UFF, B_DIST, B_CMD, B_DU, B_FLAT, B_PREV_XR, B_PREV_ACC, B_RK4 = range(12)
-BUFFER_ROWS = B_RK4 + 5
+RK4_ROWS = 5
+BUFFER_ROWS = B_RK4 + RK4_ROWS
 HAS_PREVIOUS = 3
 """Column of the ``B_PREV_ACC`` row that says the previous reference is valid (0 after arming)."""
 JUMP_THRESHOLDS = np.array([0.01, 0.1, 0.01, 0.1, 0.01, 0.1, 0.02, 0.5, 0.02, 0.5, 0.02, 0.5])
 """A reference moving by more than this beyond its own rates in one tick has jumped (NED units)."""
+
+
+class Plant(NamedTuple):
+    """The physics of one vehicle for one control period."""
+
+    row: np.ndarray
+    """Packed parameters, limits and noise levels (:func:`sitl.model.dynamics.plant_row`)."""
+    substeps: int
+    """RK4 steps per control period."""
+    dt_s: float
+    """Length of one RK4 step [s]."""
+
+
+class VehicleState(NamedTuple):
+    """What one vehicle carries from tick to tick (every array updated in place)."""
+
+    x: np.ndarray
+    """(12,) true state, NED."""
+    xp: np.ndarray
+    """(12,) the estimator's prediction for the next tick."""
+    zi: np.ndarray
+    """(3,) position integrals."""
+    tilt: np.ndarray
+    """(2,) tilt angles applied last tick [rad] (the servos' rate limit starts from them)."""
+    buf: np.ndarray
+    """(BUFFER_ROWS, 12) scratch (:func:`new_buffer`)."""
+
+
+class Noise(NamedTuple):
+    """A vehicle's random stream."""
+
+    states: np.ndarray
+    """Generator states of every vehicle (:func:`sitl.model.sensors.rng_states`)."""
+    index: int
+    """This vehicle's row in them."""
+
+
+class TickOutputs(NamedTuple):
+    """What one tick reports (written in place)."""
+
+    estimate: np.ndarray
+    """(12,) the estimate the control law used."""
+    reference: np.ndarray
+    """(12,) the reference state."""
+    u_commanded: np.ndarray
+    """(4,) the control law's input [N]."""
+    u_applied: np.ndarray
+    """(4,) what the actuators gave [N]."""
+
+
+class Recording(NamedTuple):
+    """What :func:`run_kernel` records of every ``every``-th tick (``every`` 0: nothing)."""
+
+    every: int
+    x: np.ndarray
+    """(N, R, 12) truth."""
+    estimate: np.ndarray
+    """(N, R, 12)"""
+    reference: np.ndarray
+    """(R, 12), of vehicle 0 (all fly the same reference)."""
+    u_commanded: np.ndarray
+    """(N, R, 4)"""
+    u_applied: np.ndarray
+    """(N, R, 4)"""
+    flags: np.ndarray
+    """(N, R) status bits."""
+
+
+class BatchTotals(NamedTuple):
+    """What :func:`run_kernel` sums and keeps per vehicle."""
+
+    steady_from: int
+    """First tick of the steady-state window."""
+    sq_all: np.ndarray
+    """(N, 3) sums of squared position errors (truth minus reference) over all ticks."""
+    sq_steady: np.ndarray
+    """(N, 3) the same from ``steady_from`` on."""
+    final_x: np.ndarray
+    """(N, 12)"""
+    final_status: np.ndarray
+    """(N,)"""
+    saturated_ticks: np.ndarray
+    """(N,)"""
+    crash_tick: np.ndarray
+    """(N,) first tick with the crash bit, -1 if none."""
 
 
 def new_buffer() -> np.ndarray:
@@ -52,53 +145,60 @@ def new_buffer() -> np.ndarray:
     return np.zeros((BUFFER_ROWS, N_STATES))
 
 
+def new_state(x0: np.ndarray | None = None) -> VehicleState:
+    """A vehicle at ``x0`` (default: at rest at the origin) with a fresh estimator and scratch."""
+    x = np.zeros(N_STATES) if x0 is None else np.array(x0, dtype=float)
+    return VehicleState(x, np.zeros(N_STATES), np.zeros(3), np.zeros(2), new_buffer())
+
+
+def new_outputs() -> TickOutputs:
+    return TickOutputs(np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS))
+
+
 @kernel
-def closed_loop_step(p, K, est_index, est_value, cflags, cscal, ref, substeps, dt_phys,
-                     x, xp, zi, tilt, rng, rng_index, status, buf, xh_abs, xr, u_cmd, u_app):
+def closed_loop_step(plant, gains, ref, state, noise, status, out):
     """Advance one vehicle by one control period; return its new status flags.
 
     Parameters
     ----------
-    p : plant row (:func:`sitl.model.dynamics.plant_row`)
-    K, est_index, est_value, cflags, cscal : controller arrays (:meth:`ControllerDesign.loop_arrays`)
+    plant : Plant
+    gains : Gains (:meth:`sitl.control.controller.ControllerDesign.gains`)
     ref : (14,) flat reference at this tick (:data:`sitl.contract.layout.REF_SIZE` layout)
-    substeps, dt_phys : physics steps per control period and their length [s]
-    x : (12,) true state, advanced in place
-    xp, zi, tilt : estimator prediction (12,), position integrals (3,), applied tilt angles (2,); in place
-    rng, rng_index : generator states and this vehicle's index in them
+    state : VehicleState, advanced in place
+    noise : Noise
     status : flags returned by the previous call (landed, crashed)
-    buf : scratch (:func:`new_buffer`)
-    xh_abs, xr, u_cmd, u_app : outputs: estimate used by the control law, reference state, commanded
-        and applied inputs
+    out : TickOutputs, written
 
     Returns
     -------
     int
-        Bit mask: ``FLAG_LANDED``, ``FLAG_CRASHED``, ``FLAG_COMMAND_FAULT``, ``SAT_*``.
+        Bit mask of :mod:`sitl.contract.status_bits`.
     """
-    flags = autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, tilt, rng, rng_index,
-                           status, buf, xh_abs, xr, u_cmd, u_app)
+    flags = autopilot_step(plant.row, gains, ref, state, noise, status, out)
     if flags & FLAG_CRASHED:
         return flags
-    dist, work = buf[B_DIST], buf[B_RK4:]
-    fill_normal(rng, rng_index, p[P_PROCESS_STD:P_PROCESS_STD + N_STATES], dist)
+    dist, work = state.buf[B_DIST], state.buf[B_RK4:]
+    fill_normal(noise.states, noise.index, plant.row[P_PROCESS_STD:P_PROCESS_STD + N_STATES], dist)
     contact = 0
-    for _ in range(substeps):
-        contact = rk4_step(x, u_app, dist, p, dt_phys, work)
+    for _ in range(plant.substeps):
+        contact = rk4_step(state.x, out.u_applied, dist, plant.row, plant.dt_s, work)
         if contact & FLAG_CRASHED:
             break
     return flags | contact
 
 
 @kernel
-def autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, tilt, rng, rng_index, status,
-                   buf, xh_abs, xr, u_cmd, u_app):
+def autopilot_step(p, gains, ref, state, noise, status, out):
     """The vehicle's side of one control period: sensors, estimator, control law, actuator limits.
 
-    Arguments as :func:`closed_loop_step`; the true state ``x`` is only read (by the sensors). Returns
-    the status bits of the command (command fault, saturation) or ``status`` unchanged if crashed.
+    ``p`` is the plant row (the sensors' noise levels and the actuators' limits); the other arguments as
+    :func:`closed_loop_step`. The true state is only read (by the sensors). Returns the status bits of
+    the command (command fault, saturation), or ``status`` unchanged if crashed.
     """
-    y, noise, xh, err = buf[B_Y], buf[B_NOISE], buf[B_XH], buf[B_ERR]
+    x, xp, zi, tilt, buf = state.x, state.xp, state.zi, state.tilt, state.buf
+    xh_abs, xr, u_cmd, u_app = out.estimate, out.reference, out.u_commanded, out.u_applied
+    cflags, cscal = gains.flags, gains.scalars
+    y, noise_row, xh, err = buf[B_Y], buf[B_NOISE], buf[B_XH], buf[B_ERR]
     uff, cmd, du = buf[B_UFF], buf[B_CMD], buf[B_DU, :N_INPUTS]
     flat = buf[B_FLAT, :5]
     m, g, dt = cscal[0], cscal[1], cscal[2]
@@ -111,9 +211,9 @@ def autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, ti
             u_app[i] = 0.0
         return status
 
-    fill_normal(rng, rng_index, p[P_SENSOR_STD:P_SENSOR_STD + N_STATES], noise)
+    fill_normal(noise.states, noise.index, p[P_SENSOR_STD:P_SENSOR_STD + N_STATES], noise_row)
     for i in range(N_STATES):
-        y[i] = x[i] + noise[i]
+        y[i] = x[i] + noise_row[i]
 
     deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
     if deviation:
@@ -123,14 +223,14 @@ def autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, ti
         if buf[B_PREV_ACC, HAS_PREVIOUS] > 0.0:
             shift_for_reference_jump(xp, xr, buf[B_PREV_XR], buf[B_PREV_ACC], cscal[2])
     if cflags[CF_ESTIMATOR]:
-        correct(est_index, est_value, cflags[CF_ESTIMATOR_ENDS:], xp, y, xh)
+        correct(gains.est_index, gains.est_value, cflags[CF_ESTIMATOR_ENDS:], xp, y, xh)
         for i in range(N_STATES):
             xh_abs[i] = xh[i] + xr[i] if deviation else xh[i]
     else:
         for i in range(N_STATES):
             xh_abs[i] = y[i]
 
-    control_law(K, cflags, m, g, cscal[3:], ref, xh_abs, xr, uff, zi, err, flat, u_cmd)
+    control_law(gains.K, cflags, m, g, cscal[3:], ref, xh_abs, xr, uff, zi, err, flat, u_cmd)
     flags = 0
     for i in range(N_INPUTS):
         if not np.isfinite(u_cmd[i]):
@@ -150,7 +250,7 @@ def autopilot_step(p, K, est_index, est_value, cflags, cscal, ref, x, xp, zi, ti
     if cflags[CF_ESTIMATOR]:
         for i in range(N_INPUTS):
             du[i] = u_app[i] - uff[i] if deviation else u_app[i]
-        predict(est_index, est_value, cflags[CF_ESTIMATOR_ENDS:], xh, du, y, xp)
+        predict(gains.est_index, gains.est_value, cflags[CF_ESTIMATOR_ENDS:], xh, du, y, xp)
         if deviation:
             for i in range(N_STATES):
                 buf[B_PREV_XR, i] = xr[i]
@@ -189,33 +289,36 @@ def shift_for_reference_jump(xp, xr, previous, previous_acc, dt):
 
 
 @kernel(parallel=True)
-def run_kernel(plants, K, est_index, est_value, cflags, cscal, refs, substeps, dt_phys, x0, rng,
-               record_every, steady_from, rec_x, rec_xh, rec_xr, rec_u_cmd, rec_u_app, rec_flags,
-               sq_all, sq_steady, final_x, final_status, saturated_ticks, crash_tick):
-    """Fly N vehicles along ``refs`` (T, 14); record every ``record_every``-th tick; sum squared errors.
+def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, record, totals):
+    """Fly N vehicles (``plants`` (N, P) rows) along ``refs`` (T, 14) from ``x0`` (N, 12).
 
-    ``sq_all`` / ``sq_steady`` (N, 3) receive the sums of squared position errors (truth minus
-    reference) over all ticks and over ticks >= ``steady_from``.
+    ``gains`` is shared, ``rng`` holds one stream per vehicle; ``record`` (:class:`Recording`) receives
+    every ``record.every``-th tick and ``totals`` (:class:`BatchTotals`) the sums and final values.
     """
     n_vehicles = plants.shape[0]
     n_ticks = refs.shape[0]
+    # Taken out by attribute before the parallel loop. With numba 0.68, inside prange a write into an
+    # array reached through a tuple argument lands in a copy, and so does one into an array taken out
+    # by unpacking the whole tuple (``a, b = t``); ``t.a`` outside the loop is sound
+    # (test_every_output_of_the_batch_kernel_is_written).
+    every, steady_from = record.every, totals.steady_from
+    rec_x, rec_xh, rec_xr = record.x, record.estimate, record.reference
+    rec_uc, rec_ua, rec_flags = record.u_commanded, record.u_applied, record.flags
+    sq_all, sq_steady, final_x = totals.sq_all, totals.sq_steady, totals.final_x
+    final_status, saturated_ticks, crash_tick = totals.final_status, totals.saturated_ticks, totals.crash_tick
+    K, est_index, est_value, cflags, cscal = gains.K, gains.est_index, gains.est_value, gains.flags, gains.scalars
     for v in prange(n_vehicles):
         # Private copies of what every vehicle reads: views of shared arrays update their reference
         # counts atomically on every tick, and threads contending for them halve the throughput.
-        p = plants[v].copy()
+        plant = Plant(plants[v].copy(), substeps, dt_phys)
         my_refs = refs.copy()
-        my_K, my_index, my_value = K.copy(), est_index.copy(), est_value.copy()
-        my_flags, my_scal = cflags.copy(), cscal.copy()
-        x = x0[v].copy()
-        xp = np.zeros(N_STATES)
-        zi = np.zeros(3)
-        tilt = np.zeros(2)
-        buf = np.zeros((BUFFER_ROWS, N_STATES))
-        xh_abs = np.zeros(N_STATES)
-        xr = np.zeros(N_STATES)
-        u_cmd = np.zeros(N_INPUTS)
-        u_app = np.zeros(N_INPUTS)
-        status = FLAG_LANDED if x[4] >= 0.0 else 0
+        my_gains = Gains(K.copy(), est_index.copy(), est_value.copy(), cflags.copy(), cscal.copy())
+        state = VehicleState(x0[v].copy(), np.zeros(N_STATES), np.zeros(3), np.zeros(2),
+                             np.zeros((BUFFER_ROWS, N_STATES)))
+        out = TickOutputs(np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS))
+        noise = Noise(rng, v)
+        x = state.x
+        status = FLAG_LANDED if x[Z] >= 0.0 else 0
         crash_tick[v] = -1
         saturated_ticks[v] = 0
         for k in range(n_ticks):
@@ -225,22 +328,20 @@ def run_kernel(plants, K, est_index, est_value, cflags, cscal, refs, substeps, d
                 sq_all[v, a] += e * e
                 if k >= steady_from:
                     sq_steady[v, a] += e * e
-            if record_every > 0 and k % record_every == 0:
-                r = k // record_every
-                rec_x[v, r] = x
-            status = closed_loop_step(p, my_K, my_index, my_value, my_flags, my_scal, ref, substeps, dt_phys,
-                                      x, xp, zi, tilt, rng, v, status, buf, xh_abs, xr, u_cmd, u_app)
+            if every > 0 and k % every == 0:
+                rec_x[v, k // every] = x
+            status = closed_loop_step(plant, my_gains, ref, state, noise, status, out)
             if status & SATURATED:
                 saturated_ticks[v] += 1
             if status & FLAG_CRASHED and crash_tick[v] < 0:
                 crash_tick[v] = k
-            if record_every > 0 and k % record_every == 0:
-                r = k // record_every
-                rec_xh[v, r] = xh_abs
-                rec_u_cmd[v, r] = u_cmd
-                rec_u_app[v, r] = u_app
+            if every > 0 and k % every == 0:
+                r = k // every
+                rec_xh[v, r] = out.estimate
+                rec_uc[v, r] = out.u_commanded
+                rec_ua[v, r] = out.u_applied
                 rec_flags[v, r] = status
                 if v == 0:
-                    rec_xr[r] = xr
+                    rec_xr[r] = out.reference
         final_x[v] = x
         final_status[v] = status

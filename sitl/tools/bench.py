@@ -29,14 +29,16 @@ import control
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from sitl.contract.layout import POSITION
+from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.control.controller import design
 from sitl.control.trajectories import Circle
 from sitl.model.config import SimConfig, load_config
-from sitl.model.dynamics import FLAG_CRASHED, P_PROCESS_STD, ground_contact, plant_row, state_derivative
+from sitl.model.dynamics import P_PROCESS_STD, ground_contact, plant_row, state_derivative
 from sitl.model.frames import N_INPUTS, N_STATES
 from sitl.model.sensors import fill_normal, rng_states
 from sitl.sim import offline as sim
-from sitl.sim.tick import autopilot_step, new_buffer
+from sitl.sim.tick import Noise, autopilot_step, new_outputs, new_state
 
 
 @dataclass(frozen=True)
@@ -68,7 +70,7 @@ def peak_rss_mb() -> float:
 
 def _rmse_3d(truth: np.ndarray, reference_positions: np.ndarray) -> float:
     """3D position RMSE of NED states ``truth`` (T, 12) against positions (T, 3)."""
-    error = truth[:, [0, 2, 4]] - reference_positions
+    error = truth[:, list(POSITION)] - reference_positions
     return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
 
 
@@ -78,30 +80,25 @@ def peer_run(config: SimConfig, duration_s: float,
 
     Ground contact is applied after each period as in our loop; a crash stops the run.
     """
-    ctrl = design(config)
-    K, est_index, est_value, cflags, cscal = ctrl.loop_arrays()
+    gains = design(config).gains()
     p = plant_row(config.plant, config.actuators, config.noise)
     dt = config.timing.control_dt_s
     n_ticks = max(1, round(duration_s / dt))
     refs = Circle().sample(np.arange(n_ticks) * dt)
-    x = np.zeros(N_STATES)
-    xp, zi, tilt = np.zeros(N_STATES), np.zeros(3), np.zeros(2)
-    rng = rng_states([config.noise.seed])
-    buf = new_buffer()
-    xh, xr, u_cmd, u_app = np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS)
+    state, out = new_state(), new_outputs()
+    noise = Noise(rng_states([config.noise.seed]), 0)
     disturbance = np.zeros(N_STATES)
     process_std = p[P_PROCESS_STD:P_PROCESS_STD + N_STATES].copy()
-    status = 1
+    status = FLAG_LANDED
     truth = np.zeros((n_ticks, N_STATES))
     for k in range(n_ticks):
-        truth[k] = x
-        flags = autopilot_step(p, K, est_index, est_value, cflags, cscal, refs[k], x, xp, zi, tilt, rng, 0,
-                               status, buf, xh, xr, u_cmd, u_app)
+        truth[k] = state.x
+        flags = autopilot_step(p, gains, refs[k], state, noise, status, out)
         if flags & FLAG_CRASHED:
             break
-        fill_normal(rng, 0, process_std, disturbance)
-        x = integrate(x, u_app.copy(), disturbance.copy(), k * dt, dt)
-        status = flags | ground_contact(x, u_app, p)
+        fill_normal(noise.states, 0, process_std, disturbance)
+        state.x[:] = integrate(state.x.copy(), out.u_applied.copy(), disturbance.copy(), k * dt, dt)
+        status = flags | ground_contact(state.x, out.u_applied, p)
     return _rmse_3d(truth, refs[:, :3])
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 import control
 import numpy as np
 
+from sitl.contract.layout import Z
 from sitl.contract.paper_values import PAPER_ALTITUDE, PAPER_TRACKING  # noqa: F401 - re-read by the report
 from sitl.control.controller import ControllerDesign, design
 from sitl.control.trajectories import AltitudeStep, Circle, FigureEight
@@ -124,7 +125,7 @@ def altitude_table(reading: AltitudeReading, duration_s: float = ALTITUDE_DURATI
                               reference=reading.reference)
         record = max(1, round(reading.rate_hz / 1000.0))
         result = sim.run(config, reading.trajectory(), duration_s, record_every=record)
-        altitude = -result.truth[:, 4]
+        altitude = -result.truth[:, Z]
         row = {"q_variant": q, **step_characteristics(result.t_s, altitude, 2.0), "crashed": result.crashed}
         row["paper"] = dict(zip(STEP_KEYS, PAPER_ALTITUDE[q], strict=True))
         table.rows.append(row)

@@ -13,6 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from sitl.contract.layout import X, Y, Z
 from sitl.sim.offline import RunResult  # noqa: E402
 
 COLOURS = {"reference": "black", "lqr": "tab:blue", "lqg": "tab:red"}
@@ -54,9 +55,9 @@ def tracking_figures(runs: dict[str, RunResult], stem: Path, title: str) -> list
 
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    ax.plot(ref[:, 0], ref[:, 2], -ref[:, 4], color=COLOURS["reference"], linestyle="--", label="reference")
+    ax.plot(ref[:, X], ref[:, Y], -ref[:, Z], color=COLOURS["reference"], linestyle="--", label="reference")
     for name, run in runs.items():
-        ax.plot(run.truth[:, 0], run.truth[:, 2], -run.truth[:, 4], color=COLOURS[name], label=name.upper())
+        ax.plot(run.truth[:, X], run.truth[:, Y], -run.truth[:, Z], color=COLOURS[name], label=name.upper())
     ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="altitude [m]", title=f"{title} (3D)")
     ax.legend()
     fig.tight_layout()
