@@ -73,7 +73,7 @@ class Vehicle:
         self.reference = np.zeros(N_STATES)
         self.u_commanded = np.zeros(N_INPUTS)
         self.u_applied = np.zeros(N_INPUTS)
-        self._noise = Noise(self._rng, 0)
+        self._bind()
         self._zero_u = np.zeros(N_INPUTS)
         self._zero_disturbance = np.zeros(N_STATES)
         self.status = FLAG_LANDED
@@ -92,10 +92,19 @@ class Vehicle:
         """
         scratch = Vehicle.__new__(Vehicle)
         scratch.__dict__ = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
-        scratch._noise = Noise(scratch._rng, 0)
+        scratch._bind()
         scratch.step(np.zeros(REF_SIZE))
         scratch.arm(np.zeros(REF_SIZE))
         scratch.step(np.zeros(REF_SIZE))
+
+    def _bind(self) -> None:
+        """The kernel's structures over this vehicle's own arrays, built once (a NamedTuple costs a
+        microsecond to make, a fifth of a tick) and again whenever one of their arrays is replaced."""
+        timing = self.config.timing
+        self._plant_t = Plant(self._plant, timing.substeps, timing.physics_dt_s)
+        self._state_t = VehicleState(self.x, self._xp, self._zi, self._tilt, self._buf)
+        self._out_t = TickOutputs(self.estimate, self.reference, self.u_commanded, self.u_applied)
+        self._noise = Noise(self._rng, 0)
 
     @property
     def dt_s(self) -> float:
@@ -192,17 +201,14 @@ class Vehicle:
         vehicle = with_payload(self.config.vehicle, payload, include_mass)
         self._plant = plant_row(vehicle, self.config.actuators, self.config.noise)
         self.payload = payload
+        self._bind()
 
     def step(self, reference: np.ndarray) -> int:
         """Advance one control period towards the flat ``reference`` (14,); return the status flags."""
         substeps, dt_phys = self.config.timing.substeps, self.config.timing.physics_dt_s
         if self.armed and not self.crashed:
-            # The structures are rebuilt each tick (a few tuples, no arrays): every array in them is the
-            # vehicle's own, which warm_up's scratch copies and set_payload's new plant row replace.
-            self.status = closed_loop_step(
-                Plant(self._plant, substeps, dt_phys), self._gains, np.asarray(reference, float),
-                VehicleState(self.x, self._xp, self._zi, self._tilt, self._buf), self._noise, self.status,
-                TickOutputs(self.estimate, self.reference, self.u_commanded, self.u_applied))
+            self.status = closed_loop_step(self._plant_t, self._gains, np.asarray(reference, float),
+                                           self._state_t, self._noise, self.status, self._out_t)
             if self._estimate_is_sane():
                 self._last_good[:] = self.estimate
             else:
