@@ -28,13 +28,14 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.contract import offboard
 from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import MissionItem, item_from_message
+from sitl.contract.wire import RESTART_JUMP_S
 
 from .session import mode_name
 from .tlog import TlogError, read_tlog
 
-RESTART_JUMP_S = 5.0
 AFTER_S = 1e-6
 TRUTH_ESTIMATOR = mavlink.MAV_ESTIMATOR_TYPE_MOCAP
 
@@ -175,7 +176,8 @@ def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
         kind = msg.get_type()
         from_vehicle = msg.get_srcSystem() == sysid and msg.get_srcComponent() == 1
         if not from_vehicle:
-            if kind == "SET_POSITION_TARGET_LOCAL_NED" and msg.target_system == sysid and not msg.type_mask & 0x7:
+            if (kind == "SET_POSITION_TARGET_LOCAL_NED" and msg.target_system == sysid
+                    and not msg.type_mask & offboard.POSITION_IGNORED):
                 rows["setpoints"].append((boot, msg.time_boot_ms / 1000.0, msg.x, msg.y, msg.z))
             elif kind == "MISSION_COUNT" and msg.mission_type == 0:
                 mission_count, items = msg.count, {}

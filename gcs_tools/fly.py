@@ -27,6 +27,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.contract import offboard
 from sitl.contract.layout import R_ACC, R_POS, R_VEL
 from sitl.contract.mission_items import item_target
 from sitl.contract.modes import LandedState, Mode
@@ -44,9 +45,6 @@ SETTLE_S = 1.5
 HOLD_END_S = 1.5
 TICK_LEAD_S = 0.004
 PROGRESS_PERIOD_S = 2.0
-MASK_YAW_RATE = 0x800
-MASK_NO_VELOCITY = 0x38
-MASK_NO_ACCELERATION = 0x1C0
 
 
 @dataclass
@@ -239,12 +237,12 @@ class Flight:
 
     def send_setpoint(self, sp: Setpoint) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: position, and velocity and acceleration where the plan has them."""
-        mask = MASK_YAW_RATE
+        mask = offboard.YAW_RATE_IGNORED
         velocity, acceleration = sp.velocity_m_s or (0.0, 0.0, 0.0), sp.acceleration_m_s2 or (0.0, 0.0, 0.0)
         if sp.velocity_m_s is None:
-            mask |= MASK_NO_VELOCITY
+            mask |= offboard.VELOCITY_IGNORED
         if sp.acceleration_m_s2 is None:
-            mask |= MASK_NO_ACCELERATION
+            mask |= offboard.ACCELERATION_IGNORED
         self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
             int(self.session.state.time_boot_s * 1000), self.session.state.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED,
             mask, *sp.position_m, *velocity, *acceleration, sp.yaw_rad, 0.0))

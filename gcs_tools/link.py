@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.wire import MAX_DATAGRAM, parse_address, parse_datagram
+from sitl.contract.wire import MAX_DATAGRAM, pack_frame, parse_address, parse_datagram
 
 log = logging.getLogger("bicopter-gcs")
 
@@ -158,8 +158,7 @@ class GcsLink:
         """Pack and send to the peer; False if there is none yet (udpin before the vehicle spoke)."""
         if self.peer is None:
             return False
-        frame = msg.pack(self.encoder)
-        self.encoder.seq = (self.encoder.seq + 1) % 256  # pack() leaves it to send(), which we do not use
+        frame = pack_frame(msg, self.encoder)
         try:
             self.sock.sendto(frame, self.peer)
             self.stats.sent += 1

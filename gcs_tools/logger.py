@@ -25,12 +25,12 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.contract.faults import FaultLog
+from sitl.contract.wire import RESTART_JUMP_S, pack_frame
 from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT
 
 from .link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink, log
 from .tlog import TlogWriter
 
-RESTART_JUMP_S = 5.0
 HEARTBEAT_PERIOD_S = 1.0
 
 
@@ -226,8 +226,7 @@ class Recorder:
                  f"{after_s:.1f} s); the log continues")
         text = f"logger: {source[0]}/{source[1]} restarted at t={before_s:.1f}s"
         note = mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_NOTICE, text.encode()[:50])
-        self.writer.write(note.pack(self._encoder))
-        self._encoder.seq = (self._encoder.seq + 1) % 256
+        self.writer.write(pack_frame(note, self._encoder))
 
     def run(self, stop: threading.Event) -> LogSummary:
         start = time.monotonic()

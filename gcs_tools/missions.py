@@ -27,6 +27,7 @@ import numpy as np
 
 from sitl.contract.layout import R_ACC, R_POS, R_VEL, R_YAW
 from sitl.contract.mission_items import ACCEPTED, MissionItem, validate
+from sitl.contract.offboard import position_problem
 from sitl.control.trajectories import Circle, FigureEight
 
 WPL_HEADER = "QGC WPL 110"
@@ -262,8 +263,9 @@ def load_targets_csv(text: str, name: str = "targets.csv") -> TargetsPlan:
             raise PlanError(f"{where}: values must be finite")
         if rows and values["t"] <= rows[-1]["t"]:
             raise PlanError(f"{where}: times must increase (t = {values['t']:g} after {rows[-1]['t']:g})")
-        if not -500.0 <= values["z"] <= 10.0 or abs(values["x"]) > 1000 or abs(values["y"]) > 1000:
-            raise PlanError(f"{where}: target out of range (|x|, |y| <= 1000 m, -500 <= z <= 10 m NED)")
+        if position_problem((values["x"], values["y"], values["z"])):
+            raise PlanError(f"{where}: target out of range (|x|, |y| <= 1000 m, -500 <= z <= 10 m NED), "
+                            "as the vehicle checks each setpoint")
         rows.append(values)
     if not rows:
         raise PlanError(f"{name}: no targets")

@@ -25,6 +25,7 @@ from sitl.contract.mission_items import MissionItem, item_from_message
 from sitl.contract.modes import LandedState, Mode
 from sitl.contract.param_encoding import decode_value, encode_value, param_name
 from sitl.contract.retry import RetryTimer
+from sitl.contract.wire import RESTART_JUMP_S
 
 from .link import GcsLink, log
 
@@ -143,7 +144,7 @@ class VehicleSession:
         boot_ms = getattr(msg, "time_boot_ms", None)
         if boot_ms is not None:
             t = boot_ms / 1000.0
-            if t + 5.0 < s.time_boot_s:
+            if t + RESTART_JUMP_S < s.time_boot_s:
                 s.boots += 1
                 self._heartbeat_vehicle_s = t
             s.time_boot_s = t

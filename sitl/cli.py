@@ -142,6 +142,9 @@ def sitl_parser() -> argparse.ArgumentParser:
     parser.add_argument("--signing-passphrase", metavar="P",
                         help="sign everything sent and drop unsigned, wrong-key and replayed messages "
                              "(key sha256(P), as MAVProxy's 'signing key P'); MAVSDK 4 cannot sign")
+    parser.add_argument("--summary", type=Path, metavar="FILE",
+                        help="at exit, write the run's figures (sim and wall time, speed-up, tick lateness, message "
+                             "faults) to FILE as JSON")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     return parser
@@ -186,6 +189,14 @@ def sitl_main(argv: list[str] | None = None) -> int:
     except Exception:  # noqa: BLE001 - the loop died: say why on stderr and end the process, never linger
         exit_after_loop_death(sitl)
     print("bicopter-sitl: stopped", flush=True)
+    if args.summary is not None and sitl.run_summary is not None:
+        import json
+
+        try:
+            args.summary.write_text(json.dumps(sitl.run_summary.as_dict(), indent=2) + "\n")
+        except OSError as exc:
+            print(f"bicopter-sitl: cannot write the summary to {args.summary}: {exc.strerror}", file=sys.stderr)
+            end_process(1)
     end_process(0)
     return 0  # not reached
 

@@ -66,9 +66,10 @@ def test_mission_from_the_ground_to_landing():
     assert ap.mission_state is MissionState.NOT_STARTED
     assert ap.arm().accepted
     assert ap.set_mode(Mode.MISSION).accepted and ap.mission_state is MissionState.ACTIVE
-    visited = []
+    visited, speeds = [], set()
     for _ in range(round(60.0 / ap.vehicle.dt_s)):
         ap.tick()
+        speeds.add(ap.cruise_speed_m_s)
         if ap.mission_seq in (1, 3, 4) and ap.mission_seq not in visited:
             visited.append(ap.mission_seq)
         if not ap.armed:
@@ -77,7 +78,8 @@ def test_mission_from_the_ground_to_landing():
     assert ap.mission_state is MissionState.COMPLETE and ap.mode is Mode.MISSION
     assert not ap.armed and ap.landed_state is LandedState.ON_GROUND
     assert np.linalg.norm(ap.vehicle.x[[0, 2]] - [0.0, 2.0]) < 0.2
-    assert ap.params.cruise_speed_m_s == 1.5
+    # The mission's DO_CHANGE_SPEED was flown and ended with it; MPC_XY_CRUISE was never rewritten.
+    assert speeds == {2.0, 1.5} and ap.speed_override_m_s is None and ap.params.cruise_speed_m_s == 2.0
 
 
 def test_mission_pauses_and_resumes():

@@ -46,3 +46,23 @@ def test_busy_port_is_a_clear_error():
             Sitl(load_config(), SitlSettings(speedup=0.0, instance=13, zenoh=False))
     finally:
         first.shutdown()
+
+
+def test_the_vehicle_writes_its_run_summary_for_scripts(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "summary.json"
+    done = subprocess.run([sys.executable, "-m", "sitl", "--instance", "71", "--lockstep", "--no-zenoh", "--duration",
+                           "2", "--log-level", "error", "--summary", str(out)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(out.read_text())
+    assert summary["sim_s"] == 2.0 and summary["ticks"] == 500  # 250 Hz control (the packaged vehicle file)
+    assert summary["wall_s"] > 0 and summary["speedup"] == summary["sim_s"] / summary["wall_s"]
+    assert summary["message_faults"] == 0
+    bad = subprocess.run([sys.executable, "-m", "sitl", "--instance", "71", "--lockstep", "--no-zenoh", "--duration",
+                          "0.1", "--log-level", "error", "--summary", str(tmp_path / "missing" / "s.json")],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 1 and "cannot write the summary" in bad.stderr

@@ -36,6 +36,7 @@ from sitl.contract.mission_items import (
     item_target,
 )
 from sitl.contract.modes import LandedState, MissionState, Mode
+from sitl.contract.offboard import setpoint_problem
 from sitl.control.controller import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, REF_SIZE
 from sitl.control.trajectories import WaypointPath
 
@@ -88,32 +89,11 @@ class Setpoint:
     acceleration_m_s2: tuple[float, float, float] | None = None
 
 
-MAX_SETPOINT_ACCEL_M_S2 = 50.0
-
-
 def validate_setpoint(position, velocity, yaw, now_s: float, acceleration=None) -> tuple[Setpoint | None, str]:
-    """Check an offboard setpoint as the contract asks (section 12); return it or the reason it is not.
-
-    Refused: neither position nor velocity used; a used field not finite; |x| or |y| > 1000 m; z outside
-    [-500, 10] m; a velocity component above 20 m/s; an acceleration (feed-forward, used only beside a
-    position or velocity) component above 50 m/s^2; |yaw| > 2 pi.
-    """
-    if position is None and velocity is None:
-        return None, "setpoint uses neither position nor velocity"
-    for name, values in (("position", position), ("velocity", velocity), ("acceleration", acceleration),
-                         ("yaw", None if yaw is None else [yaw])):
-        if values is not None and not all(math.isfinite(v) for v in values):
-            return None, f"setpoint {name} is not finite"
-    if position is not None:
-        x, y, z = position
-        if abs(x) > 1000.0 or abs(y) > 1000.0 or not -500.0 <= z <= 10.0:
-            return None, "setpoint position out of range"
-    if velocity is not None and max(abs(v) for v in velocity) > 20.0:
-        return None, "setpoint velocity above 20 m/s"
-    if acceleration is not None and max(abs(a) for a in acceleration) > MAX_SETPOINT_ACCEL_M_S2:
-        return None, "setpoint acceleration above 50 m/s^2"
-    if yaw is not None and abs(yaw) > 2 * math.pi:
-        return None, "setpoint yaw beyond 2 pi"
+    """The setpoint, or None and the reason it is refused (:func:`sitl.contract.offboard.setpoint_problem`)."""
+    why = setpoint_problem(position, velocity, yaw, acceleration)
+    if why:
+        return None, why
     return Setpoint(None if position is None else tuple(map(float, position)),
                     None if velocity is None else tuple(map(float, velocity)),
                     None if yaw is None else float(yaw), now_s,
@@ -167,6 +147,10 @@ class Autopilot:
         self._climbing = False
         self._item_target: np.ndarray | None = None
         self._hold_until: float | None = None
+        self.speed_override_m_s: float | None = None
+        """A DO_CHANGE_SPEED's horizontal speed (mission item or command), flown instead of MPC_XY_CRUISE
+        until the mission is replaced, restarts or completes, or the vehicle disarms; the parameter
+        itself is left as it was set (PX4 does the same)."""
         self._hold_here()
         self.failsafes = Failsafes(self)
 
@@ -178,6 +162,15 @@ class Autopilot:
     @property
     def armed(self) -> bool:
         return self.vehicle.armed
+
+    @property
+    def cruise_speed_m_s(self) -> float:
+        """The horizontal speed of the legs flown now: a DO_CHANGE_SPEED's, else MPC_XY_CRUISE."""
+        return self.params.cruise_speed_m_s if self.speed_override_m_s is None else self.speed_override_m_s
+
+    def change_speed(self, speed_m_s: float) -> None:
+        """DO_CHANGE_SPEED (validated by the caller: 0 < speed <= MAX_SPEED_M_S)."""
+        self.speed_override_m_s = float(speed_m_s)
 
     def _position(self) -> np.ndarray:
         """Where the autopilot believes it is (the estimate), NED."""
@@ -280,6 +273,7 @@ class Autopilot:
         if not force and self.landed_state is not LandedState.ON_GROUND:
             return self._refuse("Disarming denied: not landed")
         self.vehicle.disarm()
+        self.speed_override_m_s = None
         self._armed_at_s = None
         self._touchdown_s = None
         if self.mode is not Mode.MISSION:  # a finished mission stays reported as MISSION, COMPLETE
@@ -354,7 +348,7 @@ class Autopilot:
         altitude = max(-here[2], self.params.rtl_return_altitude_m)
         down = -(altitude if ceiling_m is None else min(altitude, ceiling_m))
         return [(np.array([here[0], here[1], down]), self.params.climb_speed_m_s, False),
-                (np.array([north, east, down]), self.params.cruise_speed_m_s, False),
+                (np.array([north, east, down]), self.cruise_speed_m_s, False),
                 (np.array([north, east, GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s, True)]
 
     def _fly_legs(self, legs: list) -> None:
@@ -404,6 +398,7 @@ class Autopilot:
         """Replace the mission (after a complete upload); a mission being flown restarts at item 0."""
         self.mission = list(items)
         self.mission_seq = 0
+        self.speed_override_m_s = None
         self._item_started = False
         flying = self.mode is Mode.MISSION and self.mission_state is MissionState.ACTIVE
         self.mission_state = MissionState.NOT_STARTED if items else MissionState.NO_MISSION
@@ -430,6 +425,7 @@ class Autopilot:
             return self._refuse("Mission denied: not armed")
         if self.mission_state is MissionState.COMPLETE:
             self.mission_seq = 0
+            self.speed_override_m_s = None
         self._enter(Mode.MISSION)
         self.mission_state = MissionState.ACTIVE if self.armed else MissionState.NOT_STARTED
         self._item_started = False
@@ -458,6 +454,7 @@ class Autopilot:
     def _mission_complete(self) -> None:
         if self.mission_state is not MissionState.COMPLETE:
             self.mission_state = MissionState.COMPLETE
+            self.speed_override_m_s = None
             self.mission_seq = max(len(self.mission) - 1, 0)
             if self.landed_state is not LandedState.ON_GROUND:
                 self._hold_here()
@@ -484,16 +481,16 @@ class Autopilot:
             self._fly_to(self._item_target, self.params.climb_speed_m_s)
         elif item.command in (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM):
             self._item_target = np.array(item_target(item, self.home, tuple(here)))
-            self._fly_to(self._item_target, self.params.cruise_speed_m_s)
+            self._fly_to(self._item_target, self.cruise_speed_m_s)
         elif item.command == NAV_LAND:
             north, east, _ = item_target(item, self.home, tuple(here))
-            self._fly_legs([(np.array([north, east, here[2]]), self.params.cruise_speed_m_s, False),
+            self._fly_legs([(np.array([north, east, here[2]]), self.cruise_speed_m_s, False),
                             (np.array([north, east, GROUND_HOLD_DEPTH_M]), self.params.land_speed_m_s, True)])
         elif item.command == NAV_RETURN_TO_LAUNCH:
             self._fly_legs(self._return_legs(0.0, 0.0))
         else:
             if item.command == DO_CHANGE_SPEED and item.param2 > 0:
-                self.params.cruise_speed_m_s = float(item.param2)
+                self.change_speed(item.param2)
             self._item_target = None
 
     def _item_done(self, item: MissionItem) -> bool:

@@ -13,7 +13,7 @@ import numpy as np
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.control.controller import CF_DEVIATION, CF_ESTIMATOR, REF_SIZE, ControllerDesign, design, reference_state
 from sitl.jit import kernel
-from sitl.model.config import Payload, SimConfig, with_payload
+from sitl.model.config import Payload, SimConfig
 from sitl.model.dynamics import P_THRUST_MAX, plant_row, rk4_step
 from sitl.model.frames import N_INPUTS, N_STATES
 from sitl.model.sensors import rng_states
@@ -197,9 +197,7 @@ class Vehicle:
         The flight controller's z integrator learns the new mass; its gains stay those of the nominal
         vehicle, which is the paper's inertial-disturbance scenario.
         """
-        include_mass = self.config.controller.mode == "flight" and payload.mass_in_plant
-        vehicle = with_payload(self.config.vehicle, payload, include_mass)
-        self._plant = plant_row(vehicle, self.config.actuators, self.config.noise)
+        self._plant = plant_row(self.config.plant_with(payload), self.config.actuators, self.config.noise)
         self.payload = payload
         self._bind()
 

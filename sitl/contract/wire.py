@@ -34,3 +34,19 @@ def parse_datagram(data: bytes) -> list:
         return parser.parse_buffer(data) or []
     except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on hostile input; count it as bad data
         return [mavlink.MAVLink_bad_data(data, "unparseable datagram")]
+
+
+def pack_frame(msg, encoder: mavlink.MAVLink) -> bytes:
+    """``msg`` as one frame from ``encoder``'s system and component, with the encoder's next sequence number.
+
+    pymavlink's ``pack()`` stamps the current sequence number but leaves advancing it to ``send()``,
+    which a program writing its own sockets does not call: without this every frame would carry the
+    same number, and a receiver could not count what it lost.
+    """
+    frame = msg.pack(encoder)
+    encoder.seq = (encoder.seq + 1) % 256
+    return frame
+
+
+RESTART_JUMP_S = 5.0
+"""A vehicle whose ``time_boot_ms`` goes back by more than this has restarted (not reordered frames)."""

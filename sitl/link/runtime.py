@@ -19,7 +19,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -36,6 +36,26 @@ from sitl.model.config import SimConfig
 
 log = logging.getLogger("bicopter-sitl")
 STATUS_PERIOD_S = 5.0
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """How a run went, for scripts (``bicopter-sitl --summary FILE`` writes it as JSON)."""
+
+    sim_s: float
+    wall_s: float
+    ticks: int
+    lateness_p99_ms: float
+    lateness_max_ms: float
+    message_faults: int
+    """Received messages whose handling raised (each answered and counted; see VehicleServer.dispatch)."""
+
+    @property
+    def speedup(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+    def as_dict(self) -> dict:
+        return {**asdict(self), "speedup": self.speedup}
 
 
 @dataclass
@@ -115,7 +135,7 @@ class Sitl:
                 raise
         self.stopping = False
         self._shut_down = False
-        self.run_summary: tuple[float, float] | None = None
+        self.run_summary: RunSummary | None = None
 
     def _service(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for datagrams and handle them (wall-clock protocol service)."""
@@ -135,23 +155,31 @@ class Sitl:
         ticks_limit = None if self.settings.duration_s is None else round(self.settings.duration_s / self.clock.dt_s)
         while not self.stopping and (ticks_limit is None or self.clock.ticks < ticks_limit):
             self.clock.wait(self._service)
-            self.server.poll()
-            if before_tick is not None:
-                before_tick(self.clock.ticks)
-            self.autopilot.tick()
-            self.server.stream()
-            if self.telemetry is not None:
-                self.telemetry.publish()
-            self.server.service_wall_clock()
+            self.step(before_tick)
             self.clock.tick_done()
             if time.monotonic() >= next_status:
                 next_status += STATUS_PERIOD_S
                 self._status_line()
         wall = time.monotonic() - started
-        self.run_summary = (self.clock.sim_time_s, wall)
+        report = self.clock.report()
+        self.run_summary = RunSummary(self.clock.sim_time_s, wall, self.clock.ticks, report.lateness_p99_ms,
+                                      report.lateness_max_ms, self.server.faults.total)
         log.warning("ran %.3f s of sim time in %.3f s of wall time (%.1fx real time)", self.clock.sim_time_s, wall,
                     self.clock.sim_time_s / wall if wall > 0 else float("inf"))
         self.shutdown()
+
+    def step(self, before_tick: Callable[[int], None] | None = None) -> None:
+        """One tick of the vehicle process, once its time has come: the network input, ``before_tick``,
+        the autopilot and the vehicle, then every output that is due. The one copy of this sequence
+        (the fuzzers tick the vehicle with it too)."""
+        self.server.poll()
+        if before_tick is not None:
+            before_tick(self.clock.ticks)
+        self.autopilot.tick()
+        self.server.stream()
+        if self.telemetry is not None:
+            self.telemetry.publish()
+        self.server.service_wall_clock()
 
     def _status_line(self) -> None:
         r = self.clock.report()

@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.navigator import Autopilot, Mode
 from sitl.autopilot.parameter_table import ParameterTable
+from sitl.contract import offboard
 from sitl.contract.faults import FaultLog
 from sitl.contract.fields import param_int
 from sitl.contract.geodesy import Home
@@ -59,11 +60,6 @@ PREARM_CHECK = 0x10000000
 CAPABILITIES = 0x2000 | 0x80 | 0x8 | 0x4  # MAVLINK2, SET_POSITION_TARGET_LOCAL_NED, COMMAND_INT, MISSION_INT
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 FORCE_DISARM_MAGIC = 21196
-OFFBOARD_POSITION_IGNORED = 0x7
-OFFBOARD_VELOCITY_IGNORED = 0x38
-OFFBOARD_ACCEL_IGNORED = 0x1C0
-OFFBOARD_ACCEL_IS_FORCE = 0x200
-OFFBOARD_YAW_IGNORED = 0x400
 ACTUATOR_CHANNELS = 0x1FF  # ACTUATOR_OUTPUT_STATUS: u applied (4), u commanded (4) [N], saturation bits
 UNKNOWN_COVARIANCE = [math.nan] + [0.0] * 20
 WALL_HEARTBEAT_S = 1.0
@@ -269,7 +265,7 @@ class VehicleServer:
         elif c == mavlink.MAV_CMD_DO_CHANGE_SPEED:
             ok = 0 < p[1] <= MAX_SPEED_M_S  # False for NaN
             if ok:
-                ap.params.cruise_speed_m_s = float(p[1])
+                ap.change_speed(p[1])
             self._ack(msg, accepted if ok else denied, link, addr)
         elif c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             message_id = param_int(p[0])
@@ -311,11 +307,12 @@ class VehicleServer:
         if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
             self.counters.setpoints_ignored += 1
             return
-        position = None if mask & OFFBOARD_POSITION_IGNORED == OFFBOARD_POSITION_IGNORED else (msg.x, msg.y, msg.z)
-        velocity = None if mask & OFFBOARD_VELOCITY_IGNORED == OFFBOARD_VELOCITY_IGNORED else (msg.vx, msg.vy, msg.vz)
-        accel_used = mask & OFFBOARD_ACCEL_IGNORED != OFFBOARD_ACCEL_IGNORED and not mask & OFFBOARD_ACCEL_IS_FORCE
+        position = None if mask & offboard.POSITION_IGNORED == offboard.POSITION_IGNORED else (msg.x, msg.y, msg.z)
+        velocity = None if mask & offboard.VELOCITY_IGNORED == offboard.VELOCITY_IGNORED else (msg.vx, msg.vy, msg.vz)
+        accel_used = (mask & offboard.ACCELERATION_IGNORED != offboard.ACCELERATION_IGNORED
+                      and not mask & offboard.ACCELERATION_IS_FORCE)
         acceleration = (msg.afx, msg.afy, msg.afz) if accel_used else None
-        yaw = None if mask & OFFBOARD_YAW_IGNORED else msg.yaw
+        yaw = None if mask & offboard.YAW_IGNORED else msg.yaw
         outcome = self.autopilot.offboard_setpoint(position, velocity, yaw, acceleration)
         if not outcome.accepted:
             self.counters.setpoints_ignored += 1

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.wire import MAX_DATAGRAM, parse_address, parse_datagram  # noqa: F401 - parse_address: the links' API
+from sitl.contract.wire import MAX_DATAGRAM, pack_frame, parse_address, parse_datagram  # noqa: F401 - parse_address: the links' API
 
 PEER_TIMEOUT_S = 20.0
 
@@ -107,8 +107,7 @@ class UdpLink:
 
     def send(self, msg: mavlink.MAVLink_message, to: tuple[str, int] | None = None) -> None:
         """Send to one address, or to the fixed remote and every live peer (one frame, one sequence number)."""
-        data = msg.pack(self.encoder)
-        self.encoder.seq = (self.encoder.seq + 1) % 256  # pack() leaves it to send(), which we do not use
+        data = pack_frame(msg, self.encoder)
         self.counters.frames += 1
         targets = [to] if to is not None else self._broadcast_targets()
         for addr in targets:

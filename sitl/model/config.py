@@ -323,13 +323,18 @@ class SimConfig:
 
     @property
     def plant(self) -> VehicleParams:
-        """The vehicle as flown: with the payload attached when it is.
+        """The vehicle as flown: with ``payload`` attached when it is (:meth:`plant_with`)."""
+        return self.plant_with(self.payload)
+
+    def plant_with(self, payload: Payload | None) -> VehicleParams:
+        """The vehicle as flown with ``payload`` (None: none), the one place the payload rule lives.
 
         Paper mode always treats the payload as an inertial disturbance only, as the paper models it;
         flight mode adds its mass too unless ``payload.mass_in_plant`` is false.
         """
-        include_mass = self.payload.mass_in_plant and self.controller.mode == "flight"
-        return with_payload(self.vehicle, self.payload, include_mass)
+        if payload is None:
+            return self.vehicle
+        return with_payload(self.vehicle, payload, payload.mass_in_plant and self.controller.mode == "flight")
 
 
 def _build(tree: dict[str, Any], source: str) -> SimConfig:

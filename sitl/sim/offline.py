@@ -14,7 +14,7 @@ import numpy as np
 
 from sitl.contract.status_bits import FLAG_CRASHED, SATURATED
 from sitl.control.controller import ControllerDesign, design
-from sitl.model.config import Payload, SimConfig, with_payload
+from sitl.model.config import Payload, SimConfig
 from sitl.model.dynamics import PLANT_ROW_SIZE, plant_row
 from sitl.model.frames import N_INPUTS, N_STATES
 from sitl.model.sensors import rng_states
@@ -133,12 +133,10 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     if record_every < 0:
         raise ValueError("record_every must be >= 0")
     ctrl = controller if controller is not None else design(config)
-    include_mass = config.payload.mass_in_plant and config.controller.mode == "flight"
     plants = np.empty((n, PLANT_ROW_SIZE))
     payload_list = [config.payload] * n if payloads is None else _broadcast(payloads, n, "payloads")
     for i, payload in enumerate(payload_list):
-        vehicle = config.vehicle if payload is None else with_payload(config.vehicle, payload, include_mass)
-        plants[i] = plant_row(vehicle, config.actuators, config.noise)
+        plants[i] = plant_row(config.plant_with(payload), config.actuators, config.noise)
     seed_list = list(seeds) if seeds is not None else [config.noise.seed + i for i in range(n)]
     if len(seed_list) != n:
         raise ValueError(f"seeds: expected {n} entries, got {len(seed_list)}")

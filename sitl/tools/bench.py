@@ -18,12 +18,15 @@ so their RMSE shows whether like is compared with like.
 
 from __future__ import annotations
 
-import re
+import json
 import resource
+import shutil
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import control
 import numpy as np
@@ -198,8 +201,9 @@ def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, insta
     # Listen where the vehicle's API link sends unprompted (PX4 style), so nothing from the start is missed.
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + instance}", source_system=245,
                                         source_component=190)
+    summary_file = Path(tempfile.mkdtemp(prefix="bicopter-bench-")) / "summary.json"
     proc = subprocess.Popen([sys.executable, "-m", "sitl", "--lockstep", "--instance", str(instance), "--duration",
-                             str(sim_seconds), "--no-zenoh", "--log-level", "warning"],
+                             str(sim_seconds), "--no-zenoh", "--log-level", "warning", "--summary", str(summary_file)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     parsed, last_boot_ms = 0, 0
     try:
@@ -216,9 +220,15 @@ def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, insta
     finally:
         proc.kill()
         client.close()
-    # The vehicle reports its own pace: "ran S s of sim time in W s of wall time".
-    match = re.search(r"ran ([0-9.]+) s of sim time in ([0-9.]+) s of wall time", err or "")
-    sim_span, wall = (float(match.group(1)), float(match.group(2))) if match else (0.0, 0.0)
+    # The vehicle reports its own pace (a lagging client would measure its own lag instead).
+    try:
+        summary = json.loads(summary_file.read_text())
+    except (OSError, ValueError):
+        raise RuntimeError(f"the vehicle wrote no summary (exit {proc.returncode}): {(err or '').strip()[-500:]}") \
+            from None
+    finally:
+        shutil.rmtree(summary_file.parent, ignore_errors=True)
+    sim_span, wall = summary["sim_s"], summary["wall_s"]
     lockstep = {"sim_s": sim_span, "wall_s": wall, "rtf": sim_span / wall if wall > 0 else 0.0,
                 "messages_parsed": parsed, "last_time_boot_ms": last_boot_ms}
 

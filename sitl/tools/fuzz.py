@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.contract.wire import pack_frame
+
 KINDS = ("random_bytes", "foreign", "addressed", "truncated", "oversized", "bad_crc", "corrupted")
 TARGET_FIELDS = ("target_system", "target_component")
 INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535), "int16_t": (-32768, 32767),
@@ -117,11 +119,9 @@ class DatagramFuzzer:
         while True:
             msg = self.message(addressed)
             try:
-                data = msg.pack(self.encoder)
+                return pack_frame(msg, self.encoder)
             except (struct.error, TypeError, ValueError, OverflowError):
                 continue  # a value this message's struct cannot hold: draw again
-            self.encoder.seq = (self.encoder.seq + 1) % 256
-            return data
 
     def datagram(self, kind: str) -> bytes:
         """One datagram of ``kind`` (one of :data:`KINDS`)."""
@@ -224,11 +224,7 @@ class FuzzHarness:
 
     def step(self) -> None:
         """One tick of the vehicle, as `bicopter-sitl`'s loop does it."""
-        sitl = self.sitl
-        sitl.server.poll()
-        sitl.autopilot.tick()
-        sitl.server.stream()
-        sitl.server.service_wall_clock()
+        self.sitl.step()
         self._drain_heartbeats()
 
     def feed(self, data: bytes, kind: str) -> None:

@@ -35,6 +35,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.contract.mission_items import MissionItem
+from sitl.contract.wire import pack_frame
 from sitl.tools.fuzz import INT_RANGES
 
 FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, -0.0, 1e38, -1e38, 0.0)
@@ -64,16 +65,19 @@ COMMAND_BASES: list[tuple[str, int, tuple[float, ...], bool]] = [
     ("change_speed", 178, (1, 3.0, -1, 0, 0, 0, 0), True),
     ("set_message_interval", 511, (33, 100_000, 0, 0, 0, 0, 0), True),
 ]
-FLIGHT, MISSION, PROGRESS, PARAMS, RATES, SETPOINT, UPLOAD = (
-    "flight", "mission", "progress", "params", "rates", "setpoint", "upload")
+FLIGHT, MISSION, PROGRESS, PARAMS, RATES, SETPOINT, UPLOAD, SPEED = (
+    "flight", "mission", "progress", "params", "rates", "setpoint", "upload", "speed")
 MAY_CHANGE: dict[str, set[str]] = {
     # What an accepted message may change (commands: only when ACKed ACCEPTED).
-    "COMMAND/400": {FLIGHT, PROGRESS}, "COMMAND/176": {FLIGHT, PROGRESS}, "COMMAND/22": {FLIGHT, PROGRESS},
-    "COMMAND/21": {FLIGHT, PROGRESS}, "COMMAND/20": {FLIGHT, PROGRESS}, "COMMAND/300": {FLIGHT, PROGRESS},
-    "COMMAND/224": {PROGRESS}, "COMMAND/178": {PARAMS}, "COMMAND/511": {RATES},
-    "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT},
-    "MISSION_COUNT": {MISSION, PROGRESS, UPLOAD, FLIGHT}, "MISSION_ITEM_INT": {MISSION, PROGRESS, UPLOAD, FLIGHT},
-    "MISSION_ITEM": {MISSION, PROGRESS, UPLOAD, FLIGHT}, "MISSION_CLEAR_ALL": {MISSION, PROGRESS, UPLOAD, FLIGHT},
+    # A disarm, a mission (re)started from its beginning and a new mission end a DO_CHANGE_SPEED (SPEED).
+    "COMMAND/400": {FLIGHT, PROGRESS, SPEED}, "COMMAND/176": {FLIGHT, PROGRESS, SPEED},
+    "COMMAND/22": {FLIGHT, PROGRESS}, "COMMAND/21": {FLIGHT, PROGRESS}, "COMMAND/20": {FLIGHT, PROGRESS},
+    "COMMAND/300": {FLIGHT, PROGRESS, SPEED}, "COMMAND/224": {PROGRESS}, "COMMAND/178": {SPEED},
+    "COMMAND/511": {RATES}, "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT},
+    "MISSION_COUNT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED},
+    "MISSION_ITEM_INT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED},
+    "MISSION_ITEM": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED},
+    "MISSION_CLEAR_ALL": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED},
 }
 """Aspects of the state each message may change; a message not named here must change nothing."""
 FIXED_FIELDS = {"target_system", "target_component", "command"}
@@ -316,12 +320,8 @@ class StructuredHarness:
             logger.setLevel(level)
 
     def _ticks(self, n: int) -> None:
-        sitl = self.sitl
         for _ in range(n):
-            sitl.server.poll()
-            sitl.autopilot.tick()
-            sitl.server.stream()
-            sitl.server.service_wall_clock()
+            self.sitl.step()
 
     def aspects(self) -> dict[str, tuple]:
         """The vehicle's state, in the parts :data:`MAY_CHANGE` speaks of."""
@@ -335,6 +335,7 @@ class StructuredHarness:
             RATES: tuple(server.rates_hz.items()),
             SETPOINT: None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad),
             UPLOAD: server.missions.upload_in_progress,
+            SPEED: ap.speed_override_m_s,
         }
 
     def restore(self) -> None:
@@ -356,6 +357,7 @@ class StructuredHarness:
                                                                                strict=True)}
         if self.aspects()[PROGRESS] != self.baseline[PROGRESS]:
             ap.set_current_item(self.baseline[PROGRESS][0])
+        ap.speed_override_m_s = self.baseline[SPEED]  # after set_mission, which clears it
         if now[SETPOINT] != self.baseline[SETPOINT]:
             if self.baseline[SETPOINT] is None:
                 ap._setpoint = None  # a harness's liberty: no public call forgets a setpoint
@@ -373,8 +375,7 @@ class StructuredHarness:
 
     # ---------------------------------------------------------------- cases
     def _send(self, msg) -> None:
-        data = msg.pack(self.encoder)
-        self.encoder.seq = (self.encoder.seq + 1) % 256
+        data = pack_frame(msg, self.encoder)
         self.sender.sendto(data, ("127.0.0.1", 14580 + self.instance))
 
     def _drain(self) -> list:

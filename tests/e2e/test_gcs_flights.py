@@ -12,7 +12,7 @@ import pytest
 from mavclient import INSTANCE, SYSID
 from pymavlink import mavutil
 
-from gcs_tools.tlog import read_tlog
+from gcs_tools.tlog import TlogError, read_tlog
 from sitl.link.zenoh_telemetry import DEFAULT_PORT
 
 CONNECT = f"udpin:127.0.0.1:{14540 + INSTANCE}"
@@ -124,7 +124,16 @@ def test_the_logger_loses_no_frame_and_survives_a_vehicle_restart(start_sitl, tm
 def test_a_killed_logger_loses_at_most_the_last_second(start_sitl, tmp_path):
     start_sitl()
     logger = start_logger(tmp_path, "--connect", CONNECT)
-    time.sleep(3.0)
+    # Kill it once it has logged a while (how long it takes to start depends on the machine's load).
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        time.sleep(0.5)
+        try:
+            if len(read_tlog(tmp_path / "all.tlog").records) > 500:
+                break
+        except TlogError:
+            continue  # not written yet
+    time.sleep(1.0)
     killed_at = time.time()
     logger.kill()
     logger.wait(timeout=10)

@@ -10,6 +10,7 @@ from mavclient import API_PORT, INSTANCE, SYSID, Client
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as v2
 
+from sitl.contract.wire import pack_frame
 from sitl.tools.fuzz import KINDS, DatagramFuzzer
 
 m = mavutil.mavlink
@@ -121,9 +122,8 @@ def test_ten_thousand_intruder_commands_do_nothing_and_signed_ones_all_work(star
             data = replay
         else:
             encoder = unsigned if kind == 0 else wrong
-            data = v2.MAVLink_command_long_message(SYSID, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
-                                                  0).pack(encoder)
-            encoder.seq = (encoder.seq + 1) % 256
+            data = pack_frame(v2.MAVLink_command_long_message(SYSID, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0,
+                                                              0, 0, 0, 0), encoder)
         sender.sendto(data, ("127.0.0.1", API_PORT))
         if i % 50 == 0:
             time.sleep(0.005)  # let the vehicle keep up: drops must be its decision, not the socket's
