@@ -1,6 +1,14 @@
 """Drive an Autopilot in sim time from the tests."""
 
 from sitl.autopilot.navigator import Autopilot
+from sitl.autopilot.vehicle import Vehicle
+from sitl.contract.geodesy import Home
+from sitl.model.config import SimConfig, load_config
+
+
+def new_autopilot(seed: int, config: SimConfig | None = None, home: Home | None = None) -> Autopilot:
+    """A vehicle on the ground at home, its noise seeded, with the packaged configuration by default."""
+    return Autopilot(Vehicle(config or load_config(), seed=seed), home=home)
 
 
 def run_for(ap: Autopilot, seconds: float) -> None:

@@ -7,7 +7,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.tlog import TlogWriter
-from sitl.autopilot.navigator import Mode
+from sitl.contract.modes import Mode
 from sitl.link.server import euler_to_quaternion
 
 SYSID = 1

@@ -4,19 +4,18 @@ import math
 
 import numpy as np
 import pytest
-from autopilot_helpers import run_for, run_until
+from autopilot_helpers import new_autopilot, run_for, run_until
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.failsafe import SEVERITY_CRITICAL
-from sitl.autopilot.navigator import Autopilot, LandedState, Mode
-from sitl.autopilot.vehicle import Vehicle
+from sitl.contract.modes import LandedState, Mode
 from sitl.link.runtime import Sitl, SitlSettings
 from sitl.model.config import load_config
 
 
 @pytest.fixture
 def autopilot():
-    return Autopilot(Vehicle(load_config(), seed=2))
+    return new_autopilot(2)
 
 
 def fly_up(ap, height=2.0, heartbeats=True):
@@ -94,7 +93,7 @@ def test_link_loss_action_off_and_rtl(autopilot):
     ap.failsafes.gcs_heartbeat()
     assert run_until(ap, lambda: ap.mode is Mode.RTL, 12.0)
     assert said(ap, "GCS link lost, returning")
-    other = Autopilot(Vehicle(load_config(), seed=2))
+    other = new_autopilot(2)
     other.params.gcs_loss_action = 0
     fly_up(other)
     run_for(other, 12.0)

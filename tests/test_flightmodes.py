@@ -2,10 +2,11 @@ import math
 
 import numpy as np
 import pytest
-from autopilot_helpers import run_for, run_until
+from autopilot_helpers import new_autopilot, run_for, run_until
 
-from sitl.autopilot.navigator import Autopilot, AutopilotParams, LandedState, Mode, validate_setpoint
+from sitl.autopilot.navigator import Autopilot, AutopilotParams, validate_setpoint
 from sitl.autopilot.vehicle import Vehicle
+from sitl.contract.modes import LandedState, Mode
 from sitl.control.controller import R_ACC, R_JERK, R_POS, R_VEL
 from sitl.control.trajectories import Circle
 from sitl.model.config import Payload, load_config
@@ -13,7 +14,7 @@ from sitl.model.config import Payload, load_config
 
 @pytest.fixture
 def autopilot():
-    return Autopilot(Vehicle(load_config(), seed=1))
+    return new_autopilot(1)
 
 
 
@@ -67,9 +68,9 @@ def test_takeoff_repeated_during_climb_does_not_restart(autopilot):
     autopilot.arm()
     autopilot.takeoff(3.0)
     run_for(autopilot, 1.0)
-    path = autopilot._path
+    path = autopilot.guidance.path
     assert autopilot.takeoff(3.0).accepted
-    assert autopilot._path is path
+    assert autopilot.guidance.path is path
 
 
 def test_takeoff_altitude_out_of_range_is_refused(autopilot):
@@ -126,7 +127,7 @@ def test_offboard_setpoint_with_feed_forward_is_flown_as_a_trajectory_sample(aut
     assert autopilot.set_mode(Mode.OFFBOARD).accepted
     run_for(autopilot, 0.1)
     ref = autopilot.reference()
-    dt = autopilot.t_s - autopilot._setpoint.received_s
+    dt = autopilot.t_s - autopilot.setpoint.received_s
     assert ref[R_POS:R_POS + 3] == pytest.approx([dt, dt**2, -2.0])
     assert ref[R_VEL:R_VEL + 3] == pytest.approx([1.0, 2 * dt, 0.0])
     assert ref[R_ACC:R_ACC + 3] == pytest.approx([0.0, 2.0, 0.0])
@@ -234,7 +235,7 @@ def test_payload_attached_mid_flight_is_rejected_by_the_integrator(autopilot):
 
 def test_same_commands_same_flight():
     def flight():
-        ap = Autopilot(Vehicle(load_config(), seed=9))
+        ap = new_autopilot(9)
         fly_up(ap)
         ap.land()
         run_for(ap, 3.0)

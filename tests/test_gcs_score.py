@@ -9,7 +9,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.flightlog import FlightLogError, load_flight
 from gcs_tools.score import altitude_steps, nearest_on_polyline, score, tracking_window
-from sitl.autopilot.navigator import Mode
+from sitl.contract.modes import Mode
 
 
 def test_constant_offset_has_that_rmse_per_axis_and_3d(tmp_path):

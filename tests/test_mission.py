@@ -2,10 +2,8 @@ import math
 
 import numpy as np
 import pytest
-from autopilot_helpers import run_until
+from autopilot_helpers import new_autopilot, run_until
 
-from sitl.autopilot.navigator import Autopilot, LandedState, MissionState, Mode
-from sitl.autopilot.vehicle import Vehicle
 from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import (
     ACCEPTED,
@@ -20,7 +18,7 @@ from sitl.contract.mission_items import (
     item_target,
     validate,
 )
-from sitl.model.config import load_config
+from sitl.contract.modes import LandedState, MissionState, Mode
 
 HOME = Home()
 
@@ -60,7 +58,7 @@ def square_mission():
 
 
 def test_mission_from_the_ground_to_landing():
-    ap = Autopilot(Vehicle(load_config(), seed=4), home=HOME)
+    ap = new_autopilot(4, home=HOME)
     assert not ap.set_mode(Mode.MISSION).accepted  # nothing stored
     ap.set_mission(square_mission())
     assert ap.mission_state is MissionState.NOT_STARTED
@@ -83,7 +81,7 @@ def test_mission_from_the_ground_to_landing():
 
 
 def test_mission_pauses_and_resumes():
-    ap = Autopilot(Vehicle(load_config(), seed=5), home=HOME)
+    ap = new_autopilot(5, home=HOME)
     ap.set_mission(square_mission())
     ap.arm()
     ap.set_mode(Mode.MISSION)
@@ -96,7 +94,7 @@ def test_mission_pauses_and_resumes():
 
 
 def test_waypoint_mission_started_on_the_ground_climbs_first_and_holds_at_the_end():
-    ap = Autopilot(Vehicle(load_config(), seed=6), home=HOME)
+    ap = new_autopilot(6, home=HOME)
     ap.set_mission([item(0, NAV_WAYPOINT, 1.0, 1.0, altitude=1.5), item(1, NAV_WAYPOINT, 0.0, 1.0, altitude=1.5)])
     ap.set_mode(Mode.MISSION)
     ap.arm()  # arming in MISSION mode starts it
@@ -109,7 +107,7 @@ def test_waypoint_mission_started_on_the_ground_climbs_first_and_holds_at_the_en
 
 
 def test_clearing_the_mission_while_flying_it_holds():
-    ap = Autopilot(Vehicle(load_config(), seed=7), home=HOME)
+    ap = new_autopilot(7, home=HOME)
     ap.set_mission(square_mission())
     ap.arm()
     ap.set_mode(Mode.MISSION)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
+from autopilot_helpers import new_autopilot
 
-from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.parameter_table import ParameterError, ParameterTable
 from sitl.autopilot.vehicle import Vehicle
 from sitl.link.param_protocol import decode_value, encode_value
@@ -10,7 +10,7 @@ from sitl.model.config import load_config
 
 @pytest.fixture
 def table():
-    return ParameterTable(Autopilot(Vehicle(load_config(), seed=1)), sysid=1)
+    return ParameterTable(new_autopilot(1), sysid=1)
 
 
 def test_names_fit_mavlink_and_the_px4_ones_are_there(table):

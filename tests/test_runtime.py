@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sitl.autopilot.navigator import Mode
+from sitl.contract.modes import Mode
 from sitl.link.runtime import Sitl, SitlSettings
 from sitl.model.config import load_config
 

@@ -12,7 +12,10 @@
   reckoning from the last good one (no truth used); the vehicle then lands.
 - **Crash** (hard or tilted touchdown, divergence, from :mod:`sitl.model.dynamics`): announced, motors off.
 
-Offboard setpoint loss is part of Offboard mode itself (:mod:`sitl.autopilot.navigator`).
+Offboard setpoint loss is part of Offboard mode itself (:mod:`sitl.autopilot.flight_modes`). The
+failsafes change the flight through :meth:`~sitl.autopilot.navigator.Autopilot.request_mode` (a mode and
+the reason, announced) and, for a crash, a forced disarm; announcements without an action go out as
+they are.
 """
 
 from __future__ import annotations
@@ -81,9 +84,7 @@ class Failsafes:
             return
         self._estimator_faults_seen = faults
         if self._flying():
-            ap.announce("Estimator fault: dead reckoning, landing", SEVERITY_CRITICAL)
-            if ap.mode is not Mode.LAND:
-                ap.land()
+            ap.request_mode(Mode.LAND, "Estimator fault: dead reckoning, landing", SEVERITY_CRITICAL)
         else:
             ap.announce("Estimator fault: estimate reset", SEVERITY_WARNING)
 
@@ -100,19 +101,15 @@ class Failsafes:
                 self._link_landing = True
                 ap.announce(f"Failsafe: GCS link lost, continuing {ap.mode.name}", SEVERITY_CRITICAL)
             elif p.gcs_loss_action == DLL_RTL:
-                ap.announce("Failsafe: GCS link lost, returning", SEVERITY_CRITICAL)
-                ap.return_to_launch()
+                ap.request_mode(Mode.RTL, "Failsafe: GCS link lost, returning", SEVERITY_CRITICAL)
             elif p.gcs_loss_action == DLL_LAND:
-                ap.announce("Failsafe: GCS link lost, landing", SEVERITY_CRITICAL)
-                ap.land()
+                ap.request_mode(Mode.LAND, "Failsafe: GCS link lost, landing", SEVERITY_CRITICAL)
             else:
-                ap.announce("Failsafe: GCS link lost, holding", SEVERITY_CRITICAL)
-                ap.set_mode(Mode.HOLD)
+                ap.request_mode(Mode.HOLD, "Failsafe: GCS link lost, holding", SEVERITY_CRITICAL)
         elif (p.gcs_loss_action == DLL_HOLD_THEN_LAND and not self._link_landing
               and now - self.link_lost_at_s >= p.gcs_loss_land_s):
             self._link_landing = True
-            ap.announce("Failsafe: GCS link still lost, landing", SEVERITY_CRITICAL)
-            ap.land()
+            ap.request_mode(Mode.LAND, "Failsafe: GCS link still lost, landing", SEVERITY_CRITICAL)
 
     def _fence(self) -> None:
         ap, p = self.autopilot, self.autopilot.params
@@ -125,14 +122,12 @@ class Failsafes:
         if outside and not self._outside_fence:
             what = (f"{math.hypot(north, east):.1f} m from home" if too_far else f"{-down:.1f} m high")
             if p.fence_action == GF_RTL and ap.mode is not Mode.RTL:
-                ap.announce(f"Geofence breached ({what}): returning", SEVERITY_CRITICAL)
-                ap.return_to_launch(ceiling_m=self.ceiling_m())
+                ap.request_mode(Mode.RTL, f"Geofence breached ({what}): returning", SEVERITY_CRITICAL,
+                                ceiling_m=self.ceiling_m())
             elif p.fence_action in (GF_TERMINATE, GF_LAND) and ap.mode is not Mode.LAND:  # no flight termination here
-                ap.announce(f"Geofence breached ({what}): landing", SEVERITY_CRITICAL)
-                ap.land()
+                ap.request_mode(Mode.LAND, f"Geofence breached ({what}): landing", SEVERITY_CRITICAL)
             elif p.fence_action == GF_HOLD:
-                ap.announce(f"Geofence breached ({what}): holding", SEVERITY_CRITICAL)
-                ap.set_mode(Mode.HOLD)
+                ap.request_mode(Mode.HOLD, f"Geofence breached ({what}): holding", SEVERITY_CRITICAL)
             else:
                 ap.announce(f"Geofence breached ({what})", SEVERITY_WARNING)
         self._outside_fence = outside

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.autopilot.navigator import Autopilot, Mode
+from sitl.autopilot.navigator import Autopilot
 from sitl.contract.mission_items import (
     ACCEPTED,
     CAPACITY,
@@ -30,6 +30,7 @@ from sitl.contract.mission_items import (
     item_from_message,
     validate,
 )
+from sitl.contract.modes import Mode
 from sitl.contract.retry import RetryTimer
 from sitl.link.udp import UdpLink
 

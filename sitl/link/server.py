@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.autopilot.navigator import Autopilot, Mode
+from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
 from sitl.contract import offboard
 from sitl.contract.faults import FaultLog
@@ -42,6 +42,7 @@ from sitl.contract.layout import (
     Z,
 )
 from sitl.contract.mission_items import MAX_SPEED_M_S
+from sitl.contract.modes import Mode
 from sitl.contract.status_bits import SATURATED
 from sitl.link.mission_protocol import MissionService
 from sitl.link.param_protocol import ParamService

@@ -203,7 +203,7 @@ class FuzzHarness:
     def snapshot(self) -> tuple:
         """Everything a stray datagram must not change."""
         ap, server = self.sitl.autopilot, self.sitl.server
-        sp = ap._setpoint
+        sp = ap.setpoint
         return (ap.mode, ap.armed, ap.landed_state, tuple(ap.mission), ap.mission_seq, ap.mission_state,
                 tuple(tuple(v) for v in server.missions.stores.values()),
                 tuple(p.get() for p in server.params.table.entries), tuple(server.rates_hz.items()),

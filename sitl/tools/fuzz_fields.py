@@ -276,8 +276,7 @@ class StructuredHarness:
     # ---------------------------------------------------------------- states
     def enter(self, state: str) -> None:
         """A fresh vehicle, flown into ``state`` (one of :data:`STATES`) with the autopilot's own calls."""
-        from sitl.autopilot.navigator import Mode
-        from sitl.contract.modes import LandedState
+        from sitl.contract.modes import LandedState, Mode
         from sitl.link.runtime import Sitl, SitlSettings
 
         self._shutdown_quietly()
@@ -290,7 +289,7 @@ class StructuredHarness:
             must(ap.takeoff(2.5))
             for _ in range(4000):
                 self._ticks(1)
-                if ap.landed_state is LandedState.IN_AIR and ap._path_done():
+                if ap.landed_state is LandedState.IN_AIR and ap.guidance.done():
                     break
             must(ap.set_mode(Mode.HOLD))
             if state == "offboard":
@@ -326,7 +325,7 @@ class StructuredHarness:
     def aspects(self) -> dict[str, tuple]:
         """The vehicle's state, in the parts :data:`MAY_CHANGE` speaks of."""
         ap, server = self.sitl.autopilot, self.sitl.server
-        sp = ap._setpoint
+        sp = ap.setpoint
         return {
             FLIGHT: (ap.mode, ap.armed, ap.landed_state),
             MISSION: (tuple(ap.mission), tuple(tuple(v) for v in server.missions.stores.values())),
@@ -360,7 +359,7 @@ class StructuredHarness:
         ap.speed_override_m_s = self.baseline[SPEED]  # after set_mission, which clears it
         if now[SETPOINT] != self.baseline[SETPOINT]:
             if self.baseline[SETPOINT] is None:
-                ap._setpoint = None  # a harness's liberty: no public call forgets a setpoint
+                ap.setpoint = None  # a harness's liberty: no request forgets a setpoint
             else:
                 ap.offboard_setpoint(*self.baseline[SETPOINT][:2], self.baseline[SETPOINT][3],
                                      self.baseline[SETPOINT][2])

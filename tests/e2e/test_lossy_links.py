@@ -5,6 +5,7 @@ campaign runs 100).
 """
 
 import os
+import threading
 import time
 
 import pytest
@@ -81,13 +82,49 @@ def test_parameter_list_completes_at_30_percent_loss(lossy_session):
     direct.link.close()
 
 
+class ArmingWatch:
+    """Every arming change the vehicle reports, seen on a link of its own without loss (its heartbeats)."""
+
+    def __init__(self) -> None:
+        self.session = VehicleSession(GcsLink(f"udpout:127.0.0.1:{API_PORT}", system_id=250))
+        self.changes: list[bool] = []
+        self.running = True
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        last = None
+        while self.running:
+            for msg in self.session.pump(0.05):
+                if msg.get_type() == "HEARTBEAT":
+                    armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+                    if armed != last:
+                        self.changes.append(armed)
+                        last = armed
+
+    def close(self) -> None:
+        self.running = False
+        self.thread.join()
+        self.session.link.close()
+
+
 @pytest.mark.parametrize("lossy_session", [THIRTY_PERCENT], indirect=True)
 def test_retried_commands_take_effect_once(lossy_session):
-    session, _ = lossy_session
-    session.arm()
-    session.wait_until(lambda st: st.armed, "armed", 5.0)
-    session.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0, what="disarm")
-    session.wait_until(lambda st: not st.armed, "disarmed", 5.0)
+    """At 30 % loss each way an ARM and a DISARM are retried until acknowledged; each must act once: the
+    vehicle arms once and disarms once, and no late retry of the ARM arms it again afterwards."""
+    session, proxy = lossy_session
+    watch = ArmingWatch()
+    try:
+        time.sleep(1.0)
+        session.arm()
+        session.wait_until(lambda st: st.armed, "armed", 5.0)
+        session.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0, what="disarm")
+        session.wait_until(lambda st: not st.armed, "disarmed", 5.0)
+        time.sleep(2.0)  # longer than any retry: a late ARM would show here
+    finally:
+        watch.close()
+    assert watch.changes == [False, True, False], watch.changes
+    assert proxy.stats["up"].dropped > 0 or proxy.stats["down"].dropped > 0  # the link did lose frames
 
 
 def test_each_command_gets_exactly_one_ack(sitl_process):

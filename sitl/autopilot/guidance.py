@@ -1,0 +1,93 @@
+"""The path a mode flies: a minimum-jerk reference from where the vehicle is to where the mode wants it.
+
+Every mode's reference is a :class:`~sitl.control.trajectories.WaypointPath` (a single point to hold,
+a target to fly to, or a sequence of legs such as RTL's climb, cruise and descent), so that the closed
+loop always flies a smooth, feasible reference. On the ground a held point aims below the ground, so
+that thrust stays below weight and the vehicle stays down. Positions here are NED 3-vectors
+``[north, east, down]`` (not states).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sitl.contract.layout import R_POS, R_YAW
+from sitl.contract.modes import LandedState
+from sitl.control.trajectories import WaypointPath
+
+if TYPE_CHECKING:
+    from sitl.autopilot.navigator import Autopilot
+
+GROUND_HOLD_DEPTH_M = 0.5
+"""Landing and holding on the ground aim this far below the ground, so that thrust stays below weight."""
+
+
+class Guidance:
+    """The current path, its legs, and the yaw held along it, for one :class:`Autopilot`."""
+
+    def __init__(self, autopilot: Autopilot) -> None:
+        self.ap = autopilot
+        self.path: WaypointPath | None = None
+        self.yaw_rad = 0.0
+        self._legs: list = []
+        self._descending = False
+
+    def reference(self) -> np.ndarray:
+        """The flat reference (14,) of the path at the autopilot's time."""
+        ref = self.path.sample_one(self.ap.t_s)
+        ref[R_YAW] = self.yaw_rad
+        return ref
+
+    def fly_to(self, target: np.ndarray, speed_m_s: float, hold_s: float = 0.0) -> None:
+        """From where the reference is now (or the vehicle, before any path) to ``target`` (NED)."""
+        ap = self.ap
+        start = self.path.sample_one(ap.t_s)[R_POS:R_POS + 3] if self.path else ap.position()
+        start[2] = min(start[2], 0.0)  # a reference held below the ground (to stay down) leaves from the ground
+        self.path = WaypointPath([start, target], speed_m_s=speed_m_s, accel_m_s2=ap.params.accel_m_s2,
+                                 hold_s=[0.0, hold_s], start_time_s=ap.t_s)
+
+    def hold_here(self) -> None:
+        """Hold the current position; on the ground, aim below it so that the vehicle stays down."""
+        here = self.ap.position()
+        if self.ap.vehicle.landed:
+            here[2] = GROUND_HOLD_DEPTH_M
+        self.path = WaypointPath([here], start_time_s=self.ap.t_s)
+
+    def done(self) -> bool:
+        """The path has reached its end (and its hold there)."""
+        return self.path is not None and self.ap.t_s >= self.path.end_time_s
+
+    def fly_legs(self, legs: list) -> None:
+        """Fly ``(target, speed, descending)`` legs one after the other (RTL, mission RTL and LAND items)."""
+        self._legs = list(legs)
+        self._next_leg()
+
+    def _next_leg(self) -> None:
+        target, speed, self._descending = self._legs.pop(0)
+        if self._descending and self.ap.landed_state is not LandedState.ON_GROUND:
+            self.ap.landed_state = LandedState.LANDING
+        self.fly_to(target, speed)
+
+    def legs_done(self) -> bool:
+        """Start the next leg when the current one is flown; True once the descent has touched down."""
+        on_ground = self.ap.landed_state is LandedState.ON_GROUND
+        if self._descending and on_ground:
+            return True  # the descent aims below the ground: touchdown ends it
+        if not self.done():
+            return False
+        if self._legs:
+            self._next_leg()
+            return False
+        return on_ground
+
+    def return_legs(self, north: float, east: float, ceiling_m: float | None = None) -> list:
+        """Climb over here to the return altitude (if lower), cruise over (north, east), land there."""
+        ap = self.ap
+        here = ap.position()
+        altitude = max(-here[2], ap.params.rtl_return_altitude_m)
+        down = -(altitude if ceiling_m is None else min(altitude, ceiling_m))
+        return [(np.array([here[0], here[1], down]), ap.params.climb_speed_m_s, False),
+                (np.array([north, east, down]), ap.cruise_speed_m_s, False),
+                (np.array([north, east, GROUND_HOLD_DEPTH_M]), ap.params.land_speed_m_s, True)]
