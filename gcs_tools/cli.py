@@ -9,19 +9,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 from sitl import __version__
-from sitl.contract.arguments import nonnegative_float, positive_float, whole_number
+from sitl.contract.arguments import nonnegative_float, positive_float, progress_printer, whole_number
 
 DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
-
-
-def _stamp(start: float):
-    def say(message: str) -> None:
-        print(f"[{time.monotonic() - start:6.1f} s] {message}", flush=True)
-    return say
 
 
 def gcs_parser() -> argparse.ArgumentParser:
@@ -130,7 +123,7 @@ def _fly(args) -> int:
     plan = load_plan(args.mission, args.duration, args.scale, args.altitude)
     settings = FlightSettings(connect=args.connect, controller=args.controller, payload_kg=args.payload,
                               log=args.log, rate_hz=args.rate, timeout_s=args.timeout, wait_s=args.wait)
-    result = fly(plan, settings, _stamp(time.monotonic()))
+    result = fly(plan, settings, progress_printer(sys.stdout))
     print(f"flight {result.plan}: done in {result.sim_elapsed_s:.1f} s of vehicle time"
           + (f"; log {args.log}" if args.log else ""), flush=True)
     return 0
@@ -141,7 +134,7 @@ def _log(args) -> int:
 
     settings = LoggerSettings(connect=None if args.zenoh_only else args.connect, out=args.out, csv_dir=args.csv,
                               zenoh=args.zenoh, duration_s=args.duration)
-    summary = record(settings, _stamp(time.monotonic()))
+    summary = record(settings, progress_printer(sys.stdout))
     print(summary.describe(), flush=True)
     return 0
 
@@ -200,7 +193,7 @@ def demo_main(argv: list[str] | None = None) -> int:
 
     try:
         return run_demo(args.out, quick=args.quick, speedup=args.speedup, instance=args.instance,
-                        say=_stamp(time.monotonic()))
+                        say=progress_printer(sys.stdout))
     except DemoError as exc:
         print(f"bicopter-demo: {exc}", file=sys.stderr)
         return 1
@@ -227,7 +220,7 @@ def soak_main(argv: list[str] | None = None) -> int:
     from .tlog import TlogError
 
     try:
-        report = run_soak(args.out, args.sim_hours, args.speedup, args.instance, _stamp(time.monotonic()))
+        report = run_soak(args.out, args.sim_hours, args.speedup, args.instance, progress_printer(sys.stdout))
     except (GcsError, TlogError, OSError) as exc:
         print(f"bicopter-soak: {exc}", file=sys.stderr)
         return 1

@@ -9,7 +9,6 @@ swallows the next datagram, and every frame received or sent goes to the listene
 
 from __future__ import annotations
 
-import errno
 import logging
 import select
 import socket
@@ -18,7 +17,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.wire import MAX_DATAGRAM, pack_frame, parse_address, parse_datagram
+from sitl.contract.wire import pack_frame, parse_address, parse_datagram, receive_datagrams
 
 log = logging.getLogger("bicopter-gcs")
 
@@ -128,15 +127,7 @@ class GcsLink:
         if timeout_s > 0:
             select.select([self.sock], [], [], timeout_s)
         out = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-            except BlockingIOError:
-                break
-            except OSError as exc:
-                if exc.errno in (errno.ECONNREFUSED, errno.ECONNRESET):
-                    continue  # nobody listening yet at the udpout address
-                raise
+        for data, addr in receive_datagrams(self.sock):
             self.stats.datagrams += 1
             if self.endpoint.listen:
                 self.peer = addr

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from sitl import __version__
-from sitl.contract.arguments import nonnegative_float, positive_float, whole_number
+from sitl.contract.arguments import nonnegative_float, positive_float, progress_printer, whole_number
 
 
 def paper_main(argv: list[str] | None = None) -> int:
@@ -30,9 +30,7 @@ def paper_main(argv: list[str] | None = None) -> int:
 
     modes = ("paper", "flight") if args.mode == "both" else (args.mode,)
     start = time.perf_counter()
-
-    def progress(message: str) -> None:
-        print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
+    progress = progress_printer()
 
     try:
         rep = reproduce(args.out, modes, args.duration, args.seed, progress)
@@ -64,10 +62,7 @@ def bench_main(argv: list[str] | None = None) -> int:
     from sitl.tools.bench import BenchSettings, run_benchmark
 
     settings = BenchSettings.quick() if args.quick else BenchSettings()
-    start = time.perf_counter()
-
-    def progress(message: str) -> None:
-        print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
+    progress = progress_printer()
 
     results = run_benchmark(settings, progress)
     if args.json:
@@ -233,10 +228,7 @@ def fuzz_main(argv: list[str] | None = None) -> int:
     if not states or set(states) - set(STATES):
         parser.error(f"--states takes some of {','.join(STATES)}, got {args.states!r}")
 
-    start = time.perf_counter()
-
-    def progress(message: str) -> None:
-        print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
+    progress = progress_printer()
 
     from sitl.contract.tables import text_table
 

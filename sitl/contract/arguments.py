@@ -1,8 +1,22 @@
-"""argparse types shared by every console script, the vehicle's and the ground station's."""
+"""argparse types and the progress lines shared by every console script, the vehicle's and the ground
+station's."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+import time
+from collections.abc import Callable
+
+
+def progress_printer(stream=None) -> Callable[[str], None]:
+    """``progress(message)``: one line on ``stream`` (default stderr) stamped with the seconds since now."""
+    start = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[{time.perf_counter() - start:6.1f} s] {message}", file=stream or sys.stderr, flush=True)
+
+    return progress
 
 
 def positive_float(text: str) -> float:

@@ -6,6 +6,10 @@ whatever pymavlink raises on hostile bytes becomes a BAD_DATA entry.
 
 from __future__ import annotations
 
+import errno
+import socket
+from collections.abc import Iterator
+
 from pymavlink.dialects.v20 import common as mavlink
 
 MAX_DATAGRAM = 65535
@@ -50,3 +54,19 @@ def pack_frame(msg, encoder: mavlink.MAVLink) -> bytes:
 
 RESTART_JUMP_S = 5.0
 """A vehicle whose ``time_boot_ms`` goes back by more than this has restarted (not reordered frames)."""
+
+
+def receive_datagrams(sock: socket.socket) -> Iterator[tuple[bytes, tuple[str, int]]]:
+    """Every datagram waiting on a non-blocking UDP socket, with its sender, until none is left.
+
+    An ICMP "port unreachable" from an earlier send (nobody listening yet at a udpout address) is
+    skipped; any other socket error is the caller's.
+    """
+    while True:
+        try:
+            yield sock.recvfrom(MAX_DATAGRAM)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            if exc.errno not in (errno.ECONNREFUSED, errno.ECONNRESET):
+                raise

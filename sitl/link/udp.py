@@ -9,14 +9,13 @@ failures are counted, never raised. Send errors (nobody listening) are counted a
 
 from __future__ import annotations
 
-import errno
 import socket
 import time
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.wire import MAX_DATAGRAM, pack_frame, parse_address, parse_datagram  # noqa: F401 - parse_address: the links' API
+from sitl.contract.wire import pack_frame, parse_address, parse_datagram, receive_datagrams  # noqa: F401 - parse_address: the links' API
 
 PEER_TIMEOUT_S = 20.0
 
@@ -78,15 +77,7 @@ class UdpLink:
         """Every message waiting on the socket, with the address it came from; never raises on bad input."""
         now = time.monotonic() if now is None else now
         out = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-            except BlockingIOError:
-                break
-            except OSError as exc:
-                if exc.errno in (errno.ECONNREFUSED, errno.ECONNRESET):
-                    continue  # ICMP port unreachable from an earlier send: not our problem
-                raise
+        for data, addr in receive_datagrams(self.sock):
             self.counters.datagrams += 1
             self.peers[addr] = now
             for msg in parse_datagram(data):

@@ -157,6 +157,54 @@ class DatagramFuzzer:
         raise ValueError(f"unknown datagram kind {kind!r}")
 
 
+class HeartbeatMeter:
+    """Listens where a vehicle's API link sends unprompted and measures the gaps between its heartbeats."""
+
+    def __init__(self, instance: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 14540 + instance))  # the vehicle's API remote
+        self.sock.setblocking(False)
+        self.heartbeats = 0
+        self.max_gap_s = 0.0
+        self._last = time.monotonic()
+
+    def restart(self) -> None:
+        """Start measuring afresh (after a vehicle was replaced on purpose)."""
+        self._last = time.monotonic()
+
+    def drain(self) -> None:
+        """Count the heartbeats (MAVLink 2 frames of message id 0) that arrived since the last call."""
+        while True:
+            try:
+                data = self.sock.recv(65535)
+            except BlockingIOError:
+                return
+            if len(data) > 9 and data[0] == 0xFD and data[7] == 0 and data[8] == 0 and data[9] == 0:
+                now = time.monotonic()
+                self.max_gap_s = max(self.max_gap_s, now - self._last)
+                self._last = now
+                self.heartbeats += 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def state_aspects(sitl) -> dict[str, object]:
+    """A vehicle's state in the parts a message may change: what the fuzzers compare before and after."""
+    ap, server = sitl.autopilot, sitl.server
+    sp = ap.setpoint
+    return {
+        "flight": (ap.mode, ap.armed, ap.landed_state),
+        "mission": (tuple(ap.mission), tuple(tuple(v) for v in server.missions.stores.values())),
+        "progress": (ap.mission_seq, ap.mission_state),
+        "params": tuple(p.get() for p in server.params.table.entries),
+        "rates": tuple(server.rates_hz.items()),
+        "setpoint": None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad),
+        "upload": server.missions.upload_in_progress,
+        "speed": ap.speed_override_m_s,
+    }
+
+
 @dataclass
 class FuzzReport:
     datagrams: int = 0
@@ -188,39 +236,22 @@ class FuzzHarness:
         self.sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=instance, zenoh=False, seed=seed))
         self.sysid = self.sitl.settings.system_id
         self.vehicle_port = 14580 + instance
-        self.listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.listener.bind(("127.0.0.1", 14540 + instance))  # the vehicle's API remote: its heartbeats
-        self.listener.setblocking(False)
+        self.meter = HeartbeatMeter(instance)
         self.sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._last_heartbeat = time.monotonic()
         self.report = FuzzReport()
 
     def close(self) -> None:
         self.sitl.shutdown()
-        self.listener.close()
+        self.meter.close()
         self.sender.close()
 
-    def snapshot(self) -> tuple:
+    def snapshot(self) -> dict:
         """Everything a stray datagram must not change."""
-        ap, server = self.sitl.autopilot, self.sitl.server
-        sp = ap.setpoint
-        return (ap.mode, ap.armed, ap.landed_state, tuple(ap.mission), ap.mission_seq, ap.mission_state,
-                tuple(tuple(v) for v in server.missions.stores.values()),
-                tuple(p.get() for p in server.params.table.entries), tuple(server.rates_hz.items()),
-                None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad),
-                server.missions._upload is not None)
+        return state_aspects(self.sitl)
 
     def _drain_heartbeats(self) -> None:
-        while True:
-            try:
-                data = self.listener.recv(65535)
-            except BlockingIOError:
-                return
-            if len(data) > 7 and data[0] == 0xFD and data[7] == 0 and data[8] == 0 and data[9] == 0:
-                now = time.monotonic()
-                self.report.max_heartbeat_gap_s = max(self.report.max_heartbeat_gap_s, now - self._last_heartbeat)
-                self._last_heartbeat = now
-                self.report.heartbeats += 1
+        self.meter.drain()
+        self.report.heartbeats, self.report.max_heartbeat_gap_s = self.meter.heartbeats, self.meter.max_gap_s
 
     def step(self) -> None:
         """One tick of the vehicle, as `bicopter-sitl`'s loop does it."""

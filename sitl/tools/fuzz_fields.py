@@ -36,7 +36,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.contract.mission_items import MissionItem
 from sitl.contract.wire import pack_frame
-from sitl.tools.fuzz import INT_RANGES
+from sitl.tools.fuzz import INT_RANGES, HeartbeatMeter, state_aspects
 
 FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, -0.0, 1e38, -1e38, 0.0)
 STATES = ("disarmed", "hold", "offboard", "mission")
@@ -253,16 +253,13 @@ class StructuredHarness:
         self.sitl = None
         self.state = ""
         self.baseline: dict = {}
-        self.listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.listener.bind(("127.0.0.1", 14540 + instance))  # the vehicle's API remote: its heartbeats
-        self.listener.setblocking(False)
+        self.meter = HeartbeatMeter(instance)
         self.sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sender.bind(("127.0.0.1", 0))
         self.sender.setblocking(False)
         self.encoder = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
         self.parser = mavlink.MAVLink(None)
         self.report = StructuredReport()
-        self._last_heartbeat = time.monotonic()
 
     @property
     def sysid(self) -> int:
@@ -270,7 +267,7 @@ class StructuredHarness:
 
     def close(self) -> None:
         self._shutdown_quietly()
-        self.listener.close()
+        self.meter.close()
         self.sender.close()
 
     # ---------------------------------------------------------------- states
@@ -303,7 +300,7 @@ class StructuredHarness:
         self.state = state
         self.baseline = self.aspects()
         self._drain()
-        self._last_heartbeat = time.monotonic()
+        self.meter.restart()  # the gap while a state is flown up again is not the vehicle's
 
     def _shutdown_quietly(self) -> None:
         """Shut the vehicle down without its per-link summary lines (hundreds of re-flown states); errors
@@ -322,20 +319,9 @@ class StructuredHarness:
         for _ in range(n):
             self.sitl.step()
 
-    def aspects(self) -> dict[str, tuple]:
+    def aspects(self) -> dict[str, object]:
         """The vehicle's state, in the parts :data:`MAY_CHANGE` speaks of."""
-        ap, server = self.sitl.autopilot, self.sitl.server
-        sp = ap.setpoint
-        return {
-            FLIGHT: (ap.mode, ap.armed, ap.landed_state),
-            MISSION: (tuple(ap.mission), tuple(tuple(v) for v in server.missions.stores.values())),
-            PROGRESS: (ap.mission_seq, ap.mission_state),
-            PARAMS: tuple(p.get() for p in server.params.table.entries),
-            RATES: tuple(server.rates_hz.items()),
-            SETPOINT: None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad),
-            UPLOAD: server.missions.upload_in_progress,
-            SPEED: ap.speed_override_m_s,
-        }
+        return state_aspects(self.sitl)
 
     def restore(self) -> None:
         """Put the state back as it was on entering (cheaply where the autopilot's calls do it exactly)."""
@@ -389,17 +375,8 @@ class StructuredHarness:
         return out
 
     def _watch_heartbeats(self) -> None:
-        while True:
-            try:
-                data = self.listener.recv(65535)
-            except BlockingIOError:
-                return
-            if len(data) > 9 and data[0] == 0xFD and data[7] == 0 and data[8] == 0 and data[9] == 0:
-                now = time.monotonic()
-                gap = now - self._last_heartbeat
-                self.report.max_heartbeat_gap_s = max(self.report.max_heartbeat_gap_s, gap)
-                self._last_heartbeat = now
-                self.report.heartbeats += 1
+        self.meter.drain()
+        self.report.heartbeats, self.report.max_heartbeat_gap_s = self.meter.heartbeats, self.meter.max_gap_s
 
     def run_case(self, base: Base, change: dict) -> None:
         """Send one case, let the vehicle handle it, check it, put the state back."""
