@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 
 from sitl.contract.mission_items import NAV_RETURN_TO_LAUNCH, POSITIONAL, item_target
 from sitl.contract.tables import text_table
+from sitl.control import step_response
 
 from .flightlog import FlightLog, FlightLogError, Series
 
@@ -100,12 +100,12 @@ def nearest_on_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
 
 def step_characteristics(t: np.ndarray, altitude: np.ndarray, start_m: float, target_m: float, kind: str) -> dict:
     """python-control ``step_info`` of an altitude response from ``start_m`` to ``target_m``."""
-    info = control.step_info(altitude - start_m, T=t - t[0], yfinal=target_m - start_m)
     start_m += 0.0  # no "-0.0" in tables
+    step = step_response.step_characteristics(t, altitude, start_m, target_m)
     return {"kind": kind, "from_m": start_m, "to_m": target_m, "t_s": float(t[0]),
-            "rise_time_s": float(info["RiseTime"]), "settling_time_s": float(info["SettlingTime"]),
-            "overshoot_pct": float(info["Overshoot"]), "settling_min_m": float(info["SettlingMin"] + start_m),
-            "settling_max_m": float(info["SettlingMax"] + start_m), "peak_m": float(info["Peak"] + start_m)}
+            "rise_time_s": step["rise_time_s"], "settling_time_s": step["settling_time_s"],
+            "overshoot_pct": step["overshoot_pct"], "settling_min_m": step["settling_min"],
+            "settling_max_m": step["settling_max"], "peak_m": step["peak"]}
 
 
 def takeoff_starts(flight: FlightLog) -> list[float]:

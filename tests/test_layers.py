@@ -10,14 +10,14 @@ LAYERS = ["contract", "model", "control", "sim", "autopilot", "link", "tools"]
 """Lowest first: a layer imports only from layers before it (and ``sitl.jit``, the kernels' decorator)."""
 
 
-def test_the_ground_station_loads_no_numba_and_only_the_contract_and_trajectories():
+def test_the_ground_station_loads_no_numba_and_only_the_contract_trajectories_and_step_response():
     code = ("import sys, gcs_tools.cli, gcs_tools.demo, gcs_tools.fly, gcs_tools.logger, gcs_tools.score, "
             "gcs_tools.plot, gcs_tools.compare, gcs_tools.soak; "
             "print('\\n'.join(sorted(m for m in sys.modules if m.split('.')[0] in ('sitl', 'numba'))))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert not [m for m in loaded if m.startswith("numba")]
-    outside = [m for m in loaded if m not in ("sitl", "sitl.contract", "sitl.control", "sitl.control.trajectories")
-               and not m.startswith("sitl.contract.")]
+    allowed = ("sitl", "sitl.contract", "sitl.control", "sitl.control.trajectories", "sitl.control.step_response")
+    outside = [m for m in loaded if m not in allowed and not m.startswith("sitl.contract.")]
     assert not outside, outside
     assert "sitl.contract.modes" in loaded  # the check sees what it should
 

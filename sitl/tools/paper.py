@@ -15,11 +15,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-import control
 import numpy as np
 
 from sitl.contract.layout import Z
 from sitl.contract.paper_values import PAPER_ALTITUDE, PAPER_TRACKING  # noqa: F401 - re-read by the report
+from sitl.control import step_response
 from sitl.control.controller import ControllerDesign, design
 from sitl.control.trajectories import AltitudeStep, Circle, FigureEight
 from sitl.model.config import SimConfig, load_config
@@ -91,11 +91,11 @@ def step_characteristics(t_s: np.ndarray, altitude_m: np.ndarray, reference_m: f
     sample (MATLAB's ``stepinfo`` convention for data): rise and settling are measured against where
     the response settles, not against the reference. RMSE is against the reference over the whole run.
     """
-    info = control.step_info(altitude_m, t_s, yfinal=float(altitude_m[-1]))
+    step = step_response.step_characteristics(t_s, altitude_m, 0.0, float(altitude_m[-1]))
     return {
-        "rise_time_s": float(info["RiseTime"]), "settling_time_s": float(info["SettlingTime"]),
-        "settling_min_m": float(info["SettlingMin"]), "settling_max_m": float(info["SettlingMax"]),
-        "overshoot_pct": float(info["Overshoot"]),
+        "rise_time_s": step["rise_time_s"], "settling_time_s": step["settling_time_s"],
+        "settling_min_m": step["settling_min"], "settling_max_m": step["settling_max"],
+        "overshoot_pct": step["overshoot_pct"],
         "rmse_m": float(np.sqrt(np.mean((altitude_m - reference_m) ** 2))),
     }
 
