@@ -14,7 +14,7 @@ from mavclient import API_PORT, SYSID, Client
 from pymavlink import mavutil
 
 from gcs_tools.link import GcsLink
-from gcs_tools.session import VehicleSession
+from gcs_tools.session import GcsError, VehicleSession
 from sitl.contract.mission_items import MissionItem
 
 m = mavutil.mavlink
@@ -108,17 +108,36 @@ class ArmingWatch:
         self.session.link.close()
 
 
+def insist(session: VehicleSession, arm: int) -> None:
+    """ARM_DISARM until acknowledged: the session's 5 tries fail together with probability 0.51^5 (3.5 %)
+    at this loss, so the test repeats them, as a user would (more retries for the vehicle to see)."""
+    for _ in range(4):
+        try:
+            session.command(m.MAV_CMD_COMPONENT_ARM_DISARM, arm, what="arm" if arm else "disarm")
+            return
+        except GcsError as exc:
+            if "no COMMAND_ACK" not in str(exc):
+                raise
+    raise AssertionError("20 tries at 30 % loss each way without an acknowledgement")
+
+
 @pytest.mark.parametrize("lossy_session", [THIRTY_PERCENT], indirect=True)
 def test_retried_commands_take_effect_once(lossy_session):
     """At 30 % loss each way an ARM and a DISARM are retried until acknowledged; each must act once: the
     vehicle arms once and disarms once, and no late retry of the ARM arms it again afterwards."""
     session, proxy = lossy_session
+    # The vehicle disarms by itself 10 s of sim time (1.25 s here) after arming without a takeoff, and a
+    # retry arriving after that would arm it again, legitimately: give the retries all the time they need.
+    direct = VehicleSession(GcsLink(f"udpout:127.0.0.1:{API_PORT}", system_id=251))
+    direct.wait_for_vehicle(30)
+    assert direct.set_param("COM_DISARM_PRFLT", 600.0) == 600.0
+    direct.link.close()
     watch = ArmingWatch()
     try:
         time.sleep(1.0)
-        session.arm()
+        insist(session, 1)
         session.wait_until(lambda st: st.armed, "armed", 5.0)
-        session.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0, what="disarm")
+        insist(session, 0)
         session.wait_until(lambda st: not st.armed, "disarmed", 5.0)
         time.sleep(2.0)  # longer than any retry: a late ARM would show here
     finally:
