@@ -230,7 +230,7 @@ def load_qgc_plan(text: str, name: str = "mission") -> MissionPlan:
         try:
             values = [math.nan if p is None else float(p) for p in params]
             frame, command = int(entry["frame"]), int(entry["command"])
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):  # OverflowError: int() of a JSON 1e999
             raise PlanError(f"{where}: needs integer 'frame' and 'command' and numeric params") from None
         items.append(_item(len(items), frame, command, values, int(bool(entry.get("autoContinue", True))), where))
     return MissionPlan(Path(name).stem, items)

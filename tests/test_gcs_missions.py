@@ -51,6 +51,11 @@ def test_qgc_plan_simple_items_and_refusals():
         load_qgc_plan("{nope", "p.plan")
     with pytest.raises(PlanError, match="not a QGroundControl plan"):
         load_qgc_plan(json.dumps({"fileType": "Other"}), "p.plan")
+    for frame in ("1e999", "NaN"):  # json reads these as inf and nan: int() of them raises
+        text = json.dumps({"fileType": "Plan", "mission": {"items": [items[0]]}})
+        text = text.replace('"frame": 3', f'"frame": {frame}')
+        with pytest.raises(PlanError, match="needs integer 'frame'"):
+            load_qgc_plan(text, "p.plan")
 
 
 def test_csv_targets_are_held_until_the_next_row():
