@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from sitl.contract.layout import PITCH, ROLL, VX, VZ, YAW, Z
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.model.dynamics import plant_row, rk4_step, state_derivative
-from sitl.model.frames import PITCH, ROLL, VX, VZ, YAW, Z
 
 
 @pytest.fixture

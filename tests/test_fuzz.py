@@ -4,7 +4,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sitl.link.udp import parse_datagram
+from sitl.contract.wire import parse_datagram
 from sitl.tools.fuzz import KINDS, DatagramFuzzer, FuzzHarness, run_campaign
 from sitl.tools.fuzz_fields import COMMAND_BASES, STATES, bases, run_structured, specials
 

@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.link import GcsLink
 from gcs_tools.session import VehicleSession
-from sitl.contract.fields import INT32_MAX, param_float, param_int
+from sitl.contract.fields import INT32_MAX, param_int
 from sitl.contract.mission_items import (
     ACCEPTED,
     DO_CHANGE_SPEED,
@@ -33,11 +33,9 @@ def test_param_int_reads_what_a_float_parameter_carries(value, default, expected
     assert param_int(value, default) == expected
 
 
-def test_param_int_range_and_param_float_default():
+def test_param_int_range():
     assert param_int(256.0, high=255) is None and param_int(255.0, high=255) == 255
     assert param_int(-1.0, low=0) is None
-    assert param_float(math.nan, 2.5) == 2.5 and param_float(-1.0, 2.5) == -1.0
-    assert math.isinf(param_float(math.inf, 2.5))  # left for the caller to refuse
 
 
 def item(command, param1=0.0, param2=0.0):
@@ -113,8 +111,9 @@ def test_the_logger_counts_a_message_it_cannot_tabulate_and_keeps_it_in_the_tlog
 
 
 def test_a_faulty_zenoh_query_handler_answers_an_error_and_the_others_still_work(monkeypatch):
+    from sitl.contract.zenoh_keys import DEFAULT_PORT, client_config
     from sitl.link.runtime import Sitl, SitlSettings
-    from sitl.link.zenoh_telemetry import DEFAULT_PORT, ZenohTelemetry, client_config
+    from sitl.link.zenoh_telemetry import ZenohTelemetry
     from sitl.model.config import load_config
 
     def broken(self, query):

@@ -1,7 +1,7 @@
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.contract.wire import parse_datagram
 from sitl.link.signing import SigningPolicy, key_from_passphrase, timestamp_now
-from sitl.link.udp import parse_datagram
 
 
 def encoder(key: bytes | None, link_id: int = 1, timestamp: int | None = None, sysid: int = 255):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sitl.control.controller import R_ACC, R_JERK, R_POS, R_VEL
+from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL
 from sitl.control.trajectories import AltitudeStep, Circle, FigureEight, Hover, WaypointPath
 
 

@@ -27,9 +27,8 @@ from sitl.autopilot.flight_modes import (
     ReturnToLaunch,
     Setpoint,
     Takeoff,
-    validate_setpoint,
 )
-from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M, Guidance
+from sitl.autopilot.guidance import Guidance
 from sitl.autopilot.mission_executor import MissionExecutor
 from sitl.autopilot.vehicle import Vehicle
 from sitl.contract.geodesy import Home
@@ -37,8 +36,8 @@ from sitl.contract.layout import POSITION
 from sitl.contract.mission_items import MissionItem
 from sitl.contract.modes import LandedState, MissionState, Mode
 
-__all__ = ["GROUND_HOLD_DEPTH_M", "Autopilot", "AutopilotParams", "Outcome", "Setpoint", "validate_setpoint"]
-
+POSITION_INDEX = np.array(POSITION)
+"""Where north, east and down sit in the state (indexing with an array, not a new list every tick)."""
 AIRBORNE_ALTITUDE_M = 0.3
 """Above this altitude (estimated) a vehicle that left the ground counts as in the air."""
 SEVERITY_INFO = 6
@@ -109,7 +108,7 @@ class Autopilot:
 
     def position(self) -> np.ndarray:
         """Where the autopilot believes it is (the estimate), NED [north, east, down]."""
-        return self.vehicle.estimate[list(POSITION)]
+        return self.vehicle.estimate[POSITION_INDEX]
 
     @property
     def cruise_speed_m_s(self) -> float:

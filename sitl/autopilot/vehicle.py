@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.contract.layout import N_INPUTS, N_STATES, REF_SIZE
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
-from sitl.control.controller import CF_DEVIATION, CF_ESTIMATOR, REF_SIZE, ControllerDesign, design, reference_state
+from sitl.control.controller import CF_DEVIATION, CF_ESTIMATOR, ControllerDesign, design, reference_state
 from sitl.jit import kernel
 from sitl.model.config import Payload, SimConfig
 from sitl.model.dynamics import P_THRUST_MAX, plant_row, rk4_step
-from sitl.model.frames import N_INPUTS, N_STATES
 from sitl.model.sensors import rng_states
 from sitl.sim.tick import (
     B_PREV_ACC,

@@ -14,17 +14,6 @@ import math
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 
 
-class Unset:
-    """Marker type of :data:`UNSET`."""
-
-    def __repr__(self) -> str:
-        return "UNSET"
-
-
-UNSET = Unset()
-"""A parameter that was NaN: the caller's default applies."""
-
-
 def param_int(value: float, default: int | None = None, low: int = INT32_MIN, high: int = INT32_MAX) -> int | None:
     """The integer a float command parameter carries, or ``None`` where it carries none.
 
@@ -36,8 +25,3 @@ def param_int(value: float, default: int | None = None, low: int = INT32_MIN, hi
     if not math.isfinite(value) or value != math.floor(value) or not low <= value <= high:
         return None
     return int(value)
-
-
-def param_float(value: float, default: float) -> float:
-    """A float command parameter with NaN meaning ``default`` (infinities are left for the caller to refuse)."""
-    return default if math.isnan(value) else float(value)

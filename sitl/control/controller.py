@@ -30,7 +30,20 @@ from typing import NamedTuple
 import control
 import numpy as np
 
-from sitl.contract.layout import POSITION, R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE, VX, VY, X, Y, Z  # noqa: F401
+from sitl.contract.layout import (
+    N_INPUTS,
+    N_STATES,
+    PITCH,
+    POSITION,
+    R_ACC,
+    R_JERK,
+    R_POS,
+    R_VEL,
+    R_YAW,
+    R_YAW_RATE,
+    ROLL,
+    YAW,
+)
 from sitl.control.estimator import (
     ObserverDesign,
     discrete_process_covariance,
@@ -41,7 +54,7 @@ from sitl.control.estimator import (
 from sitl.jit import kernel
 from sitl.model.config import NoiseParams, SimConfig
 from sitl.model.dynamics import plant_row
-from sitl.model.frames import N_INPUTS, N_STATES, PITCH, ROLL, YAW, paper_gain_to_ned
+from sitl.model.frames import paper_gain_to_ned
 from sitl.model.linear import hover_jacobian, paper_matrices, paper_matrices_ned
 
 PAPER_Q_SCALES = {2: 0.1, 3: 10.0, 4: 300.0, 5: 700.0}

@@ -21,8 +21,9 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from sitl.contract.layout import N_INPUTS, N_STATES
 from sitl.jit import kernel
-from sitl.model.frames import N_INPUTS, N_STATES, paper_observer_to_ned
+from sitl.model.frames import paper_observer_to_ned
 from sitl.model.linear import LinearModel
 
 

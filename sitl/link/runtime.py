@@ -27,11 +27,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.vehicle import Vehicle
 from sitl.contract.geodesy import Home
+from sitl.contract.wire import parse_address
+from sitl.contract.zenoh_keys import default_config
 from sitl.link.clock import TickClock
 from sitl.link.server import VehicleServer
 from sitl.link.signing import SigningPolicy
-from sitl.link.udp import UdpLink, parse_address
-from sitl.link.zenoh_telemetry import ZenohTelemetry, default_config, load_config_file
+from sitl.link.udp import UdpLink
+from sitl.link.zenoh_telemetry import ZenohTelemetry, load_config_file
 from sitl.model.config import SimConfig
 
 log = logging.getLogger("bicopter-sitl")

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.wire import pack_frame, parse_address, parse_datagram, receive_datagrams  # noqa: F401 - parse_address: the links' API
+from sitl.contract.wire import pack_frame, parse_datagram, receive_datagrams
 
 PEER_TIMEOUT_S = 20.0
 

@@ -30,7 +30,7 @@ import zenoh
 from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
 from sitl.contract.faults import FaultLog
-from sitl.contract.zenoh_keys import DEFAULT_PORT, INPUT_FORMAT, STATE_FORMAT, client_config, default_config  # noqa: F401
+from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT
 
 log = logging.getLogger("bicopter-sitl")
 

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.contract.layout import N_STATES, PITCH, ROLL, VX, VY, VZ, YAW, Z
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.jit import kernel
 from sitl.model.config import ActuatorLimits, NoiseParams, VehicleParams
-from sitl.model.frames import N_STATES, PITCH, ROLL, VX, VY, VZ, YAW, Z
 
 # Plant row layout.
 P_MASS, P_G, P_H, P_L, P_IXX, P_IYY, P_IZZ, P_CT = range(8)

@@ -27,30 +27,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from sitl.contract.layout import (  # noqa: F401 - the layout lives in the contract; re-exported for the model
-    ANGLES,
-    INPUT_NAMES,
-    N_INPUTS,
-    N_STATES,
-    PITCH,
-    PITCH_RATE,
-    POSITION,
-    RATES,
-    ROLL,
-    ROLL_RATE,
-    STATE_NAMES,
-    VELOCITY,
-    VX,
-    VY,
-    VZ,
-    YAW,
-    YAW_RATE,
-    X,
-    Y,
-    Z,
-    altitude_to_ned,
-)
-
 PAPER_TO_NED = np.diag([1.0, 1, 1, 1, -1, -1, 1, 1, 1, 1, 1, 1])
 """State map between the paper's linear-model coordinates (z up) and NED; it is its own inverse."""
 

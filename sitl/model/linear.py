@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from sitl.contract.layout import N_INPUTS, N_STATES, STATE_NAMES
 from sitl.model.config import VehicleParams
 from sitl.model.dynamics import state_derivative
-from sitl.model.frames import N_INPUTS, N_STATES, PAPER_TO_NED, STATE_NAMES
+from sitl.model.frames import PAPER_TO_NED
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.contract.layout import N_STATES
 from sitl.jit import kernel
-from sitl.model.frames import N_STATES
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl.contract.layout import N_INPUTS, N_STATES
 from sitl.contract.status_bits import FLAG_CRASHED, SATURATED
 from sitl.control.controller import ControllerDesign, design
 from sitl.model.config import Payload, SimConfig
 from sitl.model.dynamics import PLANT_ROW_SIZE, plant_row
-from sitl.model.frames import N_INPUTS, N_STATES
 from sitl.model.sensors import rng_states
 from sitl.sim.tick import BatchTotals, Recording, run_kernel
 

@@ -32,13 +32,12 @@ import control
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from sitl.contract.layout import POSITION
+from sitl.contract.layout import N_INPUTS, N_STATES, POSITION
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.control.controller import design
 from sitl.control.trajectories import Circle
 from sitl.model.config import SimConfig, load_config
 from sitl.model.dynamics import P_PROCESS_STD, ground_contact, plant_row, state_derivative
-from sitl.model.frames import N_INPUTS, N_STATES
 from sitl.model.sensors import fill_normal, rng_states
 from sitl.sim import offline as sim
 from sitl.sim.tick import Noise, autopilot_step, new_outputs, new_state

@@ -189,19 +189,24 @@ class HeartbeatMeter:
         self.sock.close()
 
 
+FLIGHT, MISSION, PROGRESS, PARAMS, RATES, SETPOINT, UPLOAD, SPEED = (
+    "flight", "mission", "progress", "params", "rates", "setpoint", "upload", "speed")
+"""The parts of a vehicle's state (:func:`state_aspects`)."""
+
+
 def state_aspects(sitl) -> dict[str, object]:
     """A vehicle's state in the parts a message may change: what the fuzzers compare before and after."""
     ap, server = sitl.autopilot, sitl.server
     sp = ap.setpoint
     return {
-        "flight": (ap.mode, ap.armed, ap.landed_state),
-        "mission": (tuple(ap.mission), tuple(tuple(v) for v in server.missions.stores.values())),
-        "progress": (ap.mission_seq, ap.mission_state),
-        "params": tuple(p.get() for p in server.params.table.entries),
-        "rates": tuple(server.rates_hz.items()),
-        "setpoint": None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad),
-        "upload": server.missions.upload_in_progress,
-        "speed": ap.speed_override_m_s,
+        FLIGHT: (ap.mode, ap.armed, ap.landed_state),
+        MISSION: (tuple(ap.mission), tuple(tuple(v) for v in server.missions.stores.values())),
+        PROGRESS: (ap.mission_seq, ap.mission_state),
+        PARAMS: tuple(p.get() for p in server.params.table.entries),
+        RATES: tuple(server.rates_hz.items()),
+        SETPOINT: None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad),
+        UPLOAD: server.missions.upload_in_progress,
+        SPEED: ap.speed_override_m_s,
     }
 
 

@@ -35,8 +35,24 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.contract.mission_items import MissionItem
+from sitl.contract.modes import LandedState, Mode
+from sitl.contract.param_encoding import encode_value
 from sitl.contract.wire import pack_frame
-from sitl.tools.fuzz import INT_RANGES, HeartbeatMeter, state_aspects
+from sitl.link.runtime import Sitl, SitlSettings
+from sitl.model.config import load_config
+from sitl.tools.fuzz import (
+    FLIGHT,
+    INT_RANGES,
+    MISSION,
+    PARAMS,
+    PROGRESS,
+    RATES,
+    SETPOINT,
+    SPEED,
+    UPLOAD,
+    HeartbeatMeter,
+    state_aspects,
+)
 
 FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, -0.0, 1e38, -1e38, 0.0)
 STATES = ("disarmed", "hold", "offboard", "mission")
@@ -65,8 +81,6 @@ COMMAND_BASES: list[tuple[str, int, tuple[float, ...], bool]] = [
     ("change_speed", 178, (1, 3.0, -1, 0, 0, 0, 0), True),
     ("set_message_interval", 511, (33, 100_000, 0, 0, 0, 0, 0), True),
 ]
-FLIGHT, MISSION, PROGRESS, PARAMS, RATES, SETPOINT, UPLOAD, SPEED = (
-    "flight", "mission", "progress", "params", "rates", "setpoint", "upload", "speed")
 MAY_CHANGE: dict[str, set[str]] = {
     # What an accepted message may change (commands: only when ACKed ACCEPTED).
     # A disarm, a mission (re)started from its beginning and a new mission end a DO_CHANGE_SPEED (SPEED).
@@ -168,8 +182,6 @@ def bases(sysid: int) -> list[Base]:
 
 def _int_as_float(value: int) -> float:
     """An INT32 parameter value as PARAM_SET carries it (its bytes read as a float)."""
-    from sitl.link.param_protocol import encode_value
-
     return encode_value(value, True)
 
 
@@ -245,8 +257,6 @@ class StructuredHarness:
     """
 
     def __init__(self, instance: int = 44, seed: int = 0) -> None:
-        from sitl.model.config import load_config
-
         self.instance = instance
         self.seed = seed
         self.config = load_config()
@@ -273,9 +283,6 @@ class StructuredHarness:
     # ---------------------------------------------------------------- states
     def enter(self, state: str) -> None:
         """A fresh vehicle, flown into ``state`` (one of :data:`STATES`) with the autopilot's own calls."""
-        from sitl.contract.modes import LandedState, Mode
-        from sitl.link.runtime import Sitl, SitlSettings
-
         self._shutdown_quietly()
         self.sitl = Sitl(self.config, SitlSettings(speedup=0.0, instance=self.instance, zenoh=False, seed=self.seed))
         ap = self.sitl.autopilot

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from sitl.contract.layout import Z
-from sitl.contract.paper_values import PAPER_ALTITUDE, PAPER_TRACKING  # noqa: F401 - re-read by the report
+from sitl.contract.paper_values import PAPER_ALTITUDE, PAPER_TRACKING
 from sitl.control import step_response
 from sitl.control.controller import ControllerDesign, design
 from sitl.control.trajectories import AltitudeStep, Circle, FigureEight

@@ -13,7 +13,7 @@ from mavclient import INSTANCE, SYSID
 from pymavlink import mavutil
 
 from gcs_tools.tlog import TlogError, read_tlog
-from sitl.link.zenoh_telemetry import DEFAULT_PORT
+from sitl.contract.zenoh_keys import DEFAULT_PORT
 
 CONNECT = f"udpin:127.0.0.1:{14540 + INSTANCE}"
 WPL = """QGC WPL 110

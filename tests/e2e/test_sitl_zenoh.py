@@ -8,7 +8,8 @@ import zenoh
 from mavclient import INSTANCE, SYSID
 from pymavlink import mavutil
 
-from sitl.link.zenoh_telemetry import DEFAULT_PORT, client_config, decode_state
+from sitl.contract.zenoh_keys import DEFAULT_PORT, client_config
+from sitl.link.zenoh_telemetry import decode_state
 
 m = mavutil.mavlink
 ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT + INSTANCE}"
