@@ -46,7 +46,6 @@ def test_armed_in_hold_on_the_ground_stays_down(autopilot):
 
 
 def test_takeoff_hold_land_and_auto_disarm(autopilot):
-    assert not autopilot.takeoff(None).accepted  # disarmed
     assert autopilot.arm().accepted
     assert autopilot.takeoff(None).accepted
     assert autopilot.mode is Mode.TAKEOFF and autopilot.landed_state is LandedState.TAKEOFF
@@ -88,8 +87,25 @@ def test_preflight_auto_disarm(autopilot):
     assert autopilot.t_s == pytest.approx(10.0, abs=0.05)
 
 
+def test_takeoff_asked_for_disarmed_waits_for_the_arming(autopilot):
+    """QGroundControl's PX4 takeoff: NAV_TAKEOFF (or the mode menu's Takeoff) while disarmed, then ARM."""
+    assert autopilot.takeoff(3.0).accepted
+    assert autopilot.mode is Mode.TAKEOFF and not autopilot.armed
+    run_for(autopilot, 2.0)
+    assert altitude(autopilot) == 0.0 and autopilot.landed_state is LandedState.ON_GROUND
+    assert autopilot.arm().accepted
+    assert run_until(autopilot, lambda: autopilot.mode is Mode.HOLD, 12.0)
+    assert altitude(autopilot) == pytest.approx(3.0, abs=0.1)
+    # The mode menu's route: Takeoff first (the parameter's altitude), then ARM.
+    other = new_autopilot(2)
+    assert other.set_mode(Mode.TAKEOFF).accepted and not other.armed
+    assert other.arm().accepted
+    assert run_until(other, lambda: other.mode is Mode.HOLD, 12.0)
+    assert altitude(other) == pytest.approx(other.params.takeoff_altitude_m, abs=0.1)
+
+
 def test_refusals(autopilot):
-    for mode in (Mode.LAND, Mode.RTL, Mode.TAKEOFF):
+    for mode in (Mode.LAND, Mode.RTL, Mode.ORBIT):
         assert not autopilot.set_mode(mode).accepted
     assert not autopilot.set_mode(Mode.OFFBOARD).accepted
     assert not autopilot.set_mode(Mode.MISSION).accepted

@@ -6,8 +6,13 @@
   landing carries on. A heartbeat coming back is announced and hands control back: the vehicle stays
   where the failsafe put it and takes commands. The timeout is sim time: a client heartbeating at 1 Hz
   of wall time looks lost above a speed-up of ``COM_DL_LOSS_T`` (10x by default).
-- **Geofence** (``GF_MAX_HOR_DIST`` from home, ``GF_MAX_VER_DIST`` above home; 0 turns a limit off):
-  leaving the cylinder triggers ``GF_ACTION`` (default 3, RTL, below the fence's ceiling).
+- **Geofence**: leaving the uploaded fence (:mod:`sitl.autopilot.geofence`: inclusion and exclusion
+  polygons and circles) or the cylinder of ``GF_MAX_HOR_DIST`` from home and ``GF_MAX_VER_DIST`` above
+  it (0 turns a limit off) triggers ``GF_ACTION`` (default 3, RTL, below the fence's ceiling).
+- **RC loss** (``NAV_RCL_ACT`` / ``COM_RC_LOSS_T``): once MANUAL_CONTROL sticks have been seen, sticks
+  older than ``COM_RC_LOSS_T`` while flying in Position or Altitude mode trigger the action (default 2,
+  RTL; 1 hold, 3 land, 0 off). Other modes do not use the sticks, so their loss does not matter there
+  (PX4's ``COM_RCL_EXCEPT`` for Mission, Hold and Offboard). The timeout is sim time.
 - **Estimator health**: :class:`~sitl.autopilot.vehicle.Vehicle` replaces a non-finite or absurd estimate by dead
   reckoning from the last good one (no truth used); the vehicle then lands.
 - **Crash** (hard or tilted touchdown, divergence, from :mod:`sitl.model.dynamics`): announced, motors off.
@@ -24,12 +29,13 @@ import math
 from typing import TYPE_CHECKING
 
 from sitl.contract.layout import PITCH, ROLL, X, Y, Z
-from sitl.contract.modes import LandedState, Mode
+from sitl.contract.modes import Mode
 
 if TYPE_CHECKING:
     from sitl.autopilot.navigator import Autopilot
 
 DLL_OFF, DLL_HOLD_THEN_LAND, DLL_RTL, DLL_LAND = 0, 1, 2, 3
+RCL_OFF, RCL_HOLD, RCL_RTL, RCL_LAND = 0, 1, 2, 3
 GF_NONE, GF_HOLD, GF_RTL, GF_TERMINATE, GF_LAND = 0, 2, 3, 4, 5  # 1 (and anything else): warn only
 SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE = 2, 4, 5
 FENCE_CEILING_MARGIN_M = 1.0
@@ -46,6 +52,7 @@ class Failsafes:
         self._outside_fence = False
         self._estimator_faults_seen = 0
         self._crash_reported = False
+        self._sticks_lost = False
 
     def gcs_heartbeat(self) -> None:
         """A ground station's heartbeat arrived (the MAVLink server calls this)."""
@@ -56,16 +63,36 @@ class Failsafes:
             self._link_landing = False
             ap.announce("GCS link regained", SEVERITY_NOTICE)
 
+    def sticks_received(self) -> None:
+        """A valid MANUAL_CONTROL arrived (the autopilot calls this)."""
+        if self._sticks_lost:
+            self._sticks_lost = False
+            self.autopilot.announce("Manual control regained", SEVERITY_NOTICE)
+
     def check(self) -> None:
         """Run every failsafe once (after the tick's mode logic)."""
         self._crash()
         self._estimator()
         self._link()
+        self._sticks()
         self._fence()
 
     def _flying(self) -> bool:
-        ap = self.autopilot
-        return ap.armed and ap.landed_state in (LandedState.IN_AIR, LandedState.TAKEOFF)
+        return self.autopilot.flying()
+
+    def _sticks(self) -> None:
+        ap, p = self.autopilot, self.autopilot.params
+        if (self._sticks_lost or not ap.sticks.seen or ap.sticks.live(ap.t_s) or p.rc_loss_action == RCL_OFF
+                or ap.mode not in (Mode.POSITION, Mode.ALTITUDE) or not self._flying()):
+            return
+        self._sticks_lost = True
+        if p.rc_loss_action == RCL_HOLD:
+            ap.request_mode(Mode.HOLD, "Failsafe: manual control lost, holding", SEVERITY_CRITICAL)
+        elif p.rc_loss_action == RCL_LAND:
+            ap.request_mode(Mode.LAND, "Failsafe: manual control lost, landing", SEVERITY_CRITICAL)
+        else:
+            ap.request_mode(Mode.RTL, "Failsafe: manual control lost, returning", SEVERITY_CRITICAL,
+                            ceiling_m=self.ceiling_m())
 
     def _crash(self) -> None:
         ap = self.autopilot
@@ -113,14 +140,16 @@ class Failsafes:
 
     def _fence(self) -> None:
         ap, p = self.autopilot, self.autopilot.params
-        if p.fence_action == GF_NONE or not (p.fence_max_radius_m > 0 or p.fence_max_altitude_m > 0):
+        if p.fence_action == GF_NONE or not (p.fence_max_radius_m > 0 or p.fence_max_altitude_m > 0 or ap.geofence):
             return
         north, east, down = ap.vehicle.estimate[X], ap.vehicle.estimate[Y], ap.vehicle.estimate[Z]
-        too_far = p.fence_max_radius_m > 0 and math.hypot(north, east) > p.fence_max_radius_m
+        from_home = math.hypot(north - ap.home_ned[0], east - ap.home_ned[1])
+        too_far = p.fence_max_radius_m > 0 and from_home > p.fence_max_radius_m
         too_high = p.fence_max_altitude_m > 0 and -down > p.fence_max_altitude_m
-        outside = (too_far or too_high) and self._flying()
+        zone = ap.geofence.breach(north, east) if ap.geofence else ""
+        outside = (too_far or too_high or bool(zone)) and self._flying()
         if outside and not self._outside_fence:
-            what = (f"{math.hypot(north, east):.1f} m from home" if too_far else f"{-down:.1f} m high")
+            what = (f"{from_home:.1f} m from home" if too_far else f"{-down:.1f} m high" if too_high else zone)
             if p.fence_action == GF_RTL and ap.mode is not Mode.RTL:
                 ap.request_mode(Mode.RTL, f"Geofence breached ({what}): returning", SEVERITY_CRITICAL,
                                 ceiling_m=self.ceiling_m())

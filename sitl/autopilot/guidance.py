@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sitl.contract.layout import R_POS, R_YAW
+from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE
 from sitl.contract.modes import LandedState
 from sitl.control.trajectories import WaypointPath
 
@@ -22,6 +22,62 @@ if TYPE_CHECKING:
 
 GROUND_HOLD_DEPTH_M = 0.5
 """Landing and holding on the ground aim this far below the ground, so that thrust stays below weight."""
+
+
+STEER_TIME_CONSTANT_S = 0.5
+"""How fast a steered reference's velocity closes on the velocity asked for (before the limits)."""
+STEER_JERK_M_S3 = 5.0
+"""The steered reference's jerk limit: its acceleration (so the attitude) ramps, never steps."""
+
+
+class SteeredReference:
+    """A reference steered by velocity commands (the sticks of Position and Altitude modes).
+
+    Each tick its velocity closes on the command with time constant :data:`STEER_TIME_CONSTANT_S`, the
+    acceleration kept within ``accel_m_s2`` and changing at most :data:`STEER_JERK_M_S3`; the position
+    integrates the velocity. Centred sticks (a zero command) therefore brake to a stop and hold the
+    point where it stopped. It starts from the reference flown when the sticks took over, so the hand-
+    over is smooth. On the ground, a reference that is not climbing stays below the ground (as a held
+    point does) and a climb starts from the ground.
+    """
+
+    def __init__(self, reference: np.ndarray, accel_m_s2: float) -> None:
+        self.position = np.array(reference[R_POS:R_POS + 3], dtype=float)
+        self.velocity = np.array(reference[R_VEL:R_VEL + 3], dtype=float)
+        self.acceleration = np.zeros(3)
+        self.jerk = np.zeros(3)
+        self.yaw_rad = float(reference[R_YAW])
+        self.yaw_rate_rad_s = 0.0
+        self.accel_m_s2 = accel_m_s2
+        self._ref = np.zeros(REF_SIZE)
+
+    def step(self, velocity_ned: np.ndarray, yaw_rate_rad_s: float, dt: float, landed: bool) -> None:
+        if landed and velocity_ned[2] >= 0.0:
+            self.position[2] = GROUND_HOLD_DEPTH_M
+            self.velocity[:] = 0.0
+            self.acceleration[:] = 0.0
+            self.jerk[:] = 0.0
+            self.yaw_rate_rad_s = 0.0
+            return
+        if self.position[2] > 0.0:
+            self.position[2] = 0.0
+        wanted = np.clip((velocity_ned - self.velocity) / STEER_TIME_CONSTANT_S, -self.accel_m_s2, self.accel_m_s2)
+        change = np.clip(wanted - self.acceleration, -STEER_JERK_M_S3 * dt, STEER_JERK_M_S3 * dt)
+        self.jerk = change / dt
+        self.acceleration = self.acceleration + change
+        self.position += self.velocity * dt + self.acceleration * (dt * dt / 2)
+        self.velocity += self.acceleration * dt
+        self.yaw_rate_rad_s = yaw_rate_rad_s
+        self.yaw_rad = (self.yaw_rad + yaw_rate_rad_s * dt + np.pi) % (2 * np.pi) - np.pi
+
+    def reference(self) -> np.ndarray:
+        ref = self._ref
+        ref[R_POS:R_POS + 3] = self.position
+        ref[R_VEL:R_VEL + 3] = self.velocity
+        ref[R_ACC:R_ACC + 3] = self.acceleration
+        ref[R_JERK:R_JERK + 3] = self.jerk
+        ref[R_YAW], ref[R_YAW_RATE] = self.yaw_rad, self.yaw_rate_rad_s
+        return ref.copy()
 
 
 class Guidance:
@@ -54,6 +110,10 @@ class Guidance:
         if self.ap.vehicle.landed:
             here[2] = GROUND_HOLD_DEPTH_M
         self.path = WaypointPath([here], start_time_s=self.ap.t_s)
+
+    def target(self) -> np.ndarray:
+        """Where the current path ends (NED): the point a Hold holds or is flying to."""
+        return self.path.points[-1].copy() if self.path is not None else self.ap.position()
 
     def done(self) -> bool:
         """The path has reached its end (and its hold there)."""

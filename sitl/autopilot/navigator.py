@@ -17,19 +17,23 @@ import numpy as np
 
 from sitl.autopilot.failsafe import Failsafes
 from sitl.autopilot.flight_modes import (
+    Altitude,
     FlightMode,
     Hold,
     Land,
     MissionMode,
     Offboard,
+    Orbit,
     Outcome,
     Position,
     ReturnToLaunch,
     Setpoint,
     Takeoff,
 )
+from sitl.autopilot.geofence import Geofence, rally_points
 from sitl.autopilot.guidance import Guidance
 from sitl.autopilot.mission_executor import MissionExecutor
+from sitl.autopilot.sticks import StickInput
 from sitl.autopilot.vehicle import Vehicle
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import POSITION
@@ -64,6 +68,15 @@ class AutopilotParams:
     fence_max_radius_m: float = 0.0         # GF_MAX_HOR_DIST (0: off)
     fence_max_altitude_m: float = 0.0       # GF_MAX_VER_DIST (0: off)
     max_altitude_m: float = 120.0           # takeoff altitudes above this are refused
+    descent_speed_m_s: float = 1.0          # MPC_Z_VEL_MAX_DN
+    manual_speed_m_s: float = 5.0           # MPC_VEL_MANUAL (PX4: 10; a 1 kg bicopter tilts too far for that)
+    manual_tilt_max_rad: float = 0.349      # MPC_MAN_TILT_MAX, 20 deg (PX4: 35)
+    manual_yaw_rate_rad_s: float = 1.571    # MPC_MAN_Y_MAX, 90 deg/s (PX4: 150)
+    stick_dead_zone: float = 0.1            # MPC_HOLD_DZ
+    tilt_max_rad: float = 0.611             # MPC_TILTMAX_AIR, 35 deg: offboard attitude setpoints are clipped to it
+    rc_loss_s: float = 0.5                  # COM_RC_LOSS_T: sticks older than this are lost
+    rc_loss_action: int = 2                 # NAV_RCL_ACT: 0 off, 1 hold, 2 RTL, 3 land
+    max_speed_m_s: float = 10.0             # MPC_XY_VEL_MAX: DO_REPOSITION / DO_ORBIT speeds above are refused
 
 
 class Autopilot:
@@ -91,8 +104,16 @@ class Autopilot:
         self.guidance = Guidance(self)
         self.missions = MissionExecutor(self)
         self.offboard = Offboard(self)
+        self.sticks = StickInput(self.params)
+        self.rally_points: list[tuple[float, float]] = []
+        """Rally points (north, east) [m]; RTL goes to the nearest when it is closer than home."""
+        self.geofence = Geofence([], self.home)
+        """The uploaded fence (mission type 1), enforced by the geofence failsafe."""
+        self.home_ned = np.zeros(3)
+        """Home in the local frame (DO_SET_HOME moves it; the local frame's origin stays)."""
         self.modes: dict[Mode, FlightMode] = {
-            Mode.HOLD: Hold(self), Mode.POSITION: Position(self), Mode.TAKEOFF: Takeoff(self), Mode.LAND: Land(self),
+            Mode.HOLD: Hold(self), Mode.POSITION: Position(self), Mode.ALTITUDE: Altitude(self),
+            Mode.ORBIT: Orbit(self), Mode.TAKEOFF: Takeoff(self), Mode.LAND: Land(self),
             Mode.RTL: ReturnToLaunch(self), Mode.OFFBOARD: self.offboard, Mode.MISSION: MissionMode(self)}
         self.guidance.hold_here()
         self.failsafes = Failsafes(self)
@@ -166,16 +187,21 @@ class Autopilot:
         self.mode = mode
 
     # ---------------------------------------------------------------- requests
-    def prearm_failure(self) -> str:
-        """Why an ARM command would fail now ("" when it would succeed, as it does when already armed)."""
+    ARMABLE_MODES = (Mode.HOLD, Mode.POSITION, Mode.ALTITUDE, Mode.MISSION, Mode.OFFBOARD, Mode.TAKEOFF)
+    """Modes an ARM command is taken in (PX4 arms in Takeoff and Mission, and then flies them)."""
+
+    def prearm_failure(self, mode: Mode | None = None) -> str:
+        """Why an ARM command would fail now, or in ``mode`` ("" when it would succeed, as it does when
+        already armed)."""
         if self.armed:
             return ""
         if self.vehicle.crashed:
             return "vehicle crashed"
         if not self.vehicle.landed:
             return "not on the ground"
-        if self.mode not in (Mode.HOLD, Mode.POSITION, Mode.MISSION, Mode.OFFBOARD):
-            return f"not in mode {self.mode.name}"
+        mode = self.mode if mode is None else mode
+        if mode not in self.ARMABLE_MODES:
+            return f"not in mode {mode.name}"
         return ""
 
     def arm(self) -> Outcome:
@@ -188,9 +214,9 @@ class Autopilot:
         self.guidance.hold_here()
         self.vehicle.arm(self.reference())
         self._armed_at_s = self.t_s
-        if self.mode is Mode.MISSION and self.missions.items:
-            self.missions.armed_in_mission_mode()
-        return self.say("Armed")
+        outcome = self.say("Armed")
+        self.modes[self.mode].on_armed()
+        return outcome
 
     def disarm(self, force: bool = False, reason: str = "by request") -> Outcome:
         """Disarm; in the air only with ``force`` (MAVLink's 21196 kill)."""
@@ -213,7 +239,7 @@ class Autopilot:
         """Switch mode as DO_SET_MODE asks; refusals follow the contract (section 5)."""
         if mode is self.mode:
             return Outcome(True, "")
-        if mode in (Mode.LAND, Mode.RTL, Mode.TAKEOFF) and not self.armed:
+        if mode in (Mode.LAND, Mode.RTL) and not self.armed:
             return self.refuse(f"{mode.name.title()} denied: disarmed")
         return self.modes[mode].enter()
 
@@ -238,9 +264,63 @@ class Autopilot:
         """Climb to the return altitude if lower (never above ``ceiling_m``), fly home, land."""
         return self.modes[Mode.RTL].enter(ceiling_m)
 
-    def offboard_setpoint(self, position=None, velocity=None, yaw=None, acceleration=None) -> Outcome:
+    def return_point(self) -> tuple[tuple[float, float], str]:
+        """Where RTL goes (north, east) and its name: the nearest rally point if closer than home."""
+        here = self.position()
+        home = (float(self.home_ned[0]), float(self.home_ned[1]))
+        best, where = home, "launch"
+        best_m = float(np.hypot(here[0] - home[0], here[1] - home[1]))
+        for i, (north, east) in enumerate(self.rally_points):
+            distance = float(np.hypot(here[0] - north, here[1] - east))
+            if distance < best_m:
+                best, best_m, where = (north, east), distance, f"rally point {i}"
+        return best, where
+
+    def flying(self) -> bool:
+        return self.armed and self.landed_state in (LandedState.IN_AIR, LandedState.TAKEOFF)
+
+    def reposition(self, north=None, east=None, down=None, speed_m_s=None, yaw_rad=None,
+                   change_mode: bool = True) -> Outcome:
+        """DO_REPOSITION / DO_CHANGE_ALTITUDE: fly to a point and hold there (PX4's Hold).
+
+        ``None`` keeps a coordinate: that of the point held when already holding, else where the
+        vehicle is. Without ``change_mode`` the command acts only in Hold (as in PX4). ``speed_m_s``
+        None is the cruise speed.
+        """
+        if not self.flying():
+            return self.refuse("Reposition denied: not flying")
+        if not change_mode and self.mode is not Mode.HOLD:
+            return self.refuse(f"Reposition denied: in {self.mode.name}, not HOLD")
+        keep = self.guidance.target() if self.mode is Mode.HOLD else self.position()
+        target = np.array([keep[0] if north is None else north, keep[1] if east is None else east,
+                           keep[2] if down is None else down])
+        if -target[2] > self.params.max_altitude_m or target[2] > 0.0:
+            return self.refuse(f"Reposition denied: altitude {-target[2]:.1f} m out of range")
+        speed = self.cruise_speed_m_s if speed_m_s is None else speed_m_s
+        return self.modes[Mode.HOLD].reposition(target, speed, yaw_rad)
+
+    def orbit(self, centre_ned, radius_m: float, speed_m_s: float, yaw_behaviour: int, turns: float) -> Outcome:
+        """DO_ORBIT about ``centre_ned`` (validated by the caller)."""
+        return self.modes[Mode.ORBIT].enter(centre_ned, radius_m, speed_m_s, yaw_behaviour, turns)
+
+    def manual_control(self, x: float, y: float, z: float, r: float) -> Outcome:
+        """MANUAL_CONTROL sticks (flown in Position and Altitude modes)."""
+        first = not self.sticks.seen
+        why = self.sticks.take(x, y, z, r, self.t_s)
+        if why:
+            return Outcome(False, f"Manual control ignored: {why}")
+        if first:
+            self.announce("Manual control input received")
+        self.failsafes.sticks_received()
+        return Outcome(True, "")
+
+    def offboard_setpoint(self, position=None, velocity=None, yaw=None, acceleration=None, yaw_rate=None) -> Outcome:
         """Take an offboard setpoint (NED); invalid ones are ignored and do not refresh the stream."""
-        return self.offboard.take(position, velocity, yaw, acceleration)
+        return self.offboard.take(position, velocity, yaw, acceleration, yaw_rate)
+
+    def offboard_attitude(self, attitude=None, body_rates=None, thrust: float = 0.0) -> Outcome:
+        """Take an attitude (roll, pitch, yaw) or body-rate setpoint with a collective thrust in [0, 1]."""
+        return self.offboard.take_attitude(attitude, body_rates, thrust)
 
     def offboard_stream_live(self) -> bool:
         """A valid setpoint arrived less than ``offboard_loss_s`` ago."""
@@ -257,6 +337,14 @@ class Autopilot:
         if flying and not items:
             self.switch(Mode.HOLD)
             self.guidance.hold_here()
+
+    def set_fence(self, items: list[MissionItem]) -> None:
+        """A complete, validated fence list (:func:`sitl.autopilot.geofence.check_fence`) replaces the fence."""
+        self.geofence = Geofence(items, self.home)
+
+    def set_rally(self, items: list[MissionItem]) -> None:
+        """A complete, validated rally list replaces the rally points."""
+        self.rally_points = rally_points(items, self.home)
 
     def set_current_item(self, seq: int) -> bool:
         """DO_SET_MISSION_CURRENT; a complete mission becomes not started."""

@@ -81,6 +81,11 @@ class ParameterTable:
             return Parameter(name, False, lo, hi, lambda: getattr(p, attr),
                              lambda v: setattr(p, attr, float(v)), text)
 
+        def degrees(name: str, attr: str, lo: float, hi: float, text: str) -> Parameter:
+            """A PX4 angle parameter, in degrees on the wire, radians inside."""
+            return Parameter(name, False, lo, hi, lambda: math.degrees(getattr(p, attr)),
+                             lambda v: setattr(p, attr, math.radians(float(v))), text)
+
         def integer(name: str, attr: str, lo: int, hi: int, text: str) -> Parameter:
             return Parameter(name, True, lo, hi, lambda: float(getattr(p, attr)),
                              lambda v: setattr(p, attr, int(v)), text)
@@ -152,6 +157,15 @@ class ParameterTable:
                       self._set_payload_size, "payload cube edge [m] (the paper's: 0.08)"),
             *[Parameter(name, False, rate, rate, lambda r=rate: r, lambda v: None, text)
               for name, rate, text in rates],
+            field("MPC_Z_VEL_MAX_DN", "descent_speed_m_s", 0.1, 5.0, "manual descent speed [m/s]"),
+            field("MPC_VEL_MANUAL", "manual_speed_m_s", 0.5, 10.0, "Position mode: full-stick speed [m/s]"),
+            degrees("MPC_MAN_TILT_MAX", "manual_tilt_max_rad", 1.0, 45.0, "Altitude mode: full-stick tilt [deg]"),
+            degrees("MPC_MAN_Y_MAX", "manual_yaw_rate_rad_s", 5.0, 400.0, "manual: full-stick yaw rate [deg/s]"),
+            field("MPC_HOLD_DZ", "stick_dead_zone", 0.0, 0.5, "stick dead zone about centre (fraction)"),
+            degrees("MPC_TILTMAX_AIR", "tilt_max_rad", 5.0, 60.0, "offboard attitude setpoints: tilt limit [deg]"),
+            field("MPC_XY_VEL_MAX", "max_speed_m_s", 0.5, 20.0, "DO_REPOSITION/DO_ORBIT: highest speed [m/s]"),
+            field("COM_RC_LOSS_T", "rc_loss_s", 0.1, 35.0, "manual control (sticks) loss timeout [s]"),
+            integer("NAV_RCL_ACT", "rc_loss_action", 0, 3, "manual control loss: 0 off, 1 hold, 2 RTL, 3 land"),
         ]
 
     def _set_sysid(self, value: float) -> None:

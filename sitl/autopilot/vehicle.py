@@ -20,6 +20,7 @@ from sitl.model.sensors import rng_states
 from sitl.sim.tick import (
     B_PREV_ACC,
     B_RK4,
+    B_Y,
     BUFFER_ROWS,
     HAS_PREVIOUS,
     Noise,
@@ -119,6 +120,17 @@ class Vehicle:
     def thrust_max_n(self) -> float:
         """Largest total thrust the two rotors can give [N]."""
         return 2.0 * float(self._plant[P_THRUST_MAX])
+
+    @property
+    def measurement(self) -> np.ndarray:
+        """What the sensors gave the estimator this tick (the state with its noise), while armed; with
+        the motors off the estimator is not running and this is the state itself."""
+        return self._buf[B_Y] if self.armed and not self.crashed else self.x
+
+    @property
+    def mass_kg(self) -> float:
+        """The airframe's true mass now, payload included."""
+        return self.config.plant_with(self.payload).mass_kg
 
     @property
     def landed(self) -> bool:

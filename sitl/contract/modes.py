@@ -8,7 +8,9 @@ from enum import Enum, IntEnum
 class Mode(Enum):
     """Flight modes, with their PX4 (main, sub) custom-mode numbers."""
 
+    ALTITUDE = (2, 0)
     POSITION = (3, 0)
+    ORBIT = (3, 3)
     TAKEOFF = (4, 2)
     HOLD = (4, 3)
     MISSION = (4, 4)
@@ -24,12 +26,21 @@ class Mode(Enum):
 
     @classmethod
     def from_px4(cls, main: int, sub: int) -> Mode | None:
-        """The mode for a DO_SET_MODE (main, sub) pair; the sub mode matters only for main mode 4."""
+        """The mode for a DO_SET_MODE / SET_MODE (main, sub) pair.
+
+        The sub mode matters for main mode 4 (AUTO) and for Position's Orbit (3, 3); any other sub mode of
+        Position (PX4's "simple" and slow variants) is Position.
+        """
         for mode in cls:
             m, s = mode.value
-            if m == main and (m != 4 or s == sub):
+            if m == main and (m not in (3, 4) or s == sub):
                 return mode
-        return None
+        return cls.POSITION if main == 3 else None
+
+    @classmethod
+    def from_custom_mode(cls, custom_mode: int) -> Mode | None:
+        """The mode of a HEARTBEAT / SET_MODE ``custom_mode`` (PX4 encoding)."""
+        return cls.from_px4((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
 
 
 class LandedState(IntEnum):

@@ -219,4 +219,74 @@ class WaypointPath:
         return out
 
 
+class Orbit:
+    """A circle about a centre, entered at rest and spun up smoothly: DO_ORBIT's reference.
+
+    The phase is ``theta(t)`` with angular speed ``omega(t) = omega_f * (3 tau^2 - 2 tau^3)``,
+    ``tau = (t - t0) / T`` over the spin-up time ``T`` (zero angular acceleration at both ends, so the
+    acceleration, hence the attitude, never steps), then constant. ``T`` keeps the tangential
+    acceleration of the spin-up (peak ``1.5 r omega_f / T``) within ``accel_m_s2``. Positive speed turns
+    clockwise seen from above (north to east), as DO_ORBIT's positive radius does.
+
+    Parameters
+    ----------
+    centre_ned_m : (3,) array_like
+        Centre (its down component is the orbit's altitude).
+    radius_m : float
+        > 0.
+    speed_m_s : float
+        Tangential speed, signed: > 0 clockwise from above.
+    start_angle_rad : float
+        Bearing of the entry point from the centre (0 north, pi/2 east).
+    start_time_s : float
+    accel_m_s2 : float
+    """
+
+    def __init__(self, centre_ned_m, radius_m: float, speed_m_s: float, start_angle_rad: float = 0.0,
+                 start_time_s: float = 0.0, accel_m_s2: float = 2.0) -> None:
+        centre = np.asarray(centre_ned_m, dtype=float)
+        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
+            raise ValueError("the orbit's centre must be a finite NED 3-vector")
+        if not (math.isfinite(radius_m) and radius_m > 0 and math.isfinite(speed_m_s) and accel_m_s2 > 0):
+            raise ValueError("an orbit needs a radius > 0, a finite speed and an acceleration limit > 0")
+        self.centre = centre
+        self.radius_m = float(radius_m)
+        self.omega_rad_s = float(speed_m_s) / self.radius_m
+        self.start_angle_rad = float(start_angle_rad)
+        self.start_time_s = float(start_time_s)
+        self.spin_up_s = max(1.5 * abs(speed_m_s) / accel_m_s2, 1e-3)
+        self.period_s = 2.0 * math.pi / abs(self.omega_rad_s) if self.omega_rad_s else math.inf
+
+    def phase(self, t: float) -> tuple[float, float, float, float]:
+        """theta and its first three time derivatives at ``t``."""
+        w, big_t = self.omega_rad_s, self.spin_up_s
+        elapsed = t - self.start_time_s
+        if elapsed <= 0.0:
+            return self.start_angle_rad, 0.0, 0.0, 0.0
+        if elapsed >= big_t:
+            return self.start_angle_rad + w * (big_t / 2 + elapsed - big_t), w, 0.0, 0.0
+        tau = elapsed / big_t
+        return (self.start_angle_rad + w * big_t * (tau**3 - tau**4 / 2), w * (3 * tau**2 - 2 * tau**3),
+                w * (6 * tau - 6 * tau**2) / big_t, w * (6 - 12 * tau) / big_t**2)
+
+    def turns(self, t: float) -> float:
+        """Full circles flown since the start (a fraction while under way)."""
+        return abs(self.phase(t)[0] - self.start_angle_rad) / (2.0 * math.pi)
+
+    def sample_one(self, t: float) -> np.ndarray:
+        th, w, dw, ddw = self.phase(t)
+        r, c, s = self.radius_m, math.cos(th), math.sin(th)
+        out = np.zeros(REF_SIZE)
+        out[R_POS:R_POS + 3] = self.centre + (r * c, r * s, 0.0)
+        out[R_VEL:R_VEL + 2] = r * w * -s, r * w * c
+        out[R_ACC:R_ACC + 2] = r * (dw * -s - w * w * c), r * (dw * c - w * w * s)
+        out[R_JERK:R_JERK + 2] = (r * (ddw * -s - 3 * w * dw * c + w**3 * s),
+                                  r * (ddw * c - 3 * w * dw * s - w**3 * c))
+        return out
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float).reshape(-1)
+        return np.array([self.sample_one(v) for v in t]).reshape(len(t), REF_SIZE)
+
+
 TRAJECTORIES = {"hover": Hover, "step": AltitudeStep, "circle": Circle, "figure8": FigureEight}

@@ -6,7 +6,9 @@ measured round trip allows (:class:`~sitl.contract.retry.RetryTimer`: 20 ms on l
 gives up after 25 tries (enough for 30 % loss each way), and replaces the stored mission only when the
 last item arrived and validated, all or nothing. A repeated last item after completion gets the same
 ACK again. Download: MISSION_COUNT, then items on request, bit-identical to the upload. Fence and
-rally lists are stored and served the same way (not executed). Progress goes out as MISSION_CURRENT
+rally lists are stored and served the same way, validated as a whole when the last item arrives
+(:mod:`sitl.autopilot.geofence`), and handed to the autopilot: the geofence failsafe enforces the
+fence, RTL uses the rally points. Progress goes out as MISSION_CURRENT
 (at once on every change) and MISSION_ITEM_REACHED.
 """
 
@@ -18,6 +20,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.autopilot.geofence import check_fence, check_rally
 from sitl.autopilot.navigator import Autopilot
 from sitl.contract.mission_items import (
     ACCEPTED,
@@ -147,6 +150,11 @@ class MissionService:
             self._request_next()
             return
         self._upload = None
+        if up.mission_type in (FENCE, RALLY):
+            result, _ = (check_fence if up.mission_type == FENCE else check_rally)(up.items)
+            if result != ACCEPTED:
+                self._ack(msg, result, link, addr, up.mission_type)
+                return
         self._store(up.mission_type, up.items)
         self._finished = (up.sysid, up.compid, up.mission_type, up.count - 1)
         self._ack(msg, ACCEPTED, link, addr, up.mission_type)
@@ -157,6 +165,10 @@ class MissionService:
             self.report(force=True)
         else:
             self.stores[mission_type] = list(items)
+            if mission_type == FENCE:
+                self.autopilot.set_fence(self.stores[FENCE])
+            else:
+                self.autopilot.set_rally(self.stores[RALLY])
 
     def _send_item(self, msg, link: UdpLink, addr, as_int: bool) -> None:
         items = self.items(msg.mission_type)

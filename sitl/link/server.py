@@ -1,4 +1,4 @@
-"""The vehicle's MAVLink services: heartbeat and modes, commands, offboard setpoints, telemetry streams.
+"""The vehicle's MAVLink services: heartbeat and modes, commands, offboard setpoints, sticks, telemetry streams.
 
 Follows ``shared/mavlink/CONTRACT.md`` (PX4 conventions). Replies go to the sender's address on the
 link the request came on; streams go to every link's remote and peers. Stream periods are sim time (a
@@ -15,6 +15,7 @@ import math
 import time
 from dataclasses import dataclass
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.navigator import Autopilot
@@ -41,7 +42,7 @@ from sitl.contract.layout import (
     Y,
     Z,
 )
-from sitl.contract.mission_items import MAX_SPEED_M_S
+from sitl.contract.mission_items import INT32_MAX, MAX_SPEED_M_S
 from sitl.contract.modes import Mode
 from sitl.contract.status_bits import SATURATED
 from sitl.link.mission_protocol import MissionService
@@ -58,7 +59,10 @@ MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
 SENSORS_PRESENT = 0x1220FC2F
 SENSORS_HEALTH_OK = SENSORS_PRESENT | 0x100000  # plus GEOFENCE, health only (contract section 7)
 PREARM_CHECK = 0x10000000
-CAPABILITIES = 0x2000 | 0x80 | 0x8 | 0x4  # MAVLINK2, SET_POSITION_TARGET_LOCAL_NED, COMMAND_INT, MISSION_INT
+CAPABILITIES = (0x8000 | 0x4000 | 0x2000 | 0x100 | 0x80 | 0x40 | 0x8 | 0x4)
+"""MAV_PROTOCOL_CAPABILITY: MISSION_RALLY, MISSION_FENCE, MAVLINK2, SET_POSITION_TARGET_GLOBAL_INT,
+SET_POSITION_TARGET_LOCAL_NED, SET_ATTITUDE_TARGET, COMMAND_INT, MISSION_INT (QGroundControl downloads
+fence and rally lists only from a vehicle that announces them)."""
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 FORCE_DISARM_MAGIC = 21196
 ACTUATOR_CHANNELS = 0x1FF  # ACTUATOR_OUTPUT_STATUS: u applied (4), u commanded (4) [N], saturation bits
@@ -68,6 +72,11 @@ SIGNING_REPORT_S = 10.0
 FAULT_TEXT_PERIOD_S = 1.0
 PARAM_ERROR_READ_FAIL = 8  # MAV_PARAM_ERROR_READ_FAIL (newer than pymavlink's enum): "the request failed"
 PARAM_MESSAGES = {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
+REPOSITION_CHANGE_MODE = 1  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+MAGNETIC_FIELD_NED_GAUSS = (0.21, 0.0, 0.43)
+"""Earth's field [gauss] the magnetometer of HIGHRES_IMU measures (about that of PX4 SITL's default home)."""
+SEA_LEVEL_PA, SEA_LEVEL_K, LAPSE_K_M = 101_325.0, 288.15, 0.0065
+HIGHRES_FIELDS = 0x1BFF  # acc, gyro, mag (9 bits), abs pressure, pressure altitude, temperature
 MISSION_MESSAGES = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
                     "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL"}
 
@@ -77,6 +86,7 @@ DEFAULT_RATES_HZ = {
     "LOCAL_POSITION_NED": 20.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0, "EXTENDED_SYS_STATE": 2.0,
     "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
     "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
+    "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0,
 }
 MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
 MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
@@ -89,6 +99,7 @@ class ServerCounters:
     unsupported_commands: int = 0
     foreign_target: int = 0
     setpoints_ignored: int = 0
+    manual_ignored: int = 0
 
 
 class VehicleServer:
@@ -126,6 +137,8 @@ class VehicleServer:
         """Faults raised while handling a received message, by message type (see :meth:`dispatch`)."""
         self._last_fault_text_wall = -math.inf
         self.boot_wall = time.monotonic()
+        self.reboot_requested = False
+        """Set by an accepted PREFLIGHT_REBOOT_SHUTDOWN; the process restarts the vehicle state."""
 
     # ---------------------------------------------------------------- input
     def poll(self) -> int:
@@ -195,9 +208,20 @@ class VehicleServer:
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._addressed_to_us(msg):
                 self._command(msg, link, addr)
-        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+        elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             if self._addressed_to_us(msg):
                 self._setpoint(msg)
+        elif kind == "SET_ATTITUDE_TARGET":
+            if self._addressed_to_us(msg):
+                self._attitude_target(msg)
+        elif kind == "SET_MODE":
+            if self._addressed_to_us(msg):
+                self._set_mode_message(msg)
+        elif kind == "MANUAL_CONTROL":
+            if msg.target in (0, self.sysid):
+                self._manual_control(msg)
+            else:
+                self.counters.foreign_target += 1
         elif kind in MISSION_MESSAGES:
             if self._addressed_to_us(msg):
                 self.missions.handle(msg, link, addr)
@@ -272,9 +296,161 @@ class VehicleServer:
             message_id = param_int(p[0])
             ok = message_id is not None and self._set_interval(message_id, p[1])
             self._ack(msg, accepted if ok else denied, link, addr)
+        elif c == mavlink.MAV_CMD_DO_REPOSITION:
+            self._outcome(msg, self._reposition(msg, p), link, addr)
+        elif c == mavlink.MAV_CMD_DO_CHANGE_ALTITUDE:
+            self._outcome(msg, self._change_altitude(msg, p), link, addr)
+        elif c == mavlink.MAV_CMD_DO_ORBIT:
+            self._outcome(msg, self._orbit(msg, p), link, addr)
+        elif c == mavlink.MAV_CMD_DO_SET_HOME:
+            self._outcome(msg, self._set_home(msg, p), link, addr)
+        elif c == mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+            self._reboot(msg, p, link, addr)
         else:
             self.counters.unsupported_commands += 1
             self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)
+
+    # ------------------------------------------------- commands with a position
+    def _location(self, msg) -> tuple[float | None, float | None, float | None]:
+        """The (latitude, longitude, altitude) of a command's params 5-7, None for a field left unset:
+        NaN in COMMAND_LONG, INT32_MAX (and NaN altitude) in COMMAND_INT, as the spec and QGroundControl
+        send them. The altitude is AMSL unless a COMMAND_INT's frame is relative to home (3, 6)."""
+        if msg.get_type() == "COMMAND_INT":
+            lat = None if msg.x == INT32_MAX else msg.x * 1e-7
+            lon = None if msg.y == INT32_MAX else msg.y * 1e-7
+            z, relative = msg.z, msg.frame in (3, 6)
+        else:
+            lat = None if math.isnan(msg.param5) else msg.param5
+            lon = None if math.isnan(msg.param6) else msg.param6
+            z, relative = msg.param7, False
+        if lat is not None and not (math.isfinite(lat) and -90 < lat < 90):
+            raise _FieldError(f"latitude {lat:g} out of range")
+        if lon is not None and not (math.isfinite(lon) and -180 <= lon <= 180):
+            raise _FieldError(f"longitude {lon:g} out of range")
+        if math.isnan(z):
+            alt = None
+        elif not math.isfinite(z):
+            raise _FieldError("altitude not finite")
+        else:
+            alt = z + self.home.altitude_amsl_m if relative else z
+        return lat, lon, alt
+
+    def _local_target(self, msg) -> tuple[float | None, float | None, float | None]:
+        """A command's location in the local frame (north, east, down), None where unset."""
+        if msg.get_type() == "COMMAND_INT" and msg.frame not in (0, 3, 5, 6):
+            raise _FieldError(f"frame {msg.frame} not supported")
+        lat, lon, alt = self._location(msg)
+        if (lat is None) != (lon is None):
+            raise _FieldError("latitude and longitude must be given together")
+        north = east = down = None
+        if lat is not None:
+            north, east, _ = self.home.to_ned(lat, lon, self.home.altitude_amsl_m)
+        if alt is not None:
+            down = self.home.altitude_amsl_m - alt
+        return north, east, down
+
+    def _reposition(self, msg, p):
+        """DO_REPOSITION: speed (param1: -1, 0 or NaN keep the cruise speed), flags (param2), yaw
+        (param4 [rad], NaN keeps it), location (params 5-7, unset fields kept)."""
+        try:
+            north, east, down = self._local_target(msg)
+        except _FieldError as why:
+            return self.autopilot.refuse(f"Reposition denied: {why}")
+        speed = None if math.isnan(p[0]) or p[0] <= 0 else p[0]
+        if speed is not None and speed > self.autopilot.params.max_speed_m_s:
+            return self.autopilot.refuse(f"Reposition denied: speed {speed:g} m/s above MPC_XY_VEL_MAX")
+        flags = param_int(p[1], default=0, low=0)
+        if flags is None:
+            return self.autopilot.refuse("Reposition denied: bad flags")
+        yaw = None if math.isnan(p[3]) else p[3]
+        if yaw is not None and not math.isfinite(yaw):
+            return self.autopilot.refuse("Reposition denied: yaw not finite")
+        if yaw is not None:
+            yaw = (yaw + math.pi) % (2 * math.pi) - math.pi
+        return self.autopilot.reposition(north, east, down, speed, yaw, bool(flags & REPOSITION_CHANGE_MODE))
+
+    def _change_altitude(self, msg, p):
+        """DO_CHANGE_ALTITUDE: param1 altitude [m], param2 its frame (0 AMSL, 3 relative to home; NaN
+        is relative). The vehicle holds at that altitude over where it is (PX4 switches to Hold)."""
+        frame = param_int(p[1], default=3)
+        if frame not in (0, 3, 5, 6) or not math.isfinite(p[0]):
+            return self.autopilot.refuse("Change altitude denied: bad altitude or frame")
+        altitude_above_home = p[0] if frame in (3, 6) else p[0] - self.home.altitude_amsl_m
+        return self.autopilot.reposition(None, None, -altitude_above_home, None, None, True)
+
+    def _orbit(self, msg, p):
+        """DO_ORBIT: radius (param1 [m], > 0 clockwise, < 0 counter-clockwise), tangential speed
+        (param2, NaN: the cruise speed), yaw behaviour (param3, NaN: face the centre), orbits (param4,
+        NaN or 0: forever), centre (params 5-7; unset: where the vehicle is, at its altitude)."""
+        ap = self.autopilot
+        radius = p[0]
+        if not (math.isfinite(radius) and 0.5 <= abs(radius) <= 1000.0):
+            return ap.refuse("Orbit denied: radius must be 0.5 to 1000 m")
+        speed = ap.cruise_speed_m_s if math.isnan(p[1]) else abs(p[1])
+        if not (math.isfinite(speed) and 0.1 <= speed <= ap.params.max_speed_m_s):
+            return ap.refuse("Orbit denied: speed out of range")
+        behaviour = param_int(p[2], default=0, low=0, high=5)
+        turns = 0.0 if math.isnan(p[3]) else p[3]
+        if behaviour is None or not (math.isfinite(turns) and turns >= 0):
+            return ap.refuse("Orbit denied: bad yaw behaviour or orbit count")
+        try:
+            north, east, down = self._local_target(msg)
+        except _FieldError as why:
+            return ap.refuse(f"Orbit denied: {why}")
+        here = ap.position()
+        centre = (here[0] if north is None else north, here[1] if east is None else east,
+                  here[2] if down is None else down)
+        if -centre[2] > ap.params.max_altitude_m or centre[2] > -0.5:
+            return ap.refuse("Orbit denied: altitude out of range")
+        return ap.orbit(centre, abs(radius), math.copysign(speed, radius), behaviour, turns)
+
+    def _set_home(self, msg, p):
+        """DO_SET_HOME: param1 1 sets home where the vehicle is, else at params 5-7 (the local frame's
+        origin stays: home is the point RTL returns to and HOME_POSITION reports)."""
+        ap = self.autopilot
+        if param_int(p[0], default=0) == 1:
+            here = ap.position()
+            ap.home_ned = np.array([here[0], here[1], min(here[2], 0.0) if ap.vehicle.landed else here[2]])
+        else:
+            try:
+                north, east, down = self._local_target(msg)
+            except _FieldError as why:
+                return ap.refuse(f"Set home denied: {why}")
+            if north is None or down is None:
+                return ap.refuse("Set home denied: no location")
+            ap.home_ned = np.array([north, east, down])
+        self._broadcast(self._build("HOME_POSITION"))
+        return ap.say("Home set")
+
+    def _reboot(self, msg, p, link, addr) -> None:
+        """PREFLIGHT_REBOOT_SHUTDOWN: param1 1 reboots the autopilot (only disarmed, as PX4), answered
+        first; the process then restarts the vehicle state (:meth:`sitl.link.runtime.Sitl.reboot`).
+        Shutdown (2) and the other components' requests have nothing to act on and are unsupported."""
+        what = param_int(p[0], default=0)
+        if what == 1:
+            if self.autopilot.armed:
+                self._statustext("Reboot denied: armed")
+                self._ack(msg, mavlink.MAV_RESULT_DENIED, link, addr)
+                return
+            self._ack(msg, mavlink.MAV_RESULT_ACCEPTED, link, addr)
+            self._statustext("Rebooting")
+            self.reboot_requested = True
+        elif what == 0:
+            self._ack(msg, mavlink.MAV_RESULT_ACCEPTED, link, addr)  # "do nothing for the autopilot"
+        else:
+            self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)
+
+    def _set_mode_message(self, msg) -> None:
+        """SET_MODE (QGroundControl's route for PX4): the same rule as DO_SET_MODE, but no ACK exists,
+        so a refusal is said in a STATUSTEXT and the next HEARTBEAT shows the mode either way."""
+        mode = Mode.from_custom_mode(msg.custom_mode) if msg.base_mode & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
+        if mode is None:
+            self._statustext(f"Mode change denied: custom mode 0x{msg.custom_mode:08x} unknown",
+                             mavlink.MAV_SEVERITY_WARNING)
+        else:
+            self.autopilot.set_mode(mode)  # a refusal is announced by the autopilot
+        self.flush_messages()
+        self._send_heartbeat()
 
     def _outcome(self, msg, outcome, link: UdpLink, addr) -> None:
         if outcome is None:
@@ -304,20 +480,68 @@ class VehicleServer:
         return True
 
     def _setpoint(self, msg) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED (every frame of :mod:`sitl.contract.offboard`) or _GLOBAL_INT
+        (frames 5 and 6), turned into a local NED setpoint."""
+        ap = self.autopilot
         mask = msg.type_mask
-        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
-            self.counters.setpoints_ignored += 1
-            return
-        position = None if mask & offboard.POSITION_IGNORED == offboard.POSITION_IGNORED else (msg.x, msg.y, msg.z)
+        position_used = mask & offboard.POSITION_IGNORED != offboard.POSITION_IGNORED
         velocity = None if mask & offboard.VELOCITY_IGNORED == offboard.VELOCITY_IGNORED else (msg.vx, msg.vy, msg.vz)
         accel_used = (mask & offboard.ACCELERATION_IGNORED != offboard.ACCELERATION_IGNORED
                       and not mask & offboard.ACCELERATION_IS_FORCE)
         acceleration = (msg.afx, msg.afy, msg.afz) if accel_used else None
         yaw = None if mask & offboard.YAW_IGNORED else msg.yaw
-        outcome = self.autopilot.offboard_setpoint(position, velocity, yaw, acceleration)
+        yaw_rate = None if mask & offboard.YAW_RATE_IGNORED else msg.yaw_rate
+        frame = msg.coordinate_frame
+        if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            if frame not in offboard.GLOBAL_FRAMES:
+                self._setpoint_refused(f"Offboard setpoint ignored: frame {frame} not supported")
+                return
+            position = None
+            if position_used:
+                altitude = msg.alt + (self.home.altitude_amsl_m if frame == offboard.FRAME_GLOBAL_RELATIVE_ALT_INT
+                                      else 0.0)
+                position = self.home.to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, altitude)
+        else:
+            if frame not in offboard.LOCAL_FRAMES:
+                self._setpoint_refused(f"Offboard setpoint ignored: frame {frame} not supported")
+                return
+            position = (msg.x, msg.y, msg.z) if position_used else None
+            position, velocity, acceleration = offboard.to_local_ned(
+                frame, position, velocity, acceleration, tuple(ap.position()), float(ap.vehicle.estimate[YAW]))
+        outcome = ap.offboard_setpoint(position, velocity, yaw, acceleration, yaw_rate)
         if not outcome.accepted:
-            self.counters.setpoints_ignored += 1
-            if self.counters.setpoints_ignored % 50 == 1:  # rate-limited
+            self._setpoint_refused(outcome.message)
+
+    def _attitude_target(self, msg) -> None:
+        """SET_ATTITUDE_TARGET: attitude + thrust, or body rates + thrust (MAVSDK's set_attitude and
+        set_attitude_rate). A message that ignores the thrust is refused: the vehicle cannot guess it."""
+        mask = msg.type_mask
+        attitude = None
+        if not mask & offboard.ATTITUDE_IGNORED:
+            attitude = offboard.quaternion_to_euler(msg.q)
+            if attitude is None:
+                self._setpoint_refused("Offboard setpoint ignored: quaternion not a rotation")
+                return
+        rates = None
+        if attitude is None and mask & offboard.BODY_RATES_IGNORED != offboard.BODY_RATES_IGNORED:
+            rates = tuple(0.0 if mask & bit else value for bit, value in zip(
+                (offboard.BODY_ROLL_RATE_IGNORED, offboard.BODY_PITCH_RATE_IGNORED, offboard.BODY_YAW_RATE_IGNORED),
+                (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate), strict=True))
+        thrust = None if mask & offboard.THRUST_IGNORED else msg.thrust
+        outcome = self.autopilot.offboard_attitude(attitude, rates, thrust)
+        if not outcome.accepted:
+            self._setpoint_refused(outcome.message)
+
+    def _setpoint_refused(self, message: str) -> None:
+        self.counters.setpoints_ignored += 1
+        if self.counters.setpoints_ignored % 50 == 1:  # rate-limited
+            self._statustext(message)
+
+    def _manual_control(self, msg) -> None:
+        outcome = self.autopilot.manual_control(msg.x, msg.y, msg.z, msg.r)
+        if not outcome.accepted:
+            self.counters.manual_ignored += 1
+            if self.counters.manual_ignored % 50 == 1:
                 self._statustext(outcome.message)
 
     def _ftp_nak(self, msg, link: UdpLink, addr) -> None:
@@ -418,7 +642,8 @@ class VehicleServer:
         if name == "GLOBAL_POSITION_INT":
             heading = round(math.degrees(est[YAW]) % 360 * 100)
             return mavlink.MAVLink_global_position_int_message(
-                boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), round(-est[Z] * 1000),
+                boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                round((ap.home_ned[2] - est[Z]) * 1000),
                 round(est[VX] * 100), round(est[VY] * 100), round(est[VZ] * 100), heading)
         if name == "LOCAL_POSITION_NED":
             return mavlink.MAVLink_local_position_ned_message(boot_ms, est[X], est[Y], est[Z], est[VX], est[VY],
@@ -433,9 +658,13 @@ class VehicleServer:
         if name == "EXTENDED_SYS_STATE":
             return mavlink.MAVLink_extended_sys_state_message(0, int(ap.landed_state))
         if name == "HOME_POSITION":
+            h = ap.home_ned
+            h_lat, h_lon, h_alt = self.home.to_global(h[0], h[1], h[2])
             return mavlink.MAVLink_home_position_message(
-                round(self.home.latitude_deg * 1e7), round(self.home.longitude_deg * 1e7),
-                round(self.home.altitude_amsl_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+                round(h_lat * 1e7), round(h_lon * 1e7), round(h_alt * 1000), h[0], h[1], h[2],
+                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(ap.t_s * 1e6))
+        if name in ("HIGHRES_IMU", "SCALED_IMU"):
+            return self._imu(name, boot_ms)
         if name == "VFR_HUD":
             return mavlink.MAVLink_vfr_hud_message(math.hypot(est[VX], est[VY]), math.hypot(est[VX], est[VY]),
                                                    round(math.degrees(est[YAW]) % 360),
@@ -468,6 +697,42 @@ class VehicleServer:
             return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
                                                              [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
         raise KeyError(name)
+
+    def _imu(self, name: str, boot_ms: int):
+        """HIGHRES_IMU / SCALED_IMU from the sensor model the estimator reads: the gyro is its measured
+        rates; the accelerometer the specific force of the applied collective thrust (the model's only
+        force besides gravity: -u1/m along body z); the magnetometer Earth's field and the barometer the
+        standard atmosphere, both at the measured attitude and altitude."""
+        v = self.autopilot.vehicle
+        y = v.measurement
+        roll, pitch, yaw = y[ROLL], y[PITCH], y[YAW]
+        acc = (0.0, 0.0, -float(v.u_applied[0]) / v.mass_kg if v.armed else -9.81)
+        mag = _ned_to_body(MAGNETIC_FIELD_NED_GAUSS, roll, pitch, yaw)
+        altitude = self.home.altitude_amsl_m - y[Z]
+        temperature_k = SEA_LEVEL_K - LAPSE_K_M * altitude
+        pressure_hpa = SEA_LEVEL_PA * (temperature_k / SEA_LEVEL_K) ** 5.2559 / 100.0
+        gyro = (y[ROLL_RATE], y[PITCH_RATE], y[YAW_RATE])
+        if name == "HIGHRES_IMU":
+            return mavlink.MAVLink_highres_imu_message(int(self.autopilot.t_s * 1e6), *acc, *gyro, *mag, pressure_hpa,
+                                                       0.0, altitude, temperature_k - 273.15, HIGHRES_FIELDS, 0)
+        return mavlink.MAVLink_scaled_imu_message(
+            boot_ms, *(round(a / 9.80665 * 1000) for a in acc), *(round(g * 1000) for g in gyro),
+            *(round(m * 1000) for m in mag), round((temperature_k - 273.15) * 100))
+
+
+class _FieldError(ValueError):
+    """A command's field that cannot be taken; the message says which."""
+
+
+def _ned_to_body(vector, roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """A NED vector in the body frame of a ZYX attitude."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw),
+                              math.sin(yaw))
+    n, e, d = vector
+    x = cp * cy * n + cp * sy * e - sp * d
+    y = (sr * sp * cy - cr * sy) * n + (sr * sp * sy + cr * cy) * e + sr * cp * d
+    z = (cr * sp * cy + sr * sy) * n + (cr * sp * sy - sr * cy) * e + cr * cp * d
+    return x, y, z
 
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
