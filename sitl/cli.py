@@ -134,15 +134,37 @@ def sitl_parser() -> argparse.ArgumentParser:
     zenoh_group.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh")
     parser.add_argument("--zenoh-rate", type=positive_float, default=20.0,
                         help="Zenoh samples per sim second (default: 20)")
-    parser.add_argument("--signing-passphrase", metavar="P",
-                        help="sign everything sent and drop unsigned, wrong-key and replayed messages "
-                             "(key sha256(P), as MAVProxy's 'signing key P'); MAVSDK 4 cannot sign")
+    signing = parser.add_mutually_exclusive_group()
+    signing.add_argument("--signing-key-file", type=Path, metavar="FILE",
+                         help="MAVLink 2 signing: sign everything sent and drop unsigned, wrong-key, replayed and "
+                              "stale messages, with the key in FILE (32 raw bytes or 64 hex characters; refused "
+                              "unless only its owner may read it). Or set $BICOPTER_SIGNING_KEY to 64 hex "
+                              "characters. MAVSDK 4 cannot sign")
+    signing.add_argument("--signing-passphrase", metavar="P",
+                         help="signing with the key sha256(P), as MAVProxy's 'signing key P'. The least safe way: "
+                              "every local user sees a command line in the process list; prefer the key file")
+    parser.add_argument("--signing-timestamp-file", type=Path, metavar="FILE",
+                        help="where the signing timestamp is kept across restarts (default: "
+                             "~/.local/state/bicopter-sitl/signing-timestamp-SYSID)")
     parser.add_argument("--summary", type=Path, metavar="FILE",
                         help="at exit, write the run's figures (sim and wall time, speed-up, tick lateness, message "
                              "faults) to FILE as JSON")
     parser.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     return parser
+
+
+def signing_key(args) -> bytes | None:
+    """The signing key from the key file, the passphrase or the environment (None: signing off)."""
+    from sitl.link.signing import key_from_environment, key_from_file, key_from_passphrase
+
+    if args.signing_key_file is not None:
+        return key_from_file(args.signing_key_file)
+    if args.signing_passphrase is not None:
+        if not args.signing_passphrase:
+            raise ValueError("signing passphrase must not be empty")
+        return key_from_passphrase(args.signing_passphrase)
+    return key_from_environment()
 
 
 def sitl_main(argv: list[str] | None = None) -> int:
@@ -164,8 +186,9 @@ def sitl_main(argv: list[str] | None = None) -> int:
     settings = SitlSettings(speedup=0.0 if args.lockstep else args.speedup, instance=args.instance, sysid=args.sysid,
                             outs=args.out, listens=args.listen, home=args.home, seed=args.seed,
                             duration_s=args.duration, zenoh=not args.no_zenoh, zenoh_config=args.zenoh_config,
-                            zenoh_rate_hz=args.zenoh_rate, signing_passphrase=args.signing_passphrase)
+                            zenoh_rate_hz=args.zenoh_rate, signing_timestamp_file=args.signing_timestamp_file)
     try:
+        settings.signing_key = signing_key(args)
         sitl = Sitl(config, settings)
     except (OSError, ValueError) as exc:
         print(f"bicopter-sitl: {exc}", file=sys.stderr)
@@ -173,7 +196,7 @@ def sitl_main(argv: list[str] | None = None) -> int:
     pace = "lockstep" if not settings.speedup else f"{settings.speedup:g}x real time"
     print(f"bicopter-sitl {__version__}: sysid {settings.system_id}, {pace}, "
           f"controller {config.controller.mode}/{config.controller.estimator}"
-          f"{', MAVLink signing on' if settings.signing_passphrase else ''}", flush=True)
+          f"{', MAVLink signing on' if settings.signing_key else ''}", flush=True)
     for link in sitl.links:
         print(link.describe(), flush=True)
     if sitl.telemetry is not None:

@@ -27,17 +27,21 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.vehicle import Vehicle
 from sitl.contract.geodesy import Home
+from sitl.contract.layout import X, Y
 from sitl.contract.wire import parse_address
 from sitl.contract.zenoh_keys import default_config
 from sitl.link.clock import TickClock
 from sitl.link.server import VehicleServer
-from sitl.link.signing import SigningPolicy
+from sitl.link.signing import SigningPolicy, default_timestamp_file
 from sitl.link.udp import UdpLink
 from sitl.link.zenoh_telemetry import ZenohTelemetry, load_config_file
 from sitl.model.config import SimConfig
 
 log = logging.getLogger("bicopter-sitl")
 STATUS_PERIOD_S = 5.0
+REBOOT_SILENCE_S = 1.0
+"""Wall time a reboot keeps the vehicle silent (a PX4 board takes a few seconds; a ground station sees
+the heartbeats stop, then a vehicle whose boot time and sequence numbers start again)."""
 
 
 @dataclass(frozen=True)
@@ -76,7 +80,10 @@ class SitlSettings:
     zenoh: bool = True
     zenoh_config: Path | None = None
     zenoh_rate_hz: float = 20.0
-    signing_passphrase: str | None = None
+    signing_key: bytes | None = None
+    """32-byte MAVLink signing key (None: signing off)."""
+    signing_timestamp_file: Path | None = None
+    """Where the signing timestamp survives restarts (None: :func:`sitl.link.signing.default_timestamp_file`)."""
 
     @property
     def system_id(self) -> int:
@@ -120,7 +127,10 @@ class Sitl:
         self.vehicle = Vehicle(config, settings.seed)
         self.vehicle.warm_up()
         self.autopilot = Autopilot(self.vehicle, home=settings.home)
-        self.signing = SigningPolicy(settings.signing_passphrase) if settings.signing_passphrase else None
+        self.signing = None
+        if settings.signing_key is not None:
+            self.signing = SigningPolicy(settings.signing_key, settings.signing_timestamp_file
+                                         or default_timestamp_file(settings.system_id))
         self.links = open_links(settings, self.signing)
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing)
         self.clock = TickClock(config.timing.control_dt_s, settings.speedup)
@@ -175,6 +185,8 @@ class Sitl:
         the autopilot and the vehicle, then every output that is due. The one copy of this sequence
         (the fuzzers tick the vehicle with it too)."""
         self.server.poll()
+        if self.server.reboot_requested:
+            self.reboot()
         if before_tick is not None:
             before_tick(self.clock.ticks)
         self.autopilot.tick()
@@ -182,6 +194,40 @@ class Sitl:
         if self.telemetry is not None:
             self.telemetry.publish()
         self.server.service_wall_clock()
+
+    def reboot(self) -> None:
+        """PREFLIGHT_REBOOT_SHUTDOWN, as a PX4 reboot looks to a ground station, in-process.
+
+        Silent for :data:`REBOOT_SILENCE_S` (what arrives meanwhile is read and dropped), then a new
+        vehicle and autopilot at rest where the old one stood, booting in Hold, disarmed, with the boot
+        time and every link's sequence numbers starting from zero. What PX4 keeps in flash is kept: the
+        parameters, the mission, fence and rally lists. The system id stays (a new MAV_SYS_ID takes effect
+        when the process starts again: the Zenoh keys and the links are named by it).
+        """
+        old_ap, old_server = self.autopilot, self.server
+        log.warning("reboot requested: restarting the vehicle state")
+        deadline = time.monotonic() + REBOOT_SILENCE_S
+        while not self.stopping and time.monotonic() < deadline:
+            ready, _, _ = select.select([link.sock for link in self.links], [], [], 0.05)
+            for link in self.links:
+                if link.sock in ready:
+                    link.receive()
+        vehicle = Vehicle(old_ap.vehicle.config, self.settings.seed)
+        vehicle.x[X], vehicle.x[Y] = old_ap.vehicle.x[X], old_ap.vehicle.x[Y]  # where it stood, on the ground
+        vehicle.set_payload(old_ap.vehicle.payload)
+        self.vehicle = vehicle
+        self.autopilot = Autopilot(vehicle, old_ap.params, self.settings.home)
+        self.autopilot.set_mission(list(old_ap.mission))
+        for link in self.links:
+            link.encoder.seq = 0
+        self.server = VehicleServer(self.autopilot, self.links, old_server.sysid, self.settings.home, self.signing)
+        for mission_type, items in old_server.missions.stores.items():
+            self.server.missions.stores[mission_type] = list(items)
+        self.autopilot.set_fence(self.server.missions.stores[1])
+        self.autopilot.set_rally(self.server.missions.stores[2])
+        if self.telemetry is not None:
+            self.telemetry.rebind(self.autopilot, self.server.params.table)
+        self.server.service_wall_clock()  # the first heartbeat of the new boot, at once
 
     def _status_line(self) -> None:
         r = self.clock.report()
@@ -205,6 +251,11 @@ class Sitl:
             self.server.heartbeat_if_changed()
         except Exception:  # noqa: BLE001 - the links and the Zenoh session are closed whatever state this is in
             log.exception("shutdown: could not disarm and announce it")
+        if self.signing is not None:
+            try:
+                self.signing.save(force=True)
+            except OSError:
+                log.exception("shutdown: could not save the signing timestamp")
         for link in self.links:
             log.warning("%s: sent %d frames (sequence numbers), %d datagrams, received %d messages, %d bad",
                         link.describe(), link.counters.frames, link.counters.sent, link.counters.messages,

@@ -581,9 +581,14 @@ class VehicleServer:
             self._send_heartbeat()
 
     def _report_signing(self) -> None:
-        """STATUSTEXT with the signing counts whenever drops happened, at most every 10 s of sim time."""
+        """STATUSTEXT with the signing counts whenever drops happened, at most every 10 s of sim time;
+        the signing timestamp saved at least once a minute."""
         if self.signing is None:
             return
+        try:
+            self.signing.save()
+        except OSError as exc:
+            self.faults.record("signing timestamp file", exc)
         dropped = self.signing.counters.dropped
         last_dropped, last_time = self._signing_reported
         if dropped != last_dropped and self.autopilot.t_s - last_time >= SIGNING_REPORT_S:

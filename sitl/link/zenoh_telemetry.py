@@ -79,6 +79,11 @@ class ZenohTelemetry:
             self.session.declare_queryable(f"{self.prefix}/state", self._guarded("state", self._answer_state)),
             self.session.declare_queryable(f"{self.prefix}/params", self._guarded("params", self._answer_params))]
 
+    def rebind(self, autopilot: Autopilot, params: ParameterTable) -> None:
+        """Publish another autopilot's state from now on (after an in-process reboot); the key prefix stays."""
+        self.autopilot, self.params = autopilot, params
+        self._next_s = 0.0
+
     def describe(self) -> str:
         return f"zenoh: key space {self.prefix}/** (truth, estimate, reference, input, status; state, params)"
 

@@ -17,14 +17,16 @@ def compiled_kernels():
 
 
 @pytest.fixture
-def start_sitl(compiled_kernels):
-    """Start a vehicle process with extra command-line arguments; every one started is stopped after."""
+def start_sitl(compiled_kernels, tmp_path):
+    """Start a vehicle process with extra command-line arguments; every one started is stopped after.
+    Its signing timestamp (if it signs) is kept in the test's own directory, not in the user's home."""
     started = []
 
     def start(*extra_args):
         proc = subprocess.Popen(
             [sys.executable, "-m", "sitl", "--instance", str(INSTANCE), "--speedup", "8", "--seed", "3",
-             "--log-level", "warning", *extra_args],
+             "--log-level", "warning", "--signing-timestamp-file", str(tmp_path / "signing-timestamp"),
+             *extra_args],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         started.append(proc)
         return proc

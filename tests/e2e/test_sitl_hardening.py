@@ -129,13 +129,13 @@ def test_ten_thousand_intruder_commands_do_nothing_and_signed_ones_all_work(star
             time.sleep(0.005)  # let the vehicle keep up: drops must be its decision, not the socket's
 
     def counts(msg) -> dict:
-        words = msg.text.split()  # "Sign drops: U unsigned K key R replay"
+        words = msg.text.split()  # "Sign drops: U unsig K key R replay S old"
         return {word: int(n) for n, word in zip(words[2::2], words[3::2], strict=False)}
 
     # The vehicle reports its drops (at most every 10 s of sim time); the last report has them all.
     report = good.wait("STATUSTEXT", lambda msg: msg.text.startswith("Sign drops:")
                        and sum(counts(msg).values()) == 10_002, timeout=30)
-    assert counts(report) == {"unsigned": 3334, "key": 3334, "replay": 3334}, report.text
+    assert counts(report) == {"unsig": 3334, "key": 3334, "replay": 3334, "old": 0}, report.text
     heartbeat = good.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID)
     assert not heartbeat.base_mode & 128  # nothing armed it
     # Signed commands all take effect: arm and disarm 20 times.

@@ -17,7 +17,7 @@ def collect_list(client, timeout=10.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and (count is None or len(values) < count):
         msg = client.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
-        if msg is not None:
+        if msg is not None and msg.param_id != "_HASH_CHECK":  # PX4's cache hash (index 65535), first
             count = msg.param_count
             values[msg.param_index] = msg
     return values, count

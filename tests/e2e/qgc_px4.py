@@ -1,0 +1,91 @@
+"""What QGroundControl's PX4 plugin sends, message for message, for the tests to send the same.
+
+Read from QGroundControl's ``src/FirmwarePlugin/PX4/PX4FirmwarePlugin.cc`` and ``src/Vehicle``: mode changes
+are the SET_MODE message (``MAV_CMD_DO_SET_MODE`` is not used for PX4), keeping the armed bit of
+``base_mode``; takeoff is NAV_TAKEOFF with param1 -1, NaN yaw/lat/lon and the AMSL altitude, then ARM;
+"go to location" is DO_REPOSITION as COMMAND_INT (frame GLOBAL, speed -1, flag CHANGE_MODE, NaN yaw,
+the vehicle's AMSL altitude); "pause" is DO_REPOSITION with every field NaN; "change altitude" is that
+pause, then DO_REPOSITION with NaN yaw/lat/lon and the new AMSL altitude; orbit is DO_ORBIT as
+COMMAND_INT (frame GLOBAL, NaN velocity and yaw behaviour); the joystick is MANUAL_CONTROL at 20 Hz
+or more (x, y, r in [-1000, 1000], z 0..1000 with 500 centred). QGroundControl's own ids: 255/190.
+"""
+
+import math
+import time
+
+from mavclient import SYSID, Client
+from pymavlink import mavutil
+
+m = mavutil.mavlink
+NAN = math.nan
+PX4 = {"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ORBIT": (3, 3), "ACRO": (5, 0), "OFFBOARD": (6, 0),
+       "STABILIZED": (7, 0), "TAKEOFF": (4, 2), "LOITER": (4, 3), "MISSION": (4, 4), "RTL": (4, 5), "LAND": (4, 6)}
+
+
+def custom_mode(name: str) -> int:
+    main, sub = PX4[name]
+    return (main << 16) | (sub << 24)
+
+
+class QgcClient(Client):
+    """A pymavlink program speaking as QGroundControl's PX4 plugin does."""
+
+    def __init__(self):
+        super().__init__(source_system=255)
+        self.conn.mav.srcComponent = 190
+        self.armed_bit = 0
+
+    def heartbeat(self, timeout=5.0):
+        return self.wait("HEARTBEAT", lambda h: h.get_srcSystem() == SYSID, timeout)
+
+    def set_flight_mode(self, name: str) -> None:
+        """Vehicle::setFlightMode: base mode CUSTOM_MODE_ENABLED plus the armed bit it last saw."""
+        hb = self.heartbeat()
+        base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (hb.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+        self.conn.mav.set_mode_send(SYSID, base, custom_mode(name))
+
+    def wait_mode(self, name: str, timeout=5.0):
+        return self.wait("HEARTBEAT", lambda h: h.get_srcSystem() == SYSID and h.custom_mode == custom_mode(name),
+                         timeout)
+
+    def command_int(self, command, frame, p1, p2, p3, p4, x, y, z):
+        self.conn.mav.command_int_send(SYSID, 1, frame, command, 0, 0, p1, p2, p3, p4, x, y, z)
+
+    def guided_takeoff(self, altitude_relative_m: float, home_amsl_m: float) -> None:
+        """guidedModeTakeoff: NAV_TAKEOFF, then ARM once it is ACCEPTED (_mavCommandResult)."""
+        self.command(m.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, NAN, NAN, NAN, home_amsl_m + altitude_relative_m)
+        ack = self.ack(m.MAV_CMD_NAV_TAKEOFF)
+        assert ack.result == m.MAV_RESULT_ACCEPTED, ack
+        self.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        assert self.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+
+    def goto(self, lat_deg: float, lon_deg: float, altitude_amsl_m: float):
+        """guidedModeGotoLocation with the COMMAND_INT capability."""
+        self.command_int(m.MAV_CMD_DO_REPOSITION, m.MAV_FRAME_GLOBAL, -1.0, 1, 0.0, NAN, round(lat_deg * 1e7),
+                         round(lon_deg * 1e7), altitude_amsl_m)
+        return self.ack(m.MAV_CMD_DO_REPOSITION)
+
+    def pause(self):
+        """pauseVehicle."""
+        self.command(m.MAV_CMD_DO_REPOSITION, -1.0, 1, 0.0, NAN, NAN, NAN, NAN)
+        return self.ack(m.MAV_CMD_DO_REPOSITION)
+
+    def change_altitude(self, new_amsl_m: float):
+        """guidedModeChangeAltitude with pauseVehicle: the pause, then the altitude alone."""
+        assert self.pause().result == m.MAV_RESULT_ACCEPTED
+        self.command(m.MAV_CMD_DO_REPOSITION, -1.0, 1, 0.0, NAN, NAN, NAN, new_amsl_m)
+        return self.ack(m.MAV_CMD_DO_REPOSITION)
+
+    def orbit(self, lat_deg: float, lon_deg: float, radius_m: float, amsl_m: float):
+        """Vehicle::guidedModeOrbit with the COMMAND_INT capability."""
+        self.command_int(m.MAV_CMD_DO_ORBIT, m.MAV_FRAME_GLOBAL, radius_m, NAN, NAN, NAN, round(lat_deg * 1e7),
+                         round(lon_deg * 1e7), amsl_m)
+        return self.ack(m.MAV_CMD_DO_ORBIT)
+
+    def sticks(self, x: float, y: float, z: float, r: float, seconds: float, rate_hz: float = 25.0) -> None:
+        """The virtual joystick: MANUAL_CONTROL at ``rate_hz`` for ``seconds``, heartbeats beside it."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.conn.mav.manual_control_send(SYSID, round(x), round(y), round(z), round(r), 0)
+            self.hello()
+            self.conn.recv_match(blocking=True, timeout=1.0 / rate_hz)
