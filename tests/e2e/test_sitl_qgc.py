@@ -45,20 +45,23 @@ def test_qgc_connect_sequence_is_answered_within_its_timeouts(qgc):
     requests = [(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_AUTOPILOT_VERSION), (m.MAV_CMD_REQUEST_MESSAGE, 435),
                 (m.MAV_CMD_REQUEST_MESSAGE, 397), (m.MAV_CMD_REQUEST_MESSAGE, 395),
                 (m.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1), (m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_HOME_POSITION)]
-    results = {}
+    answers = {m.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "AUTOPILOT_VERSION", m.MAVLINK_MSG_ID_HOME_POSITION: "HOME_POSITION"}
+    results, replies = {}, {}
     for command, param in requests:
         started = time.monotonic()
         qgc.command(command, param, 0.0)
         ack = qgc.wait("COMMAND_ACK", lambda a, c=command: a.command == c, QGC_TIMEOUT_S)
         results[(command, param)] = ack.result
+        if command == m.MAV_CMD_REQUEST_MESSAGE and param in answers:
+            replies[param] = qgc.wait(answers[param], timeout=QGC_TIMEOUT_S)
         assert time.monotonic() - started < QGC_TIMEOUT_S
     assert results[(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_AUTOPILOT_VERSION)] == m.MAV_RESULT_ACCEPTED
-    version = qgc.wait("AUTOPILOT_VERSION")
+    version = replies[m.MAVLINK_MSG_ID_AUTOPILOT_VERSION]
     fence_and_rally = m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
     assert version.capabilities & fence_and_rally == fence_and_rally
     assert version.flight_sw_version >> 24 == 1 and (version.flight_sw_version >> 16) & 0xFF >= 4  # QGC: >= 1.4
     assert results[(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_HOME_POSITION)] == m.MAV_RESULT_ACCEPTED
-    qgc.wait("HOME_POSITION")
+    assert replies[m.MAVLINK_MSG_ID_HOME_POSITION].altitude == round(HOME_AMSL * 1000)
 
     # Parameters: _HASH_CHECK first, then the list; the hash is QGC's CRC over its cache.
     qgc.conn.mav.param_request_list_send(SYSID, 1)
@@ -156,7 +159,7 @@ def waypoint(north, east, alt):
 def test_qgc_start_mission_then_land_from_the_mode_menu(qgc):
     mission = [(m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, m.MAV_CMD_NAV_TAKEOFF, 0, 1, 0.0, 0.0, 0.0, NAN, 0, 0, 2.0),
                waypoint(2.0, 0.0, 2.0), waypoint(2.0, 2.0, 2.0),
-               (m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, m.MAV_CMD_NAV_LOITER_UNLIM, 0, 1, 0.0, 0.0, 0.0, NAN, 0, 0, 2.0)]
+               (m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, m.MAV_CMD_NAV_LOITER_UNLIM, *waypoint(0.0, 2.0, 2.0)[2:])]
     assert upload(qgc, mission).type == m.MAV_MISSION_ACCEPTED
     # startMission: the mode first, then ARM.
     qgc.set_flight_mode("MISSION")
