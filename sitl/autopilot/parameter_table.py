@@ -102,6 +102,7 @@ class ParameterTable:
         # clock, the discrete gains and every timer are built on them.
         rates = [("BIC_PHYS_HZ", timing.physics_hz, "physics (RK4) rate [Hz], read-only"),
                  ("BIC_CTRL_HZ", timing.control_hz, "control rate [Hz], read-only")]
+        hover = self._hover_thrust()
         noise = [
             ("BIC_NOISE_POS", "position_std_m", 0.0, 10.0, "sensor noise: position std [m]"),
             ("BIC_NOISE_VEL", "velocity_std_m_s", 0.0, 10.0, "sensor noise: velocity std [m/s]"),
@@ -166,7 +167,14 @@ class ParameterTable:
             field("MPC_XY_VEL_MAX", "max_speed_m_s", 0.5, 20.0, "DO_REPOSITION/DO_ORBIT: highest speed [m/s]"),
             field("COM_RC_LOSS_T", "rc_loss_s", 0.1, 35.0, "manual control (sticks) loss timeout [s]"),
             integer("NAV_RCL_ACT", "rc_loss_action", 0, 3, "manual control loss: 0 off, 1 hold, 2 RTL, 3 land"),
+            Parameter("MPC_THR_HOVER", False, hover, hover, self._hover_thrust, lambda v: None,
+                      "hover thrust, 0..1 of the rotors' maximum, read-only (offboard attitude thrust scale)"),
         ]
+
+    def _hover_thrust(self) -> float:
+        """The collective thrust (a fraction of the rotors' maximum) that holds the vehicle's weight now."""
+        v = self.autopilot.vehicle
+        return v.mass_kg * v.config.vehicle.gravity_m_s2 / v.thrust_max_n
 
     def _set_sysid(self, value: float) -> None:
         self._sysid = int(value)

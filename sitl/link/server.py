@@ -86,8 +86,12 @@ DEFAULT_RATES_HZ = {
     "LOCAL_POSITION_NED": 20.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0, "EXTENDED_SYS_STATE": 2.0,
     "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
     "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
-    "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0,
+    "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
+    "HIL_STATE_QUATERNION": 0.0,
 }
+"""The IMU, pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL:
+MAVSDK's set_rate_imu, set_rate_scaled_imu, set_rate_raw_imu, set_rate_altitude, set_rate_ground_truth)."""
+SENSOR_MESSAGES = {"HIGHRES_IMU", "SCALED_IMU", "RAW_IMU", "SCALED_PRESSURE"}
 MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
 MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
@@ -311,14 +315,15 @@ class VehicleServer:
             self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)
 
     # ------------------------------------------------- commands with a position
-    def _location(self, msg) -> tuple[float | None, float | None, float | None]:
+    def _location(self, msg, frame_relative: bool = True) -> tuple[float | None, float | None, float | None]:
         """The (latitude, longitude, altitude) of a command's params 5-7, None for a field left unset:
         NaN in COMMAND_LONG, INT32_MAX (and NaN altitude) in COMMAND_INT, as the spec and QGroundControl
-        send them. The altitude is AMSL unless a COMMAND_INT's frame is relative to home (3, 6)."""
+        send them. The altitude is AMSL unless a COMMAND_INT's frame is relative to home (3, 6) and
+        ``frame_relative``."""
         if msg.get_type() == "COMMAND_INT":
             lat = None if msg.x == INT32_MAX else msg.x * 1e-7
             lon = None if msg.y == INT32_MAX else msg.y * 1e-7
-            z, relative = msg.z, msg.frame in (3, 6)
+            z, relative = msg.z, frame_relative and msg.frame in (3, 6)
         else:
             lat = None if math.isnan(msg.param5) else msg.param5
             lon = None if math.isnan(msg.param6) else msg.param6
@@ -335,11 +340,11 @@ class VehicleServer:
             alt = z + self.home.altitude_amsl_m if relative else z
         return lat, lon, alt
 
-    def _local_target(self, msg) -> tuple[float | None, float | None, float | None]:
+    def _local_target(self, msg, frame_relative: bool = True) -> tuple[float | None, float | None, float | None]:
         """A command's location in the local frame (north, east, down), None where unset."""
         if msg.get_type() == "COMMAND_INT" and msg.frame not in (0, 3, 5, 6):
             raise _FieldError(f"frame {msg.frame} not supported")
-        lat, lon, alt = self._location(msg)
+        lat, lon, alt = self._location(msg, frame_relative)
         if (lat is None) != (lon is None):
             raise _FieldError("latitude and longitude must be given together")
         north = east = down = None
@@ -381,7 +386,10 @@ class VehicleServer:
     def _orbit(self, msg, p):
         """DO_ORBIT: radius (param1 [m], > 0 clockwise, < 0 counter-clockwise), tangential speed
         (param2, NaN: the cruise speed), yaw behaviour (param3, NaN: face the centre), orbits (param4,
-        NaN or 0: forever), centre (params 5-7; unset: where the vehicle is, at its altitude)."""
+        NaN or 0: forever), centre (params 5-7; unset: where the vehicle is, at its altitude).
+
+        The altitude is AMSL whatever the COMMAND_INT's frame, as PX4 reads it: MAVSDK's ``do_orbit``
+        sends its ``absolute_altitude_m`` in a frame relative to home."""
         ap = self.autopilot
         radius = p[0]
         if not (math.isfinite(radius) and 0.5 <= abs(radius) <= 1000.0):
@@ -394,7 +402,7 @@ class VehicleServer:
         if behaviour is None or not (math.isfinite(turns) and turns >= 0):
             return ap.refuse("Orbit denied: bad yaw behaviour or orbit count")
         try:
-            north, east, down = self._local_target(msg)
+            north, east, down = self._local_target(msg, frame_relative=False)
         except _FieldError as why:
             return ap.refuse(f"Orbit denied: {why}")
         here = ap.position()
@@ -668,8 +676,20 @@ class VehicleServer:
             return mavlink.MAVLink_home_position_message(
                 round(h_lat * 1e7), round(h_lon * 1e7), round(h_alt * 1000), h[0], h[1], h[2],
                 [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(ap.t_s * 1e6))
-        if name in ("HIGHRES_IMU", "SCALED_IMU"):
+        if name in SENSOR_MESSAGES:
             return self._imu(name, boot_ms)
+        if name == "ALTITUDE":
+            amsl = self.home.altitude_amsl_m - est[Z]
+            return mavlink.MAVLink_altitude_message(int(ap.t_s * 1e6), amsl, amsl, -est[Z], ap.home_ned[2] - est[Z],
+                                                    -est[Z], -est[Z])
+        if name == "HIL_STATE_QUATERNION":
+            t_lat, t_lon, t_alt = self.home.to_global(x[X], x[Y], x[Z])
+            speed = math.sqrt(x[VX] ** 2 + x[VY] ** 2 + x[VZ] ** 2)
+            force = self._specific_force_mg()
+            return mavlink.MAVLink_hil_state_quaternion_message(
+                int(ap.t_s * 1e6), euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[ROLL_RATE], x[PITCH_RATE],
+                x[YAW_RATE], round(t_lat * 1e7), round(t_lon * 1e7), round(t_alt * 1000), round(x[VX] * 100),
+                round(x[VY] * 100), round(x[VZ] * 100), round(speed * 100), round(speed * 100), *force)
         if name == "VFR_HUD":
             return mavlink.MAVLink_vfr_hud_message(math.hypot(est[VX], est[VY]), math.hypot(est[VX], est[VY]),
                                                    round(math.degrees(est[YAW]) % 360),
@@ -703,26 +723,40 @@ class VehicleServer:
                                                              [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
         raise KeyError(name)
 
+    def _specific_force(self) -> tuple[float, float, float]:
+        """What an accelerometer measures [m/s^2, body frame]: the applied collective thrust per unit mass
+        along -z (the model's only force besides gravity and the ground's)."""
+        v = self.autopilot.vehicle
+        return (0.0, 0.0, -float(v.u_applied[0]) / v.mass_kg if v.armed else -9.80665)
+
+    def _specific_force_mg(self) -> tuple[int, int, int]:
+        return tuple(round(a / 9.80665 * 1000) for a in self._specific_force())
+
     def _imu(self, name: str, boot_ms: int):
-        """HIGHRES_IMU / SCALED_IMU from the sensor model the estimator reads: the gyro is its measured
-        rates; the accelerometer the specific force of the applied collective thrust (the model's only
-        force besides gravity: -u1/m along body z); the magnetometer Earth's field and the barometer the
-        standard atmosphere, both at the measured attitude and altitude."""
+        """HIGHRES_IMU, SCALED_IMU, RAW_IMU and SCALED_PRESSURE from the sensor model the estimator reads:
+        the gyro is its measured rates; the accelerometer the specific force (:meth:`_specific_force`);
+        the magnetometer Earth's field and the barometer the standard atmosphere, both at the measured
+        attitude and altitude. RAW_IMU carries the scaled values (milli-g, mrad/s, mgauss): the model has
+        no ADC counts."""
         v = self.autopilot.vehicle
         y = v.measurement
         roll, pitch, yaw = y[ROLL], y[PITCH], y[YAW]
-        acc = (0.0, 0.0, -float(v.u_applied[0]) / v.mass_kg if v.armed else -9.81)
+        acc = self._specific_force()
         mag = _ned_to_body(MAGNETIC_FIELD_NED_GAUSS, roll, pitch, yaw)
         altitude = self.home.altitude_amsl_m - y[Z]
         temperature_k = SEA_LEVEL_K - LAPSE_K_M * altitude
         pressure_hpa = SEA_LEVEL_PA * (temperature_k / SEA_LEVEL_K) ** 5.2559 / 100.0
         gyro = (y[ROLL_RATE], y[PITCH_RATE], y[YAW_RATE])
+        temperature_cdeg = round((temperature_k - 273.15) * 100)
         if name == "HIGHRES_IMU":
             return mavlink.MAVLink_highres_imu_message(int(self.autopilot.t_s * 1e6), *acc, *gyro, *mag, pressure_hpa,
                                                        0.0, altitude, temperature_k - 273.15, HIGHRES_FIELDS, 0)
-        return mavlink.MAVLink_scaled_imu_message(
-            boot_ms, *(round(a / 9.80665 * 1000) for a in acc), *(round(g * 1000) for g in gyro),
-            *(round(m * 1000) for m in mag), round((temperature_k - 273.15) * 100))
+        if name == "SCALED_PRESSURE":
+            return mavlink.MAVLink_scaled_pressure_message(boot_ms, pressure_hpa, 0.0, temperature_cdeg)
+        scaled = (*self._specific_force_mg(), *(round(g * 1000) for g in gyro), *(round(m * 1000) for m in mag))
+        if name == "RAW_IMU":
+            return mavlink.MAVLink_raw_imu_message(int(self.autopilot.t_s * 1e6), *scaled, 0, temperature_cdeg)
+        return mavlink.MAVLink_scaled_imu_message(boot_ms, *scaled, temperature_cdeg)
 
 
 class _FieldError(ValueError):

@@ -1,18 +1,30 @@
-"""MAVSDK-Python 4.x programs flying the vehicle: ``takeoff_land`` and ``mission`` scenarios.
+"""MAVSDK-Python 4.x programs flying the vehicle, one scenario each (the later ones follow MAVSDK-Python's
+example programs: goto.py and do_orbit.py, offboard_velocity_body.py, offboard_attitude.py, the
+attitude-rate sender, geofence.py with a breach, manual_control.py, and the telemetry rate setters).
 
 Run by test_sitl_mavsdk.py in a subprocess with a timeout (MAVSDK's blocking calls live in executor
 threads; a hung one must not hang the test run). Prints one PASS or FAIL line and exits hard.
 """
 
 import asyncio
+import math
 import os
 import sys
 import time
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.action import ActionAsync, OrbitYawBehavior
+from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon
+from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
-from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
+from mavsdk.asyncio.plugins.offboard import (
+    Attitude,
+    AttitudeRate,
+    OffboardAsync,
+    PositionNedYaw,
+    VelocityBodyYawspeed,
+)
+from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 HOME_LAT, HOME_LON = 47.397742, 8.545594
@@ -102,9 +114,7 @@ async def offboard_square(url: str) -> None:
     await offboard.set_position_ned(PositionNedYaw(here.position.north_m, here.position.east_m, -2.0, 0.0))
     await offboard.start()
 
-    async def in_offboard():
-        return await telemetry.flight_mode() == FlightMode.OFFBOARD
-    await until(in_offboard, "OFFBOARD reported", 3)
+    await until(lambda: _mode_is(telemetry, FlightMode.OFFBOARD), "OFFBOARD reported", 3)
     for north, east in ((1.5, 0.0), (1.5, 1.5), (0.0, 1.5), (0.0, 0.0)):
         await offboard.set_position_ned(PositionNedYaw(north, east, -2.0, 0.0))
 
@@ -115,9 +125,7 @@ async def offboard_square(url: str) -> None:
         assert await telemetry.flight_mode() == FlightMode.OFFBOARD
     await offboard.stop()
 
-    async def holding():
-        return await telemetry.flight_mode() == FlightMode.HOLD
-    await until(holding, "HOLD after offboard stop", 5)
+    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "HOLD after offboard stop", 5)
     await land_and_disarm(action, telemetry)
 
 
@@ -136,8 +144,207 @@ async def arm_disarm(url: str) -> None:
         await until(disarmed, "disarmed", 10)
 
 
+def north_east(north: float, east: float) -> tuple[float, float]:
+    return HOME_LAT + math.degrees(north / 6378137.0), HOME_LON + math.degrees(
+        east / (6378137.0 * math.cos(math.radians(HOME_LAT))))
+
+
+async def take_off(action, telemetry, altitude_m: float = 2.5) -> None:
+    await action.set_takeoff_altitude(altitude_m)
+    await action.arm()
+    await action.takeoff()
+
+    async def there():
+        return abs((await telemetry.position()).relative_altitude_m - altitude_m) < 0.15
+    await until(there, f"{altitude_m} m", 30)
+
+
+async def near(telemetry, north: float, east: float, down: float, tolerance_m: float = 0.2) -> bool:
+    p = (await telemetry.position_velocity_ned()).position
+    return math.dist((p.north_m, p.east_m, p.down_m), (north, east, down)) < tolerance_m
+
+
+async def goto_orbit(url: str) -> None:
+    """goto.py then do_orbit.py: goto_location (DO_REPOSITION, via Hold), then do_orbit, then RTL."""
+    _, system, telemetry = await connect(url)
+    action = ActionAsync(system)
+    home = await telemetry.home()
+    await take_off(action, telemetry, 3.0)
+    lat, lon = north_east(5.0, -3.0)
+    await action.goto_location(lat, lon, home.absolute_altitude_m + 4.0, 90.0)
+    await until(lambda: near(telemetry, 5.0, -3.0, -4.0), "the go-to point", 30)
+    heading = (await telemetry.heading()).heading_deg
+    assert abs(heading - 90.0) < 3.0, heading
+    assert await telemetry.flight_mode() == FlightMode.HOLD
+    centre_lat, centre_lon = north_east(5.0, 0.0)
+    await action.do_orbit(3.0, 1.5, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, centre_lat, centre_lon,
+                          home.absolute_altitude_m + 4.0)
+
+    async def circling():
+        p = await telemetry.position_velocity_ned()
+        radius = math.hypot(p.position.north_m - 5.0, p.position.east_m)
+        speed = math.hypot(p.velocity.north_m_s, p.velocity.east_m_s)
+        return abs(radius - 3.0) < 0.15 and abs(speed - 1.5) < 0.15
+    await until(circling, "orbiting at 3 m, 1.5 m/s", 40)
+    await action.return_to_launch()
+    await until(lambda: near(telemetry, 0.0, 0.0, 0.0, 0.3), "home", 60)
+
+
+async def offboard_velocity_body(url: str) -> None:
+    """offboard_velocity_body.py, its durations shortened: armed on the ground, offboard, climb while
+    turning clockwise, turn back, fly a circle forward and one sideways, stop."""
+    _, system, telemetry = await connect(url)
+    action, offboard = ActionAsync(system), OffboardAsync(system)
+    await action.arm()
+    await offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 0.0))
+    await offboard.start()
+    start_heading = (await telemetry.heading()).heading_deg
+    await offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, -1.0, 60.0))
+    await asyncio.sleep(1.5)
+    turned = ((await telemetry.heading()).heading_deg - start_heading) % 360
+    assert 30.0 < turned < 300.0, turned  # clockwise, at 60 deg/s of sim time
+    assert (await telemetry.position()).relative_altitude_m > 1.0
+    await offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, -60.0))
+    await asyncio.sleep(1.5)
+    await offboard.set_velocity_body(VelocityBodyYawspeed(2.0, 0.0, 0.0, 30.0))
+    await asyncio.sleep(1.0)
+    v = (await telemetry.position_velocity_ned()).velocity
+    assert abs(math.hypot(v.north_m_s, v.east_m_s) - 2.0) < 0.3, v  # forward at 2 m/s, whatever the heading
+    await offboard.set_velocity_body(VelocityBodyYawspeed(0.0, -2.0, 0.0, 30.0))
+    await asyncio.sleep(1.0)
+    await offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 0.0))
+    await asyncio.sleep(1.0)
+    assert await telemetry.flight_mode() == FlightMode.OFFBOARD
+    await offboard.stop()
+    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "HOLD after offboard stop", 5)
+    await land_and_disarm(action, telemetry)
+
+
+async def _mode_is(telemetry, mode) -> bool:
+    return await telemetry.flight_mode() == mode
+
+
+async def offboard_attitude(url: str) -> None:
+    """offboard_attitude.py with this vehicle's hover thrust (MPC_THR_HOVER, 0.36: the example's 60 % is
+    1.7 times its weight): roll 20 deg one way, then the other, then level, then stop."""
+    _, system, telemetry = await connect(url)
+    action, offboard, params = ActionAsync(system), OffboardAsync(system), ParamAsync(system)
+    hover = await params.get_param_float("MPC_THR_HOVER")
+    await take_off(action, telemetry, 3.0)
+    await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, hover))
+    await offboard.start()
+    for roll in (20.0, -20.0):
+        await offboard.set_attitude(Attitude(roll, 0.0, 0.0, hover / math.cos(math.radians(roll))))
+        await asyncio.sleep(0.5)
+        measured = (await telemetry.attitude_euler()).roll_deg
+        assert abs(measured - roll) < 3.0, (roll, measured)
+    await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, hover))
+    await asyncio.sleep(0.5)
+    assert abs((await telemetry.attitude_euler()).roll_deg) < 3.0
+    assert await telemetry.flight_mode() == FlightMode.OFFBOARD
+    await offboard.stop()
+    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "HOLD after offboard stop", 5)
+    await land_and_disarm(action, telemetry)
+
+
+async def offboard_attitude_rate(url: str) -> None:
+    """The attitude-rate sender: body rates with the hover thrust; a yaw rate turns the heading."""
+    _, system, telemetry = await connect(url)
+    action, offboard, params = ActionAsync(system), OffboardAsync(system), ParamAsync(system)
+    hover = await params.get_param_float("MPC_THR_HOVER")
+    await take_off(action, telemetry, 3.0)
+    await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, hover))
+    await offboard.start()
+    start = (await telemetry.heading()).heading_deg
+    await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 45.0, hover))
+    await asyncio.sleep(0.5)
+    await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, hover))
+    await asyncio.sleep(0.3)
+    turned = ((await telemetry.heading()).heading_deg - start) % 360
+    assert 45.0 < turned < 270.0, turned  # 45 deg/s of sim time for 0.5 s of wall time at 8x
+    assert await telemetry.flight_mode() == FlightMode.OFFBOARD
+    await offboard.stop()
+    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "HOLD after offboard stop", 5)
+    await land_and_disarm(action, telemetry)
+
+
+async def geofence_breach(url: str) -> None:
+    """geofence.py (an inclusion polygon about home, here about 11 m square) plus an exclusion circle,
+    then a go-to beyond the fence: the geofence failsafe returns the vehicle."""
+    _, system, telemetry = await connect(url)
+    action, fence = ActionAsync(system), GeofenceAsync(system)
+    corners = [north_east(n, e) for n, e in ((-5.5, -5.5), (5.5, -5.5), (5.5, 5.5), (-5.5, 5.5))]
+    polygon = Polygon([Point(lat, lon) for lat, lon in corners], FenceType.INCLUSION)
+    hole_lat, hole_lon = north_east(-3.0, -3.0)
+    await fence.upload_geofence(GeofenceData([polygon], [Circle(Point(hole_lat, hole_lon), 1.0,
+                                                                FenceType.EXCLUSION)]))
+    downloaded = await fence.download_geofence()
+    assert len(downloaded.polygons) == 1 and len(downloaded.circles) == 1
+    home = await telemetry.home()
+    await take_off(action, telemetry, 2.0)
+    lat, lon = north_east(15.0, 0.0)
+    await action.goto_location(lat, lon, home.absolute_altitude_m + 2.0, 0.0)
+    await until(lambda: _mode_is(telemetry, FlightMode.RETURN_TO_LAUNCH), "RTL from the fence failsafe", 20)
+    p = (await telemetry.position_velocity_ned()).position
+    assert p.north_m < 8.0, p
+    await until(lambda: near(telemetry, 0.0, 0.0, 0.0, 0.3), "home", 60)
+
+
+async def manual_control(url: str) -> None:
+    """manual_control.py: sticks before arming, take off, start_position_control, then inputs (here a
+    fixed list, not random ones: forward, right, climb, centred) at 10 Hz."""
+    _, system, telemetry = await connect(url)
+    action, manual = ActionAsync(system), ManualControlAsync(system)
+    await manual.set_manual_control_input(0.0, 0.0, 0.5, 0.0)
+    await take_off(action, telemetry, 2.5)
+    await manual.set_manual_control_input(0.0, 0.0, 0.5, 0.0)
+    await manual.start_position_control()
+    assert await telemetry.flight_mode() == FlightMode.POSCTL
+    start = (await telemetry.position_velocity_ned()).position
+    for x, y, z, r in [(0.5, 0.0, 0.5, 0.0)] * 20 + [(0.0, 0.5, 0.5, 0.0)] * 20 + [(0.0, 0.0, 0.8, 0.0)] * 10 \
+            + [(0.0, 0.0, 0.5, 0.0)] * 20:
+        await manual.set_manual_control_input(x, y, z, r)
+        await asyncio.sleep(0.1)
+    end = (await telemetry.position_velocity_ned()).position
+    assert end.north_m - start.north_m > 1.0 and end.east_m - start.east_m > 1.0 and end.down_m < start.down_m - 0.3
+    assert await telemetry.flight_mode() == FlightMode.POSCTL
+    # The program ends; its sticks stop: the RC-loss failsafe brings the vehicle home.
+    await until(lambda: _mode_is(telemetry, FlightMode.RETURN_TO_LAUNCH), "RTL after the sticks stop", 10)
+
+
+async def telemetry_rates(url: str) -> None:
+    """The telemetry rate setters, and the values they bring (at rest on the ground)."""
+    _, system, telemetry = await connect(url)
+    await telemetry.set_rate_imu(20.0)
+    await telemetry.set_rate_scaled_imu(10.0)
+    await telemetry.set_rate_raw_imu(10.0)
+    await telemetry.set_rate_ground_truth(10.0)
+    await telemetry.set_rate_altitude(10.0)
+    for setter in (telemetry.set_rate_position, telemetry.set_rate_attitude_euler, telemetry.set_rate_odometry,
+                   telemetry.set_rate_home, telemetry.set_rate_landed_state, telemetry.set_rate_gps_info,
+                   telemetry.set_rate_attitude_quaternion, telemetry.set_rate_actuator_output_status,
+                   telemetry.set_rate_position_velocity_ned, telemetry.set_rate_fixedwing_metrics):
+        await setter(10.0)
+    await asyncio.sleep(1.0)
+    imu = await telemetry.imu()
+    assert abs(imu.acceleration_frd.down_m_s2 + 9.81) < 0.05, imu
+    assert abs(imu.magnetic_field_frd.down_gauss - 0.43) < 0.05, imu
+    scaled, raw = await telemetry.scaled_imu(), await telemetry.raw_imu()
+    assert abs(scaled.acceleration_frd.down_m_s2 + 9.81) < 0.05, scaled
+    # RAW_IMU has no units of its own; MAVSDK passes the numbers through. The vehicle sends milli-g and
+    # milligauss in it, as ArduPilot does.
+    assert raw.acceleration_frd.down_m_s2 == -1000 and raw.magnetic_field_frd.down_gauss == 430, raw
+    truth = await telemetry.ground_truth()
+    assert abs(truth.latitude_deg - HOME_LAT) < 1e-6 and abs(truth.absolute_altitude_m - 488.0) < 0.01, truth
+    altitude = await telemetry.altitude()
+    assert abs(altitude.altitude_amsl_m - 488.0) < 0.05, altitude
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
-             "offboard_square": offboard_square}
+             "offboard_square": offboard_square, "goto_orbit": goto_orbit,
+             "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
+             "offboard_attitude_rate": offboard_attitude_rate, "geofence_breach": geofence_breach,
+             "manual_control": manual_control, "telemetry_rates": telemetry_rates}
 
 
 def main() -> None:

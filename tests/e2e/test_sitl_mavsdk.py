@@ -29,3 +29,32 @@ def test_mavsdk_uploads_and_flies_a_mission_with_speed_items(sitl_process):
 
 def test_mavsdk_flies_an_offboard_square(sitl_process):
     run_scenario("offboard_square")
+
+
+def test_mavsdk_goto_location_and_do_orbit(sitl_process):
+    run_scenario("goto_orbit")
+
+
+def test_mavsdk_offboard_velocity_body_from_the_ground(sitl_process):
+    run_scenario("offboard_velocity_body")
+
+
+def test_mavsdk_offboard_attitude(sitl_process):
+    run_scenario("offboard_attitude")
+
+
+def test_mavsdk_offboard_attitude_rate(sitl_process):
+    run_scenario("offboard_attitude_rate")
+
+
+def test_mavsdk_geofence_upload_and_its_failsafe(sitl_process):
+    run_scenario("geofence_breach")
+
+
+def test_mavsdk_manual_control_in_position_mode(start_sitl):
+    start_sitl("--speedup", "1")  # MAVSDK sends a stick only when the program sets one (10 Hz here)
+    run_scenario("manual_control")
+
+
+def test_mavsdk_telemetry_rate_setters(sitl_process):
+    run_scenario("telemetry_rates")
