@@ -119,3 +119,45 @@ def test_rates_are_reported_and_read_only(table):
         table.set("BIC_CTRL_HZ", 500.0)
     assert err.value.code == ParameterError.VALUE_OUT_OF_RANGE
     assert table.set("BIC_CTRL_HZ", 250.0) == 250.0
+
+
+class RecordingLink:
+    """What a ParamService sends, in order (a UdpLink's send)."""
+
+    def __init__(self):
+        self.sent = []
+
+    def send(self, msg, addr=None):
+        self.sent.append((msg, addr))
+
+
+def test_hash_check_first_and_a_matching_cache_stops_the_list(table):
+    """PX4's _HASH_CHECK: the list request is answered first with the cache hash; the ground station that
+    writes it back gets no more of its list (other requesters' lists go on)."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from sitl.link.param_protocol import ParamService, parameter_hash
+
+    link, broadcasts = RecordingLink(), []
+    service = ParamService(table, broadcasts.append)
+    qgc, other = ("127.0.0.1", 1), ("127.0.0.1", 2)
+    ask = mavlink.MAVLink_param_request_list_message(1, 1)
+    service.handle(ask, link, qgc)
+    service.handle(ask, link, other)
+    first = link.sent[0][0]
+    assert first.param_id == "_HASH_CHECK" and first.param_type == mavlink.MAV_PARAM_TYPE_UINT32
+    assert first.param_index == 65535 and first.param_count == len(table)
+    hash_float = first.param_value
+    service.pump()  # one burst for the first requester
+    service.handle(mavlink.MAVLink_param_set_message(1, 1, b"_HASH_CHECK", hash_float,
+                                                     mavlink.MAV_PARAM_TYPE_UINT32), link, qgc)
+    for _ in range(20):
+        service.pump()
+    to_qgc = [m for m, a in link.sent if a == qgc and m.param_id != "_HASH_CHECK"]
+    to_other = [m for m, a in link.sent if a == other and m.param_id != "_HASH_CHECK"]
+    assert len(to_qgc) == 20 and len(to_other) == len(table)
+    assert broadcasts == []  # writing the hash is not a parameter write: no echo
+    # The hash follows the values: it changes when one does.
+    before = parameter_hash(table)
+    table.set("MIS_TAKEOFF_ALT", 3.25)
+    assert parameter_hash(table) != before

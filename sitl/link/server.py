@@ -279,9 +279,12 @@ class VehicleServer:
             self._outcome(msg, ap.return_to_launch(), link, addr)
         elif c in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             wanted = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION if c != mavlink.MAV_CMD_REQUEST_MESSAGE
-                      else param_int(p[0]))
+                      else param_int(p[0], low=0, high=0xFFFFFF))
             name = NAMES_BY_ID.get(wanted)
-            self._ack(msg, accepted if name else denied, link, addr)
+            # A message this vehicle never sends is UNSUPPORTED (QGroundControl then falls back, e.g. from
+            # AVAILABLE_MODES to its PX4 plugin's mode list); an id that is no id is DENIED.
+            self._ack(msg, accepted if name else denied if wanted is None else mavlink.MAV_RESULT_UNSUPPORTED,
+                      link, addr)
             if name:
                 link.send(self._build(name), addr)
         elif c == mavlink.MAV_CMD_MISSION_START:
@@ -297,9 +300,12 @@ class VehicleServer:
                 ap.change_speed(p[1])
             self._ack(msg, accepted if ok else denied, link, addr)
         elif c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            message_id = param_int(p[0])
-            ok = message_id is not None and self._set_interval(message_id, p[1])
-            self._ack(msg, accepted if ok else denied, link, addr)
+            message_id = param_int(p[0], low=0, high=0xFFFFFF)
+            if message_id is not None and message_id not in NAMES_BY_ID:
+                self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)  # e.g. BATTERY_STATUS: no battery yet
+            else:
+                ok = message_id is not None and self._set_interval(message_id, p[1])
+                self._ack(msg, accepted if ok else denied, link, addr)
         elif c == mavlink.MAV_CMD_DO_REPOSITION:
             self._outcome(msg, self._reposition(msg, p), link, addr)
         elif c == mavlink.MAV_CMD_DO_CHANGE_ALTITUDE:

@@ -15,6 +15,7 @@ import time
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync, OrbitYawBehavior
 from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon
+from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.offboard import (
@@ -338,6 +339,8 @@ async def telemetry_rates(url: str) -> None:
     assert abs(truth.latitude_deg - HOME_LAT) < 1e-6 and abs(truth.absolute_altitude_m - 488.0) < 0.01, truth
     altitude = await telemetry.altitude()
     assert abs(altitude.altitude_amsl_m - 488.0) < 0.05, altitude
+    version = await InfoAsync(system).get_version()
+    assert version.flight_sw_major == 1, version
 
 
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,

@@ -60,6 +60,9 @@ def test_qgc_connect_sequence_is_answered_within_its_timeouts(qgc):
     fence_and_rally = m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
     assert version.capabilities & fence_and_rally == fence_and_rally
     assert version.flight_sw_version >> 24 == 1 and (version.flight_sw_version >> 16) & 0xFF >= 4  # QGC: >= 1.4
+    for unsupported in ((m.MAV_CMD_REQUEST_MESSAGE, 435), (m.MAV_CMD_REQUEST_MESSAGE, 397),
+                        (m.MAV_CMD_REQUEST_MESSAGE, 395), (m.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1)):
+        assert results[unsupported] == m.MAV_RESULT_UNSUPPORTED  # what QGC falls back from
     assert results[(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_HOME_POSITION)] == m.MAV_RESULT_ACCEPTED
     assert replies[m.MAVLINK_MSG_ID_HOME_POSITION].altitude == round(HOME_AMSL * 1000)
 
@@ -78,17 +81,14 @@ def test_qgc_connect_sequence_is_answered_within_its_timeouts(qgc):
     for name in sorted(values):
         crc = crc32_px4(struct.pack("<f", values[name].param_value), crc32_px4(name.encode(), crc))
     assert struct.unpack("<I", struct.pack("<f", first.param_value))[0] == crc
-    # A second connect with that cache: the hash written back stops the list.
+    # A second connect with that cache: the hash written back is taken silently (no PARAM_ERROR). That it
+    # stops the list is tested in-process (tests/test_parameters.py): here the list is sent faster than
+    # the write-back can arrive.
     qgc.conn.mav.param_request_list_send(SYSID, 1)
     hashed = qgc.wait("PARAM_VALUE", lambda p: p.param_id == "_HASH_CHECK", QGC_TIMEOUT_S)
+    assert hashed.param_value == first.param_value
     qgc.conn.mav.param_set_send(SYSID, 1, b"_HASH_CHECK", hashed.param_value, m.MAV_PARAM_TYPE_UINT32)
-    time.sleep(0.5)
-    late = 0
-    end = time.monotonic() + 1.0
-    while time.monotonic() < end:
-        if qgc.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.1) is not None:
-            late += 1
-    assert late < 2 * 20  # at most the bursts already under way (20 a tick)
+    assert qgc.conn.recv_match(type="PARAM_ERROR", blocking=True, timeout=1.0) is None
 
     # Mission, fence and rally downloads (the capabilities announce all three).
     for mission_type in (0, 1, 2):
@@ -212,3 +212,81 @@ def test_qgc_joystick_flies_position_mode_and_its_loss_returns(start_sitl, extra
     qgc.wait("STATUSTEXT", lambda t: "manual control lost" in t.text, 5)
     qgc.wait_mode("RTL")
     qgc.conn.close()
+
+
+def test_qgc_set_home_here_moves_where_rtl_lands(qgc):
+    """Vehicle::doSetHome: DO_SET_HOME with param1 0 and the point's latitude, longitude and AMSL altitude."""
+    lat, lon = to_global(3.0, -2.0)
+    qgc.command(m.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, lat, lon, HOME_AMSL)
+    assert qgc.ack(m.MAV_CMD_DO_SET_HOME).result == m.MAV_RESULT_ACCEPTED
+    # COMMAND_LONG carries the coordinates as float32: 4e-6 deg (0.4 m) is their resolution here.
+    home = qgc.wait("HOME_POSITION", lambda h: abs(h.latitude * 1e-7 - lat) < 1e-5)
+    assert abs(home.x - 3.0) < 0.5 and abs(home.y + 2.0) < 0.5
+    qgc.guided_takeoff(2.0, HOME_AMSL)
+    qgc.wait_mode("LOITER", 30)
+    qgc.set_flight_mode("RTL")
+    qgc.wait("STATUSTEXT", lambda t: "Returning to launch" in t.text)
+    qgc.wait("EXTENDED_SYS_STATE", lambda s: s.landed_state == m.MAV_LANDED_STATE_ON_GROUND, 60)
+    here = local(qgc)
+    assert math.hypot(here.x - home.x, here.y - home.y) < 0.3
+
+
+def test_qgc_reboot_looks_like_a_px4_reboot_and_keeps_what_px4_keeps(qgc):
+    """Vehicle::rebootVehicle: PREFLIGHT_REBOOT_SHUTDOWN param1 1. Denied armed; disarmed, ACCEPTED, then
+    silence, then a vehicle booting again (boot time and sequence numbers from zero) with its parameters
+    and mission."""
+    qgc.conn.mav.param_set_send(SYSID, 1, b"MIS_TAKEOFF_ALT", 3.5, m.MAV_PARAM_TYPE_REAL32)
+    qgc.wait("PARAM_VALUE", lambda p: p.param_id == "MIS_TAKEOFF_ALT" and p.param_value == 3.5)
+    assert upload(qgc, [waypoint(2.0, 0.0, 2.0), waypoint(2.0, 2.0, 2.0)]).type == m.MAV_MISSION_ACCEPTED
+    qgc.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    assert qgc.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+    qgc.command(m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1.0)
+    assert qgc.ack(m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN).result == m.MAV_RESULT_DENIED
+    qgc.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
+    assert qgc.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+    before = qgc.wait("SYSTEM_TIME", lambda t: t.get_srcSystem() == SYSID)
+    assert before.time_boot_ms > 1000
+    qgc.command(m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1.0)
+    assert qgc.ack(m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN).result == m.MAV_RESULT_ACCEPTED
+    accepted_at = time.monotonic()
+    while True:  # the first heartbeat of the new boot: its link's sequence numbers start again
+        hb = qgc.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=3.0)
+        assert hb is not None, "the vehicle did not come back"
+        if hb.get_srcSystem() == SYSID and hb.get_seq() < 5:
+            break
+    assert time.monotonic() - accepted_at > 0.7  # silent, as a board rebooting is
+    after = qgc.wait("SYSTEM_TIME", lambda t: t.get_srcSystem() == SYSID)
+    assert after.time_boot_ms < before.time_boot_ms
+    assert not hb.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == custom_mode("LOITER")
+    qgc.conn.mav.param_request_read_send(SYSID, 1, b"MIS_TAKEOFF_ALT", -1)
+    assert qgc.wait("PARAM_VALUE", lambda p: p.param_id == "MIS_TAKEOFF_ALT").param_value == 3.5
+    qgc.conn.mav.mission_request_list_send(SYSID, 1, 0)
+    assert qgc.wait("MISSION_COUNT", lambda c: c.mission_type == 0).count == 2
+
+
+def test_change_altitude_command_and_a_global_setpoint(qgc):
+    """DO_CHANGE_ALTITUDE (param1 altitude, param2 frame: 3 relative) and SET_POSITION_TARGET_GLOBAL_INT
+    (MAVSDK's offboard set_position_global), both from a pymavlink program."""
+    qgc.guided_takeoff(2.0, HOME_AMSL)
+    qgc.wait_mode("LOITER", 30)
+    qgc.command(m.MAV_CMD_DO_CHANGE_ALTITUDE, 4.0, m.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+    assert qgc.ack(m.MAV_CMD_DO_CHANGE_ALTITUDE).result == m.MAV_RESULT_ACCEPTED
+    qgc.wait("LOCAL_POSITION_NED", lambda p: abs(p.z + 4.0) < 0.1, 30)
+    lat, lon = to_global(3.0, 1.0)
+    position_only = 0b110111111000  # velocity, acceleration, yaw and yaw rate ignored
+    deadline = time.monotonic() + 30
+    sent = 0
+    while time.monotonic() < deadline:  # a 50 Hz stream; the mode is asked for once it flows
+        qgc.conn.mav.set_position_target_global_int_send(0, SYSID, 1, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                                         position_only, round(lat * 1e7), round(lon * 1e7), 4.0,
+                                                         0, 0, 0, 0, 0, 0, 0, 0)
+        sent += 1
+        if sent % 25 == 5:
+            qgc.conn.mav.set_mode_send(SYSID, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m.MAV_MODE_FLAG_SAFETY_ARMED,
+                                       custom_mode("OFFBOARD"))
+        p = qgc.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.02)
+        if p is not None and math.dist((p.x, p.y, p.z), (3.0, 1.0, -4.0)) < 0.1:
+            break
+    else:
+        raise AssertionError("the global setpoint was not reached")
+    assert qgc.heartbeat().custom_mode == custom_mode("OFFBOARD")
