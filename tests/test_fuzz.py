@@ -65,7 +65,8 @@ def test_structured_fields_in_every_flight_state_find_nothing():
     handled = {name for name, *_ in COMMAND_BASES} | {b.name for b in bases(1) if "/" not in b.name}
     assert set(report.by_command()) == handled
     assert report.heartbeats > 0 and report.max_heartbeat_gap_s <= 1.5
-    # Every state was visited: the commands' answers differ by state (takeoff denied only when disarmed).
+    # Every state was visited, and the answers are not all one: takeoff is taken disarmed (it waits for the
+    # arming) and in the air, and denied for altitudes out of range.
     takeoff = report.acks["takeoff/long"]
     assert takeoff["DENIED"] > 0 and takeoff["ACCEPTED"] > 0
     singles = sum(len(specials(kind)) for _, kind in bases(1)[0].fields())

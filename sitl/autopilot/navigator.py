@@ -39,6 +39,7 @@ from sitl.contract.geodesy import Home
 from sitl.contract.layout import POSITION
 from sitl.contract.mission_items import MissionItem
 from sitl.contract.modes import LandedState, MissionState, Mode
+from sitl.contract.offboard import position_problem
 
 POSITION_INDEX = np.array(POSITION)
 """Where north, east and down sit in the state (indexing with an array, not a new list every tick)."""
@@ -296,11 +297,16 @@ class Autopilot:
                            keep[2] if down is None else down])
         if -target[2] > self.params.max_altitude_m or target[2] > 0.0:
             return self.refuse(f"Reposition denied: altitude {-target[2]:.1f} m out of range")
+        if position_problem(target):  # the offboard setpoints' range: 1 km from home
+            return self.refuse("Reposition denied: too far from home")
         speed = self.cruise_speed_m_s if speed_m_s is None else speed_m_s
         return self.modes[Mode.HOLD].reposition(target, speed, yaw_rad)
 
     def orbit(self, centre_ned, radius_m: float, speed_m_s: float, yaw_behaviour: int, turns: float) -> Outcome:
-        """DO_ORBIT about ``centre_ned`` (validated by the caller)."""
+        """DO_ORBIT about ``centre_ned`` (its fields validated by the caller; the centre must lie within
+        the offboard setpoints' range, 1 km from home)."""
+        if position_problem(centre_ned):
+            return self.refuse("Orbit denied: centre too far from home")
         return self.modes[Mode.ORBIT].enter(centre_ned, radius_m, speed_m_s, yaw_behaviour, turns)
 
     def manual_control(self, x: float, y: float, z: float, r: float) -> Outcome:

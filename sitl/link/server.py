@@ -432,6 +432,8 @@ class VehicleServer:
                 return ap.refuse(f"Set home denied: {why}")
             if north is None or down is None:
                 return ap.refuse("Set home denied: no location")
+            if offboard.position_problem((north, east, down)):  # the setpoints' range: 1 km, 500 m up
+                return ap.refuse("Set home denied: too far from the origin")
             ap.home_ned = np.array([north, east, down])
         self._broadcast(self._build("HOME_POSITION"))
         return ap.say("Home set")

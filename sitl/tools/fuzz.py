@@ -189,8 +189,8 @@ class HeartbeatMeter:
         self.sock.close()
 
 
-FLIGHT, MISSION, PROGRESS, PARAMS, RATES, SETPOINT, UPLOAD, SPEED = (
-    "flight", "mission", "progress", "params", "rates", "setpoint", "upload", "speed")
+FLIGHT, MISSION, PROGRESS, PARAMS, RATES, SETPOINT, UPLOAD, SPEED, TARGET, HOME, STICKS = (
+    "flight", "mission", "progress", "params", "rates", "setpoint", "upload", "speed", "target", "home", "sticks")
 """The parts of a vehicle's state (:func:`state_aspects`)."""
 
 
@@ -204,9 +204,13 @@ def state_aspects(sitl) -> dict[str, object]:
         PROGRESS: (ap.mission_seq, ap.mission_state),
         PARAMS: tuple(p.get() for p in server.params.table.entries),
         RATES: tuple(server.rates_hz.items()),
-        SETPOINT: None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad),
+        SETPOINT: None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad,
+                                           sp.yaw_rate_rad_s, sp.attitude_rad, sp.body_rates_rad_s, sp.thrust),
         UPLOAD: server.missions.upload_in_progress,
         SPEED: ap.speed_override_m_s,
+        TARGET: (tuple(ap.guidance.target()), ap.guidance.yaw_rad),
+        HOME: tuple(ap.home_ned),
+        STICKS: (ap.sticks.received_s, ap.sticks.pitch, ap.sticks.roll, ap.sticks.throttle, ap.sticks.yaw),
     }
 
 

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.mission_items import MissionItem
+from sitl.autopilot.sticks import StickInput
+from sitl.contract.mission_items import INT32_MAX, MissionItem
 from sitl.contract.modes import LandedState, Mode
 from sitl.contract.param_encoding import encode_value
 from sitl.contract.wire import pack_frame
@@ -42,6 +43,7 @@ from sitl.link.runtime import Sitl, SitlSettings
 from sitl.model.config import load_config
 from sitl.tools.fuzz import (
     FLIGHT,
+    HOME,
     INT_RANGES,
     MISSION,
     PARAMS,
@@ -49,6 +51,8 @@ from sitl.tools.fuzz import (
     RATES,
     SETPOINT,
     SPEED,
+    STICKS,
+    TARGET,
     UPLOAD,
     HeartbeatMeter,
     state_aspects,
@@ -62,9 +66,16 @@ ACK_RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(mavlink).items(
                if k.startswith("MAV_RESULT_") and isinstance(v, int) and k != "MAV_RESULT_ENUM_END"}
 ANSWERS = {mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED}
 
-# Commands the vehicle handles, with the parameters (1-7) a real client sends (MAVSDK: NaN where unused).
-COMMAND_BASES: list[tuple[str, int, tuple[float, ...], bool]] = [
-    # (name, command, params, fuzz pairs too)
+HOME_E7 = (473977420, 85455940)
+NEAR_E7 = (HOME_E7[0] + 300, HOME_E7[1] + 300)
+"""A point 3 m north-east of home (degrees x 1e7), where the position commands send the vehicle."""
+KEEP = (INT32_MAX, INT32_MAX)
+"""COMMAND_INT's "leave it as it is" for x and y."""
+
+# Commands the vehicle handles, with the parameters (1-7) a real client sends (MAVSDK and QGroundControl:
+# NaN where unused) and, for COMMAND_INT, x and y (lat/lon x 1e7) and the frame.
+COMMAND_BASES: list[tuple] = [
+    # (name, command, params, fuzz pairs too[, (x, y) of the COMMAND_INT variant, its frame])
     ("arm", 400, (1, NAN, NAN, NAN, NAN, NAN, NAN), True),
     ("disarm", 400, (0, NAN, NAN, NAN, NAN, NAN, NAN), True),
     ("kill", 400, (0, 21196, NAN, NAN, NAN, NAN, NAN), False),
@@ -80,21 +91,35 @@ COMMAND_BASES: list[tuple[str, int, tuple[float, ...], bool]] = [
     ("set_mission_current", 224, (1, 0, 0, 0, 0, 0, 0), True),
     ("change_speed", 178, (1, 3.0, -1, 0, 0, 0, 0), True),
     ("set_message_interval", 511, (33, 100_000, 0, 0, 0, 0, 0), True),
+    # QGroundControl's "go to location" (AMSL 491 m = 3 m up), "pause" and "change altitude"; MAVSDK's
+    # goto_location and do_orbit; DO_CHANGE_ALTITUDE; QGroundControl's "set home here".
+    ("reposition", 192, (-1, 1, 0, NAN, 47.397745, 8.545597, 491.0), True, NEAR_E7, 0),
+    ("pause", 192, (-1, 1, 0, NAN, NAN, NAN, NAN), True, KEEP, 0),
+    ("change_altitude_reposition", 192, (-1, 1, 0, NAN, NAN, NAN, 492.0), True, KEEP, 0),
+    ("orbit", 34, (2.0, 1.0, 0, NAN, 47.397745, 8.545597, 491.0), True, NEAR_E7, 5),
+    ("change_altitude", 186, (4.0, 3, NAN, NAN, NAN, NAN, NAN), True),
+    ("set_home", 179, (0, NAN, NAN, NAN, 47.397745, 8.545597, 488.0), True, NEAR_E7, 0),
 ]
 MAY_CHANGE: dict[str, set[str]] = {
     # What an accepted message may change (commands: only when ACKed ACCEPTED).
     # A disarm, a mission (re)started from its beginning and a new mission end a DO_CHANGE_SPEED (SPEED).
-    "COMMAND/400": {FLIGHT, PROGRESS, SPEED}, "COMMAND/176": {FLIGHT, PROGRESS, SPEED},
-    "COMMAND/22": {FLIGHT, PROGRESS}, "COMMAND/21": {FLIGHT, PROGRESS}, "COMMAND/20": {FLIGHT, PROGRESS},
-    "COMMAND/300": {FLIGHT, PROGRESS, SPEED}, "COMMAND/224": {PROGRESS}, "COMMAND/178": {SPEED},
-    "COMMAND/511": {RATES}, "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT},
-    "MISSION_COUNT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED},
-    "MISSION_ITEM_INT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED},
-    "MISSION_ITEM": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED},
-    "MISSION_CLEAR_ALL": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED},
+    # TARGET is the point the guidance flies to (what a mode change, a takeoff or a reposition moves).
+    "COMMAND/400": {FLIGHT, PROGRESS, SPEED, TARGET}, "COMMAND/176": {FLIGHT, PROGRESS, SPEED, TARGET},
+    "COMMAND/22": {FLIGHT, PROGRESS, TARGET}, "COMMAND/21": {FLIGHT, PROGRESS, TARGET},
+    "COMMAND/20": {FLIGHT, PROGRESS, TARGET}, "COMMAND/300": {FLIGHT, PROGRESS, SPEED, TARGET},
+    "COMMAND/224": {PROGRESS, TARGET}, "COMMAND/178": {SPEED, TARGET},
+    "COMMAND/192": {FLIGHT, PROGRESS, TARGET}, "COMMAND/186": {FLIGHT, PROGRESS, TARGET},
+    "COMMAND/34": {FLIGHT, PROGRESS, TARGET}, "COMMAND/179": {HOME},
+    "COMMAND/511": {RATES}, "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT, TARGET},
+    "SET_POSITION_TARGET_GLOBAL_INT": {SETPOINT, TARGET}, "SET_ATTITUDE_TARGET": {SETPOINT, TARGET},
+    "SET_MODE": {FLIGHT, PROGRESS, SPEED, TARGET}, "MANUAL_CONTROL": {STICKS},
+    "MISSION_COUNT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
+    "MISSION_ITEM_INT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
+    "MISSION_ITEM": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
+    "MISSION_CLEAR_ALL": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
 }
 """Aspects of the state each message may change; a message not named here must change nothing."""
-FIXED_FIELDS = {"target_system", "target_component", "command"}
+FIXED_FIELDS = {"target_system", "target_component", "command", "target"}
 """Fields that make the case what it is (its address and its command) and are not fuzzed."""
 
 
@@ -133,13 +158,14 @@ def bases(sysid: int) -> list[Base]:
     """Every message the vehicle handles, each with the values a real client sends."""
     long_cls, int_cls = mavlink.MAVLink_command_long_message, mavlink.MAVLink_command_int_message
     out = []
-    for name, command, p, pairs in COMMAND_BASES:
+    for name, command, p, pairs, *position in COMMAND_BASES:
+        (x, y), frame = position or ((0, 0), mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
         out.append(Base(f"{name}/long", long_cls, dict(
             target_system=sysid, target_component=1, command=command, confirmation=0, param1=p[0], param2=p[1],
             param3=p[2], param4=p[3], param5=p[4], param6=p[5], param7=p[6]), pairs))
         out.append(Base(f"{name}/int", int_cls, dict(
-            target_system=sysid, target_component=1, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=command,
-            current=0, autocontinue=0, param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=0, y=0, z=p[6]),
+            target_system=sysid, target_component=1, frame=frame, command=command,
+            current=0, autocontinue=0, param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=x, y=y, z=p[6]),
             pairs))
     addressed = dict(target_system=sysid, target_component=1)
     item = dict(addressed, seq=0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=16, current=0,
@@ -153,6 +179,22 @@ def bases(sysid: int) -> list[Base]:
         Base("setpoint", mavlink.MAVLink_set_position_target_local_ned_message, dict(
             addressed, time_boot_ms=0, coordinate_frame=1, type_mask=0x0DF8, x=1.0, y=-1.0, z=-2.5, vx=0.0, vy=0.0,
             vz=0.0, afx=0.0, afy=0.0, afz=0.0, yaw=0.0, yaw_rate=0.0)),
+        Base("setpoint_body_velocity", mavlink.MAVLink_set_position_target_local_ned_message, dict(
+            addressed, time_boot_ms=0, coordinate_frame=8, type_mask=0x05C7, x=0.0, y=0.0, z=0.0, vx=1.0, vy=0.0,
+            vz=-0.5, afx=0.0, afy=0.0, afz=0.0, yaw=0.0, yaw_rate=0.5)),
+        Base("setpoint_global", mavlink.MAVLink_set_position_target_global_int_message, dict(
+            addressed, time_boot_ms=0, coordinate_frame=6, type_mask=0x0DF8, lat_int=NEAR_E7[0], lon_int=NEAR_E7[1],
+            alt=2.5, vx=0.0, vy=0.0, vz=0.0, afx=0.0, afy=0.0, afz=0.0, yaw=0.0, yaw_rate=0.0)),
+        Base("attitude", mavlink.MAVLink_set_attitude_target_message, dict(
+            addressed, time_boot_ms=0, type_mask=0x07, q=[0.9962, 0.0872, 0.0, 0.0], body_roll_rate=0.0,
+            body_pitch_rate=0.0, body_yaw_rate=0.0, thrust=0.4)),
+        Base("attitude_rate", mavlink.MAVLink_set_attitude_target_message, dict(
+            addressed, time_boot_ms=0, type_mask=0x80, q=[1.0, 0.0, 0.0, 0.0], body_roll_rate=0.1,
+            body_pitch_rate=0.0, body_yaw_rate=0.3, thrust=0.4)),
+        Base("set_mode_message", mavlink.MAVLink_set_mode_message, dict(
+            target_system=sysid, base_mode=mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode=0x03040000)),
+        Base("manual_control", mavlink.MAVLink_manual_control_message, dict(
+            target=sysid, x=200, y=-100, z=500, r=0, buttons=0)),
         Base("mission_count", mavlink.MAVLink_mission_count_message, dict(addressed, count=2, mission_type=0)),
         Base("mission_item_int", mavlink.MAVLink_mission_item_int_message, item, prelude=open_upload),
         Base("mission_item", mavlink.MAVLink_mission_item_message,
@@ -350,6 +392,9 @@ class StructuredHarness:
         if self.aspects()[PROGRESS] != self.baseline[PROGRESS]:
             ap.set_current_item(self.baseline[PROGRESS][0])
         ap.speed_override_m_s = self.baseline[SPEED]  # after set_mission, which clears it
+        ap.home_ned[:] = self.baseline[HOME]
+        if now[STICKS] != self.baseline[STICKS]:
+            ap.sticks = StickInput(ap.params)  # a harness's liberty: no request forgets the sticks
         if now[SETPOINT] != self.baseline[SETPOINT]:
             if self.baseline[SETPOINT] is None:
                 ap.setpoint = None  # a harness's liberty: no request forgets a setpoint
