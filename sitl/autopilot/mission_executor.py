@@ -147,8 +147,10 @@ class MissionExecutor:
             north, east, _ = item_target(item, ap.home, tuple(here))
             guidance.fly_legs([(np.array([north, east, here[2]]), ap.cruise_speed_m_s, False),
                                (np.array([north, east, GROUND_HOLD_DEPTH_M]), ap.params.land_speed_m_s, True)])
-        elif item.command == NAV_RETURN_TO_LAUNCH:
-            guidance.fly_legs(guidance.return_legs(0.0, 0.0))
+        elif item.command == NAV_RETURN_TO_LAUNCH:  # as RTL mode: home, or the nearest rally point
+            (north, east), where = ap.return_point()
+            guidance.fly_legs(guidance.return_legs(north, east))
+            ap.say(f"Mission: returning to {where}")
         else:
             if item.command == DO_CHANGE_SPEED and item.param2 > 0:
                 self.speed_override_m_s = float(item.param2)

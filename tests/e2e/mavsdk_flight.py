@@ -7,9 +7,11 @@ threads; a hung one must not hang the test run). Prints one PASS or FAIL line an
 """
 
 import asyncio
+import json
 import math
 import os
 import sys
+import tempfile
 import time
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
@@ -18,6 +20,7 @@ from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, Ge
 from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.offboard import (
     Attitude,
     AttitudeRate,
@@ -216,13 +219,18 @@ async def offboard_velocity_body(url: str) -> None:
     await offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 0.0))
     await asyncio.sleep(1.0)
     assert await telemetry.flight_mode() == FlightMode.OFFBOARD
-    await offboard.stop()
-    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "HOLD after offboard stop", 5)
-    await land_and_disarm(action, telemetry)
+    await leave_offboard(offboard, action, telemetry)
 
 
 async def _mode_is(telemetry, mode) -> bool:
     return await telemetry.flight_mode() == mode
+
+
+async def leave_offboard(offboard, action, telemetry) -> None:
+    """offboard.stop() (the vehicle holds), then land and disarm."""
+    await offboard.stop()
+    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "HOLD after offboard stop", 5)
+    await land_and_disarm(action, telemetry)
 
 
 async def offboard_attitude(url: str) -> None:
@@ -243,9 +251,7 @@ async def offboard_attitude(url: str) -> None:
     await asyncio.sleep(0.5)
     assert abs((await telemetry.attitude_euler()).roll_deg) < 3.0
     assert await telemetry.flight_mode() == FlightMode.OFFBOARD
-    await offboard.stop()
-    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "HOLD after offboard stop", 5)
-    await land_and_disarm(action, telemetry)
+    await leave_offboard(offboard, action, telemetry)
 
 
 async def offboard_attitude_rate(url: str) -> None:
@@ -264,9 +270,7 @@ async def offboard_attitude_rate(url: str) -> None:
     turned = ((await telemetry.heading()).heading_deg - start) % 360
     assert 45.0 < turned < 270.0, turned  # 45 deg/s of sim time for 0.5 s of wall time at 8x
     assert await telemetry.flight_mode() == FlightMode.OFFBOARD
-    await offboard.stop()
-    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "HOLD after offboard stop", 5)
-    await land_and_disarm(action, telemetry)
+    await leave_offboard(offboard, action, telemetry)
 
 
 async def geofence_breach(url: str) -> None:
@@ -343,11 +347,53 @@ async def telemetry_rates(url: str) -> None:
     assert version.flight_sw_major == 1, version
 
 
+def qgc_plan() -> str:
+    """A QGroundControl .plan as its Plan view saves one: takeoff, two waypoints, RTL; an inclusion polygon
+    and an exclusion circle; one rally point, nearer the last waypoint than home."""
+    def item(seq, command, north, east, alt, params=(0, 0, 0, None)):
+        lat, lon = north_east(north, east)
+        return {"type": "SimpleItem", "autoContinue": True, "command": command, "doJumpId": seq + 1, "frame": 3,
+                "params": [*params, lat, lon, alt], "Altitude": alt, "AltitudeMode": 1, "AMSLAltAboveTerrain": None}
+    corners = [list(north_east(n, e)) for n, e in ((-8, -8), (8, -8), (8, 8), (-8, 8))]
+    return json.dumps({
+        "fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+        "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 2, "hoverSpeed": 2,
+                    "plannedHomePosition": [HOME_LAT, HOME_LON, 488],
+                    "items": [item(0, 22, 0, 0, 2.5), item(1, 16, 4, 0, 2.5, (0, 0.3, 0, None)),
+                              item(2, 16, 4, 4, 2.5, (0, 0.3, 0, None)),
+                              {"type": "SimpleItem", "autoContinue": True, "command": 20, "doJumpId": 4, "frame": 2,
+                               "params": [0, 0, 0, 0, 0, 0, 0]}]},
+        "geoFence": {"version": 2, "polygons": [{"inclusion": True, "polygon": corners, "version": 1}],
+                     "circles": [{"circle": {"center": list(north_east(-4, -4)), "radius": 1.0}, "inclusion": False,
+                                  "version": 1}]},
+        "rallyPoints": {"version": 2, "points": [[*north_east(5, 5), 10.0]]},
+    })
+
+
+async def mission_import(url: str) -> None:
+    """mission_import.py with a plan that has a fence and a rally point too: import, upload all three,
+    fly it; the mission's RTL lands at the rally point, which is nearer than home."""
+    _, system, telemetry = await connect(url)
+    action, raw = ActionAsync(system), MissionRawAsync(system)
+    with tempfile.NamedTemporaryFile("w", suffix=".plan", delete=False) as plan_file:
+        plan_file.write(qgc_plan())
+    imported = await raw.import_qgroundcontrol_mission(plan_file.name)
+    os.unlink(plan_file.name)
+    assert len(imported.mission_items) == 4 and len(imported.geofence_items) == 5 and len(imported.rally_items) == 1
+    await raw.upload_mission(imported.mission_items)
+    await raw.upload_geofence(imported.geofence_items)
+    await raw.upload_rally_points(imported.rally_items)
+    assert len(await raw.download_rallypoints()) == 1 and len(await raw.download_geofence()) == 5
+    await action.arm()
+    await raw.start_mission()
+    await until(lambda: near(telemetry, 5.0, 5.0, 0.0, 0.4), "landed at the rally point", 90)
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
              "offboard_attitude_rate": offboard_attitude_rate, "geofence_breach": geofence_breach,
-             "manual_control": manual_control, "telemetry_rates": telemetry_rates}
+             "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import}
 
 
 def main() -> None:

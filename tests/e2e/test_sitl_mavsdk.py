@@ -58,3 +58,7 @@ def test_mavsdk_manual_control_in_position_mode(start_sitl):
 
 def test_mavsdk_telemetry_rate_setters(sitl_process):
     run_scenario("telemetry_rates")
+
+
+def test_mavsdk_imports_a_qgc_plan_with_fence_and_rally_and_flies_it(sitl_process):
+    run_scenario("mission_import")
