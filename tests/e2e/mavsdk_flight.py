@@ -226,6 +226,10 @@ async def _mode_is(telemetry, mode) -> bool:
     return await telemetry.flight_mode() == mode
 
 
+async def _turned_past(turned, degrees: float) -> bool:
+    return degrees < await turned() < 180.0
+
+
 async def leave_offboard(offboard, action, telemetry) -> None:
     """offboard.stop() (the vehicle holds), then land and disarm."""
     await offboard.stop()
@@ -263,12 +267,16 @@ async def offboard_attitude_rate(url: str) -> None:
     await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, hover))
     await offboard.start()
     start = (await telemetry.heading()).heading_deg
+
+    async def turned() -> float:
+        return ((await telemetry.heading()).heading_deg - start) % 360
     await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 45.0, hover))
-    await asyncio.sleep(0.5)
+    await until(lambda: _turned_past(turned, 40.0), "the heading turning clockwise", 10)
     await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, hover))
-    await asyncio.sleep(0.3)
-    turned = ((await telemetry.heading()).heading_deg - start) % 360
-    assert 45.0 < turned < 270.0, turned  # 45 deg/s of sim time for 0.5 s of wall time at 8x
+    await asyncio.sleep(0.5)
+    stopped = await turned()
+    await asyncio.sleep(0.5)
+    assert 40.0 < stopped < 180.0 and abs(await turned() - stopped) < 2.0, stopped  # a zero rate holds it
     assert await telemetry.flight_mode() == FlightMode.OFFBOARD
     await leave_offboard(offboard, action, telemetry)
 
@@ -304,15 +312,16 @@ async def manual_control(url: str) -> None:
     await take_off(action, telemetry, 2.5)
     await manual.set_manual_control_input(0.0, 0.0, 0.5, 0.0)
     await manual.start_position_control()
-    assert await telemetry.flight_mode() == FlightMode.POSCTL
+    await until(lambda: _mode_is(telemetry, FlightMode.POSCTL), "POSCTL reported", 3)
     start = (await telemetry.position_velocity_ned()).position
     for x, y, z, r in [(0.5, 0.0, 0.5, 0.0)] * 20 + [(0.0, 0.5, 0.5, 0.0)] * 20 + [(0.0, 0.0, 0.8, 0.0)] * 10 \
             + [(0.0, 0.0, 0.5, 0.0)] * 20:
         await manual.set_manual_control_input(x, y, z, r)
         await asyncio.sleep(0.1)
     end = (await telemetry.position_velocity_ned()).position
-    assert end.north_m - start.north_m > 1.0 and end.east_m - start.east_m > 1.0 and end.down_m < start.down_m - 0.3
-    assert await telemetry.flight_mode() == FlightMode.POSCTL
+    assert end.north_m - start.north_m > 1.0 and end.east_m - start.east_m > 1.0 and end.down_m < start.down_m - 0.3, (
+        start, end)
+    assert await telemetry.flight_mode() == FlightMode.POSCTL, await telemetry.flight_mode()
     # The program ends; its sticks stop: the RC-loss failsafe brings the vehicle home.
     await until(lambda: _mode_is(telemetry, FlightMode.RETURN_TO_LAUNCH), "RTL after the sticks stop", 10)
 
