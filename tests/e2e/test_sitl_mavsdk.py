@@ -27,7 +27,14 @@ def test_mavsdk_uploads_and_flies_a_mission_with_speed_items(sitl_process):
     run_scenario("mission")
 
 
-def test_mavsdk_flies_an_offboard_square(sitl_process):
+OFFBOARD_SPEEDUP = ("--speedup", "2")
+"""MAVSDK streams setpoints at 20 Hz of wall time; the loss timeout (COM_OF_LOSS_T, 0.5 s) is sim time. At
+8x a setpoint 62 ms late of wall time is a loss, which one scheduling hiccup on a loaded machine gives;
+at 2x it takes 250 ms (README, "Fly it": wall-clock clients want --speedup 1)."""
+
+
+def test_mavsdk_flies_an_offboard_square(start_sitl):
+    start_sitl(*OFFBOARD_SPEEDUP)
     run_scenario("offboard_square")
 
 
@@ -35,15 +42,18 @@ def test_mavsdk_goto_location_and_do_orbit(sitl_process):
     run_scenario("goto_orbit")
 
 
-def test_mavsdk_offboard_velocity_body_from_the_ground(sitl_process):
+def test_mavsdk_offboard_velocity_body_from_the_ground(start_sitl):
+    start_sitl(*OFFBOARD_SPEEDUP)
     run_scenario("offboard_velocity_body")
 
 
-def test_mavsdk_offboard_attitude(sitl_process):
+def test_mavsdk_offboard_attitude(start_sitl):
+    start_sitl(*OFFBOARD_SPEEDUP)
     run_scenario("offboard_attitude")
 
 
-def test_mavsdk_offboard_attitude_rate(sitl_process):
+def test_mavsdk_offboard_attitude_rate(start_sitl):
+    start_sitl(*OFFBOARD_SPEEDUP)
     run_scenario("offboard_attitude_rate")
 
 
