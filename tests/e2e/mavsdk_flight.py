@@ -29,7 +29,7 @@ from mavsdk.asyncio.plugins.offboard import (
     VelocityBodyYawspeed,
 )
 from mavsdk.asyncio.plugins.param import ParamAsync
-from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
+from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync, TelemetryError
 
 HOME_LAT, HOME_LON = 47.397742, 8.545594
 
@@ -352,6 +352,12 @@ async def telemetry_rates(url: str) -> None:
     assert abs(truth.latitude_deg - HOME_LAT) < 1e-6 and abs(truth.absolute_altitude_m - 488.0) < 0.01, truth
     altitude = await telemetry.altitude()
     assert abs(altitude.altitude_amsl_m - 488.0) < 0.05, altitude
+    try:
+        await telemetry.set_rate_battery(1.0)
+    except TelemetryError as exc:
+        assert "UNSUPPORTED" in str(exc).upper(), exc
+    else:
+        raise AssertionError("set_rate_battery succeeded on a vehicle without a battery")
     version = await InfoAsync(system).get_version()
     assert version.flight_sw_major == 1, version
 
