@@ -236,3 +236,27 @@ def test_rtl_goes_to_the_nearest_rally_point_when_closer_than_home():
     assert ap.return_to_launch().message == "Returning to rally point 0"
     assert run_until(ap, lambda: ap.landed_state is LandedState.ON_GROUND, 40.0)
     assert ap.vehicle.x[X] == pytest.approx(8.0, abs=0.1)
+
+
+def test_a_manual_mode_is_refused_once_its_sticks_are_lost():
+    """PX4 refuses Position without its sticks; before any stick it holds, as a SITL without RC does."""
+    ap = flying()
+    assert ap.set_mode(Mode.POSITION).accepted and ap.set_mode(Mode.HOLD).accepted  # no sticks ever: holds
+    ap.manual_control(0, 0, 500, 0)
+    run_for(ap, ap.params.rc_loss_s + 0.1)
+    outcome = ap.set_mode(Mode.ALTITUDE)
+    assert not outcome.accepted and "manual control lost" in outcome.message
+    ap.manual_control(0, 0, 500, 0)
+    assert ap.set_mode(Mode.ALTITUDE).accepted
+
+
+def test_the_heading_of_an_attitude_setpoint_is_kept_when_the_setpoints_stop():
+    ap = flying()
+    hover = ap.vehicle.config.vehicle.mass_kg * 9.81 / ap.vehicle.thrust_max_n
+    ap.offboard_attitude((0.0, 0.0, 1.0), None, hover)
+    ap.set_mode(Mode.OFFBOARD)
+    for _ in range(round(2.0 / ap.vehicle.dt_s)):
+        ap.offboard_attitude((0.0, 0.0, 1.0), None, hover)
+        ap.tick()
+    run_for(ap, 2.0)  # lost: Hold
+    assert ap.mode is Mode.HOLD and ap.vehicle.x[YAW] == pytest.approx(1.0, abs=0.05)

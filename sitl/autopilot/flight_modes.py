@@ -173,6 +173,9 @@ class Position(Hold):
         self.steered: SteeredReference | None = None
 
     def enter(self) -> Outcome:
+        ap = self.ap
+        if ap.sticks.seen and not ap.sticks.live(ap.t_s):  # PX4 refuses a manual mode without its sticks
+            return ap.refuse(f"{self.mode.name.title()} denied: manual control lost")
         self.steered = None
         return super().enter()
 
@@ -427,7 +430,7 @@ class Offboard(FlightMode):
         setpoint, why = validate_attitude_setpoint(attitude, body_rates, thrust, self.ap.t_s)
         if setpoint is None:
             return Outcome(False, f"Offboard setpoint ignored: {why}")
-        if setpoint.body_rates_rad_s is not None and (self.setpoint is None or not self.setpoint.is_attitude):
+        if setpoint.body_rates_rad_s is not None and (self.setpoint is None or self.setpoint.body_rates_rad_s is None):
             self._rate_attitude = self.ap.vehicle.estimate[ANGLE_INDEX]  # the rates start from here
         self.setpoint = setpoint
         return Outcome(True, "")
@@ -517,6 +520,7 @@ class Offboard(FlightMode):
             ref[R_JERK:R_JERK + 3] = (acceleration - self._last_acceleration) / dt
         self._last_acceleration = acceleration
         ref[R_YAW], ref[R_YAW_RATE] = yaw, yaw_rate
+        ap.guidance.yaw_rad = yaw  # the heading Hold keeps if the setpoints stop
         return ref
 
 
