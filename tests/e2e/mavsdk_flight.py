@@ -314,7 +314,7 @@ async def manual_control(url: str) -> None:
     await manual.start_position_control()
     await until(lambda: _mode_is(telemetry, FlightMode.POSCTL), "POSCTL reported", 3)
     start = (await telemetry.position_velocity_ned()).position
-    for x, y, z, r in [(0.5, 0.0, 0.5, 0.0)] * 20 + [(0.0, 0.5, 0.5, 0.0)] * 20 + [(0.0, 0.0, 0.8, 0.0)] * 10 \
+    for x, y, z, r in [(0.5, 0.0, 0.5, 0.0)] * 20 + [(0.0, 0.5, 0.5, 0.0)] * 20 + [(0.0, 0.0, 1.0, 0.0)] * 10 \
             + [(0.0, 0.0, 0.5, 0.0)] * 20:
         await manual.set_manual_control_input(x, y, z, r)
         await asyncio.sleep(0.1)

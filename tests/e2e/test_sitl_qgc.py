@@ -244,8 +244,7 @@ def test_qgc_reboot_looks_like_a_px4_reboot_and_keeps_what_px4_keeps(qgc):
     assert qgc.ack(m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN).result == m.MAV_RESULT_DENIED
     qgc.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
     assert qgc.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
-    before = qgc.wait("SYSTEM_TIME", lambda t: t.get_srcSystem() == SYSID)
-    assert before.time_boot_ms > 1000
+    before = qgc.wait("SYSTEM_TIME", lambda t: t.get_srcSystem() == SYSID and t.time_boot_ms >= 3000)
     qgc.command(m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1.0)
     assert qgc.ack(m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN).result == m.MAV_RESULT_ACCEPTED
     accepted_at = time.monotonic()
