@@ -124,25 +124,3 @@ def test_keys_from_a_file_the_environment_and_the_passphrase(tmp_path, monkeypat
     with pytest.raises(ValueError, match="BICOPTER_SIGNING_KEY"):
         signing_key(parser.parse_args([]))
     assert "least safe" in parser.format_help()
-
-
-def test_a_ground_station_that_first_hears_the_vehicle_minutes_later_accepts_it(monkeypatch):
-    """The vehicle's timestamp follows the clock, not only +1 per packet: otherwise after a few minutes
-    of sending a newcomer (here pymavlink's own receiver, which applies the spec's new-stream rule) drops
-    the vehicle as stale."""
-    import sitl.link.signing as signing
-
-    key = key_from_passphrase("secret")
-    policy = SigningPolicy(key)
-    vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-    policy.sign_outgoing(vehicle)
-    start = signing.time.time()
-    for _ in range(1000):
-        mavlink.MAVLink_heartbeat_message(2, 12, 1, 0, 3, 3).pack(vehicle)
-    monkeypatch.setattr(signing.time, "time", lambda: start + 300.0)  # five minutes later
-    policy.keep_time()
-    frame = mavlink.MAVLink_heartbeat_message(2, 12, 1, 0, 3, 3).pack(vehicle)
-    newcomer = mavlink.MAVLink(None)
-    newcomer.signing.secret_key = key
-    newcomer.signing.timestamp = signing.timestamp_now()  # a ground station's clock, five minutes on
-    assert newcomer.parse_char(frame) is not None and newcomer.signing.goodsig_count == 1

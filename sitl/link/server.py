@@ -601,7 +601,6 @@ class VehicleServer:
         the signing timestamp saved at least once a minute."""
         if self.signing is None:
             return
-        self.signing.keep_time()
         try:
             self.signing.save()
         except OSError as exc:

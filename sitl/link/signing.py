@@ -139,19 +139,6 @@ class SigningPolicy:
         self._newest = newest
         return newest
 
-    def keep_time(self) -> None:
-        """Bring every signing encoder's timestamp up to the clock (never back).
-
-        pymavlink adds one per packet and never looks at the clock; a vehicle sending 200 messages a
-        second would fall a minute behind real time within a minute, and a ground station hearing it for
-        the first time after that would drop its stream as stale (pymavlink's receiver and the spec's
-        rule both do). Called once per tick.
-        """
-        now = timestamp_now()
-        for encoder in self._encoders:
-            if encoder.signing.timestamp < now:
-                encoder.signing.timestamp = now
-
     def save(self, force: bool = False) -> None:
         """Write the timestamp to the timestamp file (at most once a minute unless ``force``)."""
         now = time.monotonic()
