@@ -237,13 +237,20 @@ async def leave_offboard(offboard, action, telemetry) -> None:
     await land_and_disarm(action, telemetry)
 
 
+async def hovering_for_attitude(url: str):
+    """Connected, hovering at 3 m, with the vehicle's hover thrust (MPC_THR_HOVER) read for the setpoints.
+    The Mavsdk instance is returned too: the caller must hold it, its plugins die with it."""
+    mavsdk, system, telemetry = await connect(url)
+    action, offboard = ActionAsync(system), OffboardAsync(system)
+    hover = await ParamAsync(system).get_param_float("MPC_THR_HOVER")
+    await take_off(action, telemetry, 3.0)
+    return mavsdk, telemetry, action, offboard, hover
+
+
 async def offboard_attitude(url: str) -> None:
     """offboard_attitude.py with this vehicle's hover thrust (MPC_THR_HOVER, 0.36: the example's 60 % is
     1.7 times its weight): roll 20 deg one way, then the other, then level, then stop."""
-    _, system, telemetry = await connect(url)
-    action, offboard, params = ActionAsync(system), OffboardAsync(system), ParamAsync(system)
-    hover = await params.get_param_float("MPC_THR_HOVER")
-    await take_off(action, telemetry, 3.0)
+    _, telemetry, action, offboard, hover = await hovering_for_attitude(url)
     await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, hover))
     await offboard.start()
     for roll in (20.0, -20.0):
@@ -260,10 +267,7 @@ async def offboard_attitude(url: str) -> None:
 
 async def offboard_attitude_rate(url: str) -> None:
     """The attitude-rate sender: body rates with the hover thrust; a yaw rate turns the heading."""
-    _, system, telemetry = await connect(url)
-    action, offboard, params = ActionAsync(system), OffboardAsync(system), ParamAsync(system)
-    hover = await params.get_param_float("MPC_THR_HOVER")
-    await take_off(action, telemetry, 3.0)
+    _, telemetry, action, offboard, hover = await hovering_for_attitude(url)
     await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, hover))
     await offboard.start()
     start = (await telemetry.heading()).heading_deg
