@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M, SteeredReference
+from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M, SteeredReference, wrap_pi
 from sitl.contract.layout import PITCH, R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE, ROLL, VELOCITY, YAW
 from sitl.contract.modes import LandedState, MissionState, Mode
 from sitl.contract.offboard import attitude_problem, setpoint_problem
@@ -389,19 +389,15 @@ class Orbit(FlightMode):
         ref = self.path.sample_one(ap.t_s)
         theta, rate = self.path.phase(ap.t_s)[:2]
         if self.yaw_behaviour == ORBIT_FACE_CENTRE:
-            ref[R_YAW], ref[R_YAW_RATE] = _wrap(theta + math.pi), rate
+            ref[R_YAW], ref[R_YAW_RATE] = wrap_pi(theta + math.pi), rate
         elif self.yaw_behaviour == ORBIT_FACE_TANGENT:
-            ref[R_YAW] = _wrap(theta + math.copysign(math.pi / 2, self.speed_m_s))
+            ref[R_YAW] = wrap_pi(theta + math.copysign(math.pi / 2, self.speed_m_s))
             ref[R_YAW_RATE] = rate
         else:
             ref[R_YAW] = ap.guidance.yaw_rad
         if self.yaw_behaviour in (ORBIT_FACE_CENTRE, ORBIT_FACE_TANGENT):
             ap.guidance.yaw_rad = ref[R_YAW]  # what Hold keeps when the orbit ends
         return ref
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class Offboard(FlightMode):
@@ -482,7 +478,7 @@ class Offboard(FlightMode):
         if sp.yaw_rad is not None:
             ap.guidance.yaw_rad = sp.yaw_rad
         elif sp.yaw_rate_rad_s is not None:  # the heading turns at the rate asked for, from where it was
-            ap.guidance.yaw_rad = _wrap(ap.guidance.yaw_rad + sp.yaw_rate_rad_s * ap.vehicle.dt_s)
+            ap.guidance.yaw_rad = wrap_pi(ap.guidance.yaw_rad + sp.yaw_rate_rad_s * ap.vehicle.dt_s)
             ref[R_YAW_RATE] = sp.yaw_rate_rad_s
         ref[R_YAW] = ap.guidance.yaw_rad
         return ref
@@ -502,7 +498,7 @@ class Offboard(FlightMode):
             rates = np.asarray(sp.body_rates_rad_s)
             self._rate_attitude = self._rate_attitude + rates * dt
             self._rate_attitude[:2] = np.clip(self._rate_attitude[:2], -ap.params.tilt_max_rad, ap.params.tilt_max_rad)
-            self._rate_attitude[2] = _wrap(self._rate_attitude[2])
+            self._rate_attitude[2] = wrap_pi(self._rate_attitude[2])
             roll, pitch, yaw = self._rate_attitude
             yaw_rate = rates[2]
         else:

@@ -24,6 +24,11 @@ GROUND_HOLD_DEPTH_M = 0.5
 """Landing and holding on the ground aim this far below the ground, so that thrust stays below weight."""
 
 
+def wrap_pi(angle_rad: float) -> float:
+    """An angle in [-pi, pi) (headings of references and commands)."""
+    return (angle_rad + np.pi) % (2 * np.pi) - np.pi
+
+
 STEER_TIME_CONSTANT_S = 0.5
 """How fast a steered reference's velocity closes on the velocity asked for (before the limits)."""
 STEER_JERK_M_S3 = 5.0
@@ -68,7 +73,7 @@ class SteeredReference:
         self.position += self.velocity * dt + self.acceleration * (dt * dt / 2)
         self.velocity += self.acceleration * dt
         self.yaw_rate_rad_s = yaw_rate_rad_s
-        self.yaw_rad = (self.yaw_rad + yaw_rate_rad_s * dt + np.pi) % (2 * np.pi) - np.pi
+        self.yaw_rad = wrap_pi(self.yaw_rad + yaw_rate_rad_s * dt)
 
     def reference(self) -> np.ndarray:
         ref = self._ref

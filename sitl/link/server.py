@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.autopilot.guidance import wrap_pi
 from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
 from sitl.contract import offboard
@@ -377,7 +378,7 @@ class VehicleServer:
         if yaw is not None and not math.isfinite(yaw):
             return self.autopilot.refuse("Reposition denied: yaw not finite")
         if yaw is not None:
-            yaw = (yaw + math.pi) % (2 * math.pi) - math.pi
+            yaw = wrap_pi(yaw)
         return self.autopilot.reposition(north, east, down, speed, yaw, bool(flags & REPOSITION_CHANGE_MODE))
 
     def _change_altitude(self, msg, p):
