@@ -48,6 +48,10 @@ def gcs_parser() -> argparse.ArgumentParser:
                      help="longest flight phase [s of vehicle time] (default: %(default)s)")
     fly.add_argument("--wait", type=positive_float, default=30.0,
                      help="how long to wait for the vehicle [s] (default: %(default)s)")
+    fly.add_argument("--pacing", choices=("auto", "on", "off"), default="auto",
+                     help="pace a vehicle in client-paced lockstep (bicopter-sitl --paced) one setpoint period at "
+                          "a time, for a flight that is the same on every run: auto = if it is (default), on = "
+                          "insist, off = never")
 
     log = sub.add_parser("log", help="record the MAVLink stream (and/or Zenoh) to a .tlog until stopped",
                          description="Record every MAVLink frame as a standard .tlog (flushed every 0.5 s), count "
@@ -122,7 +126,8 @@ def _fly(args) -> int:
 
     plan = load_plan(args.mission, args.duration, args.scale, args.altitude)
     settings = FlightSettings(connect=args.connect, controller=args.controller, payload_kg=args.payload,
-                              log=args.log, rate_hz=args.rate, timeout_s=args.timeout, wait_s=args.wait)
+                              log=args.log, rate_hz=args.rate, timeout_s=args.timeout, wait_s=args.wait,
+                              pacing=args.pacing)
     result = fly(plan, settings, progress_printer(sys.stdout))
     print(f"flight {result.plan}: done in {result.sim_elapsed_s:.1f} s of vehicle time"
           + (f"; log {args.log}" if args.log else ""), flush=True)
@@ -184,8 +189,9 @@ def demo_main(argv: list[str] | None = None) -> int:
                     "through bicopter-gcs, log, score, compare against the paper, plot, stop everything.")
     parser.add_argument("--out", type=Path, default=Path("demo-output"), metavar="DIR", help="(default: %(default)s)")
     parser.add_argument("--quick", action="store_true", help="short flights (for CI)")
-    parser.add_argument("--speedup", type=positive_float, default=10.0,
-                        help="vehicle sim seconds per wall second (default: %(default)s)")
+    parser.add_argument("--speedup", type=positive_float, metavar="X",
+                        help="run the vehicle free at X sim seconds per wall second instead of pacing it by the "
+                             "flights (default: paced, as fast as the two processes allow, the same on every run)")
     parser.add_argument("--instance", type=whole_number, default=0, help="vehicle instance (ports offset; default 0)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)

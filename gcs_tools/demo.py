@@ -1,6 +1,8 @@
 """`bicopter-demo`: the whole system in one command, through its public commands only.
 
-Starts the vehicle (`bicopter-sitl` at a speed-up, as ``python -m sitl``), flies the paper's circle and
+Starts the vehicle (`bicopter-sitl`, as ``python -m sitl``: in client-paced lockstep by default, so that
+each flight runs as fast as the two processes allow and is the same on every run and at any machine load;
+free running at a speed-up if asked), flies the paper's circle and
 figure-8 with the paper's payload under LQR and then LQG (`bicopter-gcs fly`, each flight logged to a
 .tlog), plots each flight (`bicopter-gcs plot`), compares them beside the paper's values
 (`bicopter-gcs compare`), stops the vehicle and writes ``demo.json``. Every step is a separate process,
@@ -47,17 +49,23 @@ def _gcs(*args: str) -> list[str]:
     return [sys.executable, "-m", "gcs_tools", *args]
 
 
-def run_demo(out: Path, quick: bool = False, speedup: float = 10.0, instance: int = 0,
+def run_demo(out: Path, quick: bool = False, speedup: float | None = None, instance: int = 0,
              say: Callable[[str], None] = print) -> int:
-    """Run the demo into ``out``; returns 0 (raises :class:`DemoError` on any failure)."""
+    """Run the demo into ``out``; returns 0 (raises :class:`DemoError` on any failure).
+
+    ``speedup`` None paces the vehicle by its flights (``bicopter-sitl --paced``); a number runs it free at
+    that many times real time instead (its flights then depend on how the machine keeps up).
+    """
     out.mkdir(parents=True, exist_ok=True)
     payload_kg = PAPER_PAYLOAD_KG
     durations = QUICK_DURATIONS_S if quick else DURATIONS_S
     started = time.monotonic()
     vehicle_log = open(out / "sitl.log", "w")  # noqa: SIM115 - closed below
-    vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--speedup", f"{speedup:g}", "--instance", str(instance),
+    pace = ["--paced"] if speedup is None else ["--speedup", f"{speedup:g}"]
+    vehicle = subprocess.Popen([sys.executable, "-m", "sitl", *pace, "--instance", str(instance),
                                 "--log-level", "warning"], stdout=vehicle_log, stderr=subprocess.STDOUT, text=True)
-    say(f"started bicopter-sitl (pid {vehicle.pid}, instance {instance}, {speedup:g}x real time); "
+    described = "paced by its flights" if speedup is None else f"{speedup:g}x real time"
+    say(f"started bicopter-sitl (pid {vehicle.pid}, instance {instance}, {described}); "
         f"its output goes to {out / 'sitl.log'}")
     connect = f"udpin:127.0.0.1:{API_PORT + instance}"
     logs = []
@@ -67,7 +75,8 @@ def run_demo(out: Path, quick: bool = False, speedup: float = 10.0, instance: in
             log = out / f"{name}.tlog"
             say(f"flying {trajectory} with {controller.upper()} and the {payload_kg:g} kg payload")
             _run(_gcs("fly", trajectory, "--connect", connect, "--controller", controller, "--payload",
-                      f"{payload_kg:g}", "--duration", f"{durations[trajectory]:g}", "--log", str(log)),
+                      f"{payload_kg:g}", "--duration", f"{durations[trajectory]:g}", "--log", str(log),
+                      "--pacing", "on" if speedup is None else "off"),
                  say, f"  {name}: ")
             if vehicle.poll() is not None:
                 raise DemoError(f"bicopter-sitl exited (code {vehicle.returncode}); see {out / 'sitl.log'}")
@@ -84,7 +93,8 @@ def run_demo(out: Path, quick: bool = False, speedup: float = 10.0, instance: in
             vehicle.wait()
         vehicle_log.close()
     comparison = json.loads((out / "comparison.json").read_text())
-    summary = {"quick": quick, "speedup": speedup, "payload_kg": payload_kg, "wall_s": time.monotonic() - started,
+    summary = {"quick": quick, "paced": speedup is None, "speedup": speedup, "payload_kg": payload_kg,
+               "wall_s": time.monotonic() - started,
                "flights": {Path(f["log"]).stem: {"rmse_m": f["rmse_m"], "paper_rmse_m": f["paper_rmse_m"],
                                                   "max_deviation_m": f["max_deviation_m"]}
                            for f in comparison["flights"]},

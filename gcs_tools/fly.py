@@ -12,8 +12,11 @@ the telemetry rates the score needs, then
 Setpoints are clocked by the vehicle's own time (``time_boot_ms`` of its telemetry), so the stream has
 the same sim-time rate at any speed-up; each one is sampled one control tick ahead of the vehicle's
 latest time, when it will arrive (the vehicle flies a setpoint with velocity and acceleration as a
-trajectory sample from its arrival on). Everything received and sent goes to the
-.tlog, and a ``.json`` beside it records the plan and the tracking window for `score`.
+trajectory sample from its arrival on). Against a vehicle in client-paced lockstep (``bicopter-sitl
+--paced``; ``--pacing auto`` finds out), the flight paces it one setpoint period at a time: each setpoint
+is stamped with the vehicle time it is for and acts at exactly that tick, and the flight is the same on
+every run, whatever the machine's load. Everything received and sent goes to the .tlog, and a ``.json``
+beside it records the plan and the tracking window for `score`.
 """
 
 from __future__ import annotations
@@ -44,7 +47,10 @@ OPTIONAL_STREAMS = {"ODOMETRY", "ACTUATOR_OUTPUT_STATUS"}  # a real PX4 may not 
 SETTLE_S = 1.5
 HOLD_END_S = 1.5
 TICK_LEAD_S = 0.004
+CLOCK_TOLERANCE_S = 1e-6
 PROGRESS_PERIOD_S = 2.0
+TRAILING_S = 0.3
+"""After the disarm, how long the flight keeps listening for the vehicle's last messages."""
 
 
 @dataclass
@@ -58,6 +64,8 @@ class FlightSettings:
     rate_hz: float = 50.0
     timeout_s: float = 300.0
     wait_s: float = 30.0
+    pacing: str = "auto"
+    """"auto" paces a vehicle in client-paced lockstep, "on" insists on one, "off" never paces."""
 
 
 @dataclass
@@ -80,9 +88,9 @@ class SetpointStream:
         self.next_send = t0
 
     def service(self) -> None:
-        """Send the next setpoint if it is due."""
+        """Send the next setpoint if it is due (paced: called once per period, at the grant)."""
         now = self.flight.session.state.time_boot_s
-        if now >= self.next_send:
+        if now + CLOCK_TOLERANCE_S >= self.next_send:
             self.flight.send_setpoint(self.setpoint(now - self.t0 + self.lead))
             self.next_send = max(self.next_send + self.period, now)
 
@@ -106,9 +114,10 @@ class Flight:
     # ---------------------------------------------------------------- steps
     def run(self) -> FlightResult:
         s = self.session
-        sysid = s.wait_for_vehicle(self.settings.wait_s)
+        sysid = s.wait_for_vehicle(self.settings.wait_s, self.settings.pacing, 1.0 / self.settings.rate_hz)
         self.say(f"vehicle {sysid} on {self.link.endpoint}: mode {s.state.mode}, "
-                 f"{'armed' if s.state.armed else 'disarmed'}")
+                 f"{'armed' if s.state.armed else 'disarmed'}"
+                 + (f", paced by this flight from t = {s.state.time_boot_s:.3f} s" if s.pacer else ""))
         s.pump(0.3)
         if s.state.armed or not s.state.on_ground:
             raise GcsError("the vehicle is armed or flying: land and disarm it before a scripted flight")
@@ -201,39 +210,43 @@ class Flight:
             return Setpoint(end.position_m, None, None, end.yaw_rad)
 
         total = leg.end_time_s + SETTLE_S + plan.duration_s + HOLD_END_S
-        stream = SetpointStream(self, setpoint, s.state.time_boot_s, TICK_LEAD_S)
-        stream.service()
-        self._stream(stream, min(0.3, total), switch=False)
-        s.background = stream.service  # setpoints keep flowing while the mode change is acknowledged
+        # Paced, a setpoint acts at exactly the tick it is stamped for: sampled for that tick, no lead.
+        stream = SetpointStream(self, setpoint, s.state.time_boot_s, 0.0 if s.pacer else TICK_LEAD_S)
+        s.background = stream.service  # setpoints keep flowing in every wait, the mode change's included
         try:
+            stream.service()
+            self._stream(stream, min(0.3, total), switch=False)
             s.set_mode(Mode.OFFBOARD)
+            self.say(f"offboard: {plan.name}, {plan.duration_s:g} s after a {leg.end_time_s:.1f} s leg to its start")
+            plan_start = stream.t0 + leg.end_time_s + SETTLE_S
+            self._window = (plan_start, plan_start + plan.duration_s)
+            self._steady_from = plan_start + plan.settle_s
+            self._stream(stream, total, switch=True)
         finally:
             s.background = None
-        self.say(f"offboard: {plan.name}, {plan.duration_s:g} s after a {leg.end_time_s:.1f} s leg to its start")
-        plan_start = stream.t0 + leg.end_time_s + SETTLE_S
-        self._window = (plan_start, plan_start + plan.duration_s)
-        self._steady_from = plan_start + plan.settle_s
-        self._stream(stream, total, switch=True)
         s.land()
         self.say("landing")
 
     def _stream(self, stream: SetpointStream, until: float, switch: bool) -> None:
-        """Keep ``stream`` going until ``until`` seconds of vehicle time after it began; with ``switch``,
-        the vehicle must stay in Offboard."""
+        """Keep ``stream`` going (the session's background) until ``until`` seconds of vehicle time after it
+        began; with ``switch``, the vehicle must stay in Offboard."""
         s = self.session
-        while s.state.time_boot_s - stream.t0 < until:
-            s.pump(0.002)
-            s.check_alive()
-            stream.service()
-            now = s.state.time_boot_s
-            if switch and s.state.mode != "OFFBOARD":
-                raise GcsError(f"the vehicle left Offboard (now {s.state.mode}){s.last_text()}")
+
+        def done(st) -> bool:
+            if switch and st.mode != "OFFBOARD":
+                raise GcsError(f"the vehicle left Offboard (now {st.mode}){s.last_text()}")
+            return st.time_boot_s - stream.t0 + CLOCK_TOLERANCE_S >= until
+
+        def progress(st) -> None:
+            now = st.time_boot_s
             if switch and now >= self._next_progress and self._window is not None:
                 self._next_progress = now + PROGRESS_PERIOD_S
                 done = min(max((now - self._window[0]) / (self._window[1] - self._window[0]), 0.0), 1.0)
-                here = s.state.position_ned_m
+                here = st.position_ned_m
                 self.say(f"t = {now:7.1f} s  {self.plan.name} {100 * done:3.0f} %  at "
                          f"({here[0]:+.2f}, {here[1]:+.2f}, {here[2]:+.2f}) m NED")
+
+        s.wait_until(done, "the setpoint stream", until + self.settings.timeout_s, progress)
 
     def send_setpoint(self, sp: Setpoint) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: position, and velocity and acceleration where the plan has them."""
@@ -244,14 +257,19 @@ class Flight:
         if sp.acceleration_m_s2 is None:
             mask |= offboard.ACCELERATION_IGNORED
         self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
-            int(self.session.state.time_boot_s * 1000), self.session.state.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED,
+            round(self.session.state.time_boot_s * 1000), self.session.state.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED,
             mask, *sp.position_m, *velocity, *acceleration, sp.yaw_rad, 0.0))
 
     def _wait_disarmed(self) -> None:
         self.session.wait_until(lambda st: st.on_ground and not st.armed, "landing and disarm",
                                 self.settings.timeout_s)
         self.say(f"landed and disarmed at t = {self.session.state.time_boot_s:.1f} s")
-        end = time.monotonic() + 0.3
+        if self.session.pacer is not None:  # the last words, on the vehicle's time
+            until = self.session.state.time_boot_s + TRAILING_S
+            self.session.wait_until(lambda st: st.time_boot_s + CLOCK_TOLERANCE_S >= until, "the last messages",
+                                    2 * TRAILING_S)
+            return
+        end = time.monotonic() + TRAILING_S
         while time.monotonic() < end:
             self.session.pump(0.05)
 
@@ -266,6 +284,7 @@ class Flight:
                 self.say(f"could not command a landing: {exc}")
 
     def close(self) -> None:
+        self.session.stop_pacing()  # a vehicle that does not hear it stops waiting for us after its grace
         self.link.close()
         if self.writer is not None:
             self.writer.close()

@@ -7,6 +7,11 @@ and MAVSDK do. PX4 conventions throughout (``shared/mavlink/CONTRACT.md``). Ever
 :class:`GcsError` with a one-line reason that includes the vehicle's own STATUSTEXT when it sent one.
 Protocol timeouts are wall time (the link's latency is); flight-phase timeouts are the vehicle's sim time,
 so a script behaves the same at any speed-up.
+
+Against a vehicle in client-paced lockstep (``bicopter-sitl --paced``), :meth:`VehicleSession.start_pacing`
+makes the session its pacer (:mod:`gcs_tools.pacing`): every wait then grants the vehicle one period at
+a time and looks at the state only when the vehicle has answered that it ran the period, and the
+``background`` work (a setpoint stream) runs once per period, before the grant.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from sitl.contract.retry import RetryTimer
 from sitl.contract.wire import RESTART_JUMP_S
 
 from .link import GcsLink, log
+from .pacing import Pacer
 
 HEARTBEAT_PERIOD_S = 1.0
 HEARTBEAT_VEHICLE_PERIOD_S = 0.5
@@ -39,6 +45,9 @@ PARAM_BURST = 10
 SILENCE_S = 10.0
 MODE_REPORT_S = 3.0
 INBOX_SIZE = 512
+PROBE_S = 0.5
+"""Wall time to wait for a vehicle's answer to the pacing probe before asking again (or, when its telemetry
+is flowing meanwhile, concluding that it is not paced)."""
 PROTOCOL_REPLIES = {"COMMAND_ACK", "PARAM_VALUE", "PARAM_ERROR", "MISSION_REQUEST_INT", "MISSION_REQUEST",
                     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT"}
 INTEGER_TYPES = {mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
@@ -113,13 +122,15 @@ class VehicleSession:
         """Called while waiting for any answer (e.g. to keep an offboard setpoint stream alive)."""
         self.faults = FaultLog(log, "reading")
         """Received messages whose state update raised, by type."""
+        self.pacer: Pacer | None = None
+        """Set by :meth:`start_pacing` when the vehicle is paced by us."""
 
     # ---------------------------------------------------------------- receiving
     def pump(self, timeout_s: float = 0.0) -> list[mavlink.MAVLink_message]:
         """Receive what is waiting, update the state, keep our heartbeat going; returns the vehicle's messages."""
         now = time.monotonic()
         vehicle_due = self.state.time_boot_s - self._heartbeat_vehicle_s >= HEARTBEAT_VEHICLE_PERIOD_S
-        if (now >= self._next_heartbeat or vehicle_due) and self.link.heartbeat():
+        if self.pacer is None and (now >= self._next_heartbeat or vehicle_due) and self.link.heartbeat():
             self._next_heartbeat = now + HEARTBEAT_PERIOD_S
             self._heartbeat_vehicle_s = self.state.time_boot_s
         messages = [m for m in self.link.receive(timeout_s) if self._from_vehicle(m)]
@@ -160,6 +171,9 @@ class VehicleSession:
             s.mission_seq, s.mission_total, s.mission_state = msg.seq, msg.total, msg.mission_state
         elif kind == "MISSION_ITEM_REACHED":
             s.reached.append(msg.seq)
+        elif kind == "TIMESYNC":
+            if self.pacer is not None and self.pacer.answer(msg):
+                s.time_boot_s = self.pacer.vehicle_s
         elif kind == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
             text = text.rstrip("\x00")
@@ -177,6 +191,8 @@ class VehicleSession:
     def _await(self, match: Callable, timeout_s: float):
         """The first message (already received or arriving within ``timeout_s``) that ``match`` accepts."""
         deadline = time.monotonic() + timeout_s
+        if self.pacer is not None:
+            self.pacer.acted()  # a request went out: the vehicle answers it at the grant it waits at
         while True:
             found = self._take(match)
             if found is not None:
@@ -184,17 +200,33 @@ class VehicleSession:
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            self.pump(min(left, 0.002 if self.background else 0.05))
-            if self.background is not None:
+            paced = self.pacer is not None
+            self.pump(min(left, 0.002 if self.background and not paced else 0.05))
+            if self.background is not None and not paced:
                 self.background()
 
     def check_alive(self) -> None:
         if time.monotonic() - self.state.last_heard_wall > SILENCE_S:
             raise GcsError(f"lost the vehicle: nothing heard for {SILENCE_S:g} s on {self.link.endpoint}")
 
-    def wait_for_vehicle(self, timeout_s: float = 30.0) -> int:
-        """Wait for an autopilot's heartbeat (and its home position); returns its system id."""
+    def wait_for_vehicle(self, timeout_s: float = 30.0, pacing: str = "off", period_s: float = 0.02) -> int:
+        """Wait for an autopilot's heartbeat (and its home position); returns its system id.
+
+        ``pacing``: "on" paces the vehicle (:meth:`start_pacing`), and fails if it is not in client-paced
+        lockstep; "auto" paces it if it is; "off" never does.
+        """
         deadline = time.monotonic() + timeout_s
+        while self.state.sysid is None and time.monotonic() < deadline:
+            self.pump(0.1)
+        paced = (self.state.sysid is not None and pacing != "off"
+                 and self.start_pacing(period_s, max(deadline - time.monotonic(), PROBE_S)))
+        if pacing == "on" and not paced and self.state.sysid is not None:
+            raise GcsError(f"the vehicle on {self.link.endpoint} is not in client-paced lockstep "
+                           "(start it with bicopter-sitl --paced)")
+        if self.pacer is not None:
+            self.wait_until(lambda st: st.home is not None and st.position_ned_m is not None,
+                            "the vehicle's home and position", timeout_s)
+            return self.state.sysid
         while time.monotonic() < deadline:
             self.pump(0.1)
             if self.state.sysid is not None and self.state.home is not None and self.state.position_ned_m:
@@ -202,9 +234,57 @@ class VehicleSession:
         raise GcsError(f"no vehicle heard on {self.link.endpoint} within {timeout_s:g} s "
                        "(is bicopter-sitl running, and is this its port?)")
 
+    def start_pacing(self, period_s: float, timeout_s: float) -> bool:
+        """Become the pacer of a vehicle in client-paced lockstep, granting ``period_s`` at a time.
+
+        Sends the probe (a grant of 0) until the vehicle answers with its clock. Returns False when it does
+        not: its telemetry flowed for :data:`PROBE_S` without an answer (a free-running vehicle), or
+        nothing came within ``timeout_s``.
+        """
+        pacer = Pacer(self.link, period_s)
+        self.pacer = pacer
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            pacer.probe()
+            clock_before = self.state.time_boot_s
+            ask_again = time.monotonic() + PROBE_S
+            while time.monotonic() < min(ask_again, deadline):
+                self.pump(0.02)
+                if pacer.vehicle_s is not None:
+                    self._heartbeat_vehicle_s = -math.inf  # our first heartbeat goes with the first grant
+                    return True
+            if self.state.time_boot_s != clock_before:
+                break  # its clock moves without us: not paced
+        self.pacer = None
+        return False
+
+    def stop_pacing(self) -> None:
+        """Release the vehicle (it waits for its next pacer, or runs free if armed)."""
+        if self.pacer is not None:
+            self.pacer.release()
+            self.pacer = None
+
+    def _advance(self) -> None:
+        """At a grant: the period's background work (setpoints stamped for the grant), our heartbeat on the
+        vehicle's time, then the next grant."""
+        pacer = self.pacer
+        if self.background is not None:
+            self.background()
+        if pacer.vehicle_s - self._heartbeat_vehicle_s >= HEARTBEAT_VEHICLE_PERIOD_S:
+            self.link.heartbeat()
+            self._heartbeat_vehicle_s = pacer.vehicle_s
+        pacer.grant_next()
+
     def wait_until(self, condition: Callable[[VehicleState], bool], what: str, sim_timeout_s: float,
                    progress: Callable[[VehicleState], None] | None = None) -> None:
-        """Wait until ``condition(state)``, at most ``sim_timeout_s`` of the vehicle's time."""
+        """Wait until ``condition(state)``, at most ``sim_timeout_s`` of the vehicle's time.
+
+        Paced, ``condition`` and ``progress`` are looked at once per granted period, when the vehicle has
+        answered that it ran it, and before anything more is sent: the same decisions on every run.
+        """
+        if self.pacer is not None:
+            self._wait_paced(condition, what, sim_timeout_s, progress)
+            return
         start = self.state.time_boot_s
         while not condition(self.state):
             self.check_alive()
@@ -216,6 +296,24 @@ class VehicleSession:
                 self.background()
             if progress is not None:
                 progress(self.state)
+
+    def _wait_paced(self, condition, what: str, sim_timeout_s: float, progress) -> None:
+        pacer = self.pacer
+        start = None
+        while True:
+            if pacer.at_grant:
+                if pacer.fresh:
+                    if condition(self.state):
+                        return
+                    start = self.state.time_boot_s if start is None else start
+                    if self.state.time_boot_s - start > sim_timeout_s:
+                        raise GcsError(f"timed out after {sim_timeout_s:g} s (vehicle time) waiting for {what}; "
+                                       f"mode {self.state.mode}{self.last_text()}")
+                    if progress is not None:
+                        progress(self.state)
+                self._advance()
+            self.pump(0.05)
+            self.check_alive()
 
     def last_text(self) -> str:
         """``; vehicle said: '...'`` with its latest STATUSTEXT, for error messages (empty if none)."""

@@ -106,6 +106,7 @@ def _system_id(text: str) -> int:
 def sitl_parser() -> argparse.ArgumentParser:
     """The command line of `bicopter-sitl`."""
     from sitl.contract.geodesy import Home
+    from sitl.link.pacing import DEFAULT_GRACE_S
 
     parser = argparse.ArgumentParser(
         prog="bicopter-sitl",
@@ -117,6 +118,13 @@ def sitl_parser() -> argparse.ArgumentParser:
     pacing.add_argument("--speedup", type=nonnegative_float, default=1.0,
                         help="sim seconds per wall second; 0 = as fast as possible (default: 1)")
     pacing.add_argument("--lockstep", action="store_true", help="as fast as possible (same as --speedup 0)")
+    parser.add_argument("--paced", action="store_true",
+                        help="client-paced lockstep: sim time advances only as far as a pacing client (bicopter-gcs "
+                             "fly) allows, so a flight is the same at any machine load; waits for one at start; "
+                             "runs free at --speedup after --pace-grace s without word from it")
+    parser.add_argument("--pace-grace", type=positive_float, default=DEFAULT_GRACE_S, metavar="S",
+                        help="wall seconds a paced vehicle waits for a silent pacer before it runs free "
+                             "(default: %(default)s)")
     parser.add_argument("--instance", type=whole_number, default=0, help="offset every port by N and use sysid N+1")
     parser.add_argument("--sysid", type=_system_id, help="MAVLink system id (default: instance + 1)")
     parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
@@ -183,7 +191,8 @@ def sitl_main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"bicopter-sitl: {exc}", file=sys.stderr)
         return 2
-    settings = SitlSettings(speedup=0.0 if args.lockstep else args.speedup, instance=args.instance, sysid=args.sysid,
+    settings = SitlSettings(speedup=0.0 if args.lockstep else args.speedup, paced=args.paced,
+                            pace_grace_s=args.pace_grace, instance=args.instance, sysid=args.sysid,
                             outs=args.out, listens=args.listen, home=args.home, seed=args.seed,
                             duration_s=args.duration, zenoh=not args.no_zenoh, zenoh_config=args.zenoh_config,
                             zenoh_rate_hz=args.zenoh_rate, signing_timestamp_file=args.signing_timestamp_file)
@@ -194,6 +203,8 @@ def sitl_main(argv: list[str] | None = None) -> int:
         print(f"bicopter-sitl: {exc}", file=sys.stderr)
         return 1
     pace = "lockstep" if not settings.speedup else f"{settings.speedup:g}x real time"
+    if settings.paced:
+        pace = f"paced by its client (waiting for one; {pace} once one is lost)"
     print(f"bicopter-sitl {__version__}: sysid {settings.system_id}, {pace}, "
           f"controller {config.controller.mode}/{config.controller.estimator}"
           f"{', MAVLink signing on' if settings.signing_key else ''}", flush=True)

@@ -59,6 +59,15 @@ class TickClock:
         self._lateness: deque[float] = deque(maxlen=window)
         self._window: deque[tuple[int, float]] = deque(maxlen=window)
 
+    def set_speedup(self, speedup: float | None) -> None:
+        """Change the pace from the current tick on (None or 0: as fast as possible). The ticks already run
+        are not caught up on: the next one is due now."""
+        if speedup is not None and (speedup < 0 or not np.isfinite(speedup)):
+            raise ValueError(f"speedup must be >= 0 (0: lockstep), got {speedup!r}")
+        self.speedup = speedup or None
+        if self.speedup is not None:
+            self._start = self._now() - self.ticks * self.dt_s / self.speedup
+
     @property
     def sim_time_s(self) -> float:
         return self.ticks * self.dt_s

@@ -31,6 +31,7 @@ from sitl.contract.layout import X, Y
 from sitl.contract.wire import parse_address
 from sitl.contract.zenoh_keys import default_config
 from sitl.link.clock import TickClock
+from sitl.link.pacing import DEFAULT_GRACE_S, Pacing, PacingState
 from sitl.link.server import VehicleServer
 from sitl.link.signing import SigningPolicy, default_timestamp_file
 from sitl.link.udp import UdpLink
@@ -69,6 +70,10 @@ class SitlSettings:
     """What the command line decides (see ``bicopter-sitl --help``)."""
 
     speedup: float | None = 1.0
+    """Sim seconds per wall second (None: as fast as possible); with ``paced``, the pace once a pacer is lost."""
+    paced: bool = False
+    """Client-paced lockstep (:mod:`sitl.link.pacing`)."""
+    pace_grace_s: float = DEFAULT_GRACE_S
     instance: int = 0
     sysid: int | None = None
     outs: list[str] = field(default_factory=list)
@@ -131,9 +136,11 @@ class Sitl:
         if settings.signing_key is not None:
             self.signing = SigningPolicy(settings.signing_key, settings.signing_timestamp_file
                                          or default_timestamp_file(settings.system_id))
+        self.pacing = Pacing(config.timing.control_dt_s, settings.pace_grace_s) if settings.paced else None
         self.links = open_links(settings, self.signing)
-        self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing)
-        self.clock = TickClock(config.timing.control_dt_s, settings.speedup)
+        self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing,
+                                    self.pacing)
+        self.clock = TickClock(config.timing.control_dt_s, None if settings.paced else settings.speedup)
         self.telemetry = None
         if settings.zenoh:
             try:
@@ -166,6 +173,8 @@ class Sitl:
         next_status = started + STATUS_PERIOD_S
         ticks_limit = None if self.settings.duration_s is None else round(self.settings.duration_s / self.clock.dt_s)
         while not self.stopping and (ticks_limit is None or self.clock.ticks < ticks_limit):
+            if self.pacing is not None and not self._paced_tick_may_run():
+                continue
             self.clock.wait(self._service)
             self.step(before_tick)
             self.clock.tick_done()
@@ -179,6 +188,30 @@ class Sitl:
         log.warning("ran %.3f s of sim time in %.3f s of wall time (%.1fx real time)", self.clock.sim_time_s, wall,
                     self.clock.sim_time_s / wall if wall > 0 else float("inf"))
         self.shutdown()
+
+    def _paced_tick_may_run(self) -> bool:
+        """Client-paced lockstep: True when the next tick may run; otherwise wait a little for the pacer
+        (telling it once that its grant is reached) and return False."""
+        pacing = self.pacing
+        pace = (self.settings.speedup or None) if pacing.state is PacingState.FREE else None
+        if self.clock.speedup != pace:  # a pacer lost or (re)attached: the clock follows
+            self.clock.set_speedup(pace)
+        if pacing.may_run(self.clock.sim_time_s):
+            return True
+        reached = pacing.reached(self.clock.sim_time_s)
+        if reached is not None:
+            msg, link, addr = reached
+            link.send(msg, addr)
+        ready, _, _ = select.select([link.sock for link in self.links], [], [], 0.05)
+        if ready:
+            self.server.poll()  # grants, and the pacer's messages, which act at this tick
+        if pacing.check_grace(time.monotonic(), self.autopilot.armed):
+            log.warning("pacing client silent for %.1f s: running free", pacing.grace_s)
+            self.server.announce_pacing()
+        self.server.flush_messages()  # what the commands handled here said, before the next tick
+        self.server.heartbeat_if_changed()
+        self.server.service_wall_clock()
+        return False
 
     def step(self, before_tick: Callable[[int], None] | None = None) -> None:
         """One tick of the vehicle process, once its time has come: the network input, ``before_tick``,
@@ -220,7 +253,8 @@ class Sitl:
         self.autopilot.set_mission(list(old_ap.mission))
         for link in self.links:
             link.encoder.seq = 0
-        self.server = VehicleServer(self.autopilot, self.links, old_server.sysid, self.settings.home, self.signing)
+        self.server = VehicleServer(self.autopilot, self.links, old_server.sysid, self.settings.home, self.signing,
+                                    self.pacing)
         for mission_type, items in old_server.missions.stores.items():
             self.server.missions.stores[mission_type] = list(items)
         self.autopilot.set_fence(self.server.missions.stores[1])

@@ -47,6 +47,7 @@ from sitl.contract.mission_items import INT32_MAX, MAX_SPEED_M_S
 from sitl.contract.modes import Mode
 from sitl.contract.status_bits import SATURATED
 from sitl.link.mission_protocol import MissionService
+from sitl.link.pacing import Pacing
 from sitl.link.param_protocol import ParamService
 from sitl.link.signing import SigningPolicy
 from sitl.link.udp import UdpLink
@@ -119,11 +120,14 @@ class VehicleServer:
     home : Home
     signing : SigningPolicy, optional
         With one, only validly signed messages are handled (the encoder is expected to sign).
+    pacing : Pacing, optional
+        Client-paced lockstep: grants go to it, and the pacer's messages act at the tick it says.
     """
 
     def __init__(self, autopilot: Autopilot, links: list[UdpLink], sysid: int, home: Home,
-                 signing: SigningPolicy | None = None) -> None:
+                 signing: SigningPolicy | None = None, pacing: Pacing | None = None) -> None:
         self.autopilot = autopilot
+        self.pacing = pacing
         self.links = links
         self.signing = signing
         self._signing_reported = (0, 0)
@@ -149,13 +153,27 @@ class VehicleServer:
     def poll(self) -> int:
         """Read and handle everything waiting on every link; returns the number of messages handled."""
         handled = 0
+        pacing, t_s = self.pacing, self.autopilot.t_s
+        now = time.monotonic()
         for link in self.links:
-            for msg, addr in link.receive():
+            for msg, addr in link.receive(now):
                 if self.signing is not None and not self.signing.accept(msg):
                     continue  # dropped: no effect, no answer
-                self.dispatch(msg, link, addr)
                 handled += 1
+                if pacing is not None and pacing.take(msg, link, addr, t_s, now, self.autopilot.armed):
+                    continue
+                self.dispatch(msg, link, addr)
+        if pacing is not None:
+            for held in pacing.due(t_s):
+                self.dispatch(held.msg, held.link, held.addr)
+            self.announce_pacing()
         return handled
+
+    def announce_pacing(self) -> None:
+        """STATUSTEXT for each change of the lockstep's pacer (attached, released, lost)."""
+        for text in self.pacing.announcements:
+            self._statustext(text, mavlink.MAV_SEVERITY_NOTICE)
+        self.pacing.announcements.clear()
 
     def dispatch(self, msg, link: UdpLink, addr: tuple[str, int]) -> None:
         """Handle one received message; nothing it raises gets past here.
