@@ -70,3 +70,20 @@ def test_bad_settings():
         TickClock(0.01, speedup=-1)
     with pytest.raises(ValueError, match="dt_s"):
         TickClock(0.0)
+
+
+def test_a_new_pace_starts_from_the_current_tick_without_catching_up():
+    wall = FakeWall()
+    clock = TickClock(0.01, speedup=None, now=wall.now, sleep=wall.sleep)
+    for _ in range(100):  # 1 s of sim time in no wall time: as fast as possible
+        clock.wait()
+        clock.tick_done()
+    wall.t += 5.0  # then waiting (a paced vehicle whose pacer fell silent)
+    clock.set_speedup(2.0)
+    clock.wait()
+    assert wall.slept == []  # due at once, not 5 s late and not 0.5 s early
+    clock.tick_done()
+    clock.wait()
+    assert wall.slept == [pytest.approx(0.005)]  # then at 2x real time
+    with pytest.raises(ValueError, match="speedup"):
+        clock.set_speedup(float("nan"))

@@ -166,13 +166,32 @@ def test_the_logger_records_the_zenoh_key_space(start_sitl, tmp_path):
     assert f"{len(lines)} samples" in out
 
 
-def test_the_demo_flies_scores_and_compares(compiled_kernels, tmp_path):
-    out = tmp_path / "demo"
+def run_demo(out: Path) -> subprocess.CompletedProcess:
     demo = Path(sys.executable).with_name("bicopter-demo")  # the console script, as the README runs it
-    proc = subprocess.run([str(demo), "--quick", "--out", str(out),
-                           "--instance", str(INSTANCE), "--speedup", "10"],
-                          capture_output=True, text=True, timeout=240)
+    proc = subprocess.run([str(demo), "--quick", "--out", str(out), "--instance", str(INSTANCE)],
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr
+    return proc
+
+
+def printed_table(stdout: str) -> list[str]:
+    """The comparison table the demo printed, without the progress printer's timestamps."""
+    lines = stdout[stdout.index("tracking RMSE"):].splitlines()[:7]
+    return [line.split("] ", 1)[-1] for line in lines]
+
+
+def truth_series(log: Path) -> list[tuple]:
+    """Every SIM_STATE the vehicle sent, field by field."""
+    mlog = mavutil.mavlink_connection(str(log))
+    series = []
+    while (msg := mlog.recv_match(type="SIM_STATE")) is not None:
+        series.append(tuple(msg.to_dict().values()))
+    return series
+
+
+def test_the_demo_flies_scores_and_compares_the_same_on_every_run_and_under_load(compiled_kernels, tmp_path):
+    proc = run_demo(tmp_path / "demo")
+    out = tmp_path / "demo"
     comparison = json.loads((out / "comparison.json").read_text())
     names = [f["log"].rsplit("/", 1)[-1] for f in comparison["flights"]]
     assert names == ["circle_lqr.tlog", "circle_lqg.tlog", "figure8_lqr.tlog", "figure8_lqg.tlog"]
@@ -184,3 +203,21 @@ def test_the_demo_flies_scores_and_compares(compiled_kernels, tmp_path):
         assert (out / "plots" / name / "trajectory_2d.png").stat().st_size > 10_000
     summary = json.loads((out / "demo.json").read_text())
     assert set(summary["flights"]) == {"circle_lqr", "circle_lqg", "figure8_lqr", "figure8_lqg"}
+    assert summary["paced"] is True
+
+    # Again, with two CPU-bound programs competing for the machine's cores: the same flights, bit for bit.
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        again = tmp_path / "again"
+        loaded = run_demo(again)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    assert printed_table(loaded.stdout) == printed_table(proc.stdout)  # to the last digit printed
+    repeated = json.loads((again / "comparison.json").read_text())
+    for first, second in zip(comparison["flights"], repeated["flights"], strict=True):
+        assert first["rmse_m"] == second["rmse_m"] and first["max_deviation_m"] == second["max_deviation_m"]
+    for name in names:
+        first, second = truth_series(out / name), truth_series(again / name)
+        assert len(first) > 300 and first == second
