@@ -77,13 +77,23 @@ class Failsafes:
         self._sticks()
         self._fence()
 
+    def quiet_until(self, t_s: float) -> bool:
+        """Would :meth:`check` do nothing at every tick up to one ending at ``t_s``, whatever the vehicle does
+        meanwhile? (A crash and an estimator fault end a block of ticks where they happen.) The timeouts are
+        monotonic in time, so asking at ``t_s`` answers for every tick before it."""
+        return not (self._link_due(t_s) or self._sticks_due(t_s) or self._fence_on())
+
     def _flying(self) -> bool:
         return self.autopilot.flying()
 
+    def _sticks_due(self, now: float) -> bool:
+        ap, p = self.autopilot, self.autopilot.params
+        return not (self._sticks_lost or not ap.sticks.seen or ap.sticks.live(now) or p.rc_loss_action == RCL_OFF
+                    or ap.mode not in (Mode.POSITION, Mode.ALTITUDE) or not self._flying())
+
     def _sticks(self) -> None:
         ap, p = self.autopilot, self.autopilot.params
-        if (self._sticks_lost or not ap.sticks.seen or ap.sticks.live(ap.t_s) or p.rc_loss_action == RCL_OFF
-                or ap.mode not in (Mode.POSITION, Mode.ALTITUDE) or not self._flying()):
+        if not self._sticks_due(ap.t_s):
             return
         self._sticks_lost = True
         if p.rc_loss_action == RCL_HOLD:
@@ -115,14 +125,22 @@ class Failsafes:
         else:
             ap.announce("Estimator fault: estimate reset", SEVERITY_WARNING)
 
+    def _link_due(self, now: float) -> bool:
+        """Would the link-loss failsafe act (trigger, or land after holding) at ``now``?"""
+        p = self.autopilot.params
+        if p.gcs_loss_action == DLL_OFF or self.gcs_heard_s is None or not self._flying():
+            return False
+        if self.link_lost_at_s is None:
+            return now - self.gcs_heard_s >= p.gcs_loss_s
+        return (p.gcs_loss_action == DLL_HOLD_THEN_LAND and not self._link_landing
+                and now - self.link_lost_at_s >= p.gcs_loss_land_s)
+
     def _link(self) -> None:
         ap, p = self.autopilot, self.autopilot.params
-        if p.gcs_loss_action == DLL_OFF or self.gcs_heard_s is None or not self._flying():
-            return
         now = ap.t_s
+        if not self._link_due(now):
+            return
         if self.link_lost_at_s is None:
-            if now - self.gcs_heard_s < p.gcs_loss_s:
-                return
             self.link_lost_at_s = now
             if ap.mode in (Mode.RTL, Mode.LAND):  # already doing what a failsafe would end with
                 self._link_landing = True
@@ -133,14 +151,18 @@ class Failsafes:
                 ap.request_mode(Mode.LAND, "Failsafe: GCS link lost, landing", SEVERITY_CRITICAL)
             else:
                 ap.request_mode(Mode.HOLD, "Failsafe: GCS link lost, holding", SEVERITY_CRITICAL)
-        elif (p.gcs_loss_action == DLL_HOLD_THEN_LAND and not self._link_landing
-              and now - self.link_lost_at_s >= p.gcs_loss_land_s):
+        else:
             self._link_landing = True
             ap.request_mode(Mode.LAND, "Failsafe: GCS link still lost, landing", SEVERITY_CRITICAL)
 
+    def _fence_on(self) -> bool:
+        ap, p = self.autopilot, self.autopilot.params
+        return p.fence_action != GF_NONE and bool(p.fence_max_radius_m > 0 or p.fence_max_altitude_m > 0
+                                                  or ap.geofence)
+
     def _fence(self) -> None:
         ap, p = self.autopilot, self.autopilot.params
-        if p.fence_action == GF_NONE or not (p.fence_max_radius_m > 0 or p.fence_max_altitude_m > 0 or ap.geofence):
+        if not self._fence_on():
             return
         north, east, down = ap.vehicle.estimate[X], ap.vehicle.estimate[Y], ap.vehicle.estimate[Z]
         from_home = math.hypot(north - ap.home_ned[0], east - ap.home_ned[1])

@@ -135,6 +135,12 @@ class FlightMode:
     def reference(self) -> np.ndarray:
         return self.ap.guidance.reference()
 
+    def quiet_until(self, t_s: float) -> bool:
+        """May the ticks up to one ending at ``t_s`` run as one block? True only if :meth:`tick` would do
+        nothing at each of them and :meth:`reference` reads nothing the vehicle's ticks change (so that the
+        references of the whole block can be asked for first). By default, no: one tick at a time."""
+        return False
+
 
 class Hold(FlightMode):
     """Hold where the vehicle is (PX4's Hold / AUTO_LOITER); DO_REPOSITION moves the point held."""
@@ -145,6 +151,9 @@ class Hold(FlightMode):
         self.ap.switch(self.mode)
         self.ap.guidance.hold_here()
         return self.ap.say(f"Mode {self.mode.name}")
+
+    def quiet_until(self, t_s: float) -> bool:
+        return type(self) is Hold  # the guidance path is a function of time; Position and Altitude fly sticks
 
     def reposition(self, target_ned: np.ndarray, speed_m_s: float, yaw_rad: float | None) -> Outcome:
         """Fly to ``target_ned`` and hold there (the caller checked that the vehicle flies)."""
@@ -277,6 +286,10 @@ class Takeoff(FlightMode):
         ap.guidance.fly_to(np.array([here[0], here[1], -altitude]), ap.params.climb_speed_m_s)
         return ap.say(f"Takeoff to {altitude:.1f} m")
 
+    def quiet_until(self, t_s: float) -> bool:
+        """Waiting for the arming, or climbing along the guidance path before its end."""
+        return not self._climbing or (self.ap.armed and not self.ap.guidance.done(t_s))
+
     def tick(self) -> None:
         if not self.ap.armed:
             self._climbing = False
@@ -290,6 +303,9 @@ class Land(FlightMode):
     """Descend over the current x/y (the autopilot disarms after touchdown)."""
 
     mode = Mode.LAND
+
+    def quiet_until(self, t_s: float) -> bool:
+        return True  # the descent is a guidance path; touchdown is the vehicle's landed flag
 
     def enter(self) -> Outcome:
         ap = self.ap
@@ -431,9 +447,18 @@ class Offboard(FlightMode):
         self.setpoint = setpoint
         return Outcome(True, "")
 
-    def stream_live(self) -> bool:
-        """A valid setpoint arrived less than ``offboard_loss_s`` ago."""
-        return self.setpoint is not None and self.ap.t_s - self.setpoint.received_s < self.ap.params.offboard_loss_s
+    def stream_live(self, t_s: float | None = None) -> bool:
+        """A valid setpoint arrived less than ``offboard_loss_s`` before ``t_s`` (default: now)."""
+        t_s = self.ap.t_s if t_s is None else t_s
+        return self.setpoint is not None and t_s - self.setpoint.received_s < self.ap.params.offboard_loss_s
+
+    def quiet_until(self, t_s: float) -> bool:
+        """A position setpoint (with or without velocity and acceleration) and a heading, or no heading
+        change, is a function of time until the stream is lost; attitude, rate, velocity-only and
+        yaw-rate setpoints follow the vehicle's estimate tick by tick."""
+        sp = self.setpoint
+        return (sp is not None and not sp.is_attitude and sp.position_m is not None and sp.yaw_rate_rad_s is None
+                and self.stream_live(t_s))
 
     def enter(self) -> Outcome:
         if not self.stream_live():

@@ -120,9 +120,10 @@ class Guidance:
         """Where the current path ends (NED): the point a Hold holds or is flying to."""
         return self.path.points[-1].copy() if self.path is not None else self.ap.position()
 
-    def done(self) -> bool:
-        """The path has reached its end (and its hold there)."""
-        return self.path is not None and self.ap.t_s >= self.path.end_time_s
+    def done(self, t_s: float | None = None) -> bool:
+        """The path has reached its end (and its hold there) by ``t_s`` (default: now)."""
+        t_s = self.ap.t_s if t_s is None else t_s
+        return self.path is not None and t_s >= self.path.end_time_s
 
     def fly_legs(self, legs: list) -> None:
         """Fly ``(target, speed, descending)`` legs one after the other (RTL, mission RTL and LAND items)."""

@@ -359,11 +359,56 @@ class Autopilot:
     # ---------------------------------------------------------------- time
     def tick(self) -> None:
         """Advance the vehicle one control period and the mode logic with it."""
-        self.vehicle.step(self.reference())
+        self.advance(1)
+
+    def advance(self, n: int) -> int:
+        """Advance up to ``n`` control periods as one block (``n`` from :meth:`block_ticks`); returns the
+        ticks run. The references of the block's ticks are asked for first, one tick at a time and in
+        order, as the ticks would ask; the vehicle runs them in one call (ending early where a tick
+        lands, takes off, crashes or breaks the estimate); the mode logic and the failsafes run after
+        the last tick, having nothing to do at the others. The same flight as ``n`` calls of :meth:`tick`."""
+        v = self.vehicle
+        if n == 1:
+            v.step(self.reference())
+        else:
+            refs, first = v.block_refs, v.ticks
+            try:
+                for i in range(n):
+                    v.ticks = first + i  # the time the reference is asked at: that tick's
+                    refs[i] = self.reference()
+            finally:
+                v.ticks = first
+            n = v.advance(refs, n)
         self._update_landed_state()
         self.modes[self.mode].tick()
         self.failsafes.check()
         self._auto_disarm()
+        return n
+
+    def block_ticks(self, limit: int) -> int:
+        """How many of the next ``limit`` ticks may run as one block (at least 1): as many as the mode, the
+        landed-state logic, the failsafes and the auto-disarm have nothing to do at the ticks before the
+        block's last (their timeouts are monotonic in time: a binary search finds the last quiet one)."""
+        if limit <= 1 or not self._quiet_until(2):
+            return 1
+        if self._quiet_until(limit):
+            return limit
+        quiet, loud = 2, limit
+        while loud - quiet > 1:
+            middle = (quiet + loud) // 2
+            quiet, loud = (middle, loud) if self._quiet_until(middle) else (quiet, middle)
+        return quiet
+
+    def _quiet_until(self, n: int) -> bool:
+        """Nothing to do at the end of each of the next ``n - 1`` ticks (the checks before a block's last)."""
+        t = (self.vehicle.ticks + n - 1) * self.vehicle.dt_s  # the end of the n-1st tick, as t_s will read then
+        return (self.modes[self.mode].quiet_until(t) and self._landed_state_quiet()
+                and not self._auto_disarm_due(t) and self.failsafes.quiet_until(t))
+
+    def _landed_state_quiet(self) -> bool:
+        """The landed state changes only with the vehicle's landed flag (which ends a block), unless it may
+        take off: then the altitude decides, tick by tick."""
+        return self.vehicle.landed or self.landed_state not in (LandedState.ON_GROUND, LandedState.TAKEOFF)
 
     def _update_landed_state(self) -> None:
         on_ground = self.vehicle.landed
@@ -376,11 +421,18 @@ class Autopilot:
             self.landed_state = LandedState.IN_AIR
             self._touchdown_s = None
 
-    def _auto_disarm(self) -> None:
+    def _auto_disarm_due(self, now: float) -> str:
+        """Why the vehicle disarms itself at ``now`` ("landed", "no takeoff"), or "" if it does not."""
         if not self.armed:
-            return
-        if self._touchdown_s is not None and self.t_s - self._touchdown_s >= self.params.disarm_land_s:
-            self.disarm(reason="landed")
-        elif self.landed_state is LandedState.ON_GROUND and self._touchdown_s is None \
-                and self._armed_at_s is not None and self.t_s - self._armed_at_s >= self.params.disarm_preflight_s:
-            self.disarm(reason="no takeoff")
+            return ""
+        if self._touchdown_s is not None and now - self._touchdown_s >= self.params.disarm_land_s:
+            return "landed"
+        if self.landed_state is LandedState.ON_GROUND and self._touchdown_s is None \
+                and self._armed_at_s is not None and now - self._armed_at_s >= self.params.disarm_preflight_s:
+            return "no takeoff"
+        return ""
+
+    def _auto_disarm(self) -> None:
+        why = self._auto_disarm_due(self.t_s)
+        if why:
+            self.disarm(reason=why)

@@ -42,6 +42,45 @@ def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work):
     return contact
 
 
+WATCHED = FLAG_LANDED | FLAG_CRASHED
+"""Status bits whose change ends a block of ticks: the autopilot acts on them at the tick they change."""
+
+
+@kernel
+def armed_block(plant, gains, refs, n, state, noise, status, out, limits, last_good):
+    """Up to ``n`` control periods of the closed loop along ``refs[:n]``, as one call.
+
+    After each tick the estimate is checked against ``limits`` (finite, and no larger in magnitude); a
+    sane one is kept in ``last_good``. The block ends early after a tick whose estimate is not sane or
+    which changed a :data:`WATCHED` bit. Returns (ticks run, status, estimate sane).
+    """
+    for i in range(n):
+        before = status & WATCHED
+        status = closed_loop_step(plant, gains, refs[i], state, noise, status, out)
+        estimate = out.estimate
+        for j in range(estimate.shape[0]):
+            if not abs(estimate[j]) <= limits[j]:
+                return i + 1, status, False
+        for j in range(estimate.shape[0]):
+            last_good[j] = estimate[j]
+        if status & WATCHED != before:
+            return i + 1, status, True
+    return n, status, True
+
+
+@kernel
+def motors_off_block(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, n, status):
+    """Up to ``n`` control periods with the motors off; ends early after a tick that changed the contact
+    flags. Returns (ticks run, status)."""
+    for i in range(n):
+        contact = motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work)
+        if contact != status:
+            return i + 1, contact
+    return n, status
+
+
+MAX_BLOCK_TICKS = 256
+"""Longest block of ticks run in one call (about a second at the default 250 Hz)."""
 ESTIMATE_LIMITS = np.array([1e5, 200.0, 1e5, 200.0, 1e5, 200.0, 2 * np.pi, 200.0, 2 * np.pi, 200.0, 1e3, 200.0])
 """Bounds of a sane estimate (NED position [m], velocity [m/s], angles [rad], rates [rad/s])."""
 
@@ -83,8 +122,9 @@ class Vehicle:
         self.estimator_faults = 0
         """Times the estimate was found non-finite or absurd and replaced by dead reckoning."""
         self._last_good = np.zeros(N_STATES)
-        self._abs = np.zeros(N_STATES)
-        self._within = np.zeros(N_STATES, dtype=bool)
+        self._one_ref = np.zeros((1, REF_SIZE))
+        self.block_refs = np.zeros((MAX_BLOCK_TICKS, REF_SIZE))
+        """Where the autopilot writes the references of a block of ticks (:meth:`advance`)."""
 
     def warm_up(self) -> None:
         """Compile (or load from the cache) every kernel a flight needs, on scratch copies of the state.
@@ -164,12 +204,6 @@ class Vehicle:
         self._last_good[:] = state
         self._buf[B_PREV_ACC, HAS_PREVIOUS] = 0.0  # no reference jump to account for before the next tick
 
-    def _estimate_is_sane(self) -> bool:
-        """Finite and within :data:`ESTIMATE_LIMITS` (no allocation: this runs every tick)."""
-        np.abs(self.estimate, out=self._abs)
-        np.less_equal(self._abs, ESTIMATE_LIMITS, out=self._within)
-        return bool(self._within.all())
-
     def _dead_reckon(self) -> None:
         """Replace a broken estimate by the last good one carried forward by its velocities; restart the filter."""
         self.estimator_faults += 1
@@ -215,17 +249,26 @@ class Vehicle:
 
     def step(self, reference: np.ndarray) -> int:
         """Advance one control period towards the flat ``reference`` (14,); return the status flags."""
-        substeps, dt_phys = self.config.timing.substeps, self.config.timing.physics_dt_s
+        self._one_ref[0] = reference
+        self.advance(self._one_ref, 1)
+        return self.status
+
+    def advance(self, refs: np.ndarray, n: int) -> int:
+        """Advance up to ``n`` control periods along ``refs[:n]`` (n, 14) in one compiled call; returns the
+        ticks run, fewer than ``n`` when a tick landed, took off, crashed or broke the estimate (the
+        autopilot acts on that at the tick it happened). The same ticks as ``n`` calls of :meth:`step`."""
+        timing = self.config.timing
         if self.armed and not self.crashed:
-            self.status = closed_loop_step(self._plant_t, self._gains, np.asarray(reference, float),
-                                           self._state_t, self._noise, self.status, self._out_t)
-            if self._estimate_is_sane():
-                self._last_good[:] = self.estimate
-            else:
+            ran, self.status, sane = armed_block(self._plant_t, self._gains, refs, n, self._state_t, self._noise,
+                                                 self.status, self._out_t, ESTIMATE_LIMITS, self._last_good)
+            if not sane:
                 self._dead_reckon()
         elif not self.crashed:
-            self.status = motors_off_step(self.x, self._plant, substeps, dt_phys, self._zero_u,
-                                          self._zero_disturbance, self._buf[B_RK4:])
+            ran, self.status = motors_off_block(self.x, self._plant, timing.substeps, timing.physics_dt_s,
+                                                self._zero_u, self._zero_disturbance, self._buf[B_RK4:], n,
+                                                self.status)
             self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
-        self.ticks += 1
-        return self.status
+        else:
+            ran = n
+        self.ticks += ran
+        return ran

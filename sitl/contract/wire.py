@@ -52,6 +52,17 @@ def pack_frame(msg, encoder: mavlink.MAVLink) -> bytes:
     return frame
 
 
+def restamp(frame: bytes, seq: int, crc_extra: int) -> bytes:
+    """An unsigned MAVLink 2 ``frame`` with sequence number ``seq`` instead of its own, its checksum
+    recomputed: one message encoded once, sent on several links that each count their own frames."""
+    if frame[0] != mavlink.PROTOCOL_MARKER_V2 or frame[2] & mavlink.MAVLINK_IFLAG_SIGNED:
+        raise ValueError("restamp takes unsigned MAVLink 2 frames only")
+    body = bytearray(frame[:-2])
+    body[4] = seq
+    crc = mavlink.x25crc(body[1:] + bytes((crc_extra,)))
+    return bytes(body) + crc.crc.to_bytes(2, "little")
+
+
 RESTART_JUMP_S = 5.0
 """A vehicle whose ``time_boot_ms`` goes back by more than this has restarted (not reordered frames)."""
 

@@ -204,13 +204,21 @@ class MissionService:
         mode = 1 if ap.mode is Mode.MISSION else 2
         return mavlink.MAVLink_mission_current_message(ap.mission_seq, total, int(ap.mission_state), mode)
 
+    def _state(self) -> tuple:
+        ap = self.autopilot
+        return ap.mission_seq, len(ap.mission), ap.mission_state, ap.mode is Mode.MISSION
+
+    def report_pending(self) -> bool:
+        """Would :meth:`report` send anything now?"""
+        return len(self.autopilot.reached) > self._reached_sent or self._state() != self._reported
+
     def report(self, force: bool = False) -> None:
         """MISSION_ITEM_REACHED for newly finished items, MISSION_CURRENT at once when anything changed."""
         ap = self.autopilot
         for seq in ap.reached[self._reached_sent:]:
             self._broadcast(mavlink.MAVLink_mission_item_reached_message(seq))
         self._reached_sent = len(ap.reached)
-        state = (ap.mission_seq, len(ap.mission), ap.mission_state, ap.mode is Mode.MISSION)
+        state = self._state()
         if force or state != self._reported:
             self._reported = state
             self._broadcast(self.current_message())

@@ -159,6 +159,15 @@ class Pacing:
             return False
         return t_s + TICK_TOLERANCE_S < self.grant_s
 
+    def ticks_allowed(self, ticks: int, limit: int) -> int:
+        """How many ticks from tick ``ticks`` on may run before the grant (``limit`` if not paced)."""
+        if self.state is not PacingState.PACED:
+            return limit if self.state is PacingState.FREE else 0
+        m = 0
+        while m < limit and (ticks + m) * self.dt_s + TICK_TOLERANCE_S < self.grant_s:
+            m += 1
+        return m
+
     def reached(self, t_s: float):
         """The TIMESYNC that tells the pacer its grant is reached, and the (link, address) to send it to;
         None when there is nothing new to say."""

@@ -104,6 +104,11 @@ class ParamService:
             self._error(msg, name, index, exc.code, link, addr)
         self._broadcast(self._value(index))
 
+    @property
+    def pending(self) -> bool:
+        """A parameter list is being sent (a burst per tick)."""
+        return bool(self._queue)
+
     def pump(self) -> None:
         """Send the next burst of a pending list."""
         for _ in range(min(BURST, len(self._queue))):

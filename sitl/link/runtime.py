@@ -25,7 +25,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.navigator import Autopilot
-from sitl.autopilot.vehicle import Vehicle
+from sitl.autopilot.vehicle import MAX_BLOCK_TICKS, Vehicle
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import X, Y
 from sitl.contract.wire import parse_address
@@ -56,10 +56,14 @@ class RunSummary:
     lateness_max_ms: float
     message_faults: int
     """Received messages whose handling raised (each answered and counted; see VehicleServer.dispatch)."""
+    waiting_s: float = 0.0
+    """Wall time spent waiting for a pacing client (``--paced``): at the start, at each grant reached."""
 
     @property
     def speedup(self) -> float:
-        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+        """Sim time per wall second of running (waiting for a pacer excluded)."""
+        running = self.wall_s - self.waiting_s
+        return self.sim_s / running if running > 0 else float("inf")
 
     def as_dict(self) -> dict:
         return {**asdict(self), "speedup": self.speedup}
@@ -89,6 +93,8 @@ class SitlSettings:
     """32-byte MAVLink signing key (None: signing off)."""
     signing_timestamp_file: Path | None = None
     """Where the signing timestamp survives restarts (None: :func:`sitl.link.signing.default_timestamp_file`)."""
+    max_block_ticks: int = MAX_BLOCK_TICKS
+    """Longest block of ticks run in one call when not paced by the wall clock (1: tick by tick)."""
 
     @property
     def system_id(self) -> int:
@@ -153,6 +159,7 @@ class Sitl:
                     link.close()
                 raise
         self.stopping = False
+        self._waiting_s = self._waiting_since = 0.0
         self._shut_down = False
         self.run_summary: RunSummary | None = None
 
@@ -163,42 +170,68 @@ class Sitl:
             self.server.poll()
         self.server.service_wall_clock()
 
-    def run(self, before_tick: Callable[[int], None] | None = None) -> None:
+    def run(self, before_tick: Callable[[int], None] | None = None,
+            timeline: dict[int, Callable[[], None]] | None = None) -> None:
         """Run until stopped (SIGINT/SIGTERM, :meth:`stop`) or ``settings.duration_s`` of sim time.
 
-        ``before_tick(tick)``, if given, runs after the network input of each tick and before the tick
-        itself: a command timeline in sim time (used by scripted runs and the determinism tests).
+        A command timeline in sim time (scripted runs, the determinism tests): ``before_tick(tick)``, if
+        given, runs after the network input of each tick and before the tick itself (and keeps the loop
+        tick by tick); ``timeline[tick]()`` runs at just those ticks, with blocks of ticks between them.
         """
         started = time.monotonic()
         next_status = started + STATUS_PERIOD_S
         ticks_limit = None if self.settings.duration_s is None else round(self.settings.duration_s / self.clock.dt_s)
+        timeline = dict(timeline or {})
         while not self.stopping and (ticks_limit is None or self.clock.ticks < ticks_limit):
             if self.pacing is not None and not self._paced_tick_may_run():
+                self._waiting_s += time.monotonic() - self._waiting_since
                 continue
             self.clock.wait(self._service)
-            self.step(before_tick)
-            self.clock.tick_done()
+            limit = 1 if before_tick is not None else self._block_limit(ticks_limit, timeline)
+            action = timeline.pop(self.clock.ticks, None)
+            ran = self.step(before_tick, limit, action)
+            self.clock.tick_done(ran)
             if time.monotonic() >= next_status:
                 next_status += STATUS_PERIOD_S
                 self._status_line()
         wall = time.monotonic() - started
         report = self.clock.report()
         self.run_summary = RunSummary(self.clock.sim_time_s, wall, self.clock.ticks, report.lateness_p99_ms,
-                                      report.lateness_max_ms, self.server.faults.total)
-        log.warning("ran %.3f s of sim time in %.3f s of wall time (%.1fx real time)", self.clock.sim_time_s, wall,
-                    self.clock.sim_time_s / wall if wall > 0 else float("inf"))
+                                      report.lateness_max_ms, self.server.faults.total, self._waiting_s)
+        log.warning("ran %.3f s of sim time in %.3f s of wall time (%.1fx real time%s)", self.clock.sim_time_s, wall,
+                    self.run_summary.speedup,
+                    f"; {self._waiting_s:.3f} s waiting for a pacer" if self.pacing is not None else "")
         self.shutdown()
+
+    def _block_limit(self, ticks_limit: int | None, timeline: dict) -> int:
+        """The most ticks the next step may run as one block, before the step's own input and the
+        autopilot have had their say: 1 when paced by the wall clock (every tick has its release time);
+        otherwise up to the duration's end, the pacer's grant, the next timeline entry, and the next
+        stream or Zenoh sample due."""
+        limit = self.settings.max_block_ticks
+        if self.clock.speedup is not None or limit <= 1:
+            return 1
+        k = self.clock.ticks
+        if ticks_limit is not None:
+            limit = min(limit, ticks_limit - k)
+        later = min((tick for tick in timeline if tick > k), default=None) if timeline else None
+        if later is not None:
+            limit = min(limit, later - k)
+        if self.pacing is not None:
+            limit = min(limit, self.pacing.ticks_allowed(self.vehicle.ticks, limit))
+        return max(1, limit)
 
     def _paced_tick_may_run(self) -> bool:
         """Client-paced lockstep: True when the next tick may run; otherwise wait a little for the pacer
         (telling it once that its grant is reached) and return False."""
         pacing = self.pacing
+        self._waiting_since = time.monotonic()
         pace = (self.settings.speedup or None) if pacing.state is PacingState.FREE else None
         if self.clock.speedup != pace:  # a pacer lost or (re)attached: the clock follows
             self.clock.set_speedup(pace)
-        if pacing.may_run(self.clock.sim_time_s):
+        if pacing.may_run(self.autopilot.t_s):
             return True
-        reached = pacing.reached(self.clock.sim_time_s)
+        reached = pacing.reached(self.autopilot.t_s)
         if reached is not None:
             msg, link, addr = reached
             link.send(msg, addr)
@@ -213,20 +246,32 @@ class Sitl:
         self.server.service_wall_clock()
         return False
 
-    def step(self, before_tick: Callable[[int], None] | None = None) -> None:
-        """One tick of the vehicle process, once its time has come: the network input, ``before_tick``,
-        the autopilot and the vehicle, then every output that is due. The one copy of this sequence
-        (the fuzzers tick the vehicle with it too)."""
+    def step(self, before_tick: Callable[[int], None] | None = None, max_ticks: int = 1,
+             action: Callable[[], None] | None = None) -> int:
+        """One step of the vehicle process, once its time has come: the network input, ``before_tick`` or
+        ``action``, up to ``max_ticks`` ticks of the autopilot and the vehicle (as many as nothing happens
+        at: :meth:`Autopilot.block_ticks`, and one after an input that has something to announce), then
+        every output that is due. Returns the ticks run. The one copy of this sequence (the fuzzers tick
+        the vehicle with it too)."""
         self.server.poll()
         if self.server.reboot_requested:
             self.reboot()
         if before_tick is not None:
             before_tick(self.clock.ticks)
-        self.autopilot.tick()
+        if action is not None:
+            action()
+        n = 1
+        if max_ticks > 1 and not self.server.events_pending():
+            n = self.server.ticks_until_due(max_ticks)
+            if self.telemetry is not None:
+                n = self.telemetry.ticks_until_due(n)
+            n = self.autopilot.block_ticks(n)
+        ran = self.autopilot.advance(n)
         self.server.stream()
         if self.telemetry is not None:
             self.telemetry.publish()
         self.server.service_wall_clock()
+        return ran
 
     def reboot(self) -> None:
         """PREFLIGHT_REBOOT_SHUTDOWN, as a PX4 reboot looks to a ground station, in-process.

@@ -46,6 +46,7 @@ from sitl.contract.layout import (
 from sitl.contract.mission_items import INT32_MAX, MAX_SPEED_M_S
 from sitl.contract.modes import Mode
 from sitl.contract.status_bits import SATURATED
+from sitl.link.clock import ticks_until
 from sitl.link.mission_protocol import MissionService
 from sitl.link.pacing import Pacing
 from sitl.link.param_protocol import ParamService
@@ -595,8 +596,16 @@ class VehicleServer:
 
     # ---------------------------------------------------------------- output
     def _broadcast(self, msg) -> None:
-        for link in self.links:
-            link.send(msg)
+        """To every link (encoded once, each link's own sequence number)."""
+        first, *others = self.links
+        frame = first.send(msg)
+        if first.encoder.signing.sign_outgoing:
+            frame = None  # a signed frame cannot be restamped: each link encodes and signs its own
+        for link in others:
+            if frame is None:
+                link.send(msg)
+            else:
+                link.send_encoded(msg, frame)
 
     def _statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
         self._broadcast(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
@@ -641,6 +650,22 @@ class VehicleServer:
         if time.monotonic() - self._last_heartbeat_wall >= WALL_HEARTBEAT_S:
             self._send_heartbeat()
 
+    def events_pending(self) -> bool:
+        """Has something happened that :meth:`stream` announces at once (a STATUSTEXT, a mode or arming
+        change, mission progress, a parameter list being sent)? Then the next tick runs on its own, so that
+        the announcement goes out after the same tick as it would tick by tick."""
+        ap = self.autopilot
+        return (len(ap.messages) > self._messages_sent or (ap.mode, ap.armed) != self._reported
+                or self.params.pending or self.missions.report_pending())
+
+    def ticks_until_due(self, limit: int) -> int:
+        """Ticks to run until the first after which a stream (or the signing report) is due; at most ``limit``."""
+        v = self.autopilot.vehicle
+        due = self._earliest_due_s
+        if self.signing is not None and self.signing.counters.dropped != self._signing_reported[0]:
+            due = min(due, self._signing_reported[1] + SIGNING_REPORT_S)
+        return ticks_until(due, v.ticks, v.dt_s, limit)
+
     def stream(self) -> None:
         """Send every stream that is due at the current sim time."""
         now = self.autopilot.t_s
@@ -662,93 +687,143 @@ class VehicleServer:
         self._earliest_due_s = min(due for name, due in self._next_due_s.items() if self.rates_hz[name] > 0)
 
     def _build(self, name: str):
-        ap, v = self.autopilot, self.autopilot.vehicle
-        x, est = v.x, v.estimate
-        boot_ms = int(ap.t_s * 1000) & 0xFFFFFFFF
-        if name == "HEARTBEAT":
-            base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if ap.armed else 0)
-            return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base,
-                                                     ap.mode.custom_mode,
-                                                     MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY, 3)
-        if name == "SYS_STATUS":
-            health = SENSORS_HEALTH_OK & ~PREARM_CHECK if ap.prearm_failure() else SENSORS_HEALTH_OK
-            return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, 12600, -1, 100,
-                                                      0, 0, 0, 0, 0, 0)
+        """The stream message ``name`` from the state of now (one small builder per message, :meth:`_builders`)."""
+        return self._builders[name]()
+
+    @property
+    def _builders(self) -> dict:
+        builders = self.__dict__.get("_builder_table")
+        if builders is None:
+            builders = self.__dict__["_builder_table"] = {
+                "HEARTBEAT": self._heartbeat, "SYS_STATUS": self._sys_status, "GPS_RAW_INT": self._gps_raw_int,
+                "GLOBAL_POSITION_INT": self._global_position_int, "LOCAL_POSITION_NED": self._local_position_ned,
+                "ATTITUDE": self._attitude, "ATTITUDE_QUATERNION": self._attitude_quaternion,
+                "EXTENDED_SYS_STATE": self._extended_sys_state, "HOME_POSITION": self._home_position,
+                "ALTITUDE": self._altitude, "HIL_STATE_QUATERNION": self._hil_state_quaternion,
+                "VFR_HUD": self._vfr_hud, "SYSTEM_TIME": self._system_time,
+                "POSITION_TARGET_LOCAL_NED": self._position_target, "SIM_STATE": self._sim_state,
+                "MISSION_CURRENT": self.missions.current_message, "ODOMETRY": self._odometry,
+                "ACTUATOR_OUTPUT_STATUS": self._actuator_output_status, "AUTOPILOT_VERSION": self._autopilot_version,
+                **{name: (lambda name=name: self._imu(name, self._boot_ms())) for name in SENSOR_MESSAGES}}
+        return builders
+
+    def _boot_ms(self) -> int:
+        return int(self.autopilot.t_s * 1000) & 0xFFFFFFFF
+
+    def _heartbeat(self):
+        ap = self.autopilot
+        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if ap.armed else 0)
+        return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base, ap.mode.custom_mode,
+                                                 MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY, 3)
+
+    def _sys_status(self):
+        health = SENSORS_HEALTH_OK & ~PREARM_CHECK if self.autopilot.prearm_failure() else SENSORS_HEALTH_OK
+        return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, 12600, -1, 100,
+                                                  0, 0, 0, 0, 0, 0)
+
+    def _estimate(self) -> list[float]:
+        """The estimate as Python floats (what the messages report of the vehicle's own belief)."""
+        return self.autopilot.vehicle.estimate.tolist()
+
+    def _gps_raw_int(self):
+        ap, est = self.autopilot, self._estimate()
         lat, lon, alt = self.home.to_global(est[X], est[Y], est[Z])
-        if name == "GPS_RAW_INT":
-            speed = math.hypot(est[VX], est[VY])
-            return mavlink.MAVLink_gps_raw_int_message(int(ap.t_s * 1e6), 3, round(lat * 1e7), round(lon * 1e7),
-                                                       round(alt * 1000), 80, 120, round(speed * 100), 65535, 12)
-        if name == "GLOBAL_POSITION_INT":
-            heading = round(math.degrees(est[YAW]) % 360 * 100)
-            return mavlink.MAVLink_global_position_int_message(
-                boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-                round((ap.home_ned[2] - est[Z]) * 1000),
-                round(est[VX] * 100), round(est[VY] * 100), round(est[VZ] * 100), heading)
-        if name == "LOCAL_POSITION_NED":
-            return mavlink.MAVLink_local_position_ned_message(boot_ms, est[X], est[Y], est[Z], est[VX], est[VY],
-                                                              est[VZ])
-        if name == "ATTITUDE":
-            return mavlink.MAVLink_attitude_message(boot_ms, est[ROLL], est[PITCH], est[YAW], est[ROLL_RATE],
-                                                    est[PITCH_RATE], est[YAW_RATE])
-        if name == "ATTITUDE_QUATERNION":
-            return mavlink.MAVLink_attitude_quaternion_message(boot_ms,
-                                                               *euler_to_quaternion(est[ROLL], est[PITCH], est[YAW]),
-                                                               est[ROLL_RATE], est[PITCH_RATE], est[YAW_RATE])
-        if name == "EXTENDED_SYS_STATE":
-            return mavlink.MAVLink_extended_sys_state_message(0, int(ap.landed_state))
-        if name == "HOME_POSITION":
-            h = ap.home_ned
-            h_lat, h_lon, h_alt = self.home.to_global(h[0], h[1], h[2])
-            return mavlink.MAVLink_home_position_message(
-                round(h_lat * 1e7), round(h_lon * 1e7), round(h_alt * 1000), h[0], h[1], h[2],
-                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(ap.t_s * 1e6))
-        if name in SENSOR_MESSAGES:
-            return self._imu(name, boot_ms)
-        if name == "ALTITUDE":
-            amsl = self.home.altitude_amsl_m - est[Z]
-            return mavlink.MAVLink_altitude_message(int(ap.t_s * 1e6), amsl, amsl, -est[Z], ap.home_ned[2] - est[Z],
-                                                    -est[Z], -est[Z])
-        if name == "HIL_STATE_QUATERNION":
-            t_lat, t_lon, t_alt = self.home.to_global(x[X], x[Y], x[Z])
-            speed = math.sqrt(x[VX] ** 2 + x[VY] ** 2 + x[VZ] ** 2)
-            force = self._specific_force_mg()
-            return mavlink.MAVLink_hil_state_quaternion_message(
-                int(ap.t_s * 1e6), euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[ROLL_RATE], x[PITCH_RATE],
-                x[YAW_RATE], round(t_lat * 1e7), round(t_lon * 1e7), round(t_alt * 1000), round(x[VX] * 100),
-                round(x[VY] * 100), round(x[VZ] * 100), round(speed * 100), round(speed * 100), *force)
-        if name == "VFR_HUD":
-            return mavlink.MAVLink_vfr_hud_message(math.hypot(est[VX], est[VY]), math.hypot(est[VX], est[VY]),
-                                                   round(math.degrees(est[YAW]) % 360),
-                                                   min(100, round(100 * v.u_applied[0] / v.thrust_max_n)), alt,
-                                                   -est[VZ])
-        if name == "SYSTEM_TIME":
-            return mavlink.MAVLink_system_time_message(int(time.time() * 1e6), boot_ms)
-        if name == "POSITION_TARGET_LOCAL_NED":
-            flat = ap.reference()  # the reference for now, which the state of now is to be compared with
-            return mavlink.MAVLink_position_target_local_ned_message(
-                boot_ms, mavlink.MAV_FRAME_LOCAL_NED, 0x0800, *flat[R_POS:R_POS + 3], *flat[R_VEL:R_VEL + 3],
-                *flat[R_ACC:R_ACC + 3], flat[R_YAW], 0.0)
-        if name == "SIM_STATE":
-            q = euler_to_quaternion(x[ROLL], x[PITCH], x[YAW])
-            t_lat, t_lon, t_alt = self.home.to_global(x[X], x[Y], x[Z])
-            return mavlink.MAVLink_sim_state_message(
-                *q, x[ROLL], x[PITCH], x[YAW], 0.0, 0.0, 9.81, x[ROLL_RATE], x[PITCH_RATE], x[YAW_RATE], t_lat, t_lon,
-                t_alt, 0.0, 0.0, x[VX], x[VY], x[VZ], round(t_lat * 1e7), round(t_lon * 1e7))
-        if name == "MISSION_CURRENT":
-            return self.missions.current_message()
-        if name == "ODOMETRY":
-            return mavlink.MAVLink_odometry_message(
-                int(ap.t_s * 1e6), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, x[X], x[Y], x[Z],
-                euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[VX], x[VY], x[VZ], x[ROLL_RATE], x[PITCH_RATE],
-                x[YAW_RATE], UNKNOWN_COVARIANCE, UNKNOWN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
-        if name == "ACTUATOR_OUTPUT_STATUS":
-            outputs = [*v.u_applied, *v.u_commanded, float(v.status & SATURATED)] + [0.0] * 23
-            return mavlink.MAVLink_actuator_output_status_message(int(ap.t_s * 1e6), ACTUATOR_CHANNELS, outputs)
-        if name == "AUTOPILOT_VERSION":
-            return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
-                                                             [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
-        raise KeyError(name)
+        speed = math.hypot(est[VX], est[VY])
+        return mavlink.MAVLink_gps_raw_int_message(int(ap.t_s * 1e6), 3, round(lat * 1e7), round(lon * 1e7),
+                                                   round(alt * 1000), 80, 120, round(speed * 100), 65535, 12)
+
+    def _global_position_int(self):
+        ap, est = self.autopilot, self._estimate()
+        lat, lon, alt = self.home.to_global(est[X], est[Y], est[Z])
+        heading = round(math.degrees(est[YAW]) % 360 * 100)
+        return mavlink.MAVLink_global_position_int_message(
+            self._boot_ms(), round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+            round((ap.home_ned[2] - est[Z]) * 1000),
+            round(est[VX] * 100), round(est[VY] * 100), round(est[VZ] * 100), heading)
+
+    def _local_position_ned(self):
+        est = self._estimate()
+        return mavlink.MAVLink_local_position_ned_message(self._boot_ms(), est[X], est[Y], est[Z], est[VX], est[VY],
+                                                          est[VZ])
+
+    def _attitude(self):
+        est = self._estimate()
+        return mavlink.MAVLink_attitude_message(self._boot_ms(), est[ROLL], est[PITCH], est[YAW], est[ROLL_RATE],
+                                                est[PITCH_RATE], est[YAW_RATE])
+
+    def _attitude_quaternion(self):
+        est = self._estimate()
+        return mavlink.MAVLink_attitude_quaternion_message(self._boot_ms(),
+                                                           *euler_to_quaternion(est[ROLL], est[PITCH], est[YAW]),
+                                                           est[ROLL_RATE], est[PITCH_RATE], est[YAW_RATE])
+
+    def _extended_sys_state(self):
+        return mavlink.MAVLink_extended_sys_state_message(0, int(self.autopilot.landed_state))
+
+    def _home_position(self):
+        ap = self.autopilot
+        h = ap.home_ned
+        h_lat, h_lon, h_alt = self.home.to_global(h[0], h[1], h[2])
+        return mavlink.MAVLink_home_position_message(
+            round(h_lat * 1e7), round(h_lon * 1e7), round(h_alt * 1000), h[0], h[1], h[2],
+            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(ap.t_s * 1e6))
+
+    def _altitude(self):
+        ap, est = self.autopilot, self._estimate()
+        amsl = self.home.altitude_amsl_m - est[Z]
+        return mavlink.MAVLink_altitude_message(int(ap.t_s * 1e6), amsl, amsl, -est[Z], ap.home_ned[2] - est[Z],
+                                                -est[Z], -est[Z])
+
+    def _hil_state_quaternion(self):
+        ap, x = self.autopilot, self.autopilot.vehicle.x.tolist()
+        t_lat, t_lon, t_alt = self.home.to_global(x[X], x[Y], x[Z])
+        speed = math.sqrt(x[VX] ** 2 + x[VY] ** 2 + x[VZ] ** 2)
+        force = self._specific_force_mg()
+        return mavlink.MAVLink_hil_state_quaternion_message(
+            int(ap.t_s * 1e6), euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[ROLL_RATE], x[PITCH_RATE],
+            x[YAW_RATE], round(t_lat * 1e7), round(t_lon * 1e7), round(t_alt * 1000), round(x[VX] * 100),
+            round(x[VY] * 100), round(x[VZ] * 100), round(speed * 100), round(speed * 100), *force)
+
+    def _vfr_hud(self):
+        v, est = self.autopilot.vehicle, self._estimate()
+        _, _, alt = self.home.to_global(est[X], est[Y], est[Z])
+        return mavlink.MAVLink_vfr_hud_message(math.hypot(est[VX], est[VY]), math.hypot(est[VX], est[VY]),
+                                               round(math.degrees(est[YAW]) % 360),
+                                               min(100, round(100 * v.u_applied[0] / v.thrust_max_n)), alt, -est[VZ])
+
+    def _system_time(self):
+        return mavlink.MAVLink_system_time_message(int(time.time() * 1e6), self._boot_ms())
+
+    def _position_target(self):
+        flat = self.autopilot.reference()  # the reference for now, which the state of now is to be compared with
+        return mavlink.MAVLink_position_target_local_ned_message(
+            self._boot_ms(), mavlink.MAV_FRAME_LOCAL_NED, 0x0800, *flat[R_POS:R_POS + 3], *flat[R_VEL:R_VEL + 3],
+            *flat[R_ACC:R_ACC + 3], flat[R_YAW], 0.0)
+
+    def _sim_state(self):
+        x = self.autopilot.vehicle.x.tolist()
+        q = euler_to_quaternion(x[ROLL], x[PITCH], x[YAW])
+        t_lat, t_lon, t_alt = self.home.to_global(x[X], x[Y], x[Z])
+        return mavlink.MAVLink_sim_state_message(
+            *q, x[ROLL], x[PITCH], x[YAW], 0.0, 0.0, 9.81, x[ROLL_RATE], x[PITCH_RATE], x[YAW_RATE], t_lat, t_lon,
+            t_alt, 0.0, 0.0, x[VX], x[VY], x[VZ], round(t_lat * 1e7), round(t_lon * 1e7))
+
+    def _odometry(self):
+        ap, x = self.autopilot, self.autopilot.vehicle.x.tolist()
+        return mavlink.MAVLink_odometry_message(
+            int(ap.t_s * 1e6), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, x[X], x[Y], x[Z],
+            euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[VX], x[VY], x[VZ], x[ROLL_RATE], x[PITCH_RATE],
+            x[YAW_RATE], UNKNOWN_COVARIANCE, UNKNOWN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+
+    def _actuator_output_status(self):
+        v = self.autopilot.vehicle
+        outputs = [*v.u_applied.tolist(), *v.u_commanded.tolist(), float(v.status & SATURATED)] + [0.0] * 23
+        return mavlink.MAVLink_actuator_output_status_message(int(self.autopilot.t_s * 1e6), ACTUATOR_CHANNELS,
+                                                              outputs)
+
+    def _autopilot_version(self):
+        return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
+                                                         [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
 
     def _specific_force(self) -> tuple[float, float, float]:
         """What an accelerometer measures [m/s^2, body frame]: the applied collective thrust per unit mass

@@ -15,9 +15,10 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.wire import pack_frame, parse_datagram, receive_datagrams
+from sitl.contract.wire import pack_frame, parse_datagram, receive_datagrams, restamp
 
 PEER_TIMEOUT_S = 20.0
+PEER_PURGE_S = 1.0
 
 
 @dataclass
@@ -56,6 +57,7 @@ class UdpLink:
         self.remote = remote
         self.encoder = encoder
         self.peers: dict[tuple[str, int], float] = {}
+        self._next_purge = 0.0
         self.counters = LinkCounters()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -91,14 +93,32 @@ class UdpLink:
         return out
 
     def live_peers(self, now: float | None = None) -> list[tuple[str, int]]:
+        """The peers heard within :data:`PEER_TIMEOUT_S` (the silent ones are dropped at most once a second)."""
         now = time.monotonic() if now is None else now
-        for addr in [a for a, seen in self.peers.items() if now - seen > PEER_TIMEOUT_S]:
-            del self.peers[addr]
+        if now >= self._next_purge:
+            self._next_purge = now + PEER_PURGE_S
+            for addr in [a for a, seen in self.peers.items() if now - seen > PEER_TIMEOUT_S]:
+                del self.peers[addr]
         return list(self.peers)
 
-    def send(self, msg: mavlink.MAVLink_message, to: tuple[str, int] | None = None) -> None:
-        """Send to one address, or to the fixed remote and every live peer (one frame, one sequence number)."""
+    def send(self, msg: mavlink.MAVLink_message, to: tuple[str, int] | None = None) -> bytes:
+        """Send to one address, or to the fixed remote and every live peer (one frame, one sequence number);
+        returns the frame."""
         data = pack_frame(msg, self.encoder)
+        self._send_frame(data, to)
+        return data
+
+    def send_encoded(self, msg: mavlink.MAVLink_message, frame: bytes) -> None:
+        """Broadcast ``msg``, already encoded by another link of the same vehicle as ``frame``, with this
+        link's own next sequence number (no second encoding; a signing link signs its own)."""
+        if self.encoder.signing.sign_outgoing:
+            self.send(msg)
+            return
+        frame = restamp(frame, self.encoder.seq, msg.crc_extra)
+        self.encoder.seq = (self.encoder.seq + 1) % 256
+        self._send_frame(frame, None)
+
+    def _send_frame(self, data: bytes, to: tuple[str, int] | None) -> None:
         self.counters.frames += 1
         targets = [to] if to is not None else self._broadcast_targets()
         for addr in targets:

@@ -31,6 +31,7 @@ from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
 from sitl.contract.faults import FaultLog
 from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT
+from sitl.link.clock import ticks_until
 
 log = logging.getLogger("bicopter-sitl")
 
@@ -96,6 +97,11 @@ class ZenohTelemetry:
             status.update(achieved_speedup=r.achieved_speedup, lateness_p99_ms=r.lateness_p99_ms,
                           lateness_max_ms=r.lateness_max_ms)
         return status
+
+    def ticks_until_due(self, limit: int) -> int:
+        """Ticks to run until the first after which samples are due; at most ``limit``."""
+        v = self.autopilot.vehicle
+        return ticks_until(self._next_s, v.ticks, v.dt_s, limit)
 
     def publish(self) -> None:
         """Publish if a period of sim time has passed since the last samples."""

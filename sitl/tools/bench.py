@@ -19,6 +19,7 @@ so their RMSE shows whether like is compared with like.
 from __future__ import annotations
 
 import json
+import math
 import resource
 import shutil
 import statistics
@@ -178,6 +179,26 @@ def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = pri
             "single": single, "peers": peers, "batch": batch, "sitl": sitl, "peak_rss_mb": peak_rss_mb()}
 
 
+def _take_off_and_release(client, sysid: int, proc) -> None:
+    """Pace the waiting vehicle just long enough to arm it and start a 2 m takeoff at t = 0, then release
+    it (armed, it runs free)."""
+    from pymavlink import mavutil
+
+    lockstep = mavutil.mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+    deadline = time.monotonic() + 60
+    answered = False
+    while not answered:
+        if time.monotonic() > deadline or proc.poll() is not None:
+            raise RuntimeError("the benchmark vehicle did not answer the pacing probe")
+        client.mav.hil_actuator_controls_send(0, [0.0] * 16, 0, lockstep)
+        answered = client.recv_match(type="TIMESYNC", blocking=True, timeout=0.5) is not None
+    for command, params in ((400, (1,)), (22, (math.nan, 0, 0, math.nan, math.nan, math.nan, 490.0))):
+        client.mav.command_long_send(sysid, 1, command, 0, *params, *([0.0] * (7 - len(params))))
+        if client.recv_match(type="COMMAND_ACK", blocking=True, timeout=5) is None:
+            raise RuntimeError(f"the benchmark vehicle did not acknowledge command {command}")
+    client.mav.hil_actuator_controls_send(0, [0.0] * 16, 0, 0)
+
+
 def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, instance: int = 15,
                    progress: Callable[[str], None] = print) -> dict:
     """The vehicle process: lockstep speed with a parsing client, real-time tick lateness, ACK latency.
@@ -195,17 +216,21 @@ def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, insta
     from sitl.link.runtime import Sitl, SitlSettings
     from sitl.model.config import load_config
 
-    progress(f"sitl: lockstep, {sim_seconds:g} s with a parsing pymavlink client")
+    progress(f"sitl: lockstep, {sim_seconds:g} s flying, default streams, a pymavlink client parsing them")
     port, sysid = 14580 + instance, instance + 1
     # Listen where the vehicle's API link sends unprompted (PX4 style), so nothing from the start is missed.
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + instance}", source_system=245,
                                         source_component=190)
     summary_file = Path(tempfile.mkdtemp(prefix="bicopter-bench-")) / "summary.json"
-    proc = subprocess.Popen([sys.executable, "-m", "sitl", "--lockstep", "--instance", str(instance), "--duration",
-                             str(sim_seconds), "--no-zenoh", "--log-level", "warning", "--summary", str(summary_file)],
+    # Paced at first, so that the vehicle waits for the client to arm it and take off at t = 0; released
+    # armed, it then runs free, as fast as it can (--lockstep), with the client reading all the while.
+    proc = subprocess.Popen([sys.executable, "-m", "sitl", "--paced", "--lockstep", "--instance", str(instance),
+                             "--duration", str(sim_seconds), "--no-zenoh", "--log-level", "warning",
+                             "--summary", str(summary_file)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     parsed, last_boot_ms = 0, 0
     try:
+        _take_off_and_release(client, sysid, proc)
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             msg = client.recv_match(blocking=True, timeout=0.5)
@@ -227,7 +252,7 @@ def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, insta
             from None
     finally:
         shutil.rmtree(summary_file.parent, ignore_errors=True)
-    sim_span, wall = summary["sim_s"], summary["wall_s"]
+    sim_span, wall = summary["sim_s"], summary["wall_s"] - summary["waiting_s"]
     lockstep = {"sim_s": sim_span, "wall_s": wall, "rtf": sim_span / wall if wall > 0 else 0.0,
                 "messages_parsed": parsed, "last_time_boot_ms": last_boot_ms}
 
