@@ -135,6 +135,11 @@ class FlightMode:
     def reference(self) -> np.ndarray:
         return self.ap.guidance.reference()
 
+    def steady(self, t_s: float) -> bool:
+        """Is :meth:`reference` the same at every tick from ``t_s`` on, while the mode is quiet? (A guidance
+        path that has reached its end: a block then asks for its reference once.)"""
+        return type(self).reference is FlightMode.reference and self.ap.guidance.settled(t_s)
+
     def quiet_until(self, t_s: float) -> bool:
         """May the ticks up to one ending at ``t_s`` run as one block? True only if :meth:`tick` would do
         nothing at each of them and :meth:`reference` reads nothing the vehicle's ticks change (so that the

@@ -120,6 +120,10 @@ class Guidance:
         """Where the current path ends (NED): the point a Hold holds or is flying to."""
         return self.path.points[-1].copy() if self.path is not None else self.ap.position()
 
+    def settled(self, t_s: float) -> bool:
+        """Is :meth:`reference` the same at every tick from ``t_s`` on (while nothing changes the path)?"""
+        return self.path is not None and self.path.settled(t_s)
+
     def done(self, t_s: float | None = None) -> bool:
         """The path has reached its end (and its hold there) by ``t_s`` (default: now)."""
         t_s = self.ap.t_s if t_s is None else t_s

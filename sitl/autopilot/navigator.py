@@ -372,12 +372,15 @@ class Autopilot:
             v.step(self.reference())
         else:
             refs, first = v.block_refs, v.ticks
-            try:
-                for i in range(n):
-                    v.ticks = first + i  # the time the reference is asked at: that tick's
-                    refs[i] = self.reference()
-            finally:
-                v.ticks = first
+            if self.modes[self.mode].steady(self.t_s):
+                refs[:n] = self.reference()
+            else:
+                try:
+                    for i in range(n):
+                        v.ticks = first + i  # the time the reference is asked at: that tick's
+                        refs[i] = self.reference()
+                finally:
+                    v.ticks = first
             n = v.advance(refs, n)
         self._update_landed_state()
         self.modes[self.mode].tick()

@@ -164,6 +164,10 @@ class WaypointPath:
         self._durations = [float(v) for v in self.durations]
         self._deltas = list(np.diff(points, axis=0))
 
+    def settled(self, t: float) -> bool:
+        """Is :meth:`sample_one` the same at every time from ``t`` on (the last point reached, or only one)?"""
+        return not self._starts or t >= self._starts[-1] + self._durations[-1]
+
     def sample_one(self, t: float) -> np.ndarray:
         """The reference (14,) at one time: the same values as ``sample``, without array overhead.
 

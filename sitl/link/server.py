@@ -10,6 +10,7 @@ Ground stations' heartbeats (MAV_TYPE_GCS) feed the link-loss failsafe (:mod:`si
 
 from __future__ import annotations
 
+import heapq
 import logging
 import math
 import time
@@ -46,7 +47,7 @@ from sitl.contract.layout import (
 from sitl.contract.mission_items import INT32_MAX, MAX_SPEED_M_S
 from sitl.contract.modes import Mode
 from sitl.contract.status_bits import SATURATED
-from sitl.link.clock import ticks_until
+from sitl.link.clock import DUE_TOLERANCE_S, ticks_until
 from sitl.link.mission_protocol import MissionService
 from sitl.link.pacing import Pacing
 from sitl.link.param_protocol import ParamService
@@ -138,7 +139,8 @@ class VehicleServer:
         self.home = home
         self.rates_hz = dict(DEFAULT_RATES_HZ)
         self._next_due_s = {name: 0.0 for name in self.rates_hz}
-        self._earliest_due_s = 0.0
+        self._order = {name: i for i, name in enumerate(self.rates_hz)}
+        self._reschedule()
         self._last_heartbeat_wall = -math.inf
         self._reported = (self.autopilot.mode, self.autopilot.armed)
         self._messages_sent = 0
@@ -512,8 +514,15 @@ class VehicleServer:
         else:
             self.rates_hz[name] = min(1e6 / interval_us, 250.0)
         self._next_due_s[name] = self.autopilot.t_s
-        self._earliest_due_s = min(self._earliest_due_s, self.autopilot.t_s)
+        self._reschedule()
         return True
+
+    def _reschedule(self) -> None:
+        """The queue of streams by due time (rebuilt when a rate changes)."""
+        self._due = [(self._next_due_s[name], self._order[name], name)
+                     for name, rate in self.rates_hz.items() if rate > 0]
+        heapq.heapify(self._due)
+        self._earliest_due_s = self._due[0][0] if self._due else math.inf
 
     def _setpoint(self, msg) -> None:
         """SET_POSITION_TARGET_LOCAL_NED (every frame of :mod:`sitl.contract.offboard`) or _GLOBAL_INT
@@ -667,24 +676,34 @@ class VehicleServer:
         return ticks_until(due, v.ticks, v.dt_s, limit)
 
     def stream(self) -> None:
-        """Send every stream that is due at the current sim time."""
+        """Send every stream that is due at the current sim time, each link's in as few datagrams as they fit."""
+        for link in self.links:
+            link.bundle()
+        try:
+            self._stream()
+        finally:
+            for link in self.links:
+                link.flush()
+
+    def _stream(self) -> None:
         now = self.autopilot.t_s
         self.params.pump()
         self.missions.report()
         self.flush_messages()
         self.heartbeat_if_changed()
         self._report_signing()
-        if now + 1e-9 < self._earliest_due_s:
-            return
-        for name, rate in self.rates_hz.items():
-            if rate <= 0 or now + 1e-9 < self._next_due_s[name]:
-                continue
-            self._next_due_s[name] = max(self._next_due_s[name] + 1.0 / rate, now)
+        queue = self._due
+        due_now = []
+        while queue and now + DUE_TOLERANCE_S >= queue[0][0]:
+            due_now.append(heapq.heappop(queue))
+        for _, order, name in sorted(due_now, key=lambda entry: entry[1]):  # in the table's order, as always
+            self._next_due_s[name] = max(self._next_due_s[name] + 1.0 / self.rates_hz[name], now)
+            heapq.heappush(queue, (self._next_due_s[name], order, name))
             if name == "HEARTBEAT":
                 self._send_heartbeat()
             else:
                 self._broadcast(self._build(name))
-        self._earliest_due_s = min(due for name, due in self._next_due_s.items() if self.rates_hz[name] > 0)
+        self._earliest_due_s = queue[0][0] if queue else math.inf
 
     def _build(self, name: str):
         """The stream message ``name`` from the state of now (one small builder per message, :meth:`_builders`)."""

@@ -19,6 +19,8 @@ from sitl.contract.wire import pack_frame, parse_datagram, receive_datagrams, re
 
 PEER_TIMEOUT_S = 20.0
 PEER_PURGE_S = 1.0
+MAX_DATAGRAM_BYTES = 1472
+"""Largest datagram the vehicle bundles frames into: one Ethernet MTU of UDP payload, unfragmented."""
 
 
 @dataclass
@@ -58,6 +60,8 @@ class UdpLink:
         self.encoder = encoder
         self.peers: dict[tuple[str, int], float] = {}
         self._next_purge = 0.0
+        self._bundle: list[bytes] | None = None
+        self._bundle_bytes = 0
         self.counters = LinkCounters()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -73,6 +77,7 @@ class UdpLink:
         return f"link {self.name}: udp:{self.local[0]}:{self.local[1]} -> {target}"
 
     def close(self) -> None:
+        self.flush()
         self.sock.close()
 
     def receive(self, now: float | None = None) -> list[tuple[mavlink.MAVLink_message, tuple[str, int]]]:
@@ -120,13 +125,37 @@ class UdpLink:
 
     def _send_frame(self, data: bytes, to: tuple[str, int] | None) -> None:
         self.counters.frames += 1
-        targets = [to] if to is not None else self._broadcast_targets()
+        if to is None and self._bundle is not None:
+            if self._bundle_bytes + len(data) > MAX_DATAGRAM_BYTES:
+                self.flush()
+                self._bundle = []
+            self._bundle.append(data)
+            self._bundle_bytes += len(data)
+            return
+        self.flush()  # what was bundled before this goes before it
+        self._send_datagram(data, [to] if to is not None else self._broadcast_targets())
+
+    def _send_datagram(self, data: bytes, targets: list[tuple[str, int]]) -> None:
         for addr in targets:
             try:
                 self.sock.sendto(data, addr)
                 self.counters.sent += 1
             except OSError:
                 self.counters.send_errors += 1
+
+    def bundle(self) -> None:
+        """Collect the broadcasts from here on into as few datagrams as they fit (:data:`MAX_DATAGRAM_BYTES`),
+        until :meth:`flush`; as PX4 sends a loop's messages, several frames to a datagram (a reply to one
+        peer, sent meanwhile, goes after what was collected before it)."""
+        if self._bundle is None:
+            self._bundle, self._bundle_bytes = [], 0
+
+    def flush(self) -> None:
+        """Send what :meth:`bundle` collected, and stop collecting."""
+        frames, self._bundle = self._bundle, None
+        self._bundle_bytes = 0
+        if frames:
+            self._send_datagram(b"".join(frames), self._broadcast_targets())
 
     def _broadcast_targets(self) -> list[tuple[str, int]]:
         targets = self.live_peers()
