@@ -48,6 +48,10 @@ SETTLE_S = 1.5
 HOLD_END_S = 1.5
 TICK_LEAD_S = 0.004
 CLOCK_TOLERANCE_S = 1e-6
+PACE_PERIOD_S = 0.1
+"""Paced, the vehicle time granted at once (a whole number of setpoint periods, their setpoints sent
+ahead, each stamped for its tick): the flight's decisions are taken every 0.1 s of vehicle time, and a
+round trip between the two processes is paid five times less often than one per setpoint."""
 PROGRESS_PERIOD_S = 2.0
 TRAILING_S = 0.3
 """After the disarm, how long the flight keeps listening for the vehicle's last messages."""
@@ -88,8 +92,16 @@ class SetpointStream:
         self.next_send = t0
 
     def service(self) -> None:
-        """Send the next setpoint if it is due (paced: called once per period, at the grant)."""
-        now = self.flight.session.state.time_boot_s
+        """Send the next setpoint if it is due. Paced (called at each grant, before it): every setpoint of
+        the period about to be granted, each stamped with the tick it is for."""
+        session = self.flight.session
+        now = session.state.time_boot_s
+        if session.pacer is not None:
+            until = session.pacer.vehicle_s + session.pacer.period_s
+            while self.next_send + CLOCK_TOLERANCE_S < until:
+                self.flight.send_setpoint(self.setpoint(self.next_send - self.t0), stamp_s=self.next_send)
+                self.next_send += self.period
+            return
         if now + CLOCK_TOLERANCE_S >= self.next_send:
             self.flight.send_setpoint(self.setpoint(now - self.t0 + self.lead))
             self.next_send = max(self.next_send + self.period, now)
@@ -114,7 +126,9 @@ class Flight:
     # ---------------------------------------------------------------- steps
     def run(self) -> FlightResult:
         s = self.session
-        sysid = s.wait_for_vehicle(self.settings.wait_s, self.settings.pacing, 1.0 / self.settings.rate_hz)
+        setpoints_per_grant = max(1, round(PACE_PERIOD_S * self.settings.rate_hz))
+        sysid = s.wait_for_vehicle(self.settings.wait_s, self.settings.pacing,
+                                   setpoints_per_grant / self.settings.rate_hz)
         self.say(f"vehicle {sysid} on {self.link.endpoint}: mode {s.state.mode}, "
                  f"{'armed' if s.state.armed else 'disarmed'}"
                  + (f", paced by this flight from t = {s.state.time_boot_s:.3f} s" if s.pacer else ""))
@@ -248,8 +262,9 @@ class Flight:
 
         s.wait_until(done, "the setpoint stream", until + self.settings.timeout_s, progress)
 
-    def send_setpoint(self, sp: Setpoint) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED: position, and velocity and acceleration where the plan has them."""
+    def send_setpoint(self, sp: Setpoint, stamp_s: float | None = None) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED: position, and velocity and acceleration where the plan has them;
+        stamped with ``stamp_s`` (default: the vehicle's latest time)."""
         mask = offboard.YAW_RATE_IGNORED
         velocity, acceleration = sp.velocity_m_s or (0.0, 0.0, 0.0), sp.acceleration_m_s2 or (0.0, 0.0, 0.0)
         if sp.velocity_m_s is None:
@@ -257,7 +272,8 @@ class Flight:
         if sp.acceleration_m_s2 is None:
             mask |= offboard.ACCELERATION_IGNORED
         self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
-            round(self.session.state.time_boot_s * 1000), self.session.state.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED,
+            round((self.session.state.time_boot_s if stamp_s is None else stamp_s) * 1000), self.session.state.sysid,
+            1, mavlink.MAV_FRAME_LOCAL_NED,
             mask, *sp.position_m, *velocity, *acceleration, sp.yaw_rad, 0.0))
 
     def _wait_disarmed(self) -> None:

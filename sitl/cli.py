@@ -82,10 +82,14 @@ def bench_main(argv: list[str] | None = None) -> int:
                      [[b["n"], b["wall_s"], b["vehicle_seconds_per_s"], b["crashed"], b["peak_rss_mb"]]
                       for b in results["batch"]]))
     lock, rt, ack = results["sitl"]["lockstep"], results["sitl"]["realtime_400hz"], results["sitl"]["command_ack"]
+    paced = results["sitl"]["paced_flight"]
     print()
     print(text_table(["vehicle process", "figure"], [
-        ["lockstep, x real time (client parsing all)", lock["rtf"]],
+        ["lockstep flying, x real time (client parsing all)", lock["rtf"]],
+        ["bare loop (ours above), x real time", lock["bare_loop_rtf"]],
+        ["vehicle process / bare loop", lock["fraction_of_bare_loop"]],
         ["messages parsed by the client", lock["messages_parsed"]],
+        ["paced flight (bicopter-gcs fly + sitl --paced), x real time", paced["rtf"]],
         ["real time 400 Hz: tick lateness p99 [ms]", rt["lateness_p99_ms"]],
         ["real time 400 Hz: tick lateness max [ms]", rt["lateness_max_ms"]],
         ["COMMAND_LONG -> ACK median [ms]", ack["median_ms"]],

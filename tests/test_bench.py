@@ -20,8 +20,12 @@ def test_quick_benchmark_reports_every_field(capsys):
     for b in results["batch"]:
         assert b["wall_s"] > 0 and b["vehicle_seconds_per_s"] > 0 and b["crashed"] == 0
     sitl = results["sitl"]
-    assert sitl["lockstep"]["messages_parsed"] > 0 and sitl["lockstep"]["rtf"] > 0
-    assert sitl["lockstep"]["sim_s"] == 5.0  # as the vehicle itself reported it
+    lockstep = sitl["lockstep"]
+    assert lockstep["rtf"] > 0 and lockstep["sim_s"] == 20.0  # as the vehicle itself reported it
+    assert lockstep["last_time_boot_ms"] == 20_000  # the client parsed the stream to its end
+    assert lockstep["messages_parsed"] > 20 * 100  # the default streams, about 143 a second of sim time
+    assert lockstep["fraction_of_bare_loop"] == lockstep["rtf"] / single["rtf"]
+    assert sitl["paced_flight"]["sim_s"] > 2.0 and sitl["paced_flight"]["rtf"] > 0
     assert sitl["realtime_400hz"]["lateness_p99_ms"] >= 0
     assert sitl["command_ack"]["round_trips"] == 10 and sitl["command_ack"]["median_ms"] > 0
 

@@ -106,3 +106,14 @@ def test_held_messages_go_when_the_pacer_does():
 def test_the_grace_must_be_positive():
     with pytest.raises(ValueError, match="grace"):
         Pacing(0.004, grace_s=0.0)
+
+
+def test_a_block_of_ticks_ends_at_the_grant_and_before_a_held_setpoints_tick():
+    pacing = Pacing(0.004)
+    take(pacing, grant(0.0), 0.0)
+    take(pacing, grant(0.1), 0.0)
+    assert pacing.ticks_allowed(0, 256) == 25  # 0.1 s of 4 ms ticks
+    assert pacing.ticks_allowed(0, 10) == 10
+    take(pacing, setpoint(40), 0.012)  # held until its tick, 40 ms
+    assert pacing.ticks_allowed(3, 256) == 7  # ticks 3..9 run; tick 10 (40 ms) takes the setpoint first
+    assert pacing.ticks_allowed(10, 256) == 15  # at its tick it acts before the block: up to the grant

@@ -66,3 +66,68 @@ def test_the_vehicle_writes_its_run_summary_for_scripts(tmp_path):
                           "0.1", "--log-level", "error", "--summary", str(tmp_path / "missing" / "s.json")],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 1 and "cannot write the summary" in bad.stderr
+
+
+def fly_in_blocks(max_block_ticks: int) -> tuple[np.ndarray, list[str], list[int]]:
+    """Arm and take off, hold, fly an offboard circle from stamped-rate setpoints (every 5 ticks), land; with
+    ticks run in blocks (or one by one). Returns the final truth, every frame of the API link decoded (the
+    wall-clock unix time of SYSTEM_TIME left out) and the ticks each step ran."""
+    import math
+
+    from pymavlink.dialects.v20 import common as mavlink
+
+    import sitl.link.udp as udp
+    from sitl.autopilot.navigator import Autopilot
+
+    frames, blocks = [], []
+    pack = udp.pack_frame
+    advance = Autopilot.advance
+
+    def recording_pack(msg, encoder):
+        frame = pack(msg, encoder)
+        frames.append(frame)
+        return frame
+
+    def recording_advance(self, n):
+        ran = advance(self, n)
+        blocks.append(ran)
+        return ran
+
+    udp.pack_frame, Autopilot.advance = recording_pack, recording_advance
+    try:
+        config = load_config(overrides={"payload": {"attached": True}, "controller": {"estimator": "kalman"}})
+        sitl = Sitl(config, SitlSettings(speedup=0.0, instance=14, duration_s=20.0, zenoh=False, seed=3,
+                                         max_block_ticks=max_block_ticks))
+        ap = sitl.autopilot
+        w = 2 * math.pi / 5
+
+        def setpoint(t):
+            return lambda: ap.offboard_setpoint((math.cos(w * t) - 1, math.sin(w * t), -2.0),
+                                                (-w * math.sin(w * t), w * math.cos(w * t), 0.0), 0.0,
+                                                (-w * w * math.cos(w * t), -w * w * math.sin(w * t), 0.0))
+        timeline = {10: lambda: (ap.arm(), ap.takeoff(2.0))}
+        timeline.update({k: setpoint((k - 1500) * 0.004) for k in range(1500, 3000, 5)})
+        first = timeline[1505]
+        timeline[1505] = lambda: (first(), ap.set_mode(Mode.OFFBOARD))
+        timeline[3100] = ap.land
+        sitl.run(timeline=timeline)
+    finally:
+        udp.pack_frame, Autopilot.advance = pack, advance
+    decoded = []
+    for frame in frames:
+        msg = mavlink.MAVLink(None).decode(bytearray(frame))
+        fields = msg.to_dict()
+        if msg.get_type() == "SYSTEM_TIME":
+            fields.pop("time_unix_usec")
+        decoded.append(repr(fields))  # repr: the NaNs of ODOMETRY's covariance compare equal
+    assert ap.messages[-3:] == ["Landing", "Landed", "Disarmed (landed)"]
+    return sitl.vehicle.x.copy(), decoded, blocks
+
+
+def test_blocks_of_ticks_fly_and_report_exactly_as_tick_by_tick():
+    x_one, frames_one, blocks_one = fly_in_blocks(1)
+    x_blocks, frames_blocks, blocks = fly_in_blocks(256)
+    assert set(blocks_one) == {1} and sum(blocks_one) == sum(blocks) == 5000
+    assert len(blocks) < len(blocks_one) / 3 and max(blocks) > 10  # blocks were run
+    assert np.array_equal(x_one, x_blocks)
+    assert len(frames_one) == len(frames_blocks) > 2000 and frames_one == frames_blocks

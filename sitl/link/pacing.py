@@ -160,12 +160,18 @@ class Pacing:
         return t_s + TICK_TOLERANCE_S < self.grant_s
 
     def ticks_allowed(self, ticks: int, limit: int) -> int:
-        """How many ticks from tick ``ticks`` on may run before the grant (``limit`` if not paced)."""
+        """How many ticks from tick ``ticks`` on may run as one block: before the grant, and before the tick
+        a held message acts at (``limit`` if not paced)."""
         if self.state is not PacingState.PACED:
             return limit if self.state is PacingState.FREE else 0
+        now = ticks * self.dt_s
+        later = [held.due_s for held in self._held if held.due_s > now + TICK_TOLERANCE_S]  # the rest act now
         m = 0
         while m < limit and (ticks + m) * self.dt_s + TICK_TOLERANCE_S < self.grant_s:
             m += 1
+        if later:
+            first = min(later)
+            m = min(m, next(i for i in range(1, limit + 1) if (ticks + i) * self.dt_s + TICK_TOLERANCE_S >= first))
         return m
 
     def reached(self, t_s: float):

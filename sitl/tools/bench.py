@@ -8,8 +8,11 @@ Scenario: the paper's circle, flight-mode LQG with the payload, default noise, 2
 * ``python_control``: the same closed loop with the plant as a python-control ``NonlinearIOSystem``
   integrated by ``input_output_response`` over each control period;
 * batches of N vehicles (metrics only) for vehicle-seconds per wall-second;
-* the vehicle process (:func:`sitl_benchmark`): lockstep speed with a client parsing every message,
-  real-time tick lateness at 400 Hz control, COMMAND_LONG -> COMMAND_ACK latency.
+* the vehicle process (:func:`sitl_benchmark`): its lockstep speed flying with the default streams while
+  a client parses every message, as a ratio to the bare loop's ("ours") measured in the same run;
+  real-time tick lateness at 400 Hz control; COMMAND_LONG -> COMMAND_ACK latency;
+* a paced flight (:func:`paced_flight_benchmark`): ``bicopter-sitl --paced`` flown by ``bicopter-gcs fly
+  circle``, the demo's way, as sim seconds per wall second of the two processes together.
 
 The peers use our controller, estimator, sensors and noise streams (:func:`sitl.sim.tick.autopilot_step`)
 and our dynamics (:func:`sitl.model.dynamics.state_derivative`); only the integrator and its driver differ,
@@ -51,14 +54,15 @@ class BenchSettings:
     repeats: int = 5
     peer_repeats: int = 3
     batch_sizes: tuple[int, ...] = (1, 100, 10_000)
-    sitl_sim_s: float = 60.0
+    sitl_sim_s: float = 300.0
     sitl_realtime_s: float = 10.0
+    paced_flight_s: float = 10.0
     sitl_acks: int = 100
 
     @classmethod
     def quick(cls) -> BenchSettings:
         return cls(duration_s=2.0, peer_duration_s=1.0, repeats=3, peer_repeats=1, batch_sizes=(1, 10, 100),
-                   sitl_sim_s=5.0, sitl_realtime_s=1.0, sitl_acks=10)
+                   sitl_sim_s=20.0, sitl_realtime_s=1.0, sitl_acks=10, paced_flight_s=2.0)
 
 
 def scenario_config() -> SimConfig:
@@ -175,8 +179,40 @@ def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = pri
                        "peak_rss_mb": peak_rss_mb()}
 
     sitl = sitl_benchmark(settings.sitl_sim_s, settings.sitl_realtime_s, settings.sitl_acks, progress=progress)
+    sitl["lockstep"]["bare_loop_rtf"] = single["rtf"]
+    sitl["lockstep"]["fraction_of_bare_loop"] = sitl["lockstep"]["rtf"] / single["rtf"]
+    sitl["paced_flight"] = paced_flight_benchmark(settings.paced_flight_s, progress=progress)
     return {"scenario": "paper circle, flight-mode LQG, payload, default noise, 1 kHz RK4 / 250 Hz control",
             "single": single, "peers": peers, "batch": batch, "sitl": sitl, "peak_rss_mb": peak_rss_mb()}
+
+
+def paced_flight_benchmark(duration_s: float, instance: int = 16, progress: Callable[[str], None] = print) -> dict:
+    """``bicopter-gcs fly circle`` pacing ``bicopter-sitl --paced`` (Zenoh on, as in the demo): sim seconds
+    of the flight (from the pacer's first grant to the disarm) per wall second, both processes together."""
+    import re
+    import subprocess
+    import sys
+
+    progress(f"sitl: a paced flight, circle {duration_s:g} s, bicopter-gcs fly pacing bicopter-sitl --paced")
+    vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--paced", "--instance", str(instance),
+                                "--log-level", "warning"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               text=True)
+    try:
+        flight = subprocess.run([sys.executable, "-m", "gcs_tools", "fly", "circle", "--connect",
+                                 f"udpin:127.0.0.1:{14540 + instance}", "--duration", f"{duration_s:g}",
+                                 "--pacing", "on"], capture_output=True, text=True, timeout=300)
+    finally:
+        vehicle.terminate()
+        try:
+            vehicle.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            vehicle.kill()
+    if flight.returncode != 0:
+        raise RuntimeError(f"the paced flight failed: {flight.stderr.strip()[-500:]}")
+    start = re.search(r"\[\s*([\d.]+) s\] .*paced by this flight from t = ([\d.]+) s", flight.stdout)
+    end = re.search(r"\[\s*([\d.]+) s\] landed and disarmed at t = ([\d.]+) s", flight.stdout)
+    wall, sim_span = float(end.group(1)) - float(start.group(1)), float(end.group(2)) - float(start.group(2))
+    return {"sim_s": sim_span, "wall_s": wall, "rtf": sim_span / wall if wall > 0 else 0.0}
 
 
 def _take_off_and_release(client, sysid: int, proc) -> None:
