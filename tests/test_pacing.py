@@ -117,3 +117,13 @@ def test_a_block_of_ticks_ends_at_the_grant_and_before_a_held_setpoints_tick():
     take(pacing, setpoint(40), 0.012)  # held until its tick, 40 ms
     assert pacing.ticks_allowed(3, 256) == 7  # ticks 3..9 run; tick 10 (40 ms) takes the setpoint first
     assert pacing.ticks_allowed(10, 256) == 15  # at its tick it acts before the block: up to the grant
+
+
+def test_a_reboot_waits_for_a_pacer_again_from_its_new_clock():
+    pacing = Pacing(0.004)
+    take(pacing, grant(30.0), 29.0)
+    take(pacing, command(), 29.5)
+    pacing.restart()
+    assert pacing.state is PacingState.WAITING and not pacing.may_run(0.0) and not pacing.holding
+    take(pacing, grant(0.0), 0.0)
+    assert not pacing.may_run(0.0)  # the old boot's grant does not carry over

@@ -195,6 +195,12 @@ class Pacing:
         self.state = PacingState.FREE if free else PacingState.WAITING
         self.announcements.append(f"Lockstep: {why}, {self.state.value}")
 
+    def restart(self) -> None:
+        """The vehicle rebooted (its clock starts again from 0): no pacer, no grant, nothing held."""
+        if self.state is PacingState.PACED:
+            self._detach("vehicle rebooted")
+        self.state, self.grant_s, self._asked_s, self._held = PacingState.WAITING, 0.0, 0.0, []
+
     @property
     def holding(self) -> bool:
         return bool(self._held)

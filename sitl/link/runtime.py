@@ -306,6 +306,8 @@ class Sitl:
         self.autopilot.set_rally(self.server.missions.stores[2])
         if self.telemetry is not None:
             self.telemetry.rebind(self.autopilot, self.server.params.table)
+        if self.pacing is not None:
+            self.pacing.restart()  # a pacer attaches to the new boot as to a new vehicle
         self.server.service_wall_clock()  # the first heartbeat of the new boot, at once
 
     def _status_line(self) -> None:
