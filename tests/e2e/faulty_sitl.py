@@ -2,9 +2,9 @@
 
 FAULT is one of:
 - ``handler``: handling SET_POSITION_TARGET_LOCAL_NED and SET_MESSAGE_INTERVAL raises;
-- ``loop-dies``: the autopilot's tick raises once sim time passes 1 s;
-- ``loop-stuck``: the tick blocks forever (waiting on a lock nobody releases) once sim time passes 1 s;
-- ``loop-busy``: the tick spins forever in Python once sim time passes 1 s.
+- ``loop-dies``: the autopilot's step (a tick, or a block of them) raises once sim time passes 1 s;
+- ``loop-stuck``: the step blocks forever (waiting on a lock nobody releases) once sim time passes 1 s;
+- ``loop-busy``: the step spins forever in Python once sim time passes 1 s.
 Each prints ``PLANTED <time.monotonic()>`` on stderr the moment the fault fires (the clock is the
 machine's, shared with the test process).
 """
@@ -24,7 +24,7 @@ def planted() -> None:
 
 def main() -> None:
     fault, argv = sys.argv[1], sys.argv[2:]
-    tick = Autopilot.tick
+    advance = Autopilot.advance
     if fault == "handler":
         def broken(self, *_args):
             planted()
@@ -32,7 +32,7 @@ def main() -> None:
         VehicleServer._setpoint = broken
         VehicleServer._set_interval = broken
     elif fault in ("loop-dies", "loop-stuck", "loop-busy"):
-        def faulty_tick(self):
+        def faulty_advance(self, n):
             if self.t_s > 1.0:
                 planted()
                 if fault == "loop-dies":
@@ -43,8 +43,8 @@ def main() -> None:
                     lock.acquire()  # never returns
                 while True:
                     pass
-            tick(self)
-        Autopilot.tick = faulty_tick
+            return advance(self, n)
+        Autopilot.advance = faulty_advance
     else:
         raise SystemExit(f"unknown fault {fault!r}")
     sys.exit(cli.sitl_main(argv))

@@ -134,7 +134,7 @@ def test_sigterm_ends_a_vehicle_whose_loop_is_stuck(faulty, fault):
     took = ended - sent
     assert code not in (0, None), err
     assert took < 3.0, f"{took:.2f} s"
-    assert "faulty_tick" in err  # the watchdog printed where the loop was stuck
+    assert "faulty_advance" in err  # the watchdog printed where the loop was stuck
 
 
 def test_a_second_signal_forces_the_exit_at_once(faulty):
