@@ -392,10 +392,12 @@ class Autopilot:
         """How many of the next ``limit`` ticks may run as one block (at least 1): as many as the mode, the
         landed-state logic, the failsafes and the auto-disarm have nothing to do at the ticks before the
         block's last (their timeouts are monotonic in time: a binary search finds the last quiet one)."""
-        if limit <= 1 or not self._quiet_until(2):
+        if limit <= 1:
             return 1
         if self._quiet_until(limit):
             return limit
+        if not self._quiet_until(2):
+            return 1
         quiet, loud = 2, limit
         while loud - quiet > 1:
             middle = (quiet + loud) // 2
