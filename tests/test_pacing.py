@@ -127,3 +127,16 @@ def test_a_reboot_waits_for_a_pacer_again_from_its_new_clock():
     assert pacing.state is PacingState.WAITING and not pacing.may_run(0.0) and not pacing.holding
     take(pacing, grant(0.0), 0.0)
     assert not pacing.may_run(0.0)  # the old boot's grant does not carry over
+
+
+def test_a_flood_of_stamped_setpoints_is_not_held_without_bound():
+    from sitl.link.pacing import MAX_HELD
+
+    pacing = Pacing(0.004)
+    take(pacing, grant(0.0), 0.0)
+    take(pacing, grant(0.5), 0.0)
+    message = setpoint(400)  # 0.4 s ahead: held
+    for _ in range(MAX_HELD):
+        assert take(pacing, message, 0.1)
+    assert not take(pacing, message, 0.1)  # one too many: acts now
+    assert pacing.counters.overflow == 1 and len(pacing.due(0.4)) == MAX_HELD

@@ -41,6 +41,8 @@ LOCKSTEP_FLAG = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 STAMPED = {"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET"}
 """The pacer's messages that act at their own ``time_boot_ms`` rather than at the grant."""
 TICK_TOLERANCE_S = 1e-9
+MAX_HELD = 10_000
+"""Most messages of the pacer's held for a later tick (a well-behaved pacer holds a few: one grant's)."""
 STAMP_ROUNDING_S = 0.0005
 STAMP_AHEAD_MAX_S = 1.0
 """A stamped setpoint further ahead of the grant than this acts this far ahead of it (nothing is held
@@ -62,6 +64,8 @@ class PacingCounters:
     """Messages from the pacer held until their tick."""
     lost: int = 0
     """Times the pacer went silent for the grace period."""
+    overflow: int = 0
+    """Messages of the pacer's that acted on arrival because :data:`MAX_HELD` were already held."""
 
 
 @dataclass
@@ -117,6 +121,9 @@ class Pacing:
             due = min(msg.time_boot_ms / 1000.0 - STAMP_ROUNDING_S, self.grant_s + STAMP_AHEAD_MAX_S)
         if due <= t_s + TICK_TOLERANCE_S and not self._held:
             return False  # its tick is now, and nothing of the pacer's is ahead of it
+        if len(self._held) >= MAX_HELD:
+            self.counters.overflow += 1
+            return False  # a pacer flooding us: acts now, out of step, and counted
         self._held.append(_Held(due, msg, link, addr))
         self.counters.deferred += 1
         return True

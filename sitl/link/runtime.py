@@ -183,6 +183,9 @@ class Sitl:
         ticks_limit = None if self.settings.duration_s is None else round(self.settings.duration_s / self.clock.dt_s)
         timeline = dict(timeline or {})
         while not self.stopping and (ticks_limit is None or self.clock.ticks < ticks_limit):
+            if time.monotonic() >= next_status:
+                next_status += STATUS_PERIOD_S
+                self._status_line()
             if self.pacing is not None and not self._paced_tick_may_run():
                 self._waiting_s += time.monotonic() - self._waiting_since
                 continue
@@ -191,9 +194,6 @@ class Sitl:
             action = timeline.pop(self.clock.ticks, None)
             ran = self.step(before_tick, limit, action)
             self.clock.tick_done(ran)
-            if time.monotonic() >= next_status:
-                next_status += STATUS_PERIOD_S
-                self._status_line()
         wall = time.monotonic() - started
         report = self.clock.report()
         self.run_summary = RunSummary(self.clock.sim_time_s, wall, self.clock.ticks, report.lateness_p99_ms,
@@ -312,9 +312,14 @@ class Sitl:
 
     def _status_line(self) -> None:
         r = self.clock.report()
-        log.info("t=%.1f s sim, speed-up %.1fx, tick lateness p50 %.2f ms p99 %.2f ms max %.2f ms, mode %s%s%s",
+        paced = ""
+        if self.pacing is not None:
+            paced = f", lockstep {self.pacing.state.value}"
+            if self.pacing.pacer is not None:
+                paced += f" by {self.pacing.pacer[0]}/{self.pacing.pacer[1]} to {self.pacing.grant_s:.2f} s"
+        log.info("t=%.1f s sim, speed-up %.1fx, tick lateness p50 %.2f ms p99 %.2f ms max %.2f ms, mode %s%s%s%s",
                  r.sim_time_s, r.achieved_speedup, r.lateness_p50_ms, r.lateness_p99_ms, r.lateness_max_ms,
-                 self.autopilot.mode.name, ", armed" if self.autopilot.armed else "",
+                 self.autopilot.mode.name, ", armed" if self.autopilot.armed else "", paced,
                  f"; {self.signing.summary()}" if self.signing else "")
 
     def stop(self, *_args) -> None:
