@@ -260,6 +260,8 @@ class Sitl:
             before_tick(self.clock.ticks)
         if action is not None:
             action()
+        if max_ticks > 1 and self.pacing is not None and self.pacing.state is PacingState.PACED:
+            max_ticks = max(1, self.pacing.ticks_allowed(self.vehicle.ticks, max_ticks))  # what this input holds
         n = 1
         if max_ticks > 1 and not self.server.events_pending():
             n = self.server.ticks_until_due(max_ticks)
