@@ -40,7 +40,6 @@ class Pacer:
         self.fresh = False
         """Nothing but grants has been sent since the latest answer: what is known of the vehicle is all it
         produced up to its clock, and a decision taken on it is the same on every run."""
-        self.grants = 0
 
     def _send(self, until_s: float, flags: int) -> bool:
         return self.link.send(mavlink.MAVLink_hil_actuator_controls_message(round(until_s * 1e6), NO_CONTROLS, 0,
@@ -55,7 +54,6 @@ class Pacer:
         """Allow one more period after the vehicle's clock."""
         self.granted_s = self.vehicle_s + self.period_s
         self.at_grant = self.fresh = False
-        self.grants += 1
         self._send(self.granted_s, mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP)
 
     def release(self) -> None:

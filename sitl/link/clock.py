@@ -66,13 +66,11 @@ class TickClock:
                  window: int = 5000) -> None:
         if not dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
-        if speedup is not None and (speedup < 0 or not np.isfinite(speedup)):
-            raise ValueError(f"speedup must be >= 0 (0: lockstep), got {speedup!r}")
         self.dt_s = dt_s
-        self.speedup = speedup or None
         self._now, self._sleep = now, sleep
         self._start = now()
         self.ticks = 0
+        self.set_speedup(speedup)
         self._lateness: deque[float] = deque(maxlen=window)
         self._window: deque[tuple[int, float]] = deque(maxlen=window)
 

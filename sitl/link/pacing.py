@@ -35,12 +35,14 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.link.clock import DUE_TOLERANCE_S, ticks_until
+
 DEFAULT_GRACE_S = 5.0
 """Wall seconds a vehicle waits at a grant, hearing nothing from its pacer, before it runs free."""
 LOCKSTEP_FLAG = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 STAMPED = {"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET"}
 """The pacer's messages that act at their own ``time_boot_ms`` rather than at the grant."""
-TICK_TOLERANCE_S = 1e-9
+TICK_TOLERANCE_S = DUE_TOLERANCE_S
 MAX_HELD = 10_000
 """Most messages of the pacer's held for a later tick (a well-behaved pacer holds a few: one grant's)."""
 STAMP_ROUNDING_S = 0.0005
@@ -171,15 +173,12 @@ class Pacing:
         a held message acts at (``limit`` if not paced)."""
         if self.state is not PacingState.PACED:
             return limit if self.state is PacingState.FREE else 0
+        if ticks * self.dt_s + TICK_TOLERANCE_S >= self.grant_s:
+            return 0
+        m = ticks_until(self.grant_s, ticks, self.dt_s, limit)
         now = ticks * self.dt_s
         later = [held.due_s for held in self._held if held.due_s > now + TICK_TOLERANCE_S]  # the rest act now
-        m = 0
-        while m < limit and (ticks + m) * self.dt_s + TICK_TOLERANCE_S < self.grant_s:
-            m += 1
-        if later:
-            first = min(later)
-            m = min(m, next(i for i in range(1, limit + 1) if (ticks + i) * self.dt_s + TICK_TOLERANCE_S >= first))
-        return m
+        return min(m, ticks_until(min(later), ticks, self.dt_s, limit)) if later else m
 
     def reached(self, t_s: float):
         """The TIMESYNC that tells the pacer its grant is reached, and the (link, address) to send it to;

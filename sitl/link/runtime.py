@@ -206,8 +206,8 @@ class Sitl:
     def _block_limit(self, ticks_limit: int | None, timeline: dict) -> int:
         """The most ticks the next step may run as one block, before the step's own input and the
         autopilot have had their say: 1 when paced by the wall clock (every tick has its release time);
-        otherwise up to the duration's end, the pacer's grant, the next timeline entry, and the next
-        stream or Zenoh sample due."""
+        otherwise up to the duration's end and the next timeline entry (the step itself limits it further:
+        the pacer's grant and held setpoints, the next stream or Zenoh sample due)."""
         limit = self.settings.max_block_ticks
         if self.clock.speedup is not None or limit <= 1:
             return 1
@@ -217,9 +217,7 @@ class Sitl:
         later = min((tick for tick in timeline if tick > k), default=None) if timeline else None
         if later is not None:
             limit = min(limit, later - k)
-        if self.pacing is not None:
-            limit = min(limit, self.pacing.ticks_allowed(self.vehicle.ticks, limit))
-        return max(1, limit)
+        return max(1, limit)  # the pacer's grant and held setpoints: in step, after its input
 
     def _paced_tick_may_run(self) -> bool:
         """Client-paced lockstep: True when the next tick may run; otherwise wait a little for the pacer

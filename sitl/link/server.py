@@ -141,6 +141,7 @@ class VehicleServer:
         self._next_due_s = {name: 0.0 for name in self.rates_hz}
         self._order = {name: i for i, name in enumerate(self.rates_hz)}
         self._reschedule()
+        self._builders = self._builder_table()
         self._last_heartbeat_wall = -math.inf
         self._reported = (self.autopilot.mode, self.autopilot.armed)
         self._messages_sent = 0
@@ -706,25 +707,22 @@ class VehicleServer:
         self._earliest_due_s = queue[0][0] if queue else math.inf
 
     def _build(self, name: str):
-        """The stream message ``name`` from the state of now (one small builder per message, :meth:`_builders`)."""
+        """The stream message ``name`` from the state of now (one small builder per message, :meth:`_builder_table`)."""
         return self._builders[name]()
 
-    @property
-    def _builders(self) -> dict:
-        builders = self.__dict__.get("_builder_table")
-        if builders is None:
-            builders = self.__dict__["_builder_table"] = {
-                "HEARTBEAT": self._heartbeat, "SYS_STATUS": self._sys_status, "GPS_RAW_INT": self._gps_raw_int,
-                "GLOBAL_POSITION_INT": self._global_position_int, "LOCAL_POSITION_NED": self._local_position_ned,
-                "ATTITUDE": self._attitude, "ATTITUDE_QUATERNION": self._attitude_quaternion,
-                "EXTENDED_SYS_STATE": self._extended_sys_state, "HOME_POSITION": self._home_position,
-                "ALTITUDE": self._altitude, "HIL_STATE_QUATERNION": self._hil_state_quaternion,
-                "VFR_HUD": self._vfr_hud, "SYSTEM_TIME": self._system_time,
-                "POSITION_TARGET_LOCAL_NED": self._position_target, "SIM_STATE": self._sim_state,
-                "MISSION_CURRENT": self.missions.current_message, "ODOMETRY": self._odometry,
-                "ACTUATOR_OUTPUT_STATUS": self._actuator_output_status, "AUTOPILOT_VERSION": self._autopilot_version,
-                **{name: (lambda name=name: self._imu(name, self._boot_ms())) for name in SENSOR_MESSAGES}}
-        return builders
+    def _builder_table(self) -> dict:
+        """One small builder per stream message (and AUTOPILOT_VERSION), by name."""
+        return {
+            "HEARTBEAT": self._heartbeat, "SYS_STATUS": self._sys_status, "GPS_RAW_INT": self._gps_raw_int,
+            "GLOBAL_POSITION_INT": self._global_position_int, "LOCAL_POSITION_NED": self._local_position_ned,
+            "ATTITUDE": self._attitude, "ATTITUDE_QUATERNION": self._attitude_quaternion,
+            "EXTENDED_SYS_STATE": self._extended_sys_state, "HOME_POSITION": self._home_position,
+            "ALTITUDE": self._altitude, "HIL_STATE_QUATERNION": self._hil_state_quaternion,
+            "VFR_HUD": self._vfr_hud, "SYSTEM_TIME": self._system_time,
+            "POSITION_TARGET_LOCAL_NED": self._position_target, "SIM_STATE": self._sim_state,
+            "MISSION_CURRENT": self.missions.current_message, "ODOMETRY": self._odometry,
+            "ACTUATOR_OUTPUT_STATUS": self._actuator_output_status, "AUTOPILOT_VERSION": self._autopilot_version,
+            **{name: (lambda name=name: self._imu(name, self._boot_ms())) for name in SENSOR_MESSAGES}}
 
     def _boot_ms(self) -> int:
         return int(self.autopilot.t_s * 1000) & 0xFFFFFFFF
