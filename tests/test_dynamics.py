@@ -68,6 +68,20 @@ def test_never_falls_through_the_ground_and_reports_landed(p):
     assert np.all(x == 0.0)
 
 
+def test_without_a_ground_plane_the_vehicle_falls_through_z_0(default_config):
+    """The paper's ode45 model has no ground: ``vehicle.ground_contact = false`` removes ours."""
+    from dataclasses import replace
+
+    c = default_config
+    p = plant_row(replace(c.vehicle, ground_contact=False), c.actuators, c.noise)
+    x = np.zeros(12)
+    work = np.zeros((5, 12))
+    for _ in range(1000):
+        flags = rk4_step(x, np.zeros(4), np.zeros(12), p, 1e-3, work)
+        assert flags == 0  # never landed, never a crash
+    assert x[Z] == pytest.approx(0.5 * 9.81, rel=1e-6) and x[VZ] == pytest.approx(9.81, rel=1e-6)
+
+
 def test_thrust_above_weight_lifts_off(p):
     x = np.zeros(12)
     work = np.zeros((5, 12))

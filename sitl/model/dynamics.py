@@ -31,7 +31,8 @@ P_THRUST_MAX, P_THRUST_MIN, P_TILT_MAX, P_TILT_RATE = range(8, 12)  # rotor thru
 P_SENSOR_STD = 12  # 12 entries
 P_PROCESS_STD = 24  # 12 entries
 P_INV_MASS, P_ROLL_GAIN, P_PITCH_GAIN, P_YAW_GAIN = range(36, 40)  # derived: 1/m, L/Ixx, h/Iyy, L/Izz
-PLANT_ROW_SIZE = 40
+P_GROUND = 40  # 1: the ground plane z = 0 is there, 0: no ground
+PLANT_ROW_SIZE = 41
 
 # Ground contact and divergence. The ground is the plane z = 0 (home altitude).
 CRASH_SPEED_M_S = 3.0
@@ -60,6 +61,7 @@ def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams
     row[P_ROLL_GAIN] = vehicle.arm_length_m / vehicle.ixx_kg_m2
     row[P_PITCH_GAIN] = vehicle.rotor_height_m / vehicle.iyy_kg_m2
     row[P_YAW_GAIN] = vehicle.arm_length_m / vehicle.izz_kg_m2
+    row[P_GROUND] = 1.0 if vehicle.ground_contact else 0.0
     return row
 
 
@@ -111,9 +113,9 @@ def ground_contact(x, u, p):
     Below the ground the vehicle is put back on it. Touching down faster than ``CRASH_SPEED_M_S`` or
     tilted beyond ``CRASH_TILT_RAD`` is a crash. On the ground with thrust not exceeding weight the
     vehicle is landed: it rests level on its skids (velocities, roll, pitch and rates zero; x, y and
-    yaw kept).
+    yaw kept). Without a ground (``p[P_GROUND]`` 0) nothing happens.
     """
-    if x[Z] < 0.0:
+    if x[Z] < 0.0 or p[P_GROUND] == 0.0:
         return 0
     flags = 0
     if x[VZ] > CRASH_SPEED_M_S or abs(x[ROLL]) > CRASH_TILT_RAD or abs(x[PITCH]) > CRASH_TILT_RAD:
