@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from sitl.control.controller import PAPER_Q_SCALES, design, flat_map, paper_q
+from sitl.control.estimator import N_DISTURBANCES, with_disturbances
 from sitl.model.config import load_config
 from sitl.model.dynamics import plant_row, state_derivative
 from sitl.model.frames import PAPER_TO_NED
@@ -80,13 +81,18 @@ def test_flight_designs_are_stable(estimator):
     assert np.max(np.abs(np.linalg.eigvals(A_d - B_d @ d.K[:, :12]))) < 1.0
 
 
-def test_flight_kalman_gain_is_python_controls_dlqe():
+def test_flight_kalman_gain_is_python_controls_dlqe_on_the_model_with_its_disturbances():
     config = load_config()
     d = design(config)
+    dt = config.timing.control_dt_s
     lm = hover_jacobian(plant_row(config.vehicle, config.actuators, config.noise))
-    A_d, _ = sampled(lm.A, lm.B, config.timing.control_dt_s)
-    assert np.allclose(d.observer.F, A_d)
-    assert np.max(np.abs(np.linalg.eigvals(A_d - d.observer.L))) < 1.0
+    A_f, _ = with_disturbances(*sampled(lm.A, lm.B, dt), dt)
+    assert A_f.shape == (12 + N_DISTURBANCES, 12 + N_DISTURBANCES)
+    assert np.allclose(d.observer.F, A_f)
+    C = np.eye(12, A_f.shape[0])
+    assert d.observer.M.shape == (A_f.shape[0], 12)
+    # The predictor-form gain python-control returns stabilises the error dynamics, disturbances included.
+    assert np.max(np.abs(np.linalg.eigvals(A_f - d.observer.L @ C))) < 1.0
 
 
 @pytest.mark.parametrize("accel", [(0.0, 0.0, 0.0), (3.0, -2.0, 1.0), (12.8, 0.0, 0.0), (0.0, 12.8, -2.0)])

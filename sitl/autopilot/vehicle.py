@@ -12,17 +12,16 @@ import numpy as np
 
 from sitl.contract.layout import N_INPUTS, N_STATES, REF_SIZE
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
-from sitl.control.controller import CF_DEVIATION, CF_ESTIMATOR, ControllerDesign, design, reference_state
+from sitl.control.controller import ControllerDesign, design, reference_state
+from sitl.control.estimator import N_FILTER
 from sitl.jit import kernel
 from sitl.model.config import Payload, SimConfig
-from sitl.model.dynamics import P_THRUST_MAX, plant_row, rk4_step
+from sitl.model.dynamics import P_THRUST_MAX, PLANT_ROW_SIZE, plant_row, rk4_step
 from sitl.model.sensors import rng_states
 from sitl.sim.tick import (
-    B_PREV_ACC,
     B_RK4,
     B_Y,
     BUFFER_ROWS,
-    HAS_PREVIOUS,
     Noise,
     Plant,
     TickOutputs,
@@ -104,10 +103,12 @@ class Vehicle:
         self._plant = plant_row(config.plant, config.actuators, config.noise)
         self._rng = rng_states([config.noise.seed if seed is None else seed])
         self.x = np.zeros(N_STATES)
-        self._xp = np.zeros(N_STATES)
+        self._xp = np.zeros(N_FILTER)
+        self._xh = np.zeros(N_FILTER)
         self._zi = np.zeros(3)
         self._tilt = np.zeros(2)
         self._buf = np.zeros((BUFFER_ROWS, N_STATES))
+        self._model = np.zeros(PLANT_ROW_SIZE)
         self._flat = np.zeros(5)
         self.estimate = np.zeros(N_STATES)
         self.reference = np.zeros(N_STATES)
@@ -143,7 +144,7 @@ class Vehicle:
         microsecond to make, a fifth of a tick) and again whenever one of their arrays is replaced."""
         timing = self.config.timing
         self._plant_t = Plant(self._plant, timing.substeps, timing.physics_dt_s)
-        self._state_t = VehicleState(self.x, self._xp, self._zi, self._tilt, self._buf)
+        self._state_t = VehicleState(self.x, self._xp, self._xh, self._zi, self._tilt, self._buf, self._model)
         self._out_t = TickOutputs(self.estimate, self.reference, self.u_commanded, self.u_applied)
         self._noise = Noise(self._rng, 0)
 
@@ -197,12 +198,10 @@ class Vehicle:
 
     def _align_estimator(self, on: np.ndarray | None = None) -> None:
         """Restart the estimator's state at ``on`` (the true state by default, as at arming)."""
-        cflags = self._gains.flags
-        deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
         state = self.x if on is None else on
-        self._xp[:] = state - self.reference if deviation else state
+        self._xp[:N_STATES] = state
+        self._xp[N_STATES:] = 0.0  # no disturbance known yet
         self._last_good[:] = state
-        self._buf[B_PREV_ACC, HAS_PREVIOUS] = 0.0  # no reference jump to account for before the next tick
 
     def _dead_reckon(self) -> None:
         """Replace a broken estimate by the last good one carried forward by its velocities; restart the filter."""

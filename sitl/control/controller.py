@@ -19,7 +19,10 @@
     from the reference acceleration and jerk; the z integrator scales the thrust feed-forward (it
     learns the mass, so payload and mass error are rejected along the whole trajectory, not only in
     hover); conditional integration (anti-windup) while saturated or landed; inputs limited to what the
-    rotors and servos can do. LQG uses the discrete Kalman filter of :mod:`sitl.control.estimator`.
+    rotors and servos can do. LQG puts the Kalman filter of :mod:`sitl.control.estimator` in front of
+    the same law: it predicts with the nonlinear model (the plant's own equations, nominal parameters,
+    the mass the z integrator has learned, the inputs the actuators gave), so that its model holds
+    at 53 deg of tilt as well as in hover.
 """
 
 from __future__ import annotations
@@ -45,15 +48,17 @@ from sitl.contract.layout import (
     YAW,
 )
 from sitl.control.estimator import (
+    N_DISTURBANCES,
     ObserverDesign,
     discrete_process_covariance,
     kalman_filter,
     paper_observer,
     sparse_update,
+    with_disturbances,
 )
 from sitl.jit import kernel
 from sitl.model.config import NoiseParams, SimConfig
-from sitl.model.dynamics import plant_row
+from sitl.model.dynamics import P_PITCH_GAIN, P_ROLL_GAIN, P_YAW_GAIN, PLANT_ROW_SIZE, plant_row
 from sitl.model.frames import paper_gain_to_ned
 from sitl.model.linear import hover_jacobian, paper_matrices, paper_matrices_ned
 
@@ -65,8 +70,8 @@ N_LIMITS = N_STATES + 3
 N_GAIN_COLUMNS = N_STATES + N_INTEGRALS
 
 # Control-law flags (int array).
-CF_FLAT, CF_ESTIMATOR, CF_DEVIATION, CF_GRAVITY_FF, CF_REF_VELOCITY, CF_INTEGRAL, CF_LIMITS = range(7)
-N_FLAGS = 7
+CF_FLAT, CF_ESTIMATOR, CF_MODEL, CF_GRAVITY_FF, CF_REF_VELOCITY, CF_INTEGRAL, CF_LIMITS, CF_CANCEL = range(8)
+N_FLAGS = 8
 CF_ESTIMATOR_ENDS = N_FLAGS  # then 4 entries: see ControllerDesign.gains
 
 
@@ -93,6 +98,9 @@ class Gains(NamedTuple):
     """The control-law flags (``CF_*``), then where each observer matrix ends in ``est_index``."""
     scalars: np.ndarray
     """Nominal mass [kg], gravity [m/s^2], control period [s], then the law's limits."""
+    model: np.ndarray
+    """The estimator's model of the plant (:func:`sitl.model.dynamics.plant_row` of the nominal vehicle), for
+    the flight filter's prediction; zeros when the estimator predicts with its linear matrices."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +122,8 @@ class ControllerDesign:
     limits: np.ndarray = field(default_factory=lambda: np.zeros(N_LIMITS))
     """Bounds of the control law: per-state error (0: none), tan(largest tilt), largest downward
     acceleration, and the speed error below which the integrators run (see :func:`integrate`)."""
+    model_row: np.ndarray = field(default_factory=lambda: np.zeros(PLANT_ROW_SIZE))
+    """The nominal plant row the flight filter predicts with (:attr:`Gains.model`)."""
 
     @property
     def stable(self) -> bool:
@@ -124,7 +134,8 @@ class ControllerDesign:
         est_index, est_value, ends = sparse_update(self.observer)
         scalars = np.concatenate([[self.nominal_mass_kg, self.gravity_m_s2, self.dt_s], self.limits])
         flags = np.concatenate([self.flags, ends])
-        return Gains(np.ascontiguousarray(self.K, dtype=float), est_index, est_value, flags, scalars)
+        return Gains(np.ascontiguousarray(self.K, dtype=float), est_index, est_value, flags, scalars,
+                     np.ascontiguousarray(self.model_row, dtype=float))
 
 
 def _sampled(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -133,39 +144,61 @@ def _sampled(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.nd
 
 
 def closed_loop_matrix(A_d: np.ndarray, B_d: np.ndarray, K: np.ndarray, observer: ObserverDesign | None,
-                       integral: bool, dt: float) -> np.ndarray:
-    """Transition matrix of sampled plant + estimator + controller.
+                       integrated: tuple[int, ...], dt: float, cancel: np.ndarray | None = None) -> np.ndarray:
+    """Transition matrix of sampled plant + estimator + controller, linearised at hover.
 
-    States are ``x``, then the estimator's prediction ``xp`` if there is an estimator, then the
-    position integrals if they are used, in the compiled loop's order: correct, control, predict,
-    integrate.
+    States are ``x``, then the estimator's prediction ``xp`` (its 12 states and any disturbances) if
+    there is an estimator, then the integrals of the ``integrated`` axes (0 = x, 1 = y, 2 = z), in the
+    compiled loop's order: correct, control, predict, integrate. ``cancel`` (4, N_DISTURBANCES) is the
+    input the law adds per unit of estimated disturbance (:func:`cancellation`).
     """
     n = N_STATES
-    Kx, Ki = K[:, :n], K[:, n:]
-    # xh = Hx x + Hp xp (the estimate the law uses), u = Ux x + Up xp + Ui zi
+    Kx, Ki = K[:, :n], K[:, n:][:, list(integrated)]
+    # The filter's corrected state xf = Fx x + Fp xp; the law uses its first 12 entries: xh = Hx x + Hp xp.
     if observer is None:
-        Hx, Hp = np.eye(n), np.zeros((n, 0))
+        n_f = 0
+        Fx, Fp = np.eye(n), np.zeros((n, 0))
     else:
-        Hx, Hp = observer.M, np.eye(n) - observer.M
-    n_int = N_INTEGRALS if integral else 0
-    Ui = -Ki[:, :n_int]
-    blocks_x = [A_d - B_d @ Kx @ Hx, -B_d @ Kx @ Hp, B_d @ Ui]
-    rows = [np.hstack(blocks_x)]
+        n_f = observer.F.shape[0]
+        Fx, Fp = observer.M, np.eye(n_f) - observer.M @ np.eye(n, n_f)
+    Hx, Hp = Fx[:n], Fp[:n]
+    # u = Ux x + Up xp + Ui zi
+    Ux, Up, Ui = -Kx @ Hx, -Kx @ Hp, -Ki
+    if cancel is not None and n_f > n:
+        Ux, Up = Ux + cancel @ Fx[n:], Up + cancel @ Fp[n:]
+    rows = [np.hstack([A_d + B_d @ Ux, B_d @ Up, B_d @ Ui])]
     if observer is not None:
         o = observer
-        rows.append(np.hstack([o.F @ Hx - o.G_u @ Kx @ Hx + o.G_y, o.F @ Hp - o.G_u @ Kx @ Hp, o.G_u @ Ui]))
-    if integral:
-        P = np.zeros((N_INTEGRALS, n))
-        P[0, 0], P[1, 2], P[2, 4] = 1.0, 1.0, 1.0
-        rows.append(np.hstack([dt * P @ Hx, dt * P @ Hp, np.eye(N_INTEGRALS)]))
+        rows.append(np.hstack([o.F @ Fx + o.G_u @ Ux + o.G_y, o.F @ Fp + o.G_u @ Up, o.G_u @ Ui]))
+    if integrated:
+        P = np.zeros((len(integrated), n))
+        for row, axis in enumerate(integrated):
+            P[row, 2 * axis] = 1.0
+        rows.append(np.hstack([dt * P @ Hx, dt * P @ Hp, np.eye(len(integrated))]))
     return np.vstack(rows)
+
+
+def cancellation(K: np.ndarray, model_row: np.ndarray, g: float) -> np.ndarray:
+    """(4, N_DISTURBANCES): the input :func:`control_law` adds per unit of each estimated disturbance, at hover.
+
+    A lateral force disturbance d moves the law's acceleration set-point by -d, i.e. its attitude
+    set-point by the tilt d / g, which the attitude gains turn into torque; an angular disturbance is
+    met by the torque that undoes it through the nominal model.
+    """
+    D = np.zeros((N_INPUTS, N_DISTURBANCES))
+    D[2, 0] = K[2, PITCH] / g  # x: pitch set-point + d_x / g (NED: x_ddot = -g theta)
+    D[1, 1] = -K[1, ROLL] / g  # y: roll set-point - d_y / g (y_ddot = g phi)
+    D[1, 3] = -1.0 / model_row[P_ROLL_GAIN]
+    D[2, 4] = -1.0 / model_row[P_PITCH_GAIN]
+    D[3, 5] = -1.0 / model_row[P_YAW_GAIN]
+    return D
 
 
 def _flags(**on: bool) -> np.ndarray:
     f = np.zeros(N_FLAGS, dtype=np.int64)
-    names = {"flat": CF_FLAT, "estimator": CF_ESTIMATOR, "deviation": CF_DEVIATION,
+    names = {"flat": CF_FLAT, "estimator": CF_ESTIMATOR, "model": CF_MODEL,
              "gravity_ff": CF_GRAVITY_FF, "ref_velocity": CF_REF_VELOCITY, "integral": CF_INTEGRAL,
-             "limits": CF_LIMITS}
+             "limits": CF_LIMITS, "cancel": CF_CANCEL}
     for name, value in on.items():
         f[names[name]] = int(value)
     return f
@@ -208,7 +241,7 @@ def design_paper(config: SimConfig) -> ControllerDesign:
     # Stability of the loop as flown: the printed model's true sampled dynamics (NED).
     true_lm = paper_matrices_ned(config.vehicle)
     A_true, B_true = _sampled(true_lm.A, true_lm.B, dt)
-    rho = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(A_true, B_true, K, observer, False, dt)))))
+    rho = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(A_true, B_true, K, observer, (), dt)))))
     if rho >= 1.0:
         notes.append(f"UNSTABLE as sampled: closed-loop spectral radius {rho:.3g}")
     flags = _flags(estimator=lqg, gravity_ff=s.gravity_feedforward,
@@ -228,7 +261,8 @@ def design_flight(config: SimConfig) -> ControllerDesign:
     s = config.controller.flight
     dt = config.timing.control_dt_s
     nominal = config.vehicle
-    lm = hover_jacobian(plant_row(nominal, config.actuators, config.noise))
+    model_row = plant_row(nominal, config.actuators, config.noise)
+    lm = hover_jacobian(model_row)
     A_d, B_d = _sampled(lm.A, lm.B, dt)
     n = N_STATES
     A_aug = np.zeros((n + N_INTEGRALS, n + N_INTEGRALS))
@@ -246,11 +280,18 @@ def design_flight(config: SimConfig) -> ControllerDesign:
     notes = [f"dlqr at {config.timing.control_hz:g} Hz on the hover Jacobian with position integrators, "
              "flat feed-forward, thrust scaled by the z integrator, actuator limits applied"]
     if lqg:
-        process = discrete_process_covariance(s.model_accel_std_m_s2, s.model_angular_accel_std_rad_s2, dt)
-        observer = kalman_filter(A_d, B_d, process, _flight_noise(config.noise))
-        notes.append("discrete Kalman filter (dlqe, current-estimate form) in deviation coordinates")
-    rho = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(A_d, B_d, K, observer, True, dt)))))
-    flags = _flags(flat=True, estimator=lqg, deviation=lqg, gravity_ff=True, ref_velocity=True,
+        process = discrete_process_covariance(s.model_accel_std_m_s2, s.model_angular_accel_std_rad_s2, dt,
+                                              (s.model_disturbance_rate_std_m_s3,
+                                               s.model_angular_disturbance_rate_std_rad_s3))
+        A_f, B_f = with_disturbances(A_d, B_d, dt)
+        observer = kalman_filter(A_f, B_f, process, _flight_noise(config.noise))
+        notes.append("Kalman filter: stationary gain (dlqe on the hover model, current-estimate form), "
+                     "prediction by the nonlinear model with the learned mass and the applied inputs")
+    cancel = lqg and s.cancel_disturbances
+    integrated = (2,) if cancel else (0, 1, 2)
+    rho = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(
+        A_d, B_d, K, observer, integrated, dt, cancellation(K, model_row, nominal.gravity_m_s2) if cancel else None)))))
+    flags = _flags(flat=True, estimator=lqg, model=lqg, cancel=cancel, gravity_ff=True, ref_velocity=True,
                    integral=True, limits=True)
     limits = np.zeros(N_LIMITS)
     limits[list(POSITION)] = s.position_error_max_m
@@ -259,7 +300,7 @@ def design_flight(config: SimConfig) -> ControllerDesign:
     limits[N_STATES + 1] = s.descent_accel_max_m_s2
     limits[N_STATES + 2] = s.integral_gate_speed_m_s
     return ControllerDesign("flight", config.controller.estimator, np.asarray(K), observer, flags,
-                            nominal.mass_kg, nominal.gravity_m_s2, dt, rho, tuple(notes), limits)
+                            nominal.mass_kg, nominal.gravity_m_s2, dt, rho, tuple(notes), limits, model_row)
 
 
 def design(config: SimConfig) -> ControllerDesign:
@@ -348,7 +389,7 @@ def _row_sum(K, r, err, zi, first, last, with_integrals):
 
 
 @kernel
-def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u):
+def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u, dh, model):
     """The control input for estimate ``xh`` and reference ``xr`` / ``uff``; writes ``u`` (4,).
 
     Linear (paper) mode: ``u = uff - K [xh - xr, zi]``.
@@ -361,8 +402,7 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u):
     50 deg of tilt it still points the thrust where the correction wants it. The z integral scales the
     thrust (it estimates the mass); x and y integrals correct like positions.
 
-    ``uff[0]`` is rescaled to the learned mass, so that the estimator predicts deviations from the
-    thrust the vehicle really needs. ``limits`` (14,): bound on each state error (0: none), then the
+    ``limits`` (14,): bound on each state error (0: none), then the
     tangent of the largest tilt and the largest downward acceleration [m/s^2] the law may ask for. ``err`` (12,)
     and ``flat`` (5,) are scratch.
     """
@@ -382,7 +422,11 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u):
     ax = g * _row_sum(K, 2, err, zi, 0, 6, True) / K[2, PITCH]
     ax += ref[R_ACC]
     ay += ref[R_ACC + 1]
-    az = min(ref[R_ACC + 2] + az, limits[N_STATES + 1])
+    az += ref[R_ACC + 2]
+    if flags[CF_CANCEL]:  # ask for the lateral acceleration the estimated force disturbances will not give
+        ax -= dh[0]
+        ay -= dh[1]
+    az = min(az, limits[N_STATES + 1])
     # Limit the tilt the correction may ask for.
     tan_max = limits[N_STATES]
     horizontal = np.sqrt(ax * ax + ay * ay)
@@ -391,27 +435,38 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u):
         ax *= allowed / horizontal
         ay *= allowed / horizontal
     flat_map(ax, ay, az, ref[R_JERK], ref[R_JERK + 1], ref[R_JERK + 2], ref[R_YAW], ref[R_YAW_RATE], g, flat)
-    mass = max(m - K[0, N_STATES + 2] * zi[2] / g, 0.25 * m)
-    # The feed-forward as the learned mass has it: the estimator predicts deviations from this.
-    uff[0] *= mass / m
+    mass = learned_mass(K, zi, m, g)
     err[ROLL] = xh[ROLL] - flat[1]
     err[PITCH] = xh[PITCH] - flat[2]
     u[0] = mass * flat[0] - _row_sum(K, 0, err, zi, 6, N_STATES, False)
     u[1] = -_row_sum(K, 1, err, zi, 6, N_STATES, False)
     u[2] = -_row_sum(K, 2, err, zi, 6, N_STATES, False)
     u[3] = -_row_sum(K, 3, err, zi, 0, N_STATES, True)
+    if flags[CF_CANCEL]:  # and torque against the estimated torque disturbances, through the nominal model
+        u[1] -= dh[3] / model[P_ROLL_GAIN]
+        u[2] -= dh[4] / model[P_PITCH_GAIN]
+        u[3] -= dh[5] / model[P_YAW_GAIN]
 
 
 @kernel
-def integrate(zi, err, limits, dt):
-    """Position integrators, run only near the reference (conditional integration, no wind-up).
+def learned_mass(K, zi, m, g):
+    """The mass the z integrator has learned [kg]: the nominal ``m`` plus what its thrust correction implies
+    (the integral's share of u1 over g), at least a quarter of ``m``. The flat law scales its thrust by it
+    and the flight filter predicts with it."""
+    return max(m - K[0, N_STATES + 2] * zi[2] / g, 0.25 * m)
+
+
+@kernel
+def integrate(zi, err, limits, dt, first):
+    """Position integrators from axis ``first`` (0 = x, 1 = y, 2 = z) on, run only near the reference
+    (conditional integration, no wind-up).
 
     Axis k integrates its position error (as clipped by the law) while that error is inside its bound
     and its velocity error is below the gate ``limits[N_STATES + 2]``: a start far from the reference,
     or a reference that jumps, is left to the proportional terms.
     """
     gate = limits[N_STATES + 2]
-    for k in range(N_INTEGRALS):
+    for k in range(first, N_INTEGRALS):
         bound = limits[2 * k]
         near = bound == 0.0 or abs(err[2 * k]) < bound
         slow = gate == 0.0 or abs(err[2 * k + 1]) < gate

@@ -110,6 +110,8 @@ class VehicleParams:
     ixx_kg_m2: float = 0.116e-3
     iyy_kg_m2: float = 0.0408e-3
     izz_kg_m2: float = 0.105e-3
+    ground_contact: bool = True
+    """The ground plane z = 0 holds the vehicle up; False: no ground at all, as in the paper's ode45 model."""
 
     @property
     def inertia_kg_m2(self) -> tuple[float, float, float]:
@@ -298,8 +300,11 @@ class FlightControllerSettings:
     roll_n: float = 0.5
     pitch_n: float = 0.5
     yaw_n: float = 0.5
-    model_accel_std_m_s2: float = 1.0
+    model_accel_std_m_s2: float = 3.0
     model_angular_accel_std_rad_s2: float = 20.0
+    model_disturbance_rate_std_m_s3: float = 0.3
+    model_angular_disturbance_rate_std_rad_s3: float = 200.0
+    cancel_disturbances: bool = True
 
 
 @dataclass(frozen=True)

@@ -27,32 +27,29 @@ from numba import prange
 from sitl.contract.layout import N_INPUTS, N_STATES, YAW, Z
 from sitl.contract.status_bits import FLAG_COMMAND_FAULT, FLAG_CRASHED, FLAG_LANDED, SATURATED
 from sitl.control.controller import (
-    CF_DEVIATION,
+    CF_CANCEL,
     CF_ESTIMATOR,
     CF_ESTIMATOR_ENDS,
     CF_INTEGRAL,
     CF_LIMITS,
-    R_ACC,
+    CF_MODEL,
     Gains,
     control_law,
     integrate,
+    learned_mass,
     reference_state,
     wrap_angle,
 )
-from sitl.control.estimator import correct, predict
+from sitl.control.estimator import N_FILTER, correct, predict
 from sitl.jit import kernel
 from sitl.model.actuators import allocate
-from sitl.model.dynamics import P_PROCESS_STD, P_SENSOR_STD, rk4_step
+from sitl.model.dynamics import P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
 from sitl.model.sensors import fill_normal
 
 # Rows of the per-vehicle scratch buffer.
-B_Y, B_NOISE, B_XH, B_ERR, B_UFF, B_DIST, B_CMD, B_DU, B_FLAT, B_PREV_XR, B_PREV_ACC, B_RK4 = range(12)
+B_Y, B_NOISE, B_ERR, B_UFF, B_DIST, B_CMD, B_FLAT, B_MODEL_DIST, B_RK4 = range(9)
 RK4_ROWS = 5
 BUFFER_ROWS = B_RK4 + RK4_ROWS
-HAS_PREVIOUS = 3
-"""Column of the ``B_PREV_ACC`` row that says the previous reference is valid (0 after arming)."""
-JUMP_THRESHOLDS = np.array([0.01, 0.1, 0.01, 0.1, 0.01, 0.1, 0.02, 0.5, 0.02, 0.5, 0.02, 0.5])
-"""A reference moving by more than this beyond its own rates in one tick has jumped (NED units)."""
 
 
 class Plant(NamedTuple):
@@ -72,13 +69,17 @@ class VehicleState(NamedTuple):
     x: np.ndarray
     """(12,) true state, NED."""
     xp: np.ndarray
-    """(12,) the estimator's prediction for the next tick."""
+    """(N_FILTER,) the estimator's prediction for the next tick: the 12 states, then the disturbances."""
+    xh: np.ndarray
+    """(N_FILTER,) scratch: the estimator's corrected state this tick."""
     zi: np.ndarray
     """(3,) position integrals."""
     tilt: np.ndarray
     """(2,) tilt angles applied last tick [rad] (the servos' rate limit starts from them)."""
     buf: np.ndarray
     """(BUFFER_ROWS, 12) scratch (:func:`new_buffer`)."""
+    model: np.ndarray
+    """(PLANT_ROW_SIZE,) scratch: the flight filter's model of the plant, at the mass learned this tick."""
 
 
 class Noise(NamedTuple):
@@ -148,7 +149,8 @@ def new_buffer() -> np.ndarray:
 def new_state(x0: np.ndarray | None = None) -> VehicleState:
     """A vehicle at ``x0`` (default: at rest at the origin) with a fresh estimator and scratch."""
     x = np.zeros(N_STATES) if x0 is None else np.array(x0, dtype=float)
-    return VehicleState(x, np.zeros(N_STATES), np.zeros(3), np.zeros(2), new_buffer())
+    return VehicleState(x, np.zeros(N_FILTER), np.zeros(N_FILTER), np.zeros(3), np.zeros(2), new_buffer(),
+                        np.zeros(PLANT_ROW_SIZE))
 
 
 def new_outputs() -> TickOutputs:
@@ -195,11 +197,12 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
     :func:`closed_loop_step`. The true state is only read (by the sensors). Returns the status bits of
     the command (command fault, saturation), or ``status`` unchanged if crashed.
     """
-    x, xp, zi, tilt, buf = state.x, state.xp, state.zi, state.tilt, state.buf
+    x, xp, xh, zi, tilt, buf = state.x, state.xp, state.xh, state.zi, state.tilt, state.buf
     xh_abs, xr, u_cmd, u_app = out.estimate, out.reference, out.u_commanded, out.u_applied
     cflags, cscal = gains.flags, gains.scalars
-    y, noise_row, xh, err = buf[B_Y], buf[B_NOISE], buf[B_XH], buf[B_ERR]
-    uff, cmd, du = buf[B_UFF], buf[B_CMD], buf[B_DU, :N_INPUTS]
+    y, noise_row, err = buf[B_Y], buf[B_NOISE], buf[B_ERR]
+    ym = noise_row  # the noise row, once used, holds the measurement as the estimator compares it
+    uff, cmd = buf[B_UFF], buf[B_CMD]
     flat = buf[B_FLAT, :5]
     m, g, dt = cscal[0], cscal[1], cscal[2]
     reference_state(ref, cflags, m, g, xr, uff, flat)
@@ -215,22 +218,20 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
     for i in range(N_STATES):
         y[i] = x[i] + noise_row[i]
 
-    deviation = cflags[CF_ESTIMATOR] and cflags[CF_DEVIATION]
-    if deviation:
-        for i in range(N_STATES):
-            y[i] -= xr[i]
-        y[YAW] = wrap_angle(y[YAW])
-        if buf[B_PREV_ACC, HAS_PREVIOUS] > 0.0:
-            shift_for_reference_jump(xp, xr, buf[B_PREV_XR], buf[B_PREV_ACC], cscal[2])
     if cflags[CF_ESTIMATOR]:
-        correct(gains.est_index, gains.est_value, cflags[CF_ESTIMATOR_ENDS:], xp, y, xh)
+        # The yaw innovation is wrapped, so that an estimate and a measurement a turn apart agree.
         for i in range(N_STATES):
-            xh_abs[i] = xh[i] + xr[i] if deviation else xh[i]
+            ym[i] = y[i]
+        ym[YAW] = xp[YAW] + wrap_angle(y[YAW] - xp[YAW])
+        correct(gains.est_index, gains.est_value, cflags[CF_ESTIMATOR_ENDS:], xp, ym, xh)
+        for i in range(N_STATES):
+            xh_abs[i] = xh[i]
     else:
         for i in range(N_STATES):
             xh_abs[i] = y[i]
 
-    control_law(gains.K, cflags, m, g, cscal[3:], ref, xh_abs, xr, uff, zi, err, flat, u_cmd)
+    control_law(gains.K, cflags, m, g, cscal[3:], ref, xh_abs, xr, uff, zi, err, flat, u_cmd, xh[N_STATES:],
+                gains.model)
     flags = 0
     for i in range(N_INPUTS):
         if not np.isfinite(u_cmd[i]):
@@ -244,48 +245,39 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
         for i in range(N_INPUTS):
             u_app[i] = u_cmd[i]
 
+    mass = learned_mass(gains.K, zi, m, g)
     if cflags[CF_INTEGRAL] and not (flags & SATURATED) and not (status & FLAG_LANDED):
-        integrate(zi, err, cscal[3:], dt)
+        # Cancelling the estimated lateral forces makes x and y offset-free: only z integrates (the mass).
+        integrate(zi, err, cscal[3:], dt, 2 if cflags[CF_CANCEL] else 0)
 
     if cflags[CF_ESTIMATOR]:
-        for i in range(N_INPUTS):
-            du[i] = u_app[i] - uff[i] if deviation else u_app[i]
-        predict(gains.est_index, gains.est_value, cflags[CF_ESTIMATOR_ENDS:], xh, du, y, xp)
-        if deviation:
-            for i in range(N_STATES):
-                buf[B_PREV_XR, i] = xr[i]
-            for axis in range(3):
-                buf[B_PREV_ACC, axis] = ref[R_ACC + axis]
-            buf[B_PREV_ACC, HAS_PREVIOUS] = 1.0
+        if cflags[CF_MODEL]:
+            predict_with_model(gains.model, mass, xh, u_app, dt, state.model, buf[B_MODEL_DIST], buf[B_RK4:], xp)
+        else:
+            predict(gains.est_index, gains.est_value, cflags[CF_ESTIMATOR_ENDS:], xh, u_app, ym, xp)
     return flags
 
 
 @kernel
-def shift_for_reference_jump(xp, xr, previous, previous_acc, dt):
-    """Re-express the predicted deviation ``xp`` about a reference that jumped since the last tick.
+def predict_with_model(nominal, mass, xh, u, dt, model, dist, work, xp):
+    """The flight filter's prediction: ``xp`` = ``xh`` carried one control period by the nonlinear model.
 
-    The filter predicts the deviation from a reference that moves on its own rates (and, for the
-    positions, its acceleration). Where the new reference differs from that by more than
-    :data:`JUMP_THRESHOLDS` (a new offboard setpoint, a mode change), the vehicle itself did not jump:
-    the difference is taken out of the deviation, so that the absolute estimate stays where it was.
+    The model is the plant's own equations and ground contact (:func:`sitl.model.dynamics.rk4_step`, one
+    RK4 step of ``dt``) with the nominal parameters ``nominal`` (a plant row) at the learned ``mass``,
+    driven by the inputs ``u`` the actuators gave and by the estimated acceleration disturbances
+    (``xh[12:]``, held: random walks). ``model`` (a plant row), ``dist`` (12,) and ``work`` are scratch.
+    A step that would diverge leaves the states where they were.
     """
-    for axis in range(3):
-        pos, vel = 2 * axis, 2 * axis + 1
-        expected_pos = previous[pos] + dt * previous[vel] + 0.5 * dt * dt * previous_acc[axis]
-        expected_vel = previous[vel] + dt * previous_acc[axis]
-        for i, expected in ((pos, expected_pos), (vel, expected_vel)):
-            jump = xr[i] - expected
-            if abs(jump) > JUMP_THRESHOLDS[i]:
-                xp[i] -= jump
-        angle, rate = 6 + 2 * axis, 7 + 2 * axis
-        jump = xr[angle] - (previous[angle] + dt * previous[rate])
-        if angle == YAW:
-            jump = wrap_angle(jump)
-        if abs(jump) > JUMP_THRESHOLDS[angle]:
-            xp[angle] -= jump
-        jump = xr[rate] - previous[rate]
-        if abs(jump) > JUMP_THRESHOLDS[rate]:
-            xp[rate] -= jump
+    for i in range(nominal.shape[0]):
+        model[i] = nominal[i]
+    model[P_INV_MASS] = 1.0 / mass
+    for i in range(N_STATES):
+        dist[i] = 0.0
+    for k in range(xh.shape[0] - N_STATES):
+        dist[2 * k + 1] = xh[N_STATES + k]
+    for i in range(xh.shape[0]):
+        xp[i] = xh[i]
+    rk4_step(xp[:N_STATES], u, dist, model, dt, work)
 
 
 @kernel(parallel=True)
@@ -307,14 +299,15 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, record, totals):
     sq_all, sq_steady, final_x = totals.sq_all, totals.sq_steady, totals.final_x
     final_status, saturated_ticks, crash_tick = totals.final_status, totals.saturated_ticks, totals.crash_tick
     K, est_index, est_value, cflags, cscal = gains.K, gains.est_index, gains.est_value, gains.flags, gains.scalars
+    model = gains.model
     for v in prange(n_vehicles):
         # Private copies of what every vehicle reads: views of shared arrays update their reference
         # counts atomically on every tick, and threads contending for them halve the throughput.
         plant = Plant(plants[v].copy(), substeps, dt_phys)
         my_refs = refs.copy()
-        my_gains = Gains(K.copy(), est_index.copy(), est_value.copy(), cflags.copy(), cscal.copy())
-        state = VehicleState(x0[v].copy(), np.zeros(N_STATES), np.zeros(3), np.zeros(2),
-                             np.zeros((BUFFER_ROWS, N_STATES)))
+        my_gains = Gains(K.copy(), est_index.copy(), est_value.copy(), cflags.copy(), cscal.copy(), model.copy())
+        state = VehicleState(x0[v].copy(), np.zeros(N_FILTER), np.zeros(N_FILTER), np.zeros(3), np.zeros(2),
+                             np.zeros((BUFFER_ROWS, N_STATES)), np.zeros(PLANT_ROW_SIZE))
         out = TickOutputs(np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS))
         noise = Noise(rng, v)
         x = state.x
