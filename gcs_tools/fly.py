@@ -34,7 +34,7 @@ from sitl.contract import offboard
 from sitl.contract.layout import R_ACC, R_POS, R_VEL
 from sitl.contract.mission_items import item_target
 from sitl.contract.modes import LandedState, Mode
-from sitl.control.trajectories import WaypointPath
+from sitl.control.trajectories import Approach
 
 from .flightlog import flight_record_path
 from .link import GcsLink
@@ -44,8 +44,6 @@ from .tlog import TlogWriter
 
 SCORED_STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "POSITION_TARGET_LOCAL_NED", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS")
 OPTIONAL_STREAMS = {"ODOMETRY", "ACTUATOR_OUTPUT_STATUS"}  # a real PX4 may not stream these on request
-SETTLE_S = 1.5
-HOLD_END_S = 1.5
 TICK_LEAD_S = 0.004
 CLOCK_TOLERANCE_S = 1e-6
 PACE_PERIOD_S = 0.1
@@ -209,21 +207,20 @@ class Flight:
         self.say(f"taking off to {-start.position_m[2]:.2f} m")
         s.wait_until(lambda st: st.landed_state == LandedState.IN_AIR and st.mode == "HOLD", "the takeoff",
                      self.settings.timeout_s)
-        here = s.state.position_ned_m
-        leg = WaypointPath([here, start.position_m], speed_m_s=1.0, accel_m_s2=1.0)
+        approach = Approach(s.state.position_ned_m, start.position_m, plan.duration_s, plan.settle_s, start.yaw_rad)
 
         def setpoint(t: float) -> Setpoint:
-            if t < leg.end_time_s + SETTLE_S:
-                ref = leg.sample_one(t)
+            t_plan = approach.plan_time(t)
+            if t_plan is None:
+                ref = approach.leg.sample_one(t)
                 return Setpoint(tuple(ref[R_POS:R_POS + 3]), tuple(ref[R_VEL:R_VEL + 3]),
                                 tuple(ref[R_ACC:R_ACC + 3]), start.yaw_rad)
-            t_plan = t - leg.end_time_s - SETTLE_S
-            if t_plan <= plan.duration_s:
+            if t <= approach.plan_end_s:
                 return plan.setpoint(t_plan)
             end = plan.setpoint(plan.duration_s)
             return Setpoint(end.position_m, None, None, end.yaw_rad)
 
-        total = leg.end_time_s + SETTLE_S + plan.duration_s + HOLD_END_S
+        total = approach.end_s
         # Paced, a setpoint acts at exactly the tick it is stamped for: sampled for that tick, no lead.
         stream = SetpointStream(self, setpoint, s.state.time_boot_s, 0.0 if s.pacer else TICK_LEAD_S)
         s.background = stream.service  # setpoints keep flowing in every wait, the mode change's included
@@ -231,10 +228,10 @@ class Flight:
             stream.service()
             self._stream(stream, min(0.3, total), switch=False)
             s.set_mode(Mode.OFFBOARD)
-            self.say(f"offboard: {plan.name}, {plan.duration_s:g} s after a {leg.end_time_s:.1f} s leg to its start")
-            plan_start = stream.t0 + leg.end_time_s + SETTLE_S
-            self._window = (plan_start, plan_start + plan.duration_s)
-            self._steady_from = plan_start + plan.settle_s
+            self.say(f"offboard: {plan.name}, {plan.duration_s:g} s after a {approach.leg.end_time_s:.1f} s leg "
+                     "to its start")
+            self._window = (stream.t0 + approach.plan_start_s, stream.t0 + approach.plan_end_s)
+            self._steady_from = stream.t0 + approach.steady_from_s
             self._stream(stream, total, switch=True)
         finally:
             s.background = None

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL
-from sitl.control.trajectories import AltitudeStep, Circle, FigureEight, Hover, WaypointPath
+from sitl.control.trajectories import Approach, Approached, AltitudeStep, Circle, FigureEight, Hover, WaypointPath
 
 
 def test_paper_circle_and_figure8_equations():
@@ -65,3 +65,26 @@ def test_sample_one_equals_sample():
     batch = path.sample(t)
     for i, ti in enumerate(t):
         assert np.allclose(path.sample_one(float(ti)), batch[i], atol=1e-12, rtol=0)
+
+
+def test_an_approached_plan_is_lead_in_then_leg_then_settle_then_plan_then_hold():
+    """The offline flight rows fly what bicopter-gcs fly flies: one Approach rule for both."""
+    circle = Circle()
+    climb = WaypointPath([[0, 0, 0], [0, 0, -2]], speed_m_s=1.0, accel_m_s2=2.0)
+    flight = Approached(circle, 10.0, [0, 0, -2], lead_in=climb, start_time_s=climb.end_time_s)
+    a = flight.approach
+    start = circle.sample(np.zeros(1))[0]
+    assert np.allclose(a.leg.points, [[0, 0, -2], start[:3]])
+    assert a.plan_start_s == pytest.approx(a.leg.end_time_s + Approach.SETTLE_S)
+    assert flight.window_s == pytest.approx((climb.end_time_s + a.plan_start_s, climb.end_time_s + a.plan_end_s))
+    assert flight.steady_from_s == pytest.approx(flight.window_s[0] + circle.period_s)
+    t = np.array([0.5 * climb.end_time_s, climb.end_time_s + 0.5 * a.leg.end_time_s,
+                  flight.window_s[0] - 0.1, flight.window_s[0] + 0.7, flight.window_s[1] + 1.0])
+    out = flight.sample(t)
+    assert np.allclose(out[0], climb.sample(t[:1])[0])
+    assert np.allclose(out[1], a.leg.sample(t[1:2] - climb.end_time_s)[0])
+    assert np.allclose(out[2, :3], start[:3]) and np.allclose(out[2, 3:12], 0.0)  # settling on the start
+    assert np.allclose(out[3], circle.sample(np.array([0.7]))[0])
+    end = circle.sample(np.array([10.0]))[0]
+    assert np.allclose(out[4, :3], end[:3]) and np.allclose(out[4, 3:12], 0.0)  # holding the plan's end
+    assert a.plan_time(a.plan_start_s - 1e-9) is None and a.plan_time(a.plan_end_s + 5.0) == pytest.approx(10.0)

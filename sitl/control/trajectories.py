@@ -293,4 +293,79 @@ class Orbit:
         return np.array([self.sample_one(v) for v in t]).reshape(len(t), REF_SIZE)
 
 
+class Approach:
+    """How a plan is flown from where the vehicle is: the one rule shared by ``bicopter-gcs fly`` (over MAVLink)
+    and the offline flight rows of ``bicopter-paper``, so that both score the same window of the same flight.
+
+    A minimum-jerk leg from ``from_ned_m`` to the plan's first point (:data:`SPEED_M_S`,
+    :data:`ACCEL_M_S2`), a settle of :data:`SETTLE_S` there, the plan for ``duration_s``, then a hold
+    at its end for :data:`HOLD_END_S`. Times are seconds from the start of the leg. The tracking window
+    is the plan; its steady part starts ``settle_s`` (one period) into it.
+    """
+
+    SPEED_M_S = 1.0
+    ACCEL_M_S2 = 1.0
+    SETTLE_S = 1.5
+    HOLD_END_S = 1.5
+
+    def __init__(self, from_ned_m, start_ned_m, duration_s: float, settle_s: float, yaw_rad: float = 0.0) -> None:
+        self.leg = WaypointPath([from_ned_m, start_ned_m], speed_m_s=self.SPEED_M_S, accel_m_s2=self.ACCEL_M_S2,
+                                yaw_rad=yaw_rad)
+        self.duration_s = float(duration_s)
+        self.plan_start_s = self.leg.end_time_s + self.SETTLE_S
+        """Start of the plan (and of the tracking window)."""
+        self.steady_from_s = self.plan_start_s + settle_s
+        """Start of the steady-state window."""
+        self.plan_end_s = self.plan_start_s + self.duration_s
+        self.end_s = self.plan_end_s + self.HOLD_END_S
+        """End of the hold: the whole flight."""
+
+    def plan_time(self, t_s: float) -> float | None:
+        """Time into the plan at ``t_s`` (capped at its duration), or None while on the leg or settling."""
+        if t_s < self.plan_start_s:
+            return None
+        return min(t_s - self.plan_start_s, self.duration_s)
+
+
+class Approached:
+    """A trajectory flown the way :class:`Approach` says, as one trajectory (for offline runs).
+
+    ``lead_in`` (a trajectory, e.g. the take-off climb) is flown for its first ``start_time_s`` seconds,
+    then the approach begins from ``from_ned_m``. The hold at the end keeps the plan's last position and
+    yaw with no velocity or acceleration, as the ground station's last setpoint does.
+    """
+
+    period_s = 0.0
+
+    def __init__(self, trajectory, duration_s: float, from_ned_m, lead_in=None, start_time_s: float = 0.0) -> None:
+        self.trajectory = trajectory
+        first = trajectory.sample(np.zeros(1))[0]
+        self.approach = Approach(from_ned_m, first[R_POS:R_POS + 3], duration_s,
+                                 min(trajectory.period_s, duration_s / 2), float(first[R_YAW]))
+        self.lead_in = lead_in
+        self.start_time_s = float(start_time_s)
+        a = self.approach
+        self.steady_from_s = self.start_time_s + a.steady_from_s
+        """Start of the steady-state window [s]."""
+        self.window_s = (self.start_time_s + a.plan_start_s, self.start_time_s + a.plan_end_s)
+        """The plan's span [s]: the tracking window."""
+        self.end_s = self.start_time_s + a.end_s
+        """End of the flight [s]."""
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float).reshape(-1)
+        a = self.approach
+        local = t - self.start_time_s
+        out = a.leg.sample(np.maximum(local, 0.0))
+        if self.lead_in is not None and np.any(local < 0.0):
+            out[local < 0.0] = self.lead_in.sample(t[local < 0.0])
+        on_plan = local >= a.plan_start_s
+        if np.any(on_plan):
+            out[on_plan] = self.trajectory.sample(np.minimum(local[on_plan] - a.plan_start_s, a.duration_s))
+        holding = local > a.plan_end_s
+        out[holding, R_VEL:R_YAW] = 0.0
+        out[holding, R_YAW + 1] = 0.0
+        return out
+
+
 TRAJECTORIES = {"hover": Hover, "step": AltitudeStep, "circle": Circle, "figure8": FigureEight}
