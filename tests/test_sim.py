@@ -1,11 +1,16 @@
+import control
 import numpy as np
 import pytest
 
 from sitl.contract.status_bits import SATURATED
+from sitl.control import controller
 from sitl.control.controller import design
 from sitl.control.trajectories import AltitudeStep, Circle, FigureEight, Hover
 from sitl.model.config import Payload, load_config
+from sitl.model.dynamics import plant_row
+from sitl.model.linear import hover_jacobian
 from sitl.sim import offline as sim
+from sitl.tools import paper
 
 
 def test_same_seed_gives_identical_arrays(payload_config):
@@ -51,12 +56,12 @@ def test_flight_mode_tracks_the_figure8_with_payload_and_noise(payload_config, s
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_flight_mode_tracks_the_circle_with_payload_and_noise(payload_config, seed):
-    result = sim.run(payload_config, Circle(), 20.0, seed=seed)
+def test_flight_mode_recovers_on_the_circle_from_rest_at_the_origin(payload_config, seed):
+    # The paper's start: at rest on the ground, 2.4 m from a reference already moving at 4 m/s. The
+    # start-up takes some 6 s (the LQG's disturbance estimates settle with it); after it the circle is tight.
+    result = sim.run(payload_config, Circle(), 20.0, seed=seed, steady_from_s=8.0)
     assert not result.crashed
-    assert result.steady_from_s == pytest.approx(2.0)
-    assert np.all(result.steady_rmse_m <= 0.05), result.steady_rmse_m
-    # Start at rest at the origin, as the paper does: the whole-run figure carries the start-up.
+    assert np.all(result.steady_rmse_m <= 0.02), result.steady_rmse_m
     assert np.all(result.truth[0] == 0.0)
     assert np.all(result.rmse_m > result.steady_rmse_m)
 
@@ -67,13 +72,42 @@ def test_flight_mode_tracks_with_or_without_payload_and_filter(payload, estimato
     config = load_config(overrides={"payload": {"attached": payload}, "controller": {"estimator": estimator}})
     eight = sim.run(config, FigureEight(), 16.0, seed=3)
     assert np.all(eight.steady_rmse_m <= 0.02), eight.steady_rmse_m
-    if estimator == "kalman":
-        circle = sim.run(config, Circle(), 12.0, seed=3)
-        assert np.all(circle.steady_rmse_m <= 0.05), circle.steady_rmse_m
-    else:
-        # Raw measurements in the loop: the start-up settles more slowly, then tracking is as tight.
-        circle = sim.run(config, Circle(), 12.0, seed=3, steady_from_s=8.0)
-        assert np.all(circle.steady_rmse_m <= 0.03), circle.steady_rmse_m
+    circle = sim.run(config, Circle(), 12.0, seed=3, steady_from_s=8.0)
+    assert np.all(circle.steady_rmse_m <= 0.03), circle.steady_rmse_m
+
+
+def test_flight_lqg_estimate_holds_at_53_degrees_of_tilt(payload_config):
+    """On the paper's circle (1.3 g of lateral acceleration) with the unknown payload, the filter's model
+    (nonlinear, with its disturbance estimates) still holds: its position estimate is several times closer
+    to the truth than the measurement, and unbiased."""
+    flight = paper.flight_reference("circle", 10.0)
+    result = sim.run(payload_config, flight, flight.window_s[1], steady_from_s=flight.steady_from_s)
+    k = result.t_s >= flight.steady_from_s
+    error = result.estimate[k][:, [0, 2, 4]] - result.truth[k][:, [0, 2, 4]]
+    assert np.all(np.sqrt(np.mean(error**2, axis=0)) < 0.25 * payload_config.noise.position_std_m)
+    assert np.all(np.abs(np.mean(error, axis=0)) < 0.05 * payload_config.noise.position_std_m)
+
+
+def test_flight_lqg_is_offset_free_against_a_steady_lateral_force_without_lateral_integrators():
+    """Linearised at hover: a constant force along x or y leaves no position offset, because the filter
+    estimates it and the law cancels it (the LQG integrates z only); the LQG without cancellation,
+    with its x and y integrators switched off, keeps an offset: the cancellation is what removes it."""
+    for cancel, offset_free in ((True, True), (False, False)):
+        config = load_config(overrides={"controller": {"flight": {"cancel_disturbances": cancel}}})
+        d = design(config)
+        dt = config.timing.control_dt_s
+        lm = hover_jacobian(plant_row(config.vehicle, config.actuators, config.noise))
+        sysd = control.c2d(control.ss(lm.A, lm.B, np.eye(12), 0), dt)
+        A_d, B_d = np.asarray(sysd.A), np.asarray(sysd.B)
+        cancellation = controller.cancellation(d.K, d.model_row, config.vehicle.gravity_m_s2) if cancel else None
+        A = controller.closed_loop_matrix(A_d, B_d, d.K, d.observer, (2,), dt, cancellation)
+        assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0
+        for axis in (0, 1):
+            force = np.zeros(A.shape[0])
+            force[2 * axis + 1] = dt * 0.5  # 0.5 m/s^2 on the true vehicle's velocity
+            force[2 * axis] = 0.5 * dt * dt * 0.5
+            steady = np.linalg.solve(np.eye(A.shape[0]) - A, force)
+            assert (abs(steady[2 * axis]) < 1e-6) == offset_free, (cancel, axis, steady[2 * axis])
 
 
 def test_flight_lqg_estimate_is_better_than_the_raw_measurement(payload_config):
