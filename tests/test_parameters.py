@@ -51,6 +51,21 @@ def test_weights_redesign_the_gains_live(table):
     assert vehicle.controller.stable and vehicle.config.controller.flight.position_m == 0.1
 
 
+def test_the_flight_filters_disturbance_settings_redesign_it_live(table):
+    from sitl.control.controller import CF_CANCEL
+
+    vehicle = table.autopilot.vehicle
+    assert vehicle.controller.flags[CF_CANCEL] == 1 and table.value("BIC_KF_CANCEL") == 1
+    table.set("BIC_KF_CANCEL", 0, True)
+    assert vehicle.controller.flags[CF_CANCEL] == 0 and vehicle.controller.stable
+    m_before = vehicle.controller.observer.M.copy()
+    table.set("BIC_KF_TDIST", 50.0)
+    assert vehicle.config.controller.flight.model_angular_disturbance_rate_std_rad_s3 == 50.0
+    assert not np.allclose(vehicle.controller.observer.M, m_before)
+    table.set("BIC_KF_DIST", 1.0)
+    assert vehicle.config.controller.flight.model_disturbance_rate_std_m_s3 == 1.0
+
+
 def test_switching_to_lqr_and_back(table):
     table.set("BIC_LQG", 0, True)
     assert table.autopilot.vehicle.controller.observer is None
