@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL
-from sitl.control.trajectories import Approach, Approached, AltitudeStep, Circle, FigureEight, Hover, WaypointPath
+from sitl.control.trajectories import AltitudeStep, Approach, Approached, Circle, FigureEight, Hover, WaypointPath
 
 
 def test_paper_circle_and_figure8_equations():
