@@ -22,7 +22,9 @@
     rotors and servos can do. LQG puts the Kalman filter of :mod:`sitl.control.estimator` in front of
     the same law: it predicts with the nonlinear model (the plant's own equations, nominal parameters,
     the mass the z integrator has learned, the inputs the actuators gave), so that its model holds
-    at 53 deg of tilt as well as in hover.
+    at 53 deg of tilt as well as in hover, and it estimates the forces and torques the model does not
+    know; the law cancels the lateral and angular ones (``cancel_disturbances``), so the LQG
+    integrates z only.
 """
 
 from __future__ import annotations
@@ -402,6 +404,9 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u, dh, 
     50 deg of tilt it still points the thrust where the correction wants it. The z integral scales the
     thrust (it estimates the mass); x and y integrals correct like positions.
 
+    With ``CF_CANCEL`` the law also asks for the lateral acceleration and the torque that the filter's
+    disturbance estimates ``dh`` (forces along x, y, z, torques about roll, pitch, yaw, as accelerations)
+    will not give, the torque through the nominal plant row ``model``; otherwise both are unused.
     ``limits`` (14,): bound on each state error (0: none), then the
     tangent of the largest tilt and the largest downward acceleration [m/s^2] the law may ask for. ``err`` (12,)
     and ``flat`` (5,) are scratch.

@@ -264,8 +264,9 @@ def predict_with_model(nominal, mass, xh, u, dt, model, dist, work, xp):
 
     The model is the plant's own equations and ground contact (:func:`sitl.model.dynamics.rk4_step`, one
     RK4 step of ``dt``) with the nominal parameters ``nominal`` (a plant row) at the learned ``mass``,
-    driven by the inputs ``u`` the actuators gave and by the estimated acceleration disturbances
-    (``xh[12:]``, held: random walks). ``model`` (a plant row), ``dist`` (12,) and ``work`` are scratch.
+    driven by the inputs ``u`` the actuators gave and by the estimated disturbances (``xh[12:]``: forces
+    and torques as accelerations and angular accelerations, held over the period: random walks).
+    ``model`` (a plant row), ``dist`` (12,) and ``work`` are scratch.
     A step that would diverge leaves the states where they were.
     """
     for i in range(nominal.shape[0]):
