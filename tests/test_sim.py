@@ -188,3 +188,14 @@ def test_every_output_of_the_batch_kernel_is_written(default_config):
     for name in ("truth", "estimate", "u_commanded", "u_applied", "rmse_m", "steady_rmse_m"):
         assert np.any(getattr(short, name) != 0), name
     assert np.all(np.isnan(short.crash_time_s)) and np.any(short.reference[-1] != 0)
+
+
+def test_the_tracking_window_rmse_and_largest_deviation_match_the_recorded_series(payload_config):
+    batch = sim.run_batch(payload_config, Circle(), 4.0, n=2, record_every=1, window_from_s=1.5)
+    assert batch.window_from_s == pytest.approx(1.5)
+    inside = batch.t_s >= batch.window_from_s - 1e-12
+    for v in range(2):
+        error = batch.truth[v][inside][:, [0, 2, 4]] - batch.reference[inside][:, [0, 2, 4]]
+        assert np.allclose(batch.window_rmse_m[v], np.sqrt(np.mean(error**2, axis=0)), rtol=1e-12)
+        assert batch.max_deviation_m[v] == pytest.approx(np.max(np.linalg.norm(error, axis=1)), rel=1e-12)
+    assert np.all(batch.window_rmse_m < batch.rmse_m)  # the start-up is outside the window

@@ -70,6 +70,11 @@ class BatchResult:
     rmse_m: np.ndarray
     steady_rmse_m: np.ndarray
     steady_from_s: float
+    window_rmse_m: np.ndarray
+    """(N, 3) position RMSE from ``window_from_s`` on."""
+    window_from_s: float
+    max_deviation_m: np.ndarray
+    """(N,) largest 3D position error from ``window_from_s`` on."""
     final_state: np.ndarray
     crashed: np.ndarray
     crash_time_s: np.ndarray
@@ -98,7 +103,8 @@ def _broadcast(values, n: int, name: str) -> list:
 def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = None, *,
               seeds: Sequence[int] | None = None, payloads: Sequence[Payload | None] | None = None,
               initial_states: np.ndarray | None = None, record_every: int = 1,
-              steady_from_s: float | None = None, controller: ControllerDesign | None = None) -> BatchResult:
+              steady_from_s: float | None = None, controller: ControllerDesign | None = None,
+              window_from_s: float = 0.0) -> BatchResult:
     """Fly ``n`` vehicles along ``trajectory`` for ``duration_s`` seconds.
 
     Parameters
@@ -122,6 +128,9 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
         Start of the steady-state window (default: one period of the trajectory).
     controller : ControllerDesign, optional
         A precomputed design for ``config`` (default: designed here).
+    window_from_s : float
+        Start of the tracking window (a flight's plan, after its take-off and approach): its RMSE and
+        largest deviation are kept too.
     """
     if not np.isfinite(duration_s) or duration_s <= 0:
         raise ValueError(f"duration_s must be a positive number, got {duration_s!r}")
@@ -153,12 +162,16 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     period = getattr(trajectory, "period_s", 0.0) or 0.0
     steady_from = period if steady_from_s is None else steady_from_s
     steady_tick = min(n_ticks - 1, max(0, round(steady_from / dt)))
+    if not np.isfinite(window_from_s):
+        raise ValueError(f"window_from_s must be finite, got {window_from_s!r}")
+    window_tick = min(n_ticks - 1, max(0, round(window_from_s / dt)))
     n_rec = 0 if record_every == 0 else -(-n_ticks // record_every)
     record = Recording(record_every, np.zeros((n, n_rec, N_STATES)), np.zeros((n, n_rec, N_STATES)),
                        np.zeros((n_rec, N_STATES)), np.zeros((n, n_rec, N_INPUTS)), np.zeros((n, n_rec, N_INPUTS)),
                        np.zeros((n, n_rec), dtype=np.int64))
-    totals = BatchTotals(steady_tick, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, N_STATES)),
-                         np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64))
+    totals = BatchTotals(steady_tick, window_tick, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n),
+                         np.zeros((n, N_STATES)), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                         np.zeros(n, dtype=np.int64))
     run_kernel(plants, config.timing.substeps, config.timing.physics_dt_s, ctrl.gains(), refs, x0,
                rng_states(seed_list), record, totals)
     crashed = (totals.final_status & FLAG_CRASHED) != 0
@@ -167,7 +180,9 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
         truth=record.x, estimate=record.estimate, reference=record.reference, u_commanded=record.u_commanded,
         u_applied=record.u_applied, flags=record.flags,
         rmse_m=np.sqrt(totals.sq_all / n_ticks), steady_rmse_m=np.sqrt(totals.sq_steady / (n_ticks - steady_tick)),
-        steady_from_s=steady_tick * dt, final_state=totals.final_x, crashed=crashed,
+        steady_from_s=steady_tick * dt, window_rmse_m=np.sqrt(totals.sq_window / (n_ticks - window_tick)),
+        window_from_s=window_tick * dt, max_deviation_m=totals.max_deviation, final_state=totals.final_x,
+        crashed=crashed,
         crash_time_s=np.where(totals.crash_tick >= 0, totals.crash_tick * dt, np.nan),
         saturated_fraction=totals.saturated_ticks / n_ticks, design=ctrl,
     )

@@ -127,10 +127,16 @@ class BatchTotals(NamedTuple):
 
     steady_from: int
     """First tick of the steady-state window."""
+    window_from: int
+    """First tick of the tracking window (a flight's plan, after its take-off and approach)."""
     sq_all: np.ndarray
     """(N, 3) sums of squared position errors (truth minus reference) over all ticks."""
     sq_steady: np.ndarray
     """(N, 3) the same from ``steady_from`` on."""
+    sq_window: np.ndarray
+    """(N, 3) the same from ``window_from`` on."""
+    max_deviation: np.ndarray
+    """(N,) largest position error (3D) from ``window_from`` on [m]."""
     final_x: np.ndarray
     """(N, 12)"""
     final_status: np.ndarray
@@ -294,10 +300,11 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, record, totals):
     # array reached through a tuple argument lands in a copy, and so does one into an array taken out
     # by unpacking the whole tuple (``a, b = t``); ``t.a`` outside the loop is sound
     # (test_every_output_of_the_batch_kernel_is_written).
-    every, steady_from = record.every, totals.steady_from
+    every, steady_from, window_from = record.every, totals.steady_from, totals.window_from
     rec_x, rec_xh, rec_xr = record.x, record.estimate, record.reference
     rec_uc, rec_ua, rec_flags = record.u_commanded, record.u_applied, record.flags
     sq_all, sq_steady, final_x = totals.sq_all, totals.sq_steady, totals.final_x
+    sq_window, max_deviation = totals.sq_window, totals.max_deviation
     final_status, saturated_ticks, crash_tick = totals.final_status, totals.saturated_ticks, totals.crash_tick
     K, est_index, est_value, cflags, cscal = gains.K, gains.est_index, gains.est_value, gains.flags, gains.scalars
     model = gains.model
@@ -315,13 +322,20 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, record, totals):
         status = FLAG_LANDED if x[Z] >= 0.0 else 0
         crash_tick[v] = -1
         saturated_ticks[v] = 0
+        max_deviation[v] = 0.0
         for k in range(n_ticks):
             ref = my_refs[k]
+            deviation = 0.0
             for a in range(3):
                 e = x[2 * a] - ref[a]
                 sq_all[v, a] += e * e
                 if k >= steady_from:
                     sq_steady[v, a] += e * e
+                if k >= window_from:
+                    sq_window[v, a] += e * e
+                deviation += e * e
+            if k >= window_from and deviation > max_deviation[v] * max_deviation[v]:
+                max_deviation[v] = np.sqrt(deviation)
             if every > 0 and k % every == 0:
                 rec_x[v, k // every] = x
             status = closed_loop_step(plant, my_gains, ref, state, noise, status, out)
