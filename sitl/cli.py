@@ -1,4 +1,4 @@
-"""Console entry points: `bicopter-paper`, `bicopter-bench`, `bicopter-sitl` and `bicopter-fuzz`."""
+"""Console entry points: `bicopter-paper`, `bicopter-bench`, `bicopter-sitl`, `bicopter-fuzz` and `bicopter-sweep`."""
 
 from __future__ import annotations
 
@@ -312,3 +312,62 @@ def _structured_fuzz(states: tuple[str, ...], args, progress) -> int:
     for line in (report.faults + report.illegitimate_changes + report.unanswered)[:20]:
         print(f"  {line[:300]}")
     return 0 if report.ok else 1
+
+
+def _positive_int(text: str) -> int:
+    value = whole_number(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def sweep_main(argv: list[str] | None = None) -> int:
+    """Fly a Monte Carlo / design sweep on Dask."""
+    parser = argparse.ArgumentParser(
+        prog="bicopter-sweep",
+        description="Fly every combination of a spec's axes (payload, sensor noise, flight-mode tolerances, "
+                    "controller) times its seeds with the batch kernel, on Dask: an embedded LocalCluster by "
+                    "default, or an existing cluster. Writes runs.parquet (one row per vehicle-run), "
+                    "summary.json and a table of quantiles per grid point; an interrupted sweep keeps what it "
+                    "finished and --resume completes the rest.")
+    parser.add_argument("spec", type=Path, help="the sweep's TOML file (see sitl/tools/sweep_example.toml)")
+    parser.add_argument("--out", type=Path, default=Path("sweep-output"), help="output folder (default: %(default)s)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="a Dask scheduler (tcp://HOST:8786) to run on, or 'synchronous' for Dask's "
+                             "synchronous scheduler in this process (default: an embedded LocalCluster)")
+    parser.add_argument("--workers", type=_positive_int,
+                        help="LocalCluster worker processes, one thread each (default: one per core)")
+    parser.add_argument("--resume", action="store_true", help="finish the sweep already in --out")
+    parser.add_argument("--force", action="store_true", help="run a grid larger than the limit")
+    parser.add_argument("--csv", action="store_true", help="write runs.csv beside runs.parquet")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    args = parser.parse_args(argv)
+    if args.workers is not None and args.scheduler is not None:
+        parser.error("--workers sizes the embedded LocalCluster; it cannot be given with --scheduler")
+
+    from sitl.contract.tables import text_table
+    from sitl.tools.sweep import SweepError, run_sweep, summary_table
+    from sitl.tools.sweep_spec import SpecError, load_spec
+
+    try:
+        spec = load_spec(args.spec, force=args.force)
+    except SpecError as exc:
+        print(f"bicopter-sweep: {exc}", file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    try:
+        summary = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                            csv=args.csv, say=progress_printer())
+    except SweepError as exc:
+        print(f"bicopter-sweep: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"bicopter-sweep: cannot write to {args.out}: {exc}", file=sys.stderr)
+        return 1
+    headers, rows = summary_table(spec, summary)
+    print(text_table(headers, rows))
+    if len(summary["points"]) > len(rows):
+        print(f"... {len(summary['points']) - len(rows)} more grid points in {args.out / 'summary.json'}")
+    print(f"\n{summary['runs']} vehicle-runs in {time.perf_counter() - start:.1f} s; runs.parquet and summary.json "
+          f"in {args.out}/")
+    return 0

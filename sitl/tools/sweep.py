@@ -1,0 +1,311 @@
+"""`bicopter-sweep`: Monte Carlo and design sweeps of the closed loop, on Dask.
+
+The work is split into **chunks**, each one call of the batch kernel (:func:`sitl.sim.offline.run_batch`)
+for up to ``chunk_vehicles`` vehicles that share a controller design: the grid points that differ
+only in payload, and their seeds. A chunk is a pure function of its arguments, and its seeds derive
+from the spec (grid point i, seed k: ``seed + i * seeds + k``), never from the worker, so the rows are
+the same whatever runs them: Dask's synchronous scheduler in this process, an embedded
+``LocalCluster`` (one worker process per core, one thread each, the default) or an existing cluster
+(``--scheduler tcp://HOST:8786``).
+
+Each finished chunk is written at once (``OUT/chunks/NNNNNN.parquet``, atomically), so an interrupted
+sweep keeps what it finished and ``--resume`` flies only the rest; at the end the chunks are joined
+into ``runs.parquet`` (one row per vehicle-run, in grid order), ``summary.json`` (quantiles per grid
+point) and a table on the terminal.
+
+Every vehicle flies what the ground station flies over MAVLink (:func:`sitl.tools.paper.flight_reference`:
+take-off, the approach leg, the plan) for the circle and the figure-8, or a 2 m altitude step from the
+ground; the window is the plan's, its steady part starts one period in (half the run for the step).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from sitl.control.trajectories import AltitudeStep
+from sitl.model.config import SimConfig
+from sitl.tools.sweep_spec import NOISE_AXES, TOLERANCE_AXES, SweepSpec
+
+RUN_COLUMNS = ("point", "seed_index", "seed", "rmse_x_m", "rmse_y_m", "rmse_z_m", "rmse_3d_m", "steady_rmse_x_m",
+               "steady_rmse_y_m", "steady_rmse_z_m", "steady_rmse_3d_m", "max_deviation_m", "saturated_fraction",
+               "crashed", "crash_time_s")
+"""What every row carries besides the axes' values (which come first, in the spec's order)."""
+QUANTILES = (0.05, 0.5, 0.95)
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One task: a controller design (the values of every axis but the payload) and its vehicles."""
+
+    index: int
+    design: dict
+    vehicles: tuple[tuple[int, int, float], ...]
+    """(grid point, seed index, payload kg) of each vehicle."""
+
+
+def chunks(spec: SweepSpec) -> list[Chunk]:
+    """The sweep's tasks, in a fixed order."""
+    groups: dict[tuple, list[tuple[int, int, float]]] = {}
+    designs: dict[tuple, dict] = {}
+    for i, point in enumerate(spec.points):
+        design = {k: v for k, v in point.items() if k != "payload_kg"}
+        key = tuple(design.items())
+        designs[key] = design
+        payload = point.get("payload_kg", _base_payload_kg(spec.base))
+        groups.setdefault(key, []).extend((i, k, payload) for k in range(spec.seeds))
+    out = []
+    for key, vehicles in groups.items():
+        for start in range(0, len(vehicles), spec.chunk_vehicles):
+            out.append(Chunk(len(out), designs[key], tuple(vehicles[start:start + spec.chunk_vehicles])))
+    return out
+
+
+def _base_payload_kg(base: SimConfig) -> float:
+    return base.payload.mass_kg if base.payload.attached else 0.0
+
+
+def chunk_config(base: SimConfig, design: dict) -> SimConfig:
+    """The base configuration with a chunk's controller, tolerances and sensor noise."""
+    config = base
+    if "controller" in design:
+        config = replace(config, controller=replace(config.controller, mode="flight",
+                                                    estimator="kalman" if design["controller"] == "lqg" else "none"))
+    tolerances = {k: design[k] for k in TOLERANCE_AXES if k in design}
+    if tolerances:
+        config = replace(config, controller=replace(config.controller,
+                                                    flight=replace(config.controller.flight, **tolerances)))
+    noise = {k: design[k] for k in NOISE_AXES if k in design}
+    if noise:
+        config = replace(config, noise=replace(config.noise, **noise))
+    return config
+
+
+def _reference(trajectory: str, duration_s: float):
+    """(reference, run length, window start, steady start) of what every vehicle flies."""
+    if trajectory == "step":
+        return AltitudeStep(altitude_m=2.0), duration_s, 0.0, duration_s / 2
+    from sitl.tools.paper import flight_reference
+
+    flight = flight_reference(trajectory, duration_s)
+    return flight, flight.window_s[1], flight.window_s[0], flight.steady_from_s
+
+
+def fly_chunk(spec: SweepSpec, chunk: Chunk, threads: int | None = None) -> list[dict]:
+    """Fly one chunk with the batch kernel; its rows (axes' values first, then :data:`RUN_COLUMNS`).
+
+    ``threads`` caps numba's threads (a Dask worker with one thread asks for 1).
+    """
+    from sitl.sim import offline as sim
+
+    if threads is not None:
+        import numba
+
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    config = chunk_config(spec.base, chunk.design)
+    reference, length_s, window_s, steady_s = _reference(spec.trajectory, spec.duration_s)
+    payloads = [replace(spec.base.payload, attached=True, mass_kg=kg) if kg > 0 else None
+                for _, _, kg in chunk.vehicles]
+    seeds = [spec.seed + point * spec.seeds + k for point, k, _ in chunk.vehicles]
+    batch = sim.run_batch(config, reference, length_s, len(chunk.vehicles), seeds=seeds, payloads=payloads,
+                          record_every=0, steady_from_s=steady_s, window_from_s=window_s)
+    points = spec.points
+    rows = []
+    for j, (point, k, kg) in enumerate(chunk.vehicles):
+        window, steady = batch.window_rmse_m[j], batch.steady_rmse_m[j]
+        rows.append({**points[point], "payload_kg": kg, "point": point, "seed_index": k, "seed": seeds[j],
+                     "rmse_x_m": float(window[0]), "rmse_y_m": float(window[1]), "rmse_z_m": float(window[2]),
+                     "rmse_3d_m": float(np.linalg.norm(window)), "steady_rmse_x_m": float(steady[0]),
+                     "steady_rmse_y_m": float(steady[1]), "steady_rmse_z_m": float(steady[2]),
+                     "steady_rmse_3d_m": float(np.linalg.norm(steady)),
+                     "max_deviation_m": float(batch.max_deviation_m[j]),
+                     "saturated_fraction": float(batch.saturated_fraction[j]), "crashed": bool(batch.crashed[j]),
+                     "crash_time_s": float(batch.crash_time_s[j]) if batch.crashed[j] else None})
+    return rows
+
+
+def _fly_chunk_on_worker(spec: SweepSpec, chunk: Chunk) -> list[dict]:
+    return fly_chunk(spec, chunk, threads=1)
+
+
+# --------------------------------------------------------------------------- output folder
+
+
+class SweepFolder:
+    """``OUT``: ``sweep.json`` (the spec's digest and size), ``chunks/`` (one Parquet file per finished chunk)
+    and, at the end, ``runs.parquet``, ``summary.json`` (and ``runs.csv`` if asked)."""
+
+    def __init__(self, out: Path, spec: SweepSpec, resume: bool) -> None:
+        self.out = Path(out)
+        self.chunk_dir = self.out / "chunks"
+        manifest = self.out / "sweep.json"
+        if manifest.exists():
+            try:
+                previous = json.loads(manifest.read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise SweepError(f"{manifest}: unreadable ({exc}); remove it or choose another --out") from None
+            if not resume:
+                raise SweepError(f"{self.out} holds a sweep already: pass --resume to finish it, or choose "
+                                 "another --out")
+            if previous.get("digest") != spec.digest:
+                raise SweepError(f"{self.out} holds a different sweep (its spec has changed): choose another --out")
+        elif resume and self.chunk_dir.exists():
+            raise SweepError(f"{self.out}: no sweep.json to resume from")
+        self.chunk_dir.mkdir(parents=True, exist_ok=True)
+        manifest.write_text(json.dumps({"digest": spec.digest, "spec": json.loads(spec.text), "source": spec.source,
+                                        "runs": spec.runs, "points": len(spec.points)}, indent=2) + "\n")
+
+    def chunk_path(self, index: int) -> Path:
+        return self.chunk_dir / f"{index:06d}.parquet"
+
+    def done(self) -> set[int]:
+        """Chunks already written (a partly written file never has the final name)."""
+        return {int(p.stem) for p in self.chunk_dir.glob("*.parquet") if p.stem.isdigit()}
+
+    def write_chunk(self, index: int, rows: list[dict]) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        final = self.chunk_path(index)
+        partial = final.with_suffix(".partial")
+        pq.write_table(pa.Table.from_pylist(rows), partial)
+        os.replace(partial, final)
+
+
+class SweepError(RuntimeError):
+    """The sweep cannot start or cannot go on (a clear one-line reason)."""
+
+
+# --------------------------------------------------------------------------- running
+
+
+@dataclass
+class Progress:
+    """Done/total vehicle-runs, their rate and the time left, for the terminal."""
+
+    total: int
+    done: int = 0
+    started_s: float = 0.0
+    fresh: int = 0
+
+    def line(self) -> str:
+        elapsed = max(time.perf_counter() - self.started_s, 1e-9)
+        rate = self.fresh / elapsed
+        left = (self.total - self.done) / rate if rate > 0 else float("inf")
+        eta = f"{left:.0f} s" if np.isfinite(left) else "-"
+        return f"{self.done}/{self.total} vehicle-runs ({100 * self.done / self.total:.0f} %), {rate:.0f} runs/s, " \
+               f"ETA {eta}"
+
+
+def _completed(spec: SweepSpec, todo: list[Chunk], scheduler: str | None, workers: int | None,
+               say: Callable[[str], None]) -> Iterator[tuple[Chunk, list[dict]]]:
+    """Run ``todo`` and yield each chunk with its rows as it finishes."""
+    import dask
+
+    if scheduler == "synchronous":
+        for chunk in todo:
+            yield chunk, dask.delayed(fly_chunk)(spec, chunk).compute(scheduler="synchronous")
+        return
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None)
+        client = Client(cluster)
+        say(f"Dask LocalCluster: {n} worker processes, 1 thread each")
+    else:
+        try:
+            client = Client(scheduler, timeout=10)
+        except OSError as exc:
+            raise SweepError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        say(f"Dask scheduler {scheduler}: {len(client.scheduler_info()['workers'])} workers")
+    try:
+        futures = {client.submit(_fly_chunk_on_worker, spec, chunk, pure=False): chunk for chunk in todo}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None, workers: int | None = None,
+              resume: bool = False, csv: bool = False, say: Callable[[str], None] = print) -> dict:
+    """Fly ``spec`` into ``out`` (see the module docstring); returns the summary written to summary.json.
+
+    ``scheduler``: None for an embedded LocalCluster of ``workers`` processes (default: one per core),
+    ``"synchronous"`` for Dask's synchronous scheduler in this process, or a scheduler address.
+    """
+    folder = SweepFolder(out, spec, resume)
+    tasks = chunks(spec)
+    done = folder.done()
+    todo = [c for c in tasks if c.index not in done]
+    progress = Progress(spec.runs, sum(len(c.vehicles) for c in tasks if c.index in done), time.perf_counter())
+    say(f"{spec.runs} vehicle-runs ({len(spec.points)} grid points x {spec.seeds} seeds) in {len(tasks)} chunks"
+        + (f"; {len(tasks) - len(todo)} done before, resuming" if done else ""))
+    last = 0.0
+    for chunk, rows in _completed(spec, todo, scheduler, workers, say):
+        folder.write_chunk(chunk.index, rows)
+        progress.done += len(rows)
+        progress.fresh += len(rows)
+        if time.perf_counter() - last >= 1.0 or progress.done == progress.total:
+            last = time.perf_counter()
+            say(progress.line())
+    return finish(spec, folder, csv)
+
+
+def finish(spec: SweepSpec, folder: SweepFolder, csv: bool) -> dict:
+    """Join the chunks into runs.parquet (grid order), write summary.json (and runs.csv); return the summary."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = [pq.read_table(folder.chunk_path(c.index)) for c in chunks(spec)]
+    table = pa.concat_tables(tables).sort_by([("point", "ascending"), ("seed_index", "ascending")])
+    pq.write_table(table, folder.out / "runs.parquet")
+    if csv:
+        import pyarrow.csv as pcsv
+
+        pcsv.write_csv(table, folder.out / "runs.csv")
+    summary = summarise(spec, table.to_pylist())
+    (folder.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def summarise(spec: SweepSpec, rows: list[dict]) -> dict:
+    """Per grid point: the axes' values, runs, crash rate, mean saturated fraction and quantiles of the RMSEs."""
+    by_point: dict[int, list[dict]] = {}
+    for row in rows:
+        by_point.setdefault(row["point"], []).append(row)
+    points = []
+    for i, point in enumerate(spec.points):
+        mine = by_point.get(i, [])
+        entry = {"point": i, **point, "runs": len(mine),
+                 "crash_rate": float(np.mean([r["crashed"] for r in mine])) if mine else None,
+                 "saturated_fraction_mean": float(np.mean([r["saturated_fraction"] for r in mine])) if mine else None}
+        for metric in ("steady_rmse_3d_m", "rmse_3d_m", "max_deviation_m"):
+            values = np.array([r[metric] for r in mine], dtype=float)
+            entry[metric] = {f"q{round(100 * q):02d}": float(np.quantile(values, q)) for q in QUANTILES} \
+                if len(values) else None
+        points.append(entry)
+    return {"spec": json.loads(spec.text), "runs": len(rows), "quantiles": list(QUANTILES), "points": points}
+
+
+def summary_table(spec: SweepSpec, summary: dict, limit: int = 40) -> tuple[list[str], list[list]]:
+    """Headers and rows for the terminal: one row per grid point (at most ``limit``)."""
+    names = list(spec.axes)
+    headers = ["point", *names, "runs", "steady 3D p05", "p50", "p95", "max dev p95", "crashed", "saturated"]
+    rows = []
+    for entry in summary["points"][:limit]:
+        steady, dev = entry["steady_rmse_3d_m"], entry["max_deviation_m"]
+        rows.append([entry["point"], *[entry[n] for n in names], entry["runs"], steady["q05"], steady["q50"],
+                     steady["q95"], dev["q95"], f"{100 * entry['crash_rate']:.0f} %",
+                     f"{100 * entry['saturated_fraction_mean']:.1f} %"])
+    return headers, rows

@@ -1,0 +1,136 @@
+"""bicopter-sweep: the same rows on any Dask scheduler, resumable after a kill, bad specs refused clearly."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from sitl.cli import sweep_main
+from sitl.sim import offline as sim
+from sitl.tools import sweep
+from sitl.tools.paper import flight_reference
+from sitl.tools.sweep_spec import GRID_LIMIT, load_spec
+
+SMALL = """
+trajectory = "circle"
+duration_s = 4.0
+seeds = 2
+chunk_vehicles = 3
+[axes]
+payload_kg = [0.0, 0.2]
+position_std_m = [0.01, 0.03]
+controller = ["lqr", "lqg"]
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def rows(out: Path) -> list[dict]:
+    return pq.read_table(out / "runs.parquet").to_pylist()
+
+
+def test_a_spec_makes_the_grid_and_chunks_share_a_design(tmp_path):
+    spec = load_spec(write(tmp_path, SMALL))
+    assert spec.runs == 2 * 2 * 2 * 2 and len(spec.points) == 8
+    tasks = sweep.chunks(spec)
+    assert sum(len(c.vehicles) for c in tasks) == spec.runs
+    for chunk in tasks:  # a chunk never mixes controller designs; payloads vary inside it
+        assert "payload_kg" not in chunk.design and len(chunk.vehicles) <= 3
+        for point, _, kg in chunk.vehicles:
+            values = spec.points[point]
+            assert values["payload_kg"] == kg
+            assert {k: values[k] for k in chunk.design} == chunk.design
+
+
+def test_a_row_is_the_batch_kernels_own_result_for_that_vehicle(tmp_path):
+    spec = load_spec(write(tmp_path, SMALL))
+    chunk = sweep.chunks(spec)[1]
+    row = sweep.fly_chunk(spec, chunk)[0]
+    point, k, kg = chunk.vehicles[0]
+    config = sweep.chunk_config(spec.base, chunk.design)
+    flight = flight_reference("circle", 4.0)
+    single = sim.run_batch(config, flight, flight.window_s[1], 1, seeds=[spec.seed + point * spec.seeds + k],
+                           payloads=[replace(spec.base.payload, attached=True, mass_kg=kg) if kg else None],
+                           record_every=0, steady_from_s=flight.steady_from_s, window_from_s=flight.window_s[0])
+    assert row["steady_rmse_x_m"] == float(single.steady_rmse_m[0, 0])
+    assert row["max_deviation_m"] == float(single.max_deviation_m[0])
+    assert row["controller"] == chunk.design["controller"] and row["point"] == point
+
+
+def test_a_two_worker_local_cluster_and_the_synchronous_scheduler_give_identical_rows(tmp_path):
+    spec_path = write(tmp_path, SMALL)
+    assert sweep_main([str(spec_path), "--out", str(tmp_path / "sync"), "--scheduler", "synchronous"]) == 0
+    assert sweep_main([str(spec_path), "--out", str(tmp_path / "cluster"), "--workers", "2", "--csv"]) == 0
+    sync, cluster = rows(tmp_path / "sync"), rows(tmp_path / "cluster")
+    assert len(sync) == 16 and sync == cluster
+    assert [(r["point"], r["seed_index"]) for r in sync] == [(p, k) for p in range(8) for k in range(2)]
+    assert (tmp_path / "cluster" / "runs.csv").read_text().count("\n") == 17
+    summary = (tmp_path / "sync" / "summary.json").read_text()
+    assert '"q50"' in summary and '"crash_rate"' in summary
+
+
+def test_a_killed_sweep_resumes_to_the_same_rows_as_an_uninterrupted_one(tmp_path):
+    spec_path = write(tmp_path, SMALL.replace("chunk_vehicles = 3", "chunk_vehicles = 1"))
+    assert sweep_main([str(spec_path), "--out", str(tmp_path / "whole"), "--scheduler", "synchronous"]) == 0
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-c", "import sys; from sitl.cli import sweep_main; sys.exit(sweep_main(sys.argv[1:]))",
+           str(spec_path), "--out", str(out), "--scheduler", "synchronous"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list((out / "chunks").glob("*.parquet"))) < 3:
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    finished = len(list((out / "chunks").glob("*.parquet")))
+    assert 3 <= finished < 16 and not (out / "runs.parquet").exists()
+    # Without --resume the folder is refused, not overwritten.
+    assert sweep_main([str(spec_path), "--out", str(out), "--scheduler", "synchronous"]) == 1
+    assert sweep_main([str(spec_path), "--out", str(out), "--scheduler", "synchronous", "--resume"]) == 0
+    assert rows(out) == rows(tmp_path / "whole")
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("durations_s = 3\n", "unknown key 'durations_s'"),
+    ("[axes]\npayload = [0.1]\n", "unknown key 'axes.payload'"),
+    ("[axes]\npayload_kg = []\n", "axes.payload_kg: empty axis"),
+    ("[axes]\nposition_std_m = [0.01, -0.02]\n", "axes.position_std_m: must be >= 0"),
+    ("[axes]\nangle_std_rad = { linspace = [0.0, 0.1] }\n", "axes.angle_std_rad.linspace: expected [start, stop, num]"),
+    ("[axes]\ncontroller = ['lqr', 'pid']\n", "axes.controller: unknown controller 'pid'"),
+    ("[axes]\nposition_m = [0.0]\n", "axes.position_m: a tolerance must be > 0"),
+    ("seeds = 0\n", "seeds: must be a whole number >= 1"),
+    ("trajectory = 'square'\n", "trajectory: 'square' is not one of"),
+    ("vehicle = 'missing.toml'\n", "vehicle:"),
+    ("seeds = = 2\n", "not valid TOML"),
+    (f"seeds = {GRID_LIMIT + 1}\n", "pass --force"),
+])
+def test_a_bad_spec_is_refused_in_one_line_naming_the_key(tmp_path, capsys, text, message):
+    path = write(tmp_path, text)
+    assert sweep_main([str(path), "--out", str(tmp_path / "out"), "--scheduler", "synchronous"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and message in err and str(path) in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_ranges_are_numpys_and_a_large_grid_runs_with_force(tmp_path):
+    spec = load_spec(write(tmp_path, "[axes]\nposition_std_m = { linspace = [0.01, 0.03, 3] }\n"
+                                     "velocity_std_m_s = { geomspace = [0.01, 1.0, 3] }\n"
+                                     "angle_std_rad = { logspace = [-3, -2, 2] }\n"))
+    assert spec.axes["position_std_m"] == pytest.approx((0.01, 0.02, 0.03))
+    assert spec.axes["velocity_std_m_s"] == pytest.approx((0.01, 0.1, 1.0))
+    assert spec.axes["angle_std_rad"] == pytest.approx((0.001, 0.01))
+    big = write(tmp_path, f"seeds = {GRID_LIMIT + 1}\n", "big.toml")
+    assert load_spec(big, force=True).runs == GRID_LIMIT + 1
