@@ -368,6 +368,11 @@ def sweep_main(argv: list[str] | None = None) -> int:
     print(text_table(headers, rows))
     if len(summary["points"]) > len(rows):
         print(f"... {len(summary['points']) - len(rows)} more grid points in {args.out / 'summary.json'}")
-    print(f"\n{summary['runs']} vehicle-runs in {time.perf_counter() - start:.1f} s; runs.parquet and summary.json "
-          f"in {args.out}/")
+    paired = summary["lqg_minus_lqr"]
+    if paired and paired["all"]["ci95_m"]:
+        low, high = paired["all"]["ci95_m"]
+        print(f"\nLQG - LQR, steady RMSE 3D, paired over {paired['all']['n']} seeds x points: "
+              f"{paired['all']['mean_m']:+.4f} m (95 % CI {low:+.4f} .. {high:+.4f})")
+    print(f"\n{summary['runs']} vehicle-runs in {time.perf_counter() - start:.1f} s; runs.parquet, summary.json and "
+          f"{len(summary['figures'])} figures in {args.out}/")
     return 0

@@ -40,3 +40,21 @@ def test_dockerfile_runs_the_packaged_entry_point():
         assert port in text
     for copied in ("pyproject.toml", "sitl", "gcs_tools"):
         assert (DOCKER.parent / copied).exists()
+
+
+def test_compose_dask_scheduler_and_workers_run_the_project_image_for_bicopter_sweep():
+    import shutil
+
+    services = yaml.safe_load((DOCKER / "compose.yaml").read_text())["services"]
+    scheduler, worker = services["dask-scheduler"], services["dask-worker"]
+    for service in (scheduler, worker):
+        assert service["build"]["dockerfile"] == "docker/Dockerfile" and service["entrypoint"] == ["dask"]
+    assert scheduler["command"][0] == "scheduler" and "8786:8786/tcp" in scheduler["ports"]
+    port = scheduler["command"][scheduler["command"].index("--port") + 1]
+    assert worker["command"][:2] == ["worker", f"tcp://dask-scheduler:{port}"]
+    assert worker["command"][worker["command"].index("--nthreads") + 1] == "1"  # one thread per worker
+    assert worker["depends_on"] == ["dask-scheduler"] and worker["deploy"]["replicas"] >= 2
+    # The image installs the project, whose dependencies give the `dask` command.
+    deps = tomllib.loads((DOCKER.parent / "pyproject.toml").read_text())["project"]["dependencies"]
+    assert any(d.startswith("dask[distributed]") for d in deps)
+    assert shutil.which("dask") is not None

@@ -1,5 +1,6 @@
 """bicopter-sweep: the same rows on any Dask scheduler, resumable after a kill, bad specs refused clearly."""
 
+import json
 import os
 import signal
 import subprocess
@@ -52,6 +53,17 @@ def test_a_spec_makes_the_grid_and_chunks_share_a_design(tmp_path):
             assert {k: values[k] for k in chunk.design} == chunk.design
 
 
+def test_lqr_and_lqg_fly_the_same_noise_and_every_other_point_its_own(tmp_path):
+    spec = load_spec(write(tmp_path, SMALL))
+    seeds = {}
+    for i, point in enumerate(spec.points):
+        others = tuple((k, v) for k, v in point.items() if k != "controller")
+        seeds.setdefault(others, set()).add(tuple(spec.noise_seed(i, k) for k in range(spec.seeds)))
+    assert all(len(s) == 1 for s in seeds.values())  # one seed set per point, whatever the controller
+    flat = [seed for s in seeds.values() for t in s for seed in t]
+    assert len(flat) == len(set(flat)) == 4 * 2
+
+
 def test_a_row_is_the_batch_kernels_own_result_for_that_vehicle(tmp_path):
     spec = load_spec(write(tmp_path, SMALL))
     chunk = sweep.chunks(spec)[1]
@@ -59,7 +71,7 @@ def test_a_row_is_the_batch_kernels_own_result_for_that_vehicle(tmp_path):
     point, k, kg = chunk.vehicles[0]
     config = sweep.chunk_config(spec.base, chunk.design)
     flight = flight_reference("circle", 4.0)
-    single = sim.run_batch(config, flight, flight.window_s[1], 1, seeds=[spec.seed + point * spec.seeds + k],
+    single = sim.run_batch(config, flight, flight.window_s[1], 1, seeds=[spec.noise_seed(point, k)],
                            payloads=[replace(spec.base.payload, attached=True, mass_kg=kg) if kg else None],
                            record_every=0, steady_from_s=flight.steady_from_s, window_from_s=flight.window_s[0])
     assert row["steady_rmse_x_m"] == float(single.steady_rmse_m[0, 0])
@@ -75,8 +87,14 @@ def test_a_two_worker_local_cluster_and_the_synchronous_scheduler_give_identical
     assert len(sync) == 16 and sync == cluster
     assert [(r["point"], r["seed_index"]) for r in sync] == [(p, k) for p in range(8) for k in range(2)]
     assert (tmp_path / "cluster" / "runs.csv").read_text().count("\n") == 17
-    summary = (tmp_path / "sync" / "summary.json").read_text()
-    assert '"q50"' in summary and '"crash_rate"' in summary
+    summary = json.loads((tmp_path / "sync" / "summary.json").read_text())
+    assert summary["runs"] == 16 and summary["points"][0]["steady_rmse_3d_m"]["q50"] > 0
+    paired = summary["lqg_minus_lqr"]
+    assert paired["all"]["n"] == 8 and len(paired["all"]["ci95_m"]) == 2  # 4 points x 2 seeds, paired
+    assert sorted(summary["figures"]) == ["lqg_minus_lqr.png", "rates_payload_kg_position_std_m.png",
+                                          "rmse_vs_payload_kg.png", "rmse_vs_position_std_m.png"]
+    for name in summary["figures"]:
+        assert (tmp_path / "sync" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_a_killed_sweep_resumes_to_the_same_rows_as_an_uninterrupted_one(tmp_path):

@@ -3,7 +3,7 @@
 The work is split into **chunks**, each one call of the batch kernel (:func:`sitl.sim.offline.run_batch`)
 for up to ``chunk_vehicles`` vehicles that share a controller design: the grid points that differ
 only in payload, and their seeds. A chunk is a pure function of its arguments, and its seeds derive
-from the spec (grid point i, seed k: ``seed + i * seeds + k``), never from the worker, so the rows are
+from the spec (:meth:`~sitl.tools.sweep_spec.SweepSpec.noise_seed`), never from the worker, so the rows are
 the same whatever runs them: Dask's synchronous scheduler in this process, an embedded
 ``LocalCluster`` (one worker process per core, one thread each, the default) or an existing cluster
 (``--scheduler tcp://HOST:8786``).
@@ -11,7 +11,8 @@ the same whatever runs them: Dask's synchronous scheduler in this process, an em
 Each finished chunk is written at once (``OUT/chunks/NNNNNN.parquet``, atomically), so an interrupted
 sweep keeps what it finished and ``--resume`` flies only the rest; at the end the chunks are joined
 into ``runs.parquet`` (one row per vehicle-run, in grid order), ``summary.json`` (quantiles per grid
-point) and a table on the terminal.
+point, the paired LQG - LQR difference), PNG figures (:mod:`sitl.tools.sweep_plots`) and a table on the
+terminal.
 
 Every vehicle flies what the ground station flies over MAVLink (:func:`sitl.tools.paper.flight_reference`:
 take-off, the approach leg, the plan) for the circle and the figure-8, or a 2 m altitude step from the
@@ -112,7 +113,7 @@ def fly_chunk(spec: SweepSpec, chunk: Chunk, threads: int | None = None) -> list
     reference, length_s, window_s, steady_s = _reference(spec.trajectory, spec.duration_s)
     payloads = [replace(spec.base.payload, attached=True, mass_kg=kg) if kg > 0 else None
                 for _, _, kg in chunk.vehicles]
-    seeds = [spec.seed + point * spec.seeds + k for point, k, _ in chunk.vehicles]
+    seeds = [spec.noise_seed(point, k) for point, k, _ in chunk.vehicles]
     batch = sim.run_batch(config, reference, length_s, len(chunk.vehicles), seeds=seeds, payloads=payloads,
                           record_every=0, steady_from_s=steady_s, window_from_s=window_s)
     points = spec.points
@@ -274,7 +275,12 @@ def finish(spec: SweepSpec, folder: SweepFolder, csv: bool) -> dict:
         import pyarrow.csv as pcsv
 
         pcsv.write_csv(table, folder.out / "runs.csv")
-    summary = summarise(spec, table.to_pylist())
+    from sitl.tools.sweep_plots import figures, paired_differences
+
+    rows = table.to_pylist()
+    summary = summarise(spec, rows)
+    summary["lqg_minus_lqr"] = paired_differences(spec, rows)
+    summary["figures"] = [p.name for p in figures(spec, rows, summary["lqg_minus_lqr"], folder.out)]
     (folder.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 

@@ -80,6 +80,17 @@ class SweepSpec:
         names = list(self.axes)
         return [dict(zip(names, values, strict=True)) for values in itertools.product(*self.axes.values())]
 
+    def noise_seed(self, point: int, k: int) -> int:
+        """The noise seed of seed ``k`` at grid point ``point``: ``seed + j * seeds + k``, where ``j`` numbers the
+        point without its controller. LQR and LQG at the same other values fly the same noise (common random
+        numbers), so their differences are paired."""
+        names = [n for n in self.axes if n != "controller"]
+        values = self.points[point]
+        j = 0
+        for name in names:
+            j = j * len(self.axes[name]) + self.axes[name].index(values[name])
+        return self.seed + j * self.seeds + k
+
     @property
     def runs(self) -> int:
         """Vehicle-runs in the sweep: grid points times seeds."""
