@@ -330,7 +330,8 @@ def sweep_main(argv: list[str] | None = None) -> int:
                     "default, or an existing cluster. Writes runs.parquet (one row per vehicle-run), "
                     "summary.json and a table of quantiles per grid point; an interrupted sweep keeps what it "
                     "finished and --resume completes the rest.")
-    parser.add_argument("spec", type=Path, help="the sweep's TOML file (see sitl/tools/sweep_example.toml)")
+    parser.add_argument("spec", type=Path, nargs="?",
+                        help="the sweep's TOML file (see sitl/tools/sweep_example.toml)")
     parser.add_argument("--out", type=Path, default=Path("sweep-output"), help="output folder (default: %(default)s)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="a Dask scheduler (tcp://HOST:8786) to run on, or 'synchronous' for Dask's "
@@ -340,10 +341,29 @@ def sweep_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="finish the sweep already in --out")
     parser.add_argument("--force", action="store_true", help="run a grid larger than the limit")
     parser.add_argument("--csv", action="store_true", help="write runs.csv beside runs.parquet")
+    parser.add_argument("--bench", type=_positive_int, metavar="RUNS",
+                        help="instead of a spec: time RUNS vehicles on the batch kernel (all cores, one process) "
+                             "and as a sweep on LocalClusters of one worker per core and of one worker")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
     if args.workers is not None and args.scheduler is not None:
         parser.error("--workers sizes the embedded LocalCluster; it cannot be given with --scheduler")
+    if (args.spec is None) == (args.bench is None):
+        parser.error("give a spec file, or --bench RUNS")
+    if args.bench is not None:
+        from sitl.contract.tables import text_table
+        from sitl.tools.sweep import bench
+
+        r = bench(args.bench, args.workers, say=progress_printer())
+        n = r["workers"]
+        print(text_table(["what", "vehicle-s per wall s", "ratio"], [
+            [f"batch kernel, one process, {r['numba_threads']} numba threads", f"{r['batch']:.0f}", "1"],
+            [f"sweep, LocalCluster {n} x 1 thread", f"{r[f'sweep_{n}']:.0f}", f"{r['sweep_over_batch']:.2f}"],
+            ["sweep, LocalCluster 1 x 1 thread", f"{r['sweep_1']:.0f}", f"{r['sweep_1'] / r['batch']:.2f}"]]))
+        print(f"{r['runs']} vehicles x {r['vehicle_s'] / r['runs']:.1f} s in {r['chunks']} chunks of "
+              f"{r['chunk_vehicles']}; the sweep keeps {100 * r['sweep_over_batch']:.0f} % of the batch kernel "
+              f"(target >= 80 %); {n} workers give {r['scaling']:.2f}x one (target >= 1.7x)")
+        return 0
 
     from sitl.contract.tables import text_table
     from sitl.tools.sweep import SweepError, run_sweep, summary_table

@@ -152,3 +152,12 @@ def test_ranges_are_numpys_and_a_large_grid_runs_with_force(tmp_path):
     assert spec.axes["angle_std_rad"] == pytest.approx((0.001, 0.01))
     big = write(tmp_path, f"seeds = {GRID_LIMIT + 1}\n", "big.toml")
     assert load_spec(big, force=True).runs == GRID_LIMIT + 1
+
+
+def test_the_benchmark_times_the_batch_kernel_and_the_sweep_on_one_and_all_workers(capsys):
+    assert sweep_main(["--bench", "24", "--workers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "sweep, LocalCluster 2 x 1 thread" in out and "sweep, LocalCluster 1 x 1 thread" in out
+    assert "target >= 80 %" in out and "target >= 1.7x" in out
+    with pytest.raises(SystemExit):
+        sweep_main(["--bench", "24", "spec.toml"])  # one or the other

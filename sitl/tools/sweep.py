@@ -170,12 +170,9 @@ class SweepFolder:
         return {int(p.stem) for p in self.chunk_dir.glob("*.parquet") if p.stem.isdigit()}
 
     def write_chunk(self, index: int, rows: list[dict]) -> None:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
         final = self.chunk_path(index)
         partial = final.with_suffix(".partial")
-        pq.write_table(pa.Table.from_pylist(rows), partial)
+        _write_rows(partial, rows)
         os.replace(partial, final)
 
 
@@ -315,3 +312,73 @@ def summary_table(spec: SweepSpec, summary: dict, limit: int = 40) -> tuple[list
                      steady["q95"], dev["q95"], f"{100 * entry['crash_rate']:.0f} %",
                      f"{100 * entry['saturated_fraction_mean']:.1f} %"])
     return headers, rows
+
+
+# --------------------------------------------------------------------------- benchmark
+
+
+def bench(runs: int, workers: int | None = None, duration_s: float = 4.0,
+          say: Callable[[str], None] = print) -> dict:
+    """Vehicle-seconds per wall second of the same ``runs`` vehicles (the circle with the payload, LQG):
+
+    - ``batch``: one call of the batch kernel in this process, numba on every core;
+    - ``sweep_N``: the sweep's chunks on a LocalCluster of N one-thread workers (N = ``workers``, default one
+      per core, and 1), each chunk written to Parquet as the sweep writes it.
+
+    Cluster start-up and compilation are left out: every worker flies a small chunk first.
+    """
+    import tempfile
+
+    import numba
+    from distributed import Client, LocalCluster, as_completed, wait
+
+    from sitl.model.config import load_config
+    from sitl.sim import offline as sim
+    from sitl.tools.sweep_spec import DEFAULT_CHUNK_VEHICLES, SweepSpec
+
+    cores = workers or os.cpu_count() or 1
+    base = load_config()
+    per_chunk = DEFAULT_CHUNK_VEHICLES  # as a spec that does not say
+    axes = {"payload_kg": (0.2,), "controller": ("lqg",)}
+    spec = SweepSpec("bench", base, "circle", duration_s, runs, 0, per_chunk, axes,
+                     json.dumps({"bench": runs, "duration_s": duration_s, "chunk": per_chunk}))
+    tasks = chunks(spec)
+    reference, length_s, window_s, steady_s = _reference("circle", duration_s)
+    vehicle_s = runs * length_s
+    config = chunk_config(base, tasks[0].design)
+    payloads = [replace(base.payload, attached=True, mass_kg=0.2)] * runs
+    seeds = [spec.noise_seed(0, k) for k in range(runs)]
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    sim.run_batch(config, reference, length_s, 2, seeds=seeds[:2], payloads=payloads[:2], record_every=0)
+    start = time.perf_counter()
+    sim.run_batch(config, reference, length_s, runs, seeds=seeds, payloads=payloads, record_every=0,
+                  steady_from_s=steady_s, window_from_s=window_s)
+    results = {"runs": runs, "vehicle_s": vehicle_s, "chunks": len(tasks), "chunk_vehicles": per_chunk,
+               "numba_threads": numba.get_num_threads(), "batch": vehicle_s / (time.perf_counter() - start)}
+    say(f"batch kernel, {results['numba_threads']} numba threads: {results['batch']:.0f} vehicle-s/s")
+    for n in sorted({cores, 1}, reverse=True):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None)
+        with tempfile.TemporaryDirectory() as tmp, cluster, Client(cluster) as client:
+            warm = Chunk(-1, tasks[0].design, tasks[0].vehicles[:1])
+            wait([client.submit(_fly_chunk_on_worker, spec, warm, pure=False, workers=[w])
+                  for w in client.scheduler_info()["workers"]])
+            folder = Path(tmp)
+            start = time.perf_counter()
+            futures = [client.submit(_fly_chunk_on_worker, spec, chunk, pure=False) for chunk in tasks]
+            for future in as_completed(futures):
+                rows = future.result()
+                _write_rows(folder / f"{len(list(folder.iterdir())):06d}.parquet", rows)
+            results[f"sweep_{n}"] = vehicle_s / (time.perf_counter() - start)
+        say(f"sweep on a LocalCluster of {n} one-thread workers: {results[f'sweep_{n}']:.0f} vehicle-s/s")
+    results["sweep_over_batch"] = results[f"sweep_{cores}"] / results["batch"]
+    results["scaling"] = results[f"sweep_{cores}"] / results["sweep_1"] if cores > 1 else 1.0
+    results["workers"] = cores
+    return results
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.Table.from_pylist(rows), path)
