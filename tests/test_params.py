@@ -110,6 +110,18 @@ def test_missing_and_malformed_files(tmp_path):
         load_config(broken)
 
 
+def test_a_vehicle_file_overrides_the_presets_noise_levels(tmp_path):
+    """As the packaged file's comment says: keys in [noise] override the preset's values."""
+    path = tmp_path / "v.toml"
+    path.write_text("[noise]\npreset = 'none'\nposition_std_m = 0.05\nprocess_accel_std_m_s2 = 0.1\n")
+    config = load_config(path)
+    assert config.noise.position_std_m == 0.05 and config.noise.process_accel_std_m_s2 == 0.1
+    assert config.noise.velocity_std_m_s == 0.0  # the rest from the preset
+    path.write_text("[noise]\nposition_std_m = -0.05\n")
+    with pytest.raises(ConfigError, match="noise.position_std_m"):
+        load_config(path)
+
+
 def test_noise_presets():
     config = load_config(overrides={"noise": {"preset": "paper"}})
     assert config.noise.sensor_std() == (math.sqrt(10.0),) * 12

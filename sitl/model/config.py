@@ -85,9 +85,17 @@ def _check_value(key: str, value: Any, default: Any, source: str) -> Any:
     return value
 
 
+NOISE_LEVEL_KEYS = ("position_std_m", "velocity_std_m_s", "angle_std_rad", "rate_std_rad_s", "process_kinematic_std",
+                    "process_accel_std_m_s2", "process_angular_accel_std_rad_s2")
+"""``[noise]`` keys that override the preset's levels (absent from the defaults, which take them from the preset)."""
+
+
 def _merge(base: dict, update: dict, source: str, prefix: str = "") -> None:
     for key, value in update.items():
         path = f"{prefix}{key}"
+        if prefix == "noise." and key in NOISE_LEVEL_KEYS:
+            base[key] = _check_value(path, value, 0.0, source)
+            continue
         if key not in base:
             raise ConfigError(f"{source}: unknown key '{path}'")
         if isinstance(base[key], dict):
