@@ -341,6 +341,9 @@ def sweep_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="finish the sweep already in --out")
     parser.add_argument("--force", action="store_true", help="run a grid larger than the limit")
     parser.add_argument("--csv", action="store_true", help="write runs.csv beside runs.parquet")
+    parser.add_argument("--verify", type=_positive_int, metavar="K",
+                        help="then re-fly K grid points (seed 0) through a real bicopter-sitl with bicopter-gcs fly "
+                             "and print offline against SITL RMSE")
     parser.add_argument("--bench", type=_positive_int, metavar="RUNS",
                         help="instead of a spec: time RUNS vehicles on the batch kernel (all cores, one process) "
                              "and as a sweep on LocalClusters of one worker per core and of one worker")
@@ -366,7 +369,7 @@ def sweep_main(argv: list[str] | None = None) -> int:
         return 0
 
     from sitl.contract.tables import text_table
-    from sitl.tools.sweep import SweepError, run_sweep, summary_table
+    from sitl.tools.sweep import SweepError, run_sweep, summary_table, verify
     from sitl.tools.sweep_spec import SpecError, load_spec
 
     try:
@@ -395,4 +398,16 @@ def sweep_main(argv: list[str] | None = None) -> int:
               f"{paired['all']['mean_m']:+.4f} m (95 % CI {low:+.4f} .. {high:+.4f})")
     print(f"\n{summary['runs']} vehicle-runs in {time.perf_counter() - start:.1f} s; runs.parquet, summary.json and "
           f"{len(summary['figures'])} figures in {args.out}/")
+    if args.verify:
+        try:
+            checked = verify(spec, args.out, args.verify, say=progress_printer())
+        except SweepError as exc:
+            print(f"bicopter-sweep: {exc}", file=sys.stderr)
+            return 1
+        names = list(spec.axes)
+        print("\nsteady RMSE [m], offline (the sweep) against SITL (bicopter-sitl + bicopter-gcs fly), seed 0")
+        print(text_table(["point", *names, "offline x", "SITL x", "offline y", "SITL y", "offline 3D", "SITL 3D"],
+                         [[c["point"], *[c[n] for n in names], c["offline_steady_rmse_x_m"], c["sitl_steady_rmse_x_m"],
+                           c["offline_steady_rmse_y_m"], c["sitl_steady_rmse_y_m"], c["offline_steady_rmse_3d_m"],
+                           c["sitl_steady_rmse_3d_m"]] for c in checked]))
     return 0

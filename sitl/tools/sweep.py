@@ -382,3 +382,96 @@ def _write_rows(path: Path, rows: list[dict]) -> None:
     import pyarrow.parquet as pq
 
     pq.write_table(pa.Table.from_pylist(rows), path)
+
+
+# --------------------------------------------------------------------------- parity with the vehicle
+
+API_PORT = 14540
+"""Where ``bicopter-sitl --instance N`` sends its API link (PX4 SITL's offboard port), plus N."""
+VERIFY_INSTANCE = 7
+"""The vehicle instance --verify flies (its ports are offset by it)."""
+
+
+def verify_points(spec: SweepSpec, k: int) -> list[int]:
+    """``k`` grid points spread evenly over the grid (first and last included), in grid order."""
+    n = len(spec.points)
+    return sorted({round(i) for i in np.linspace(0, n - 1, min(k, n))})
+
+
+def vehicle_file(spec: SweepSpec, point: int) -> str:
+    """A vehicle TOML for grid point ``point`` with seed 0's noise: what ``bicopter-sitl --config`` flies."""
+    config = chunk_config(spec.base, {k: v for k, v in spec.points[point].items() if k != "payload_kg"})
+    kg = spec.points[point].get("payload_kg", _base_payload_kg(spec.base))
+    n, f = config.noise, config.controller.flight
+    v = config.vehicle
+    lines = ["# written by bicopter-sweep --verify", "[vehicle]",
+             *(f"{name} = {getattr(v, name)!r}" for name in ("mass_kg", "gravity_m_s2", "rotor_height_m",
+                                                             "arm_length_m", "thrust_coefficient", "ixx_kg_m2",
+                                                             "iyy_kg_m2", "izz_kg_m2")),
+             "[actuators]", *(f"{name} = {getattr(config.actuators, name)!r}" for name in (
+                 "rotor_speed_max", "rotor_speed_min", "tilt_max_rad", "tilt_rate_max_rad_s")),
+             "[timing]", f"physics_hz = {config.timing.physics_hz!r}", f"control_hz = {config.timing.control_hz!r}",
+             "[payload]", f"attached = {'true' if kg > 0 else 'false'}", f"mass_kg = {kg!r}",
+             *(f"{name} = {getattr(config.payload, name)!r}" for name in ("length_m", "width_m", "height_m")),
+             "[noise]", "preset = 'none'", f"seed = {spec.noise_seed(point, 0)}",
+             *(f"{name} = {getattr(n, name)!r}" for name in ("position_std_m", "velocity_std_m_s", "angle_std_rad",
+                                                             "rate_std_rad_s", "process_kinematic_std",
+                                                             "process_accel_std_m_s2",
+                                                             "process_angular_accel_std_rad_s2")),
+             "[controller]", f"estimator = '{config.controller.estimator}'", "[controller.flight]",
+             *(f"{name} = {getattr(f, name)!r}" for name in TOLERANCE_AXES)]
+    return "\n".join(lines) + "\n"
+
+
+def verify(spec: SweepSpec, out: Path, k: int, say: Callable[[str], None] = print) -> list[dict]:
+    """Fly ``k`` grid points (seed 0) through a real ``bicopter-sitl --paced`` and ``bicopter-gcs fly``, score
+    them with ``bicopter-gcs score`` and return them beside the sweep's own rows; writes verify.json.
+
+    The sweep flies the same take-off, approach and plan offline; over MAVLink the setpoints are 50 Hz
+    samples without jerk, so the two agree closely but not exactly.
+    """
+    import subprocess
+    import sys
+
+    import pyarrow.parquet as pq
+
+    if spec.trajectory not in ("circle", "figure8"):
+        raise SweepError("--verify flies the circle and the figure-8 (bicopter-gcs fly has no altitude step)")
+    runs = {(r["point"], r["seed_index"]): r for r in pq.read_table(out / "runs.parquet").to_pylist()}
+    folder = out / "verify"
+    folder.mkdir(exist_ok=True)
+    results = []
+    for point in verify_points(spec, k):
+        config_path = folder / f"point_{point:05d}.toml"
+        config_path.write_text(vehicle_file(spec, point))
+        log = folder / f"point_{point:05d}.tlog"
+        say(f"verify: grid point {point} through bicopter-sitl and bicopter-gcs fly")
+        vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--paced", "--config", str(config_path),
+                                    "--instance", str(VERIFY_INSTANCE), "--no-zenoh", "--log-level", "warning"],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            fly = subprocess.run([sys.executable, "-m", "gcs_tools", "fly", spec.trajectory, "--connect",
+                                  f"udpin:127.0.0.1:{API_PORT + VERIFY_INSTANCE}", "--duration",
+                                  f"{spec.duration_s:g}", "--log", str(log), "--pacing", "on"],
+                                 capture_output=True, text=True, timeout=600)
+            if fly.returncode != 0:
+                raise SweepError(f"--verify: bicopter-gcs fly failed on grid point {point}: "
+                                 f"{(fly.stderr or fly.stdout).strip().splitlines()[-1:]}")
+        finally:
+            vehicle.terminate()
+            try:
+                vehicle.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                vehicle.kill()
+                vehicle.wait()
+        scored = subprocess.run([sys.executable, "-m", "gcs_tools", "score", str(log), "--json"],
+                                capture_output=True, text=True, timeout=120)
+        if scored.returncode != 0:
+            raise SweepError(f"--verify: bicopter-gcs score failed on {log}: {scored.stderr.strip()}")
+        sitl = json.loads(scored.stdout)["rmse_m"]
+        offline = runs[(point, 0)]
+        results.append({**spec.points[point], "point": point, "seed": spec.noise_seed(point, 0),
+                        **{f"offline_steady_rmse_{a}_m": offline[f"steady_rmse_{a}_m"] for a in ("x", "y", "z", "3d")},
+                        **{f"sitl_steady_rmse_{a}_m": sitl[a] for a in ("x", "y", "z", "3d")}, "log": str(log)})
+    (out / "verify.json").write_text(json.dumps(results, indent=2) + "\n")
+    return results
