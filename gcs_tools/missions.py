@@ -15,8 +15,6 @@ Every loader raises :class:`PlanError` with the file and line at fault.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 from abc import ABC, abstractmethod
@@ -27,8 +25,7 @@ import numpy as np
 
 from sitl.contract.layout import R_ACC, R_POS, R_VEL, R_YAW
 from sitl.contract.mission_items import ACCEPTED, MissionItem, validate
-from sitl.contract.offboard import position_problem
-from sitl.control.trajectories import Circle, FigureEight
+from sitl.control.trajectories import Circle, FigureEight, HeldTargets, targets_from_csv
 
 WPL_HEADER = "QGC WPL 110"
 FRAME_GLOBAL = 0
@@ -105,18 +102,18 @@ class TrajectoryPlan(OffboardPlan):
 
 
 class TargetsPlan(OffboardPlan):
-    """Time-stamped NED targets from a CSV file, each held until the next one's time."""
+    """Time-stamped NED targets from a CSV file, each held until the next one's time
+    (:class:`sitl.control.trajectories.HeldTargets`)."""
 
-    def __init__(self, name: str, times_s: np.ndarray, positions_m: np.ndarray, yaw_rad: np.ndarray,
-                 velocities_m_s: np.ndarray | None) -> None:
-        super().__init__(name, float(times_s[-1]), 0.0)
-        self.times_s, self.positions_m, self.yaw_rad = times_s, positions_m, yaw_rad
-        self.velocities_m_s = velocities_m_s
+    def __init__(self, name: str, targets: HeldTargets) -> None:
+        super().__init__(name, targets.duration_s, 0.0)
+        self.targets = targets
 
     def setpoint(self, t_s: float) -> Setpoint:
-        i = max(int(np.searchsorted(self.times_s, t_s, side="right")) - 1, 0)
-        velocity = None if self.velocities_m_s is None else _floats(self.velocities_m_s[i])
-        return Setpoint(_floats(self.positions_m[i]), velocity, None, float(self.yaw_rad[i]))
+        t = self.targets
+        i = t.index(t_s)
+        velocity = None if t.velocities_m_s is None else _floats(t.velocities_m_s[i])
+        return Setpoint(_floats(t.positions_m[i]), velocity, None, float(t.yaw_rad[i]))
 
 
 def _floats(values) -> tuple[float, float, float]:
@@ -237,42 +234,8 @@ def load_qgc_plan(text: str, name: str = "mission") -> MissionPlan:
 
 
 def load_targets_csv(text: str, name: str = "targets.csv") -> TargetsPlan:
-    """A CSV of time-stamped NED targets: columns ``t, x, y, z`` and optionally ``yaw`` and ``vx, vy, vz``.
-
-    ``t`` [s] from the start of the stream, increasing; ``x, y, z`` [m] NED from home (z negative up);
-    ``yaw`` [rad]; velocities [m/s] fed forward. Each row is held until the next row's time.
-    """
-    reader = csv.reader(io.StringIO(text))
+    """A CSV of time-stamped NED targets (:func:`sitl.control.trajectories.targets_from_csv`) as a plan."""
     try:
-        header = [h.strip() for h in next(reader)]
-    except StopIteration:
-        raise PlanError(f"{name}: empty file") from None
-    missing = [c for c in ("t", "x", "y", "z") if c not in header]
-    if missing:
-        raise PlanError(f"{name}:1: header must name t, x, y, z (missing {', '.join(missing)})")
-    has_velocity = all(c in header for c in ("vx", "vy", "vz"))
-    rows = []
-    for number, row in enumerate(reader, start=2):
-        if not row or not "".join(row).strip():
-            continue
-        where = f"{name}:{number}"
-        if len(row) != len(header):
-            raise PlanError(f"{where}: expected {len(header)} fields, got {len(row)}")
-        values = {h: _number(v, where, h) for h, v in zip(header, row, strict=True)}
-        if not all(math.isfinite(v) for v in values.values()):
-            raise PlanError(f"{where}: values must be finite")
-        if rows and values["t"] <= rows[-1]["t"]:
-            raise PlanError(f"{where}: times must increase (t = {values['t']:g} after {rows[-1]['t']:g})")
-        if position_problem((values["x"], values["y"], values["z"])):
-            raise PlanError(f"{where}: target out of range (|x|, |y| <= 1000 m, -500 <= z <= 10 m NED), "
-                            "as the vehicle checks each setpoint")
-        rows.append(values)
-    if not rows:
-        raise PlanError(f"{name}: no targets")
-    if rows[0]["t"] < 0:
-        raise PlanError(f"{name}:2: times start at t >= 0")
-    times = np.array([r["t"] for r in rows])
-    positions = np.array([[r["x"], r["y"], r["z"]] for r in rows])
-    yaw = np.array([r.get("yaw", 0.0) for r in rows])
-    velocities = np.array([[r["vx"], r["vy"], r["vz"]] for r in rows]) if has_velocity else None
-    return TargetsPlan(Path(name).stem, times, positions, yaw, velocities)
+        return TargetsPlan(Path(name).stem, targets_from_csv(text, name))
+    except ValueError as exc:
+        raise PlanError(str(exc)) from None

@@ -161,3 +161,26 @@ def test_the_benchmark_times_the_batch_kernel_and_the_sweep_on_one_and_all_worke
     assert "target >= 80 %" in out and "target >= 1.7x" in out
     with pytest.raises(SystemExit):
         sweep_main(["--bench", "24", "spec.toml"])  # one or the other
+
+
+def test_a_csv_of_targets_is_flown_as_the_ground_station_flies_it(tmp_path):
+    (tmp_path / "box.csv").write_text("t,x,y,z\n0,0,0,-2\n3,1,0,-2\n6,1,1,-2.5\n")
+    spec_path = write(tmp_path, "trajectory = 'box.csv'\nseeds = 2\n[axes]\ncontroller = ['lqr', 'lqg']\n")
+    spec = load_spec(spec_path)
+    assert spec.targets.duration_s == 6.0
+    assert sweep_main([str(spec_path), "--out", str(tmp_path / "out"), "--scheduler", "synchronous"]) == 0
+    got = rows(tmp_path / "out")
+    assert len(got) == 4 and not any(r["crashed"] for r in got)
+    # The window holds the two steps of the targets: errors of decimetres, not of metres.
+    assert all(0.05 < r["rmse_3d_m"] < 1.0 for r in got)
+    flight = flight_reference(spec.targets, spec.duration_s)
+    assert flight.window_s[1] - flight.window_s[0] == pytest.approx(6.0)
+    assert flight.steady_from_s == pytest.approx(flight.window_s[0])  # settle 0, as bicopter-gcs score has it
+
+
+def test_a_bad_csv_of_targets_is_refused_naming_its_line(tmp_path, capsys):
+    (tmp_path / "bad.csv").write_text("t,x,y,z\n0,0,0,-2\n1,0,0,high\n")
+    spec_path = write(tmp_path, "trajectory = 'bad.csv'\n")
+    assert sweep_main([str(spec_path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "bad.csv:3: z is not a number" in err

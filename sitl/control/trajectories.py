@@ -10,6 +10,8 @@ Numpy only, no numba: the ground station imports it for the paper's circle and f
 from __future__ import annotations
 
 import bisect
+import csv
+import io
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -17,6 +19,7 @@ from fractions import Fraction
 import numpy as np
 
 from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, REF_SIZE, altitude_to_ned
+from sitl.contract.offboard import position_problem
 
 
 def _blank(t: np.ndarray) -> np.ndarray:
@@ -291,6 +294,87 @@ class Orbit:
     def sample(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, float).reshape(-1)
         return np.array([self.sample_one(v) for v in t]).reshape(len(t), REF_SIZE)
+
+
+class HeldTargets:
+    """Time-stamped NED targets, each held until the next one's time (a CSV of targets: :func:`targets_from_csv`).
+
+    Before the first time the first target holds; velocities, if given, are fed forward with the position
+    they belong to; no acceleration. ``duration_s`` is the last target's time.
+    """
+
+    period_s = 0.0
+
+    def __init__(self, times_s, positions_ned_m, yaw_rad=None, velocities_m_s=None) -> None:
+        self.times_s = np.asarray(times_s, dtype=float)
+        self.positions_m = np.asarray(positions_ned_m, dtype=float).reshape(-1, 3)
+        self.yaw_rad = np.zeros(len(self.times_s)) if yaw_rad is None else np.asarray(yaw_rad, dtype=float)
+        self.velocities_m_s = None if velocities_m_s is None else np.asarray(velocities_m_s, dtype=float)
+        self.duration_s = float(self.times_s[-1])
+
+    def index(self, t_s: float) -> int:
+        """The target held at ``t_s``."""
+        return max(int(np.searchsorted(self.times_s, t_s, side="right")) - 1, 0)
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float).reshape(-1)
+        i = np.maximum(np.searchsorted(self.times_s, t, side="right") - 1, 0)
+        out = _blank(t)
+        out[:, R_POS:R_POS + 3] = self.positions_m[i]
+        if self.velocities_m_s is not None:
+            out[:, R_VEL:R_VEL + 3] = self.velocities_m_s[i]
+        out[:, R_YAW] = self.yaw_rad[i]
+        return out
+
+
+def targets_from_csv(text: str, name: str = "targets.csv") -> HeldTargets:
+    """A CSV of time-stamped NED targets: columns ``t, x, y, z`` and optionally ``yaw`` and ``vx, vy, vz``.
+
+    ``t`` [s] from the start, increasing from >= 0; ``x, y, z`` [m] NED from home (z negative up), within
+    the range the vehicle accepts for a setpoint; ``yaw`` [rad]; velocities [m/s] fed forward.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and line at fault.
+    """
+    reader = csv.reader(io.StringIO(text))
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise ValueError(f"{name}: empty file") from None
+    missing = [c for c in ("t", "x", "y", "z") if c not in header]
+    if missing:
+        raise ValueError(f"{name}:1: header must name t, x, y, z (missing {', '.join(missing)})")
+    has_velocity = all(c in header for c in ("vx", "vy", "vz"))
+    rows = []
+    for number, row in enumerate(reader, start=2):
+        if not row or not "".join(row).strip():
+            continue
+        where = f"{name}:{number}"
+        if len(row) != len(header):
+            raise ValueError(f"{where}: expected {len(header)} fields, got {len(row)}")
+        values = {}
+        for h, v in zip(header, row, strict=True):
+            try:
+                values[h] = float(v)
+            except ValueError:
+                raise ValueError(f"{where}: {h} is not a number: {v!r}") from None
+        if not all(math.isfinite(v) for v in values.values()):
+            raise ValueError(f"{where}: values must be finite")
+        if rows and values["t"] <= rows[-1]["t"]:
+            raise ValueError(f"{where}: times must increase (t = {values['t']:g} after {rows[-1]['t']:g})")
+        if position_problem((values["x"], values["y"], values["z"])):
+            raise ValueError(f"{where}: target out of range (|x|, |y| <= 1000 m, -500 <= z <= 10 m NED), "
+                             "as the vehicle checks each setpoint")
+        rows.append(values)
+    if not rows:
+        raise ValueError(f"{name}: no targets")
+    if rows[0]["t"] < 0:
+        raise ValueError(f"{name}:2: times start at t >= 0")
+    return HeldTargets([r["t"] for r in rows], [[r["x"], r["y"], r["z"]] for r in rows],
+                       [r.get("yaw", 0.0) for r in rows],
+                       [[r["vx"], r["vy"], r["vz"]] for r in rows] if has_velocity else None)
 
 
 class Approach:

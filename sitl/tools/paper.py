@@ -239,17 +239,23 @@ def flight_duration_s(trajectory: str, duration_s: float) -> float:
     return max(duration_s, 2.0 * TRAJECTORIES[trajectory]().period_s)
 
 
-def flight_reference(trajectory: str, duration_s: float) -> Approached:
+def flight_reference(trajectory, duration_s: float) -> Approached:
     """The reference of a flight-mode row, as ``bicopter-gcs fly`` flies it over MAVLink: take off from the
     ground at home to the plan's altitude (the Takeoff mode's climb at the autopilot's default speed and
-    acceleration), then :class:`~sitl.control.trajectories.Approach` into the plan."""
-    plan = TRAJECTORIES[trajectory]()
+    acceleration), then :class:`~sitl.control.trajectories.Approach` into the plan.
+
+    ``trajectory`` is a name of :data:`TRAJECTORIES` (flown for :func:`flight_duration_s`) or a trajectory
+    with its own ``duration_s`` (e.g. :class:`~sitl.control.trajectories.HeldTargets` from a CSV).
+    """
+    if isinstance(trajectory, str):
+        plan, length_s = TRAJECTORIES[trajectory](), flight_duration_s(trajectory, duration_s)
+    else:
+        plan, length_s = trajectory, trajectory.duration_s
     params = AutopilotParams()
     altitude_ned = float(plan.sample(np.zeros(1))[0, R_POS + 2])
     climb = WaypointPath([[0.0, 0.0, 0.0], [0.0, 0.0, altitude_ned]], speed_m_s=params.climb_speed_m_s,
                          accel_m_s2=params.accel_m_s2)
-    return Approached(plan, flight_duration_s(trajectory, duration_s), climb.points[-1], lead_in=climb,
-                      start_time_s=climb.end_time_s)
+    return Approached(plan, length_s, climb.points[-1], lead_in=climb, start_time_s=climb.end_time_s)
 
 
 def tracking_run(mode: str, trajectory: str, controller: str, duration_s: float, seed: int = 0,

@@ -15,8 +15,9 @@ point, the paired LQG - LQR difference), PNG figures (:mod:`sitl.tools.sweep_plo
 terminal.
 
 Every vehicle flies what the ground station flies over MAVLink (:func:`sitl.tools.paper.flight_reference`:
-take-off, the approach leg, the plan) for the circle and the figure-8, or a 2 m altitude step from the
-ground; the window is the plan's, its steady part starts one period in (half the run for the step).
+take-off, the approach leg, the plan) for the circle, the figure-8 and a CSV of targets, or a 2 m altitude
+step from the ground; the window is the plan's, its steady part starts one period in (at once for CSV
+targets, as ``bicopter-gcs score`` has it; half the run for the step).
 """
 
 from __future__ import annotations
@@ -88,13 +89,13 @@ def chunk_config(base: SimConfig, design: dict) -> SimConfig:
     return config
 
 
-def _reference(trajectory: str, duration_s: float):
+def _reference(spec: SweepSpec):
     """(reference, run length, window start, steady start) of what every vehicle flies."""
-    if trajectory == "step":
-        return AltitudeStep(altitude_m=2.0), duration_s, 0.0, duration_s / 2
+    if spec.trajectory == "step":
+        return AltitudeStep(altitude_m=2.0), spec.duration_s, 0.0, spec.duration_s / 2
     from sitl.tools.paper import flight_reference
 
-    flight = flight_reference(trajectory, duration_s)
+    flight = flight_reference(spec.targets if spec.targets is not None else spec.trajectory, spec.duration_s)
     return flight, flight.window_s[1], flight.window_s[0], flight.steady_from_s
 
 
@@ -110,7 +111,7 @@ def fly_chunk(spec: SweepSpec, chunk: Chunk, threads: int | None = None) -> list
 
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     config = chunk_config(spec.base, chunk.design)
-    reference, length_s, window_s, steady_s = _reference(spec.trajectory, spec.duration_s)
+    reference, length_s, window_s, steady_s = _reference(spec)
     payloads = [replace(spec.base.payload, attached=True, mass_kg=kg) if kg > 0 else None
                 for _, _, kg in chunk.vehicles]
     seeds = [spec.noise_seed(point, k) for point, k, _ in chunk.vehicles]
@@ -343,7 +344,7 @@ def bench(runs: int, workers: int | None = None, duration_s: float = 4.0,
     spec = SweepSpec("bench", base, "circle", duration_s, runs, 0, per_chunk, axes,
                      json.dumps({"bench": runs, "duration_s": duration_s, "chunk": per_chunk}))
     tasks = chunks(spec)
-    reference, length_s, window_s, steady_s = _reference("circle", duration_s)
+    reference, length_s, window_s, steady_s = _reference(spec)
     vehicle_s = runs * length_s
     config = chunk_config(base, tasks[0].design)
     payloads = [replace(base.payload, attached=True, mass_kg=0.2)] * runs
@@ -435,8 +436,10 @@ def verify(spec: SweepSpec, out: Path, k: int, say: Callable[[str], None] = prin
 
     import pyarrow.parquet as pq
 
-    if spec.trajectory not in ("circle", "figure8"):
-        raise SweepError("--verify flies the circle and the figure-8 (bicopter-gcs fly has no altitude step)")
+    if spec.trajectory == "step":
+        raise SweepError("--verify flies the circle, the figure-8 and CSV targets (bicopter-gcs fly has no "
+                         "altitude step)")
+    mission = spec.targets_path or spec.trajectory
     runs = {(r["point"], r["seed_index"]): r for r in pq.read_table(out / "runs.parquet").to_pylist()}
     folder = out / "verify"
     folder.mkdir(exist_ok=True)
@@ -450,7 +453,7 @@ def verify(spec: SweepSpec, out: Path, k: int, say: Callable[[str], None] = prin
                                     "--instance", str(VERIFY_INSTANCE), "--no-zenoh", "--log-level", "warning"],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         try:
-            fly = subprocess.run([sys.executable, "-m", "gcs_tools", "fly", spec.trajectory, "--connect",
+            fly = subprocess.run([sys.executable, "-m", "gcs_tools", "fly", mission, "--connect",
                                   f"udpin:127.0.0.1:{API_PORT + VERIFY_INSTANCE}", "--duration",
                                   f"{spec.duration_s:g}", "--log", str(log), "--pacing", "on"],
                                  capture_output=True, text=True, timeout=600)

@@ -3,7 +3,7 @@
 A spec is a TOML file::
 
     vehicle = "my_vehicle.toml"   # optional: the base vehicle file, relative to the spec (default: packaged)
-    trajectory = "circle"         # circle | figure8 | step
+    trajectory = "circle"         # circle | figure8 | step | a CSV of t, x, y, z NED targets (relative to the spec)
     duration_s = 10.0             # the plan's length (circle and figure-8: at least two periods are flown)
     seeds = 8                     # noise seeds per grid point
     seed = 0                      # base of the seeds (optional)
@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sitl.control.trajectories import HeldTargets, targets_from_csv
 from sitl.model.config import ConfigError, SimConfig, load_config
 
 TRAJECTORY_NAMES = ("circle", "figure8", "step")
@@ -68,6 +69,9 @@ class SweepSpec:
     axes: dict[str, tuple]
     text: str
     """The spec's canonical form (JSON), which :attr:`digest` is taken of."""
+    targets: HeldTargets | None = None
+    """The CSV's targets when ``trajectory`` is a CSV file (read once, shipped to the workers with the spec)."""
+    targets_path: str | None = None
 
     @property
     def digest(self) -> str:
@@ -170,8 +174,17 @@ def _build(path: Path, tree: dict, force: bool) -> SweepSpec:
     if unknown:
         raise SpecError(f"unknown key 'axes.{unknown[0]}'; the axes are {', '.join(AXES)}")
     trajectory = tree.get("trajectory", "circle")
-    if trajectory not in TRAJECTORY_NAMES:
-        raise SpecError(f"trajectory: {trajectory!r} is not one of {', '.join(TRAJECTORY_NAMES)}")
+    targets = targets_path = None
+    if isinstance(trajectory, str) and trajectory.endswith(".csv"):
+        targets_path = path.parent / trajectory
+        try:
+            targets = targets_from_csv(targets_path.read_text(), str(targets_path))
+        except OSError as exc:
+            raise SpecError(f"trajectory: cannot read {targets_path}: {exc}") from None
+        except ValueError as exc:
+            raise SpecError(f"trajectory: {exc}") from None
+    elif trajectory not in TRAJECTORY_NAMES:
+        raise SpecError(f"trajectory: {trajectory!r} is not one of {', '.join(TRAJECTORY_NAMES)} or a .csv file")
     duration = tree.get("duration_s", 10.0)
     if isinstance(duration, bool) or not isinstance(duration, int | float) or not (
             math.isfinite(duration) and duration > 0):
@@ -196,10 +209,12 @@ def _build(path: Path, tree: dict, force: bool) -> SweepSpec:
     if not axes:
         axes = {"controller": ("lqg" if base.controller.estimator == "kalman" else "lqr",)}
     base_digest = hashlib.sha256(repr(base).encode()).hexdigest()  # the vehicle file's content, not its name
-    spec_text = json.dumps({"trajectory": trajectory, "duration_s": float(duration), **integers,
+    csv_digest = None if targets_path is None else hashlib.sha256(targets_path.read_bytes()).hexdigest()
+    spec_text = json.dumps({"trajectory": trajectory, "targets": csv_digest, "duration_s": float(duration), **integers,
                             "vehicle": base_digest, "axes": {k: list(v) for k, v in axes.items()}})
     spec = SweepSpec(str(path), base, trajectory, float(duration), integers["seeds"], integers["seed"],
-                     integers["chunk_vehicles"], axes, spec_text)
+                     integers["chunk_vehicles"], axes, spec_text, targets,
+                     None if targets_path is None else str(targets_path))
     if spec.runs > GRID_LIMIT and not force:
         raise SpecError(f"the grid is {spec.runs} vehicle-runs, more than {GRID_LIMIT}: pass --force to run it")
     return spec
