@@ -40,6 +40,8 @@ RUN_COLUMNS = ("point", "seed_index", "seed", "rmse_x_m", "rmse_y_m", "rmse_z_m"
                "crashed", "crash_time_s")
 """What every row carries besides the axes' values (which come first, in the spec's order)."""
 QUANTILES = (0.05, 0.5, 0.95)
+SCHEDULER_TIMEOUT_S = 10.0
+"""How long to try to reach a Dask scheduler given by address."""
 
 
 @dataclass(frozen=True)
@@ -222,7 +224,7 @@ def _completed(spec: SweepSpec, todo: list[Chunk], scheduler: str | None, worker
         say(f"Dask LocalCluster: {n} worker processes, 1 thread each")
     else:
         try:
-            client = Client(scheduler, timeout=10)
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
         except OSError as exc:
             raise SweepError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         say(f"Dask scheduler {scheduler}: {len(client.scheduler_info()['workers'])} workers")
