@@ -387,6 +387,11 @@ def sweep_main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"bicopter-sweep: cannot write to {args.out}: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        kept = len(list((args.out / "chunks").glob("*.parquet")))
+        print(f"bicopter-sweep: interrupted; {kept} finished chunks kept in {args.out}/chunks, "
+              f"--resume flies the rest", file=sys.stderr)
+        return 130
     headers, rows = summary_table(spec, summary)
     print(text_table(headers, rows))
     if len(summary["points"]) > len(rows):
