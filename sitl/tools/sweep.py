@@ -209,6 +209,8 @@ def _completed(spec: SweepSpec, todo: list[Chunk], scheduler: str | None, worker
     """Run ``todo`` and yield each chunk with its rows as it finishes."""
     import dask
 
+    if not todo:
+        return
     if scheduler == "synchronous":
         for chunk in todo:
             yield chunk, dask.delayed(fly_chunk)(spec, chunk).compute(scheduler="synchronous")
@@ -231,7 +233,12 @@ def _completed(spec: SweepSpec, todo: list[Chunk], scheduler: str | None, worker
     try:
         futures = {client.submit(_fly_chunk_on_worker, spec, chunk, pure=False): chunk for chunk in todo}
         for future in as_completed(futures):
-            yield futures[future], future.result()
+            try:
+                rows = future.result()
+            except Exception as exc:  # a worker's failure, or a lost worker: the finished chunks are kept
+                raise SweepError(f"chunk {futures[future].index} failed: {type(exc).__name__}: {exc}; the "
+                                 "finished chunks are kept, --resume retries the rest") from exc
+            yield futures[future], rows
     finally:
         client.close()
         if cluster is not None:
