@@ -4,7 +4,8 @@ A spec is a TOML file::
 
     vehicle = "my_vehicle.toml"   # optional: the base vehicle file, relative to the spec (default: packaged)
     trajectory = "circle"         # circle | figure8 | step | a CSV of t, x, y, z NED targets (relative to the spec)
-    duration_s = 10.0             # the plan's length (circle and figure-8: at least two periods are flown)
+    duration_s = 10.0             # the plan's length (circle and figure-8: at least two periods are flown;
+                                  # a CSV's own last time sets its length)
     seeds = 8                     # noise seeds per grid point
     seed = 0                      # base of the seeds (optional)
 
