@@ -438,7 +438,7 @@ def verify(spec: SweepSpec, out: Path, k: int, say: Callable[[str], None] = prin
     them with ``bicopter-gcs score`` and return them beside the sweep's own rows; writes verify.json.
 
     The sweep flies the same take-off, approach and plan offline; over MAVLink the setpoints are 50 Hz
-    samples without jerk, so the two agree closely but not exactly.
+    samples without jerk and the noise is drawn on another timeline, so one seed's two figures differ.
     """
     import subprocess
     import sys
