@@ -375,6 +375,21 @@ def _build(tree: dict[str, Any], source: str) -> SimConfig:
         raise ConfigError(f"{source}: {exc}") from None
 
 
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file's tree; :class:`ConfigError` naming the file if it is missing, unreadable or not TOML.
+
+    Every TOML file the project reads (vehicle files, sweep specs) goes through here.
+    """
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
 def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SimConfig:
     """Load a vehicle file merged over the packaged defaults.
 
@@ -394,15 +409,7 @@ def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None
     source = "defaults"
     if path is not None:
         source = str(path)
-        try:
-            user = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"{source}: no such file") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{source}: cannot read: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{source}: not valid TOML: {exc}") from None
-        _merge(tree, user, source)
+        _merge(tree, read_toml(path), source)
     if overrides:
         _merge(tree, copy.deepcopy(overrides), source if path is None else f"{source} (overrides)")
     return _build(tree, source)

@@ -45,6 +45,7 @@ from sitl.model.dynamics import P_PROCESS_STD, ground_contact, plant_row, state_
 from sitl.model.sensors import fill_normal, rng_states
 from sitl.sim import offline as sim
 from sitl.sim.tick import Noise, autopilot_step, new_outputs, new_state
+from sitl.tools.processes import stop
 
 
 @dataclass(frozen=True)
@@ -202,11 +203,7 @@ def paced_flight_benchmark(duration_s: float, instance: int = 16, progress: Call
                                  f"udpin:127.0.0.1:{14540 + instance}", "--duration", f"{duration_s:g}",
                                  "--pacing", "on"], capture_output=True, text=True, timeout=300)
     finally:
-        vehicle.terminate()
-        try:
-            vehicle.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            vehicle.kill()
+        stop(vehicle, timeout_s=10)
     if flight.returncode != 0:
         raise RuntimeError(f"the paced flight failed: {flight.stderr.strip()[-500:]}")
     start = re.search(r"\[\s*([\d.]+) s\] .*paced by this flight from t = ([\d.]+) s", flight.stdout)

@@ -50,8 +50,8 @@ def _design_facts() -> dict:
     # x's response to its reference at the circle's pi rad/s: position-only reference (x_ref in the
     # position entry), and the full reference (x_ref and its rate s x_ref in the velocity entry).
     closed = control.ss(lm.A - lm.B @ K, lm.B @ K[:, [0, 1]], np.eye(12)[[0]], 0)
-    response = closed(1j * math.pi)
-    position_only = complex(response[0, 0]) if np.ndim(response) else complex(response)
+    response = closed(1j * math.pi)  # (1 output, 2 inputs)
+    position_only = complex(response[0, 0])
     full = position_only + 1j * math.pi * complex(response[0, 1])
     t = np.linspace(0, 40, 40001)
     circle, eight = Circle().sample(t), FigureEight().sample(t)

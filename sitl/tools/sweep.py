@@ -445,6 +445,8 @@ def verify(spec: SweepSpec, out: Path, k: int, say: Callable[[str], None] = prin
 
     import pyarrow.parquet as pq
 
+    from sitl.tools.processes import stop
+
     if spec.trajectory == "step":
         raise SweepError("--verify flies the circle, the figure-8 and CSV targets (bicopter-gcs fly has no "
                          "altitude step)")
@@ -470,12 +472,7 @@ def verify(spec: SweepSpec, out: Path, k: int, say: Callable[[str], None] = prin
                 raise SweepError(f"--verify: bicopter-gcs fly failed on grid point {point}: "
                                  f"{(fly.stderr or fly.stdout).strip().splitlines()[-1:]}")
         finally:
-            vehicle.terminate()
-            try:
-                vehicle.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                vehicle.kill()
-                vehicle.wait()
+            stop(vehicle)
         scored = subprocess.run([sys.executable, "-m", "gcs_tools", "score", str(log), "--json"],
                                 capture_output=True, text=True, timeout=120)
         if scored.returncode != 0:

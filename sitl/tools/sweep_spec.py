@@ -29,14 +29,13 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from sitl.control.trajectories import HeldTargets, targets_from_csv
-from sitl.model.config import ConfigError, SimConfig, load_config
+from sitl.model.config import ConfigError, SimConfig, load_config, read_toml
 
 TRAJECTORY_NAMES = ("circle", "figure8", "step")
 NOISE_AXES = ("position_std_m", "velocity_std_m_s", "angle_std_rad", "rate_std_rad_s")
@@ -151,13 +150,9 @@ def load_spec(path: str | Path, force: bool = False) -> SweepSpec:
     """
     path = Path(path)
     try:
-        tree = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SpecError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f"{path}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+        tree = read_toml(path)
+    except ConfigError as exc:
+        raise SpecError(str(exc)) from None
     try:
         return _build(path, tree, force)
     except SpecError as exc:
