@@ -73,7 +73,7 @@ def test_without_a_ground_plane_the_vehicle_falls_through_z_0(default_config):
     from dataclasses import replace
 
     c = default_config
-    p = plant_row(replace(c.vehicle, ground_contact=False), c.actuators, c.noise)
+    p = plant_row(replace(c.vehicle, ground_contact=False, drag_area_m2=0.0), c.actuators, c.noise)  # in vacuum
     x = np.zeros(12)
     work = np.zeros((5, 12))
     for _ in range(1000):

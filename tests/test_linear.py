@@ -20,8 +20,12 @@ def vehicle(default_config):
 
 @pytest.fixture
 def p(default_config):
+    """The printed model's plant: no drag (at hover the quadratic drag has no Jacobian, but a finite
+    difference leaves a trace of it)."""
+    from dataclasses import replace
+
     c = default_config
-    return plant_row(c.vehicle, c.actuators, c.noise)
+    return plant_row(replace(c.vehicle, drag_area_m2=0.0), c.actuators, c.noise)
 
 
 def test_printed_matrices_verbatim(vehicle):

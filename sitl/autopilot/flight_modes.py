@@ -233,9 +233,11 @@ class Altitude(Position):
         yaw = self.steered.yaw_rad
         # Horizontal: the vehicle is where it is (a tick ahead, as the reference is for the end of the
         # tick); the stick is the acceleration a tilt gives.
+        # The drag at this velocity is taken off: the law adds it back, and asks for the stick's tilt alone.
         forward, right = -g * math.tan(pitch_stick), g * math.tan(roll_stick)
-        ref[R_ACC] = forward * math.cos(yaw) - right * math.sin(yaw)
-        ref[R_ACC + 1] = forward * math.sin(yaw) + right * math.cos(yaw)
+        drag = ap.vehicle.drag_feedforward(velocity)
+        ref[R_ACC] = forward * math.cos(yaw) - right * math.sin(yaw) - drag[0]
+        ref[R_ACC + 1] = forward * math.sin(yaw) + right * math.cos(yaw) - drag[1]
         dt = ap.vehicle.dt_s
         ref[R_POS:R_POS + 2] = here[:2] + velocity[:2] * dt + ref[R_ACC:R_ACC + 2] * (dt * dt / 2)
         ref[R_VEL:R_VEL + 2] = velocity[:2] + ref[R_ACC:R_ACC + 2] * dt
@@ -536,9 +538,11 @@ class Offboard(FlightMode):
             roll, pitch = (float(np.clip(a, -ap.params.tilt_max_rad, ap.params.tilt_max_rad)) for a in (roll, pitch))
             yaw_rate = 0.0
         specific_thrust = sp.thrust * v.thrust_max_n / v.config.vehicle.mass_kg
-        acceleration = acceleration_of_attitude(roll, pitch, yaw, specific_thrust, v.config.vehicle.gravity_m_s2)
-        ref = np.zeros(REF_SIZE)
         velocity = v.estimate[VELOCITY_INDEX]
+        # What the attitude and thrust give, less the drag, which the law adds back (so it asks for just them).
+        acceleration = acceleration_of_attitude(roll, pitch, yaw, specific_thrust, v.config.vehicle.gravity_m_s2) \
+            - v.drag_feedforward(velocity)
+        ref = np.zeros(REF_SIZE)
         ref[R_POS:R_POS + 3] = ap.position() + velocity * dt + acceleration * (dt * dt / 2)  # a tick ahead
         ref[R_VEL:R_VEL + 3] = velocity + acceleration * dt
         ref[R_ACC:R_ACC + 3] = acceleration

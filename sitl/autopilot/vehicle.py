@@ -8,16 +8,19 @@ the ground, or falls if it was disarmed in the air).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from sitl.contract.layout import N_INPUTS, N_STATES, REF_SIZE
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
-from sitl.control.controller import ControllerDesign, design, reference_state
+from sitl.control.controller import ControllerDesign, design, drag_feedforward, learned_mass, reference_state
 from sitl.control.estimator import N_FILTER
 from sitl.jit import kernel
-from sitl.model.config import Payload, SimConfig
-from sitl.model.dynamics import P_THRUST_MAX, PLANT_ROW_SIZE, plant_row, rk4_step
-from sitl.model.sensors import rng_states
+from sitl.model.config import Payload, SimConfig, WindParams
+from sitl.model.dynamics import P_AIR, P_THRUST_MAX, PLANT_ROW_SIZE, drag_accel, plant_row, rk4_step
+from sitl.model.sensors import AIR_STREAM, rng_states
+from sitl.model.wind import air_step, new_air_state
 from sitl.sim.tick import (
     B_RK4,
     B_Y,
@@ -31,8 +34,9 @@ from sitl.sim.tick import (
 
 
 @kernel
-def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work):
-    """One control period of physics with the motors off; returns the contact flags."""
+def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air):
+    """One control period of physics (and air) with the motors off; returns the contact flags."""
+    air_step(p, air, rng_air, 0, dt_phys * substeps, x)
     contact = 0
     for _ in range(substeps):
         contact = rk4_step(x, zero_u, zero_disturbance, p, dt_phys, work)
@@ -68,11 +72,11 @@ def armed_block(plant, gains, refs, n, state, noise, status, out, limits, last_g
 
 
 @kernel
-def motors_off_block(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, n, status):
+def motors_off_block(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air, n, status):
     """Up to ``n`` control periods with the motors off; ends early after a tick that changed the contact
     flags. Returns (ticks run, status)."""
     for i in range(n):
-        contact = motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work)
+        contact = motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air)
         if contact != status:
             return i + 1, contact
     return n, status
@@ -100,8 +104,11 @@ class Vehicle:
         self.controller: ControllerDesign = design(config)
         self._gains = self.controller.gains()
         self.payload = config.payload
-        self._plant = plant_row(config.plant, config.actuators, config.noise)
-        self._rng = rng_states([config.noise.seed if seed is None else seed])
+        self._plant = plant_row(config.plant, config.actuators, config.noise, config.wind)
+        seed = config.noise.seed if seed is None else seed
+        self._rng = rng_states([seed])
+        self._rng_air = rng_states([seed], AIR_STREAM)
+        self._air = new_air_state()
         self.x = np.zeros(N_STATES)
         self._xp = np.zeros(N_FILTER)
         self._xh = np.zeros(N_FILTER)
@@ -144,9 +151,10 @@ class Vehicle:
         microsecond to make, a fifth of a tick) and again whenever one of their arrays is replaced."""
         timing = self.config.timing
         self._plant_t = Plant(self._plant, timing.substeps, timing.physics_dt_s)
-        self._state_t = VehicleState(self.x, self._xp, self._xh, self._zi, self._tilt, self._buf, self._model)
+        self._state_t = VehicleState(self.x, self._xp, self._xh, self._zi, self._tilt, self._buf, self._model,
+                                     self._air)
         self._out_t = TickOutputs(self.estimate, self.reference, self.u_commanded, self.u_applied)
-        self._noise = Noise(self._rng, 0)
+        self._noise = Noise(self._rng, 0, self._rng_air)
 
     @property
     def dt_s(self) -> float:
@@ -167,6 +175,23 @@ class Vehicle:
         """What the sensors gave the estimator this tick (the state with its noise), while armed; with
         the motors off the estimator is not running and this is the state itself."""
         return self._buf[B_Y] if self.armed and not self.crashed else self.x
+
+    @property
+    def air_velocity_ned(self) -> np.ndarray:
+        """The air's velocity the last tick flew through, NED [m/s] (steady wind, gust and turbulence)."""
+        return self._plant[P_AIR:P_AIR + 3]
+
+    @property
+    def drag_accel_ned(self) -> np.ndarray:
+        """The drag's acceleration on the vehicle now, NED [m/s^2] (what the accelerometer feels besides thrust)."""
+        return drag_accel(self.x, self._plant)
+
+    def drag_feedforward(self, velocity_ned: np.ndarray) -> np.ndarray:
+        """What the flight law adds to a reference acceleration at ``velocity_ned`` to overcome the
+        airframe's drag (:func:`sitl.control.controller.drag_feedforward`, at the mass learned so far)."""
+        gains = self._gains
+        mass = learned_mass(gains.K, self._zi, gains.scalars[0], gains.scalars[1])
+        return np.array(drag_feedforward(gains.model, mass, *(float(v) for v in velocity_ned)))
 
     @property
     def mass_kg(self) -> float:
@@ -242,9 +267,18 @@ class Vehicle:
         The flight controller's z integrator learns the new mass; its gains stay those of the nominal
         vehicle, which is the paper's inertial-disturbance scenario.
         """
-        self._plant = plant_row(self.config.plant_with(payload), self.config.actuators, self.config.noise)
+        air = self._plant[P_AIR:P_AIR + 3].copy()
+        self._plant = plant_row(self.config.plant_with(payload), self.config.actuators, self.config.noise,
+                                self.config.wind)
+        self._plant[P_AIR:P_AIR + 3] = air  # the air of this tick stays until the next tick's
         self.payload = payload
         self._bind()
+
+    def set_wind(self, wind: WindParams) -> None:
+        """Change the air from the next tick on (steady wind, gust, turbulence); the air's clock and the
+        turbulence's state carry on."""
+        self.config = replace(self.config, wind=wind)
+        self.set_payload(self.payload)
 
     def step(self, reference: np.ndarray) -> int:
         """Advance one control period towards the flat ``reference`` (14,); return the status flags."""
@@ -264,8 +298,8 @@ class Vehicle:
                 self._dead_reckon()
         elif not self.crashed:
             ran, self.status = motors_off_block(self.x, self._plant, timing.substeps, timing.physics_dt_s,
-                                                self._zero_u, self._zero_disturbance, self._buf[B_RK4:], n,
-                                                self.status)
+                                                self._zero_u, self._zero_disturbance, self._buf[B_RK4:],
+                                                self._air, self._rng_air, n, self.status)
             self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
         else:
             ran = n

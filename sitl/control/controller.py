@@ -60,7 +60,7 @@ from sitl.control.estimator import (
 )
 from sitl.jit import kernel
 from sitl.model.config import NoiseParams, SimConfig
-from sitl.model.dynamics import P_PITCH_GAIN, P_ROLL_GAIN, P_YAW_GAIN, PLANT_ROW_SIZE, plant_row
+from sitl.model.dynamics import P_DRAG, P_PITCH_GAIN, P_ROLL_GAIN, P_YAW_GAIN, PLANT_ROW_SIZE, plant_row
 from sitl.model.frames import paper_gain_to_ned
 from sitl.model.linear import hover_jacobian, paper_matrices, paper_matrices_ned
 
@@ -262,6 +262,9 @@ def design_flight(config: SimConfig) -> ControllerDesign:
     """The flight controller (see module docstring), designed on the nominal vehicle without payload."""
     s = config.controller.flight
     dt = config.timing.control_dt_s
+    # The airframe's drag is known (the filter predicts with it, in still air; the law overcomes it at the
+    # reference velocity); the wind is not: its force is one of those the disturbance states estimate.
+    # At hover the quadratic drag has no Jacobian, so the gains are those of the model without it.
     nominal = config.vehicle
     model_row = plant_row(nominal, config.actuators, config.noise)
     lm = hover_jacobian(model_row)
@@ -404,6 +407,10 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u, dh, 
     50 deg of tilt it still points the thrust where the correction wants it. The z integral scales the
     thrust (it estimates the mass); x and y integrals correct like positions.
 
+    The reference acceleration is raised by the airframe's drag at the reference velocity in still air
+    (``model``'s ``P_DRAG`` at the learned mass), so the thrust overcomes it rather than the feedback;
+    the drag's jerk is left out of the rate feed-forward (1 % of the circle's jerk).
+
     With ``CF_CANCEL`` the law also asks for the lateral acceleration and the torque that the filter's
     disturbance estimates ``dh`` (forces along x, y, z, torques about roll, pitch, yaw, as accelerations)
     will not give, the torque through the nominal plant row ``model``; otherwise both are unused.
@@ -425,9 +432,14 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u, dh, 
     az = _row_sum(K, 0, err, zi, 0, 6, False) / m
     ay = -g * _row_sum(K, 1, err, zi, 0, 6, True) / K[1, ROLL]
     ax = g * _row_sum(K, 2, err, zi, 0, 6, True) / K[2, PITCH]
+    mass = learned_mass(K, zi, m, g)
     ax += ref[R_ACC]
     ay += ref[R_ACC + 1]
     az += ref[R_ACC + 2]
+    dx, dy, dz = drag_feedforward(model, mass, ref[R_VEL], ref[R_VEL + 1], ref[R_VEL + 2])
+    ax += dx
+    ay += dy
+    az += dz
     if flags[CF_CANCEL]:  # ask for the lateral acceleration the estimated force disturbances will not give
         ax -= dh[0]
         ay -= dh[1]
@@ -440,7 +452,6 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u, dh, 
         ax *= allowed / horizontal
         ay *= allowed / horizontal
     flat_map(ax, ay, az, ref[R_JERK], ref[R_JERK + 1], ref[R_JERK + 2], ref[R_YAW], ref[R_YAW_RATE], g, flat)
-    mass = learned_mass(K, zi, m, g)
     err[ROLL] = xh[ROLL] - flat[1]
     err[PITCH] = xh[PITCH] - flat[2]
     u[0] = mass * flat[0] - _row_sum(K, 0, err, zi, 6, N_STATES, False)
@@ -451,6 +462,16 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u, dh, 
         u[1] -= dh[3] / model[P_ROLL_GAIN]
         u[2] -= dh[4] / model[P_PITCH_GAIN]
         u[3] -= dh[5] / model[P_YAW_GAIN]
+
+
+@kernel
+def drag_feedforward(model, mass, vx, vy, vz):
+    """The acceleration (NED) [m/s^2] the thrust must add to overcome the airframe's drag at velocity ``v`` in
+    still air: ``model``'s ``1/2 rho C_D A`` over ``mass``, times ``|v| v``. The flat law adds it to the
+    reference acceleration; modes whose reference acceleration is what an attitude gives (Altitude's
+    sticks, offboard attitude) take it off theirs, so that the law asks for just that attitude."""
+    k = model[P_DRAG] / mass * np.sqrt(vx * vx + vy * vy + vz * vz)
+    return k * vx, k * vy, k * vz
 
 
 @kernel

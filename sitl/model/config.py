@@ -33,8 +33,9 @@ STRICTLY_POSITIVE = {
     "vehicle.thrust_coefficient", "vehicle.ixx_kg_m2", "vehicle.iyy_kg_m2", "vehicle.izz_kg_m2",
     "actuators.rotor_speed_max", "actuators.tilt_max_rad", "timing.physics_hz", "timing.control_hz",
     "controller.paper.r_weight", "controller.paper.observer_w", "controller.paper.observer_v",
+    "wind.gust_rise_s", "wind.air_density_kg_m3",
 }
-SIGNED = {"payload.offset_m"}
+SIGNED = {"payload.offset_m", "wind.elevation_deg"}
 
 
 class ConfigError(ValueError):
@@ -120,6 +121,11 @@ class VehicleParams:
     izz_kg_m2: float = 0.105e-3
     ground_contact: bool = True
     """The ground plane z = 0 holds the vehicle up; False: no ground at all, as in the paper's ode45 model."""
+    drag_area_m2: float = 0.01
+    """C_D A of the airframe [m^2]: drag D = 1/2 rho C_D A |v_air| v_air against the velocity relative to the
+    air, the same along every axis. Not in the paper (its model has no aerodynamic force; paper mode flies
+    0). 0.01 m^2 is an order-of-magnitude figure for a 0.45 m frame with two rotors, not a measurement: the
+    drag is 0.1 N (1 % of the weight) on the paper's 4.1 m/s circle in still air."""
 
     @property
     def inertia_kg_m2(self) -> tuple[float, float, float]:
@@ -242,6 +248,67 @@ class NoiseParams:
 
 
 @dataclass(frozen=True)
+class WindParams:
+    """The air the vehicle flies in: a steady wind, one discrete gust and Dryden turbulence.
+
+    The model is :mod:`sitl.model.wind`; the names follow ArduPilot's ``SIM_WIND_*`` where they mean the
+    same (the run-time parameters are those names). Directions are where the wind blows *from*, in
+    degrees clockwise from north, as a weather report gives them; the air's velocity is the opposite.
+    """
+
+    speed_m_s: float = 0.0
+    """Steady wind speed (SIM_WIND_SPD)."""
+    from_deg: float = 0.0
+    """Direction the steady wind blows from (SIM_WIND_DIR)."""
+    elevation_deg: float = 0.0
+    """The steady wind's angle above the horizontal: positive blows upward (SIM_WIND_DIR_Z)."""
+    turbulence_w20_m_s: float = 0.0
+    """Dryden turbulence: MIL-F-8785C's wind speed at 20 ft, which sets the low-altitude intensities
+    (sigma_w = 0.1 W20). Its light, moderate and severe levels are 15, 30 and 45 kt: 7.7, 15.4 and
+    23.1 m/s. 0: no turbulence (SIM_WIND_TURB)."""
+    gust_m_s: float = 0.0
+    """Amplitude of the 1-cosine gust; 0: none (SIM_GUST_SPD)."""
+    gust_from_deg: float = 0.0
+    """Direction the gust blows from (SIM_GUST_DIR)."""
+    gust_start_s: float = 0.0
+    """Sim time the gust starts to rise (SIM_GUST_START): since the vehicle booted, or the run began."""
+    gust_rise_s: float = 1.0
+    """Time the gust takes to rise as 1 - cos, and later to fall back (SIM_GUST_RISE): MIL-F-8785C's gust
+    length d_m divided by the speed it is flown through."""
+    gust_hold_s: float = 0.0
+    """Time the gust holds its amplitude between rise and fall (SIM_GUST_HOLD). 0 gives a whole 1-cosine
+    bump; a hold longer than the flight gives MIL-F-8785C's rise-and-stay."""
+    air_density_kg_m3: float = 1.225
+    """Air density (ISA sea level)."""
+
+    def __post_init__(self) -> None:
+        for name in ("from_deg", "gust_from_deg"):
+            if not 0.0 <= getattr(self, name) <= 360.0:
+                raise ConfigError(f"wind.{name} must be in [0, 360], got {getattr(self, name)!r}")
+        if not -90.0 <= self.elevation_deg <= 90.0:
+            raise ConfigError(f"wind.elevation_deg must be in [-90, 90], got {self.elevation_deg!r}")
+
+    @property
+    def steady_ned_m_s(self) -> tuple[float, float, float]:
+        """The steady wind as the air's velocity, NED [m/s]."""
+        return air_velocity_ned(self.speed_m_s, self.from_deg, self.elevation_deg)
+
+    @property
+    def gust_ned_m_s(self) -> tuple[float, float, float]:
+        """The gust's amplitude as the air's velocity, NED [m/s] (horizontal)."""
+        return air_velocity_ned(self.gust_m_s, self.gust_from_deg, 0.0)
+
+
+def air_velocity_ned(speed_m_s: float, from_deg: float, elevation_deg: float) -> tuple[float, float, float]:
+    """The air's velocity (NED) of a wind of ``speed_m_s`` blowing from ``from_deg`` (clockwise from north),
+    ``elevation_deg`` above the horizontal (positive: upward, so negative down)."""
+    towards = math.radians(from_deg + 180.0)
+    up = math.radians(elevation_deg)
+    horizontal = speed_m_s * math.cos(up)
+    return (horizontal * math.cos(towards), horizontal * math.sin(towards), -speed_m_s * math.sin(up))
+
+
+@dataclass(frozen=True)
 class Timing:
     """Fixed-step rates. The controller runs every ``physics_hz / control_hz`` physics steps."""
 
@@ -333,6 +400,7 @@ class SimConfig:
     timing: Timing = field(default_factory=Timing)
     noise: NoiseParams = field(default_factory=NoiseParams)
     controller: ControllerSettings = field(default_factory=ControllerSettings)
+    wind: WindParams = field(default_factory=WindParams)
 
     @property
     def plant(self) -> VehicleParams:
@@ -370,6 +438,7 @@ def _build(tree: dict[str, Any], source: str) -> SimConfig:
                 paper=PaperControllerSettings(**ctrl["paper"]),
                 flight=FlightControllerSettings(**ctrl["flight"]),
             ),
+            wind=WindParams(**tree["wind"]),
         )
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None

@@ -9,8 +9,11 @@ The model is printed in NED (see :mod:`sitl.model.frames`)::
 
 kept exactly as printed, including its simplifications: the rotational part is three decoupled double
 integrators in the Euler angles (no gyroscopic or kinematic coupling), and the u3 terms have the signs
-the paper gives them. Functions here are numba-compiled and work in place on float64 arrays so that the
-per-tick path allocates nothing; :func:`state_derivative` is the NumPy-facing wrapper.
+the paper gives them. One force is ours: aerodynamic drag on the velocity relative to the air,
+``-1/2 rho C_D A |v - w| (v - w) / m`` on the three velocity derivatives (:attr:`VehicleParams.drag_area_m2`;
+0 in paper mode, whose model has none), with the air's velocity ``w`` of this control period written into
+the plant row by :mod:`sitl.model.wind`. Functions here are numba-compiled and work in place on float64
+arrays so that the per-tick path allocates nothing; :func:`state_derivative` is the NumPy-facing wrapper.
 
 The plant row ``p`` (see :func:`plant_row`) carries the vehicle's parameters, its actuator limits and
 its noise levels, so that a batch can give every vehicle its own.
@@ -23,7 +26,7 @@ import numpy as np
 from sitl.contract.layout import N_STATES, PITCH, ROLL, VX, VY, VZ, YAW, Z
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.jit import kernel
-from sitl.model.config import ActuatorLimits, NoiseParams, VehicleParams
+from sitl.model.config import ActuatorLimits, NoiseParams, VehicleParams, WindParams
 
 # Plant row layout.
 P_MASS, P_G, P_H, P_L, P_IXX, P_IYY, P_IZZ, P_CT = range(8)
@@ -32,7 +35,12 @@ P_SENSOR_STD = 12  # 12 entries
 P_PROCESS_STD = 24  # 12 entries
 P_INV_MASS, P_ROLL_GAIN, P_PITCH_GAIN, P_YAW_GAIN = range(36, 40)  # derived: 1/m, L/Ixx, h/Iyy, L/Izz
 P_GROUND = 40  # 1: the ground plane z = 0 is there, 0: no ground
-PLANT_ROW_SIZE = 41
+P_DRAG = 41  # 1/2 rho C_D A [kg/m]
+P_AIR = 42  # 3 entries: the air's velocity this control period, NED [m/s] (written by sitl.model.wind.air_step)
+P_WIND = 45  # 3 entries: the steady wind, the air's velocity NED [m/s]
+P_GUST = 48  # 3 entries: the gust's amplitude, NED [m/s]
+P_GUST_START, P_GUST_RISE, P_GUST_HOLD, P_W20 = range(51, 55)  # [s], [s], [s], Dryden's W20 [m/s]
+PLANT_ROW_SIZE = 55
 
 # Ground contact and divergence. The ground is the plane z = 0 (home altitude).
 CRASH_SPEED_M_S = 3.0
@@ -45,8 +53,10 @@ DIVERGED_RATE_RAD_S = 1.0e6
 
 
 
-def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams) -> np.ndarray:
-    """Pack one vehicle's parameters, actuator limits and noise levels for the compiled loop."""
+def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams,
+              wind: WindParams | None = None) -> np.ndarray:
+    """Pack one vehicle's parameters, actuator limits, noise levels and air (None: still) for the compiled loop."""
+    wind = WindParams() if wind is None else wind
     row = np.zeros(PLANT_ROW_SIZE)
     row[:8] = (
         vehicle.mass_kg, vehicle.gravity_m_s2, vehicle.rotor_height_m, vehicle.arm_length_m,
@@ -62,6 +72,12 @@ def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams
     row[P_PITCH_GAIN] = vehicle.rotor_height_m / vehicle.iyy_kg_m2
     row[P_YAW_GAIN] = vehicle.arm_length_m / vehicle.izz_kg_m2
     row[P_GROUND] = 1.0 if vehicle.ground_contact else 0.0
+    row[P_DRAG] = 0.5 * wind.air_density_kg_m3 * vehicle.drag_area_m2
+    row[P_WIND:P_WIND + 3] = wind.steady_ned_m_s
+    row[P_AIR:P_AIR + 3] = wind.steady_ned_m_s  # until the first tick's air_step
+    row[P_GUST:P_GUST + 3] = wind.gust_ned_m_s
+    row[P_GUST_START], row[P_GUST_RISE], row[P_GUST_HOLD] = wind.gust_start_s, wind.gust_rise_s, wind.gust_hold_s
+    row[P_W20] = wind.turbulence_w20_m_s
     return row
 
 
@@ -88,6 +104,12 @@ def _derivative(x, u, disturbance, p, sphi, cphi, sth, cth, spsi, cpsi, out):
     out[9] = p[P_PITCH_GAIN] * u[2]
     out[10] = x[11]
     out[11] = p[P_YAW_GAIN] * u[3]
+    if p[P_DRAG] != 0.0:
+        rx, ry, rz = x[1] - p[P_AIR], x[3] - p[P_AIR + 1], x[5] - p[P_AIR + 2]
+        k = p[P_DRAG] * p[P_INV_MASS] * np.sqrt(rx * rx + ry * ry + rz * rz)
+        out[1] -= k * rx
+        out[3] -= k * ry
+        out[5] -= k * rz
     for i in range(N_STATES):
         out[i] += disturbance[i]
 
@@ -163,6 +185,13 @@ def rk4_step(x, u, disturbance, p, dt, work):
     for i in range(N_STATES):
         x[i] = xs[i]
     return ground_contact(x, u, p)
+
+
+def drag_accel(x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The drag's acceleration (NED) [m/s^2] on state ``x`` in the air of plant row ``p`` (what an
+    accelerometer feels of it, besides the thrust)."""
+    relative = np.asarray(x, float)[[1, 3, 5]] - p[P_AIR:P_AIR + 3]
+    return -p[P_DRAG] * p[P_INV_MASS] * float(np.linalg.norm(relative)) * relative
 
 
 def state_derivative(x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:

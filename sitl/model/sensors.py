@@ -19,10 +19,17 @@ _MIX2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
 
 
-def rng_states(seeds) -> np.ndarray:
-    """Generator states (uint64) for an iterable of integer seeds."""
+SENSOR_STREAM, AIR_STREAM = 0, 1
+"""A vehicle's independent streams of one seed: its sensors and process noise, and its air's turbulence
+(so that turning turbulence on or up leaves every other draw as it was: common random numbers)."""
+
+
+def rng_states(seeds, stream: int = SENSOR_STREAM) -> np.ndarray:
+    """Generator states (uint64) for an iterable of integer seeds, for one of a seed's ``stream``s."""
+    spawn = () if stream == SENSOR_STREAM else (int(stream),)
     return np.array(
-        [np.random.SeedSequence(int(s)).generate_state(1, dtype=np.uint64)[0] for s in seeds], dtype=np.uint64
+        [np.random.SeedSequence(int(s), spawn_key=spawn).generate_state(1, dtype=np.uint64)[0] for s in seeds],
+        dtype=np.uint64,
     )
 
 
@@ -38,7 +45,7 @@ def _next_uniform(state, i):
 
 
 @kernel
-def _normal_pair(state, i):
+def normal_pair(state, i):
     """Two independent N(0, 1) draws (Marsaglia's polar method: no trigonometry)."""
     while True:
         a = 2.0 * _next_uniform(state, i) - 1.0
@@ -60,12 +67,12 @@ def fill_normal(state, i, std, out):
         if pending < 0:
             pending = k
             continue
-        first, second = _normal_pair(state, i)
+        first, second = normal_pair(state, i)
         out[pending] = std[pending] * first
         out[k] = std[k] * second
         pending = -1
     if pending >= 0:
-        out[pending] = std[pending] * _normal_pair(state, i)[0]
+        out[pending] = std[pending] * normal_pair(state, i)[0]
 
 
 def sample_normal(state: np.ndarray, std: np.ndarray, i: int = 0) -> np.ndarray:

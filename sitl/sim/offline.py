@@ -15,9 +15,9 @@ import numpy as np
 from sitl.contract.layout import N_INPUTS, N_STATES
 from sitl.contract.status_bits import FLAG_CRASHED, SATURATED
 from sitl.control.controller import ControllerDesign, design
-from sitl.model.config import Payload, SimConfig
+from sitl.model.config import Payload, SimConfig, WindParams
 from sitl.model.dynamics import PLANT_ROW_SIZE, plant_row
-from sitl.model.sensors import rng_states
+from sitl.model.sensors import AIR_STREAM, rng_states
 from sitl.sim.tick import BatchTotals, Recording, run_kernel
 
 
@@ -33,6 +33,7 @@ class RunResult:
     u_commanded, u_applied : (R, 4) inputs [N]
     flags : (R,) status bit masks (landed, crashed, saturation)
     rmse_m, steady_rmse_m : (3,) position RMSE [m] (x, y, z) over the run and from ``steady_from_s``
+    air_m_s : (R, 3) the air's velocity each recorded tick flew through, NED [m/s] (:mod:`sitl.model.wind`)
     """
 
     t_s: np.ndarray
@@ -49,6 +50,7 @@ class RunResult:
     crash_time_s: float | None
     saturated_fraction: float
     design: ControllerDesign
+    air_m_s: np.ndarray
 
     @property
     def saturated(self) -> np.ndarray:
@@ -80,6 +82,8 @@ class BatchResult:
     crash_time_s: np.ndarray
     saturated_fraction: np.ndarray
     design: ControllerDesign
+    air_m_s: np.ndarray
+    """(N, R, 3) the air's velocity, NED [m/s]."""
 
     def vehicle(self, i: int) -> RunResult:
         """Vehicle ``i`` as a :class:`RunResult`."""
@@ -87,7 +91,7 @@ class BatchResult:
             self.t_s, self.truth[i], self.estimate[i], self.reference, self.u_commanded[i], self.u_applied[i],
             self.flags[i], self.rmse_m[i], self.steady_rmse_m[i], self.steady_from_s, bool(self.crashed[i]),
             None if np.isnan(self.crash_time_s[i]) else float(self.crash_time_s[i]),
-            float(self.saturated_fraction[i]), self.design,
+            float(self.saturated_fraction[i]), self.design, self.air_m_s[i],
         )
 
 
@@ -104,7 +108,7 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
               seeds: Sequence[int] | None = None, payloads: Sequence[Payload | None] | None = None,
               initial_states: np.ndarray | None = None, record_every: int = 1,
               steady_from_s: float | None = None, controller: ControllerDesign | None = None,
-              window_from_s: float = 0.0) -> BatchResult:
+              window_from_s: float = 0.0, winds: Sequence[WindParams] | None = None) -> BatchResult:
     """Fly ``n`` vehicles along ``trajectory`` for ``duration_s`` seconds.
 
     Parameters
@@ -131,6 +135,8 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     window_from_s : float
         Start of the tracking window (a flight's plan, after its take-off and approach): its RMSE and
         largest deviation are kept too.
+    winds : sequence of WindParams, optional
+        The air per vehicle (default ``config.wind``); its turbulence draws from each vehicle's seed.
     """
     if not np.isfinite(duration_s) or duration_s <= 0:
         raise ValueError(f"duration_s must be a positive number, got {duration_s!r}")
@@ -144,8 +150,9 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     ctrl = controller if controller is not None else design(config)
     plants = np.empty((n, PLANT_ROW_SIZE))
     payload_list = [config.payload] * n if payloads is None else _broadcast(payloads, n, "payloads")
-    for i, payload in enumerate(payload_list):
-        plants[i] = plant_row(config.plant_with(payload), config.actuators, config.noise)
+    wind_list = [config.wind] * n if winds is None else _broadcast(winds, n, "winds")
+    for i, (payload, wind) in enumerate(zip(payload_list, wind_list, strict=True)):
+        plants[i] = plant_row(config.plant_with(payload), config.actuators, config.noise, wind)
     seed_list = list(seeds) if seeds is not None else [config.noise.seed + i for i in range(n)]
     if len(seed_list) != n:
         raise ValueError(f"seeds: expected {n} entries, got {len(seed_list)}")
@@ -168,12 +175,12 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     n_rec = 0 if record_every == 0 else -(-n_ticks // record_every)
     record = Recording(record_every, np.zeros((n, n_rec, N_STATES)), np.zeros((n, n_rec, N_STATES)),
                        np.zeros((n_rec, N_STATES)), np.zeros((n, n_rec, N_INPUTS)), np.zeros((n, n_rec, N_INPUTS)),
-                       np.zeros((n, n_rec), dtype=np.int64))
+                       np.zeros((n, n_rec), dtype=np.int64), np.zeros((n, n_rec, 3)))
     totals = BatchTotals(steady_tick, window_tick, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n),
                          np.zeros((n, N_STATES)), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
                          np.zeros(n, dtype=np.int64))
     run_kernel(plants, config.timing.substeps, config.timing.physics_dt_s, ctrl.gains(), refs, x0,
-               rng_states(seed_list), record, totals)
+               rng_states(seed_list), rng_states(seed_list, AIR_STREAM), record, totals)
     crashed = (totals.final_status & FLAG_CRASHED) != 0
     return BatchResult(
         t_s=t[::record_every] if record_every else np.zeros(0),
@@ -184,7 +191,7 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
         window_from_s=window_tick * dt, max_deviation_m=totals.max_deviation, final_state=totals.final_x,
         crashed=crashed,
         crash_time_s=np.where(totals.crash_tick >= 0, totals.crash_tick * dt, np.nan),
-        saturated_fraction=totals.saturated_ticks / n_ticks, design=ctrl,
+        saturated_fraction=totals.saturated_ticks / n_ticks, design=ctrl, air_m_s=record.air,
     )
 
 

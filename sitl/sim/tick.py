@@ -3,7 +3,7 @@
 One call of :func:`closed_loop_step` is one control period::
 
     sensors -> reference -> estimator (correct) -> control law -> actuator limits
-            -> integrators -> estimator (predict) -> physics (RK4 substeps, ground contact)
+            -> integrators -> estimator (predict) -> air (wind) -> physics (RK4 substeps, drag, ground contact)
 
 Every piece it calls lives in its own module (dynamics, actuators, sensors, estimator, controller);
 this is the only place they are wired together. :func:`run_kernel` repeats it over a reference
@@ -43,8 +43,9 @@ from sitl.control.controller import (
 from sitl.control.estimator import N_FILTER, correct, predict
 from sitl.jit import kernel
 from sitl.model.actuators import allocate
-from sitl.model.dynamics import P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
+from sitl.model.dynamics import P_AIR, P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
 from sitl.model.sensors import fill_normal
+from sitl.model.wind import AIR_STATE_SIZE, air_step
 
 # Rows of the per-vehicle scratch buffer.
 B_Y, B_NOISE, B_ERR, B_UFF, B_DIST, B_CMD, B_FLAT, B_MODEL_DIST, B_RK4 = range(9)
@@ -80,15 +81,19 @@ class VehicleState(NamedTuple):
     """(BUFFER_ROWS, 12) scratch (:func:`new_buffer`)."""
     model: np.ndarray
     """(PLANT_ROW_SIZE,) scratch: the flight filter's model of the plant, at the mass learned this tick."""
+    air: np.ndarray
+    """(AIR_STATE_SIZE,) the air around the vehicle: its clock and turbulence (:mod:`sitl.model.wind`)."""
 
 
 class Noise(NamedTuple):
-    """A vehicle's random stream."""
+    """A vehicle's random streams."""
 
     states: np.ndarray
-    """Generator states of every vehicle (:func:`sitl.model.sensors.rng_states`)."""
+    """Generator states of every vehicle's sensors and process noise (:func:`sitl.model.sensors.rng_states`)."""
     index: int
     """This vehicle's row in them."""
+    air: np.ndarray
+    """Generator states of every vehicle's air (``rng_states(seeds, AIR_STREAM)``), same rows."""
 
 
 class TickOutputs(NamedTuple):
@@ -120,6 +125,8 @@ class Recording(NamedTuple):
     """(N, R, 4)"""
     flags: np.ndarray
     """(N, R) status bits."""
+    air: np.ndarray
+    """(N, R, 3) the air's velocity the tick flew through, NED [m/s]."""
 
 
 class BatchTotals(NamedTuple):
@@ -156,7 +163,7 @@ def new_state(x0: np.ndarray | None = None) -> VehicleState:
     """A vehicle at ``x0`` (default: at rest at the origin) with a fresh estimator and scratch."""
     x = np.zeros(N_STATES) if x0 is None else np.array(x0, dtype=float)
     return VehicleState(x, np.zeros(N_FILTER), np.zeros(N_FILTER), np.zeros(3), np.zeros(2), new_buffer(),
-                        np.zeros(PLANT_ROW_SIZE))
+                        np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE))
 
 
 def new_outputs() -> TickOutputs:
@@ -187,6 +194,7 @@ def closed_loop_step(plant, gains, ref, state, noise, status, out):
         return flags
     dist, work = state.buf[B_DIST], state.buf[B_RK4:]
     fill_normal(noise.states, noise.index, plant.row[P_PROCESS_STD:P_PROCESS_STD + N_STATES], dist)
+    air_step(plant.row, state.air, noise.air, noise.index, plant.dt_s * plant.substeps, state.x)
     contact = 0
     for _ in range(plant.substeps):
         contact = rk4_step(state.x, out.u_applied, dist, plant.row, plant.dt_s, work)
@@ -288,10 +296,10 @@ def predict_with_model(nominal, mass, xh, u, dt, model, dist, work, xp):
 
 
 @kernel(parallel=True)
-def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, record, totals):
+def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, rng_air, record, totals):
     """Fly N vehicles (``plants`` (N, P) rows) along ``refs`` (T, 14) from ``x0`` (N, 12).
 
-    ``gains`` is shared, ``rng`` holds one stream per vehicle; ``record`` (:class:`Recording`) receives
+    ``gains`` is shared, ``rng`` and ``rng_air`` hold one stream per vehicle; ``record`` (:class:`Recording`) receives
     every ``record.every``-th tick and ``totals`` (:class:`BatchTotals`) the sums and final values.
     """
     n_vehicles = plants.shape[0]
@@ -302,7 +310,7 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, record, totals):
     # (test_every_output_of_the_batch_kernel_is_written).
     every, steady_from, window_from = record.every, totals.steady_from, totals.window_from
     rec_x, rec_xh, rec_xr = record.x, record.estimate, record.reference
-    rec_uc, rec_ua, rec_flags = record.u_commanded, record.u_applied, record.flags
+    rec_uc, rec_ua, rec_flags, rec_air = record.u_commanded, record.u_applied, record.flags, record.air
     sq_all, sq_steady, final_x = totals.sq_all, totals.sq_steady, totals.final_x
     sq_window, max_deviation = totals.sq_window, totals.max_deviation
     final_status, saturated_ticks, crash_tick = totals.final_status, totals.saturated_ticks, totals.crash_tick
@@ -315,9 +323,9 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, record, totals):
         my_refs = refs.copy()
         my_gains = Gains(K.copy(), est_index.copy(), est_value.copy(), cflags.copy(), cscal.copy(), model.copy())
         state = VehicleState(x0[v].copy(), np.zeros(N_FILTER), np.zeros(N_FILTER), np.zeros(3), np.zeros(2),
-                             np.zeros((BUFFER_ROWS, N_STATES)), np.zeros(PLANT_ROW_SIZE))
+                             np.zeros((BUFFER_ROWS, N_STATES)), np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE))
         out = TickOutputs(np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS))
-        noise = Noise(rng, v)
+        noise = Noise(rng, v, rng_air)
         x = state.x
         status = FLAG_LANDED if x[Z] >= 0.0 else 0
         crash_tick[v] = -1
@@ -349,6 +357,8 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, record, totals):
                 rec_uc[v, r] = out.u_commanded
                 rec_ua[v, r] = out.u_applied
                 rec_flags[v, r] = status
+                for a in range(3):
+                    rec_air[v, r, a] = plant.row[P_AIR + a]
                 if v == 0:
                     rec_xr[r] = out.reference
         final_x[v] = x

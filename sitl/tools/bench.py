@@ -42,7 +42,7 @@ from sitl.control.controller import design
 from sitl.control.trajectories import Circle
 from sitl.model.config import SimConfig, load_config
 from sitl.model.dynamics import P_PROCESS_STD, ground_contact, plant_row, state_derivative
-from sitl.model.sensors import fill_normal, rng_states
+from sitl.model.sensors import AIR_STREAM, fill_normal, rng_states
 from sitl.sim import offline as sim
 from sitl.sim.tick import Noise, autopilot_step, new_outputs, new_state
 from sitl.tools.processes import stop
@@ -94,7 +94,7 @@ def peer_run(config: SimConfig, duration_s: float,
     n_ticks = max(1, round(duration_s / dt))
     refs = Circle().sample(np.arange(n_ticks) * dt)
     state, out = new_state(), new_outputs()
-    noise = Noise(rng_states([config.noise.seed]), 0)
+    noise = Noise(rng_states([config.noise.seed]), 0, rng_states([config.noise.seed], AIR_STREAM))
     disturbance = np.zeros(N_STATES)
     process_std = p[P_PROCESS_STD:P_PROCESS_STD + N_STATES].copy()
     status = FLAG_LANDED
