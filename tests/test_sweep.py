@@ -79,6 +79,35 @@ def test_a_row_is_the_batch_kernels_own_result_for_that_vehicle(tmp_path):
     assert row["controller"] == chunk.design["controller"] and row["point"] == point
 
 
+def test_the_air_is_a_plant_axis_flown_inside_one_chunk_as_single_runs_fly_it(tmp_path):
+    """Wind axes do not change the controller: one chunk holds every turbulence level, and each row is what
+    the batch kernel flies alone in that point's air (the base file's wind with the point's values)."""
+    spec = load_spec(write(tmp_path, """
+trajectory = "circle"
+duration_s = 4.0
+seeds = 1
+[axes]
+wind_speed_m_s = [3.0]
+wind_from_deg = [45.0]
+turbulence_w20_m_s = [0.0, 15.4]
+controller = ["lqg"]
+"""))
+    (chunk,) = sweep.chunks(spec)
+    assert len(chunk.vehicles) == 2 and chunk.design == {"controller": "lqg"}
+    rows_ = sweep.fly_chunk(spec, chunk)
+    assert rows_[0]["steady_rmse_3d_m"] != rows_[1]["steady_rmse_3d_m"]
+    config = sweep.chunk_config(spec.base, chunk.design)
+    flight = flight_reference("circle", 4.0)
+    for row, (point, k, _) in zip(rows_, chunk.vehicles, strict=True):
+        wind = replace(spec.base.wind, speed_m_s=3.0, from_deg=45.0, turbulence_w20_m_s=row["turbulence_w20_m_s"])
+        assert sweep.point_wind(spec.base, spec.points[point]) == wind
+        single = sim.run_batch(config, flight, flight.window_s[1], 1, seeds=[spec.noise_seed(point, k)],
+                               winds=[wind], record_every=0, steady_from_s=flight.steady_from_s,
+                               window_from_s=flight.window_s[0])
+        assert row["steady_rmse_3d_m"] == pytest.approx(float(sum(single.steady_rmse_m[0] ** 2) ** 0.5), rel=1e-12)
+    assert "[wind]" in sweep.vehicle_file(spec, 1) and "turbulence_w20_m_s = 15.4" in sweep.vehicle_file(spec, 1)
+
+
 def test_a_two_worker_local_cluster_and_the_synchronous_scheduler_give_identical_rows(tmp_path):
     spec_path = write(tmp_path, SMALL)
     assert sweep_main([str(spec_path), "--out", str(tmp_path / "sync"), "--scheduler", "synchronous"]) == 0
@@ -129,6 +158,7 @@ def test_a_killed_sweep_resumes_to_the_same_rows_as_an_uninterrupted_one(tmp_pat
     ("[axes]\nangle_std_rad = { linspace = [0.0, 0.1] }\n", "axes.angle_std_rad.linspace: expected [start, stop, num]"),
     ("[axes]\ncontroller = ['lqr', 'pid']\n", "axes.controller: unknown controller 'pid'"),
     ("[axes]\nposition_m = [0.0]\n", "axes.position_m: a tolerance must be > 0"),
+    ("[axes]\nwind_from_deg = [400.0]\n", "axes.wind_from_deg: a direction is in [0, 360]"),
     ("seeds = 0\n", "seeds: must be a whole number >= 1"),
     ("trajectory = 'square'\n", "trajectory: 'square' is not one of"),
     ("vehicle = 'missing.toml'\n", "vehicle:"),

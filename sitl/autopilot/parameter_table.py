@@ -103,6 +103,19 @@ class ParameterTable:
         rates = [("BIC_PHYS_HZ", timing.physics_hz, "physics (RK4) rate [Hz], read-only"),
                  ("BIC_CTRL_HZ", timing.control_hz, "control rate [Hz], read-only")]
         hover = self._hover_thrust()
+        # The simulated air (sitl.model.wind), ArduPilot's SIM_WIND_* where they mean the same.
+        wind = [
+            ("SIM_WIND_SPD", "speed_m_s", 0.0, 50.0, "steady wind speed [m/s]"),
+            ("SIM_WIND_DIR", "from_deg", 0.0, 360.0, "direction the steady wind blows from [deg, clockwise from N]"),
+            ("SIM_WIND_DIR_Z", "elevation_deg", -90.0, 90.0, "steady wind's angle above horizontal [deg], + upward"),
+            ("SIM_WIND_TURB", "turbulence_w20_m_s", 0.0, 50.0,
+             "Dryden turbulence: MIL-F-8785C W20 [m/s] (light 7.7, moderate 15.4, severe 23.1), 0 off"),
+            ("SIM_GUST_SPD", "gust_m_s", 0.0, 50.0, "1-cosine gust amplitude [m/s], 0 none"),
+            ("SIM_GUST_DIR", "gust_from_deg", 0.0, 360.0, "direction the gust blows from [deg]"),
+            ("SIM_GUST_START", "gust_start_s", 0.0, 1e7, "sim time the gust starts [s since boot]"),
+            ("SIM_GUST_RISE", "gust_rise_s", 0.01, 600.0, "gust rise (and fall) time [s]"),
+            ("SIM_GUST_HOLD", "gust_hold_s", 0.0, 1e7, "gust hold time between rise and fall [s]"),
+        ]
         noise = [
             ("BIC_NOISE_POS", "position_std_m", 0.0, 10.0, "sensor noise: position std [m]"),
             ("BIC_NOISE_VEL", "velocity_std_m_s", 0.0, 10.0, "sensor noise: velocity std [m/s]"),
@@ -178,6 +191,8 @@ class ParameterTable:
             integer("NAV_RCL_ACT", "rc_loss_action", 0, 3, "manual control loss: 0 off, 1 hold, 2 RTL, 3 land"),
             Parameter("MPC_THR_HOVER", False, hover, hover, self._hover_thrust, lambda v: None,
                       "hover thrust, 0..1 of the rotors' maximum, read-only (offboard attitude thrust scale)"),
+            *[Parameter(name, False, lo, hi, self._wind_getter(attr), self._wind_setter(attr), text)
+              for name, attr, lo, hi, text in wind],
         ]
 
     def _hover_thrust(self) -> float:
@@ -212,6 +227,15 @@ class ParameterTable:
         def apply(value: float) -> None:
             vehicle = self.autopilot.vehicle
             self._apply(replace(vehicle.config, noise=replace(vehicle.config.noise, **{attr: float(value)})))
+        return apply
+
+    def _wind_getter(self, attr: str) -> Callable[[], float]:
+        return lambda: getattr(self.autopilot.vehicle.config.wind, attr)
+
+    def _wind_setter(self, attr: str) -> Callable[[float], None]:
+        def apply(value: float) -> None:
+            vehicle = self.autopilot.vehicle
+            vehicle.set_wind(replace(vehicle.config.wind, **{attr: float(value)}))
         return apply
 
     def _set_payload_size(self, value: float) -> None:

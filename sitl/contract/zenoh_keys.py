@@ -12,6 +12,8 @@ STATE_FORMAT = "<13d"
 """truth, estimate, reference: t_s then the 12 states, float64 little-endian."""
 INPUT_FORMAT = "<9d"
 """input: t_s, u commanded (4), u applied (4) [N]."""
+WIND_FORMAT = "<4d"
+"""wind: t_s, the air's velocity NED [m/s] (steady wind, gust and turbulence the vehicle flies through)."""
 DEFAULT_PORT = 7447
 
 

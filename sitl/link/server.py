@@ -53,6 +53,7 @@ from sitl.link.pacing import Pacing
 from sitl.link.param_protocol import ParamService
 from sitl.link.signing import SigningPolicy
 from sitl.link.udp import UdpLink
+from sitl.model.wind import dryden_scales
 
 log = logging.getLogger("bicopter-sitl")
 MAV_TYPE_QUADROTOR = 2
@@ -91,7 +92,7 @@ DEFAULT_RATES_HZ = {
     "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
     "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
     "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
-    "HIL_STATE_QUATERNION": 0.0,
+    "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0,
 }
 """The IMU, pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL:
 MAVSDK's set_rate_imu, set_rate_scaled_imu, set_rate_raw_imu, set_rate_altitude, set_rate_ground_truth)."""
@@ -722,6 +723,7 @@ class VehicleServer:
             "POSITION_TARGET_LOCAL_NED": self._position_target, "SIM_STATE": self._sim_state,
             "MISSION_CURRENT": self.missions.current_message, "ODOMETRY": self._odometry,
             "ACTUATOR_OUTPUT_STATUS": self._actuator_output_status, "AUTOPILOT_VERSION": self._autopilot_version,
+            "WIND_COV": self._wind_cov,
             **{name: (lambda name=name: self._imu(name, self._boot_ms())) for name in SENSOR_MESSAGES}}
 
     def _boot_ms(self) -> int:
@@ -842,11 +844,26 @@ class VehicleServer:
         return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
                                                          [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
 
+    def _wind_cov(self):
+        """WIND_COV: the air the simulator blows (not an estimate: this vehicle has no wind estimator), NED,
+        with the Dryden turbulence's variances at the vehicle's altitude (0 without turbulence)."""
+        v = self.autopilot.vehicle
+        air = v.air_velocity_ned.tolist()
+        wind = v.config.wind
+        _, _, sigma_uv, sigma_w = dryden_scales(-float(v.x[Z]), wind.turbulence_w20_m_s)
+        altitude = self.home.altitude_amsl_m - float(v.x[Z])
+        return mavlink.MAVLink_wind_cov_message(int(self.autopilot.t_s * 1e6), *air, sigma_uv**2, sigma_w**2, altitude,
+                                                0.0, 0.0)
+
     def _specific_force(self) -> tuple[float, float, float]:
         """What an accelerometer measures [m/s^2, body frame]: the applied collective thrust per unit mass
-        along -z (the model's only force besides gravity and the ground's)."""
+        along -z, plus the drag (the model's only forces besides gravity and the ground's)."""
         v = self.autopilot.vehicle
-        return (0.0, 0.0, -float(v.u_applied[0]) / v.mass_kg if v.armed else -9.80665)
+        if not v.armed:
+            return (0.0, 0.0, -9.80665)
+        x = v.x
+        drag = _ned_to_body(v.drag_accel_ned, float(x[ROLL]), float(x[PITCH]), float(x[YAW]))
+        return (drag[0], drag[1], drag[2] - float(v.u_applied[0]) / v.mass_kg)
 
     def _specific_force_mg(self) -> tuple[int, int, int]:
         return tuple(round(a / 9.80665 * 1000) for a in self._specific_force())

@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from sitl.control.trajectories import AltitudeStep
-from sitl.model.config import SimConfig
-from sitl.tools.sweep_spec import NOISE_AXES, TOLERANCE_AXES, SweepSpec
+from sitl.model.config import SimConfig, WindParams
+from sitl.tools.sweep_spec import NOISE_AXES, PLANT_AXES, TOLERANCE_AXES, WIND_AXES, SweepSpec
 
 RUN_COLUMNS = ("point", "seed_index", "seed", "rmse_x_m", "rmse_y_m", "rmse_z_m", "rmse_3d_m", "steady_rmse_x_m",
                "steady_rmse_y_m", "steady_rmse_z_m", "steady_rmse_3d_m", "max_deviation_m", "saturated_fraction",
@@ -46,7 +46,7 @@ SCHEDULER_TIMEOUT_S = 10.0
 
 @dataclass(frozen=True)
 class Chunk:
-    """One task: a controller design (the values of every axis but the payload) and its vehicles."""
+    """One task: a controller design (the values of every axis but the payload's and the air's) and its vehicles."""
 
     index: int
     design: dict
@@ -59,7 +59,7 @@ def chunks(spec: SweepSpec) -> list[Chunk]:
     groups: dict[tuple, list[tuple[int, int, float]]] = {}
     designs: dict[tuple, dict] = {}
     for i, point in enumerate(spec.points):
-        design = {k: v for k, v in point.items() if k != "payload_kg"}
+        design = {k: v for k, v in point.items() if k not in PLANT_AXES}
         key = tuple(design.items())
         designs[key] = design
         payload = point.get("payload_kg", _base_payload_kg(spec.base))
@@ -91,6 +91,12 @@ def chunk_config(base: SimConfig, design: dict) -> SimConfig:
     return config
 
 
+def point_wind(base: SimConfig, point: dict) -> WindParams:
+    """The air of a grid point: the base vehicle's ``[wind]`` with the point's wind axes."""
+    changes = {key: float(point[axis]) for axis, key in WIND_AXES.items() if axis in point}
+    return replace(base.wind, **changes) if changes else base.wind
+
+
 def _reference(spec: SweepSpec):
     """(reference, run length, window start, steady start) of what every vehicle flies."""
     if spec.trajectory == "step":
@@ -117,8 +123,9 @@ def fly_chunk(spec: SweepSpec, chunk: Chunk, threads: int | None = None) -> list
     payloads = [replace(spec.base.payload, attached=True, mass_kg=kg) if kg > 0 else None
                 for _, _, kg in chunk.vehicles]
     seeds = [spec.noise_seed(point, k) for point, k, _ in chunk.vehicles]
+    winds = [point_wind(spec.base, spec.points[point]) for point, _, _ in chunk.vehicles]
     batch = sim.run_batch(config, reference, length_s, len(chunk.vehicles), seeds=seeds, payloads=payloads,
-                          record_every=0, steady_from_s=steady_s, window_from_s=window_s)
+                          record_every=0, steady_from_s=steady_s, window_from_s=window_s, winds=winds)
     points = spec.points
     rows = []
     for j, (point, k, kg) in enumerate(chunk.vehicles):
@@ -410,14 +417,16 @@ def verify_points(spec: SweepSpec, k: int) -> list[int]:
 
 def vehicle_file(spec: SweepSpec, point: int) -> str:
     """A vehicle TOML for grid point ``point`` with seed 0's noise: what ``bicopter-sitl --config`` flies."""
-    config = chunk_config(spec.base, {k: v for k, v in spec.points[point].items() if k != "payload_kg"})
+    config = chunk_config(spec.base, {k: v for k, v in spec.points[point].items() if k not in PLANT_AXES})
     kg = spec.points[point].get("payload_kg", _base_payload_kg(spec.base))
     n, f = config.noise, config.controller.flight
     v = config.vehicle
+    wind = point_wind(spec.base, spec.points[point])
     lines = ["# written by bicopter-sweep --verify", "[vehicle]",
              *(f"{name} = {getattr(v, name)!r}" for name in ("mass_kg", "gravity_m_s2", "rotor_height_m",
                                                              "arm_length_m", "thrust_coefficient", "ixx_kg_m2",
-                                                             "iyy_kg_m2", "izz_kg_m2")),
+                                                             "iyy_kg_m2", "izz_kg_m2", "drag_area_m2")),
+             "[wind]", *(f"{name} = {getattr(wind, name)!r}" for name in WindParams.__dataclass_fields__),
              "[actuators]", *(f"{name} = {getattr(config.actuators, name)!r}" for name in (
                  "rotor_speed_max", "rotor_speed_min", "tilt_max_rad", "tilt_rate_max_rad_s")),
              "[timing]", f"physics_hz = {config.timing.physics_hz!r}", f"control_hz = {config.timing.control_hz!r}",

@@ -14,11 +14,14 @@ A spec is a TOML file::
     position_std_m = { linspace = [0.005, 0.04, 4] }   # numpy.linspace(start, stop, num)
     velocity_std_m_s = { geomspace = [0.01, 0.1, 3] }   # numpy.geomspace(start, stop, num)
     angle_std_rad = { logspace = [-3, -2, 3] }          # numpy.logspace(start, stop, num): 10^start .. 10^stop
+    turbulence_w20_m_s = [0.0, 7.7, 15.4, 23.1]         # Dryden: none, light, moderate, severe
     controller = ["lqr", "lqg"]
 
 Axes: ``payload_kg`` (the paper's 8 cm cube at that mass; 0 = none), the four sensor-noise standard
 deviations (``position_std_m``, ``velocity_std_m_s``, ``angle_std_rad``, ``rate_std_rad_s``), the flight
-mode's Bryson tolerances (:data:`TOLERANCE_AXES`, i.e. its Q and R), and ``controller``. An axis not
+mode's Bryson tolerances (:data:`TOLERANCE_AXES`, i.e. its Q and R), the air (:data:`WIND_AXES`: the
+steady wind's speed and direction, the Dryden turbulence's W20, the gust's amplitude; ``[wind]`` of the
+vehicle file), and ``controller``. An axis not
 given keeps the base vehicle's value. The grid is every combination of the axes' values, times
 ``seeds``. Every mistake is refused with a message naming the key.
 """
@@ -42,7 +45,12 @@ NOISE_AXES = ("position_std_m", "velocity_std_m_s", "angle_std_rad", "rate_std_r
 TOLERANCE_AXES = ("position_m", "velocity_m_s", "angle_rad", "rate_rad_s", "yaw_rad", "yaw_rate_rad_s",
                   "thrust_n", "roll_n", "pitch_n", "yaw_n")
 """Flight-mode Bryson tolerances (``[controller.flight]``): Q_ii = 1 / tolerance^2, R_jj = 1 / scale^2."""
-AXES = ("payload_kg", *NOISE_AXES, *TOLERANCE_AXES, "controller")
+WIND_AXES = {"wind_speed_m_s": "speed_m_s", "wind_from_deg": "from_deg", "turbulence_w20_m_s": "turbulence_w20_m_s",
+             "gust_m_s": "gust_m_s"}
+"""Axes of the air, and the ``[wind]`` key (:class:`~sitl.model.config.WindParams`) each sets."""
+PLANT_AXES = ("payload_kg", *WIND_AXES)
+"""Axes that change the vehicle or its air, not the controller: vehicles of one design differ in them."""
+AXES = ("payload_kg", *NOISE_AXES, *TOLERANCE_AXES, *WIND_AXES, "controller")
 CONTROLLERS = ("lqr", "lqg")
 TOP_KEYS = {"vehicle", "trajectory", "duration_s", "seeds", "seed", "chunk_vehicles", "axes"}
 GRID_LIMIT = 100_000
@@ -134,6 +142,8 @@ def _axis_values(name: str, value) -> tuple:
             raise SpecError(f"{where}: a tolerance must be > 0, got {v!r}")
         if v < 0:
             raise SpecError(f"{where}: must be >= 0, got {v!r}")
+        if name == "wind_from_deg" and v > 360:
+            raise SpecError(f"{where}: a direction is in [0, 360] degrees, got {v!r}")
     if len(set(values)) != len(values):
         raise SpecError(f"{where}: repeated values")
     return tuple(float(v) for v in values)

@@ -1,8 +1,11 @@
 """The vehicle process against a pymavlink program over loopback UDP."""
 
+import math
 import socket
 import time
 
+import numpy as np
+import pytest
 from mavclient import API_PORT, NAN, SYSID, Client
 from pymavlink import mavutil
 
@@ -135,3 +138,27 @@ def test_payload_dropped_on_mid_flight_by_parameter(client):
             lowest = max(lowest, 2.5 - (msg.alt - HOME_ALT_M))  # metres below 2.5 m (truth)
     assert lowest > 0.005  # the unmodelled 0.2 kg pulls it down first
     client.wait("LOCAL_POSITION_NED", lambda msg: abs(msg.z + 2.5) < 0.03, timeout=20)  # then it learns the mass
+
+
+def test_wind_set_by_parameter_blows_reports_in_wind_cov_and_tilts_the_vehicle(client):
+    """SIM_WIND_SPD / SIM_WIND_DIR at run time: WIND_COV reports the air moving west at 8 m/s, and the
+    hovering vehicle rolls into the wind from the east by atan(D / m g) (3.2 deg) and holds its place."""
+    takeoff(client, 2.5)
+    client.wait("LOCAL_POSITION_NED", lambda msg: abs(msg.z + 2.5) < 0.05, timeout=20)
+    assert abs(client.wait("WIND_COV").wind_y) < 1e-6
+    for name, value in ((b"SIM_WIND_DIR", 90.0), (b"SIM_WIND_SPD", 8.0)):
+        client.conn.mav.param_set_send(SYSID, 1, name, value, m.MAV_PARAM_TYPE_REAL32)
+        client.wait("PARAM_VALUE", lambda msg, name=name: msg.param_id == name.decode())
+    cov = client.wait("WIND_COV", lambda msg: abs(msg.wind_y + 8.0) < 1e-3)
+    assert abs(cov.wind_x) < 1e-3 and cov.wind_z == 0.0 and cov.var_horiz == 0.0
+    time.sleep(4.0)  # 32 s of sim time at --speedup 8: the LQG's disturbance estimate has settled
+    rolls, easts = [], []
+    while len(rolls) < 40:
+        msg = client.conn.recv_match(type=["ATTITUDE", "LOCAL_POSITION_NED"], blocking=True, timeout=1.0)
+        if msg is not None and msg.get_type() == "ATTITUDE":
+            rolls.append(msg.roll)
+        elif msg is not None:
+            easts.append(msg.y)
+    drag_n = 0.5 * 1.225 * 0.01 * 8.0**2
+    assert np.mean(rolls) == pytest.approx(math.atan(drag_n / (0.725 * 9.81)), rel=0.2)
+    assert max(abs(e) for e in easts) < 0.1
