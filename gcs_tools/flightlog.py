@@ -12,6 +12,8 @@ series                  message                        meaning
 ``truth``               ODOMETRY (estimator MOCAP)     ground truth (bicopter-sitl; absent on PX4)
 ``inputs``              ACTUATOR_OUTPUT_STATUS         u applied (4), u commanded (4) [N], saturation
 ``setpoints``           SET_POSITION_TARGET_LOCAL_NED  what the ground station sent (its own frames)
+``wind``                WIND_COV                       the air's velocity and its variances (the
+                                                       simulated air on bicopter-sitl; PX4's estimate)
 ======================  =============================  ==========================================
 
 A vehicle restart shows as its clock jumping back; the log keeps the last boot in which the vehicle
@@ -80,6 +82,7 @@ COLUMNS = {
     "setpoints": ("x", "y", "z"),
     "modes": ("custom_mode", "armed"),
     "landed": ("landed_state",),
+    "wind": ("n", "e", "d", "var_horiz", "var_vert"),
 }
 
 
@@ -202,6 +205,8 @@ def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
                                   msg.rollspeed, msg.pitchspeed, msg.yawspeed))
         elif kind == "ACTUATOR_OUTPUT_STATUS":
             rows["inputs"].append((boot, t, *msg.actuator[:9]))
+        elif kind == "WIND_COV":
+            rows["wind"].append((boot, t, msg.wind_x, msg.wind_y, msg.wind_z, msg.var_horiz, msg.var_vert))
         elif kind == "HEARTBEAT":
             rows["modes"].append((boot, t, msg.custom_mode, msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
         elif kind == "EXTENDED_SYS_STATE":
@@ -233,7 +238,7 @@ def _vehicle_time(msg) -> float | None:
     if boot_ms is not None:
         return boot_ms / 1000.0
     usec = getattr(msg, "time_usec", None)
-    if usec is not None and msg.get_type() in ("ODOMETRY", "ACTUATOR_OUTPUT_STATUS"):
+    if usec is not None and msg.get_type() in ("ODOMETRY", "ACTUATOR_OUTPUT_STATUS", "WIND_COV"):
         return usec / 1e6
     return None
 

@@ -33,7 +33,7 @@ def _tracking(flight: FlightLog):
     """The tracking window and the series cut to it (a little margin before)."""
     start, end = tracking_window(flight, "all")
     cut = {name: getattr(flight, name).window(start - 0.5, end) for name in
-           ("reference", "truth", "estimate", "attitude", "inputs")}
+           ("reference", "truth", "estimate", "attitude", "inputs", "wind")}
     return start, end, cut
 
 
@@ -124,6 +124,17 @@ def plot_flight(flight: FlightLog, out: Path) -> list[Path]:
         axes[0].set_title(f"{title}: inputs (saturated {100 * saturated.mean():.1f} % of samples)")
         axes[-1].set_xlabel("time from the start of tracking [s]")
         paths.append(_save(fig, out / "inputs.png"))
+
+    if len(s["wind"]):
+        wind = s["wind"]
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        for i, axis in enumerate(("north", "east", "down")):
+            ax.plot(wind.t_s - start, wind.values[:, i], label=axis, linewidth=1.0)
+        ax.set(xlabel="time from the start of tracking [s]", ylabel="air velocity [m/s]",
+               title=f"{title}: wind (WIND_COV)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right")
+        paths.append(_save(fig, out / "wind.png"))
 
     if len(s["truth"]) and len(s["estimate"]):
         fig, ax = plt.subplots(figsize=(8, 3.5))

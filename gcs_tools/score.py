@@ -181,6 +181,19 @@ def estimator_error(flight: FlightLog, start_s: float, end_s: float) -> dict | N
     return out
 
 
+def wind_summary(flight: FlightLog, start_s: float, end_s: float) -> dict | None:
+    """The air over the window (WIND_COV), or None if the log has none: its mean (NED), its mean and
+    largest speed, and the standard deviation of each axis about the mean (the turbulence as flown)."""
+    wind = flight.wind.window(start_s, end_s)
+    if not len(wind):
+        return None
+    air = wind.values[:, :3]
+    speed = np.linalg.norm(air, axis=1)
+    return {"samples": len(wind), "mean_m_s": {a: float(v) for a, v in zip("ned", air.mean(axis=0), strict=True)},
+            "mean_speed_m_s": float(speed.mean()), "max_speed_m_s": float(speed.max()),
+            "std_m_s": {a: float(v) for a, v in zip("ned", air.std(axis=0), strict=True)}}
+
+
 def score(flight: FlightLog, reference: str = "target", window: str = "steady") -> dict:
     """Score one flight; returns a JSON-ready dict (see the module docstring)."""
     start, end = tracking_window(flight, window)
@@ -215,6 +228,7 @@ def score(flight: FlightLog, reference: str = "target", window: str = "steady") 
         "flight_time_s": None if armed is None else armed[1] - armed[0],
         "steps": altitude_steps(flight),
         "estimator": estimator_error(flight, start, end),
+        "wind": wind_summary(flight, start, end),
         "notes": flight.notes,
     }
 
@@ -243,6 +257,12 @@ def score_table(result: dict) -> str:
             a = est["attitude_rmse_deg"]
             rows.append(["estimator RMSE roll / pitch / yaw [deg]",
                          f"{a['roll']:.3f} / {a['pitch']:.3f} / {a['yaw']:.3f}"])
+    wind = result.get("wind")
+    if wind is not None:
+        m, sd = wind["mean_m_s"], wind["std_m_s"]
+        rows.append(["wind mean N / E / D [m/s]", f"{m['n']:.2f} / {m['e']:.2f} / {m['d']:.2f}"])
+        rows.append(["wind speed mean / max [m/s]", f"{wind['mean_speed_m_s']:.2f} / {wind['max_speed_m_s']:.2f}"])
+        rows.append(["wind std N / E / D [m/s]", f"{sd['n']:.2f} / {sd['e']:.2f} / {sd['d']:.2f}"])
     out = text_table(["metric", "value"], rows)
     if result["steps"]:
         out += "\n\n" + text_table(

@@ -58,8 +58,9 @@ def circle(t: np.ndarray) -> np.ndarray:
 
 
 def offset_circle_log(path, offset=(0.1, -0.2, 0.05), duration_s=8.0, estimate_offset=(0.0, 0.0, 0.0),
-                      record: dict | None = None):
-    """An offboard circle flown exactly ``offset`` away from its reference, between two ground phases."""
+                      record: dict | None = None, wind=None):
+    """An offboard circle flown exactly ``offset`` away from its reference, between two ground phases; with
+    ``wind`` (t_s -> air velocity NED), a WIND_COV with each sample of the circle."""
     log = SyntheticLog(path)
     log.home()
     t = np.arange(0.0, duration_s, 0.02)
@@ -69,6 +70,9 @@ def offset_circle_log(path, offset=(0.1, -0.2, 0.05), duration_s=8.0, estimate_o
     for ti, r in zip(t, ref, strict=True):
         truth = r + np.asarray(offset)
         log.sample(ti + 1.0, Mode.OFFBOARD, True, r, truth, truth + np.asarray(estimate_offset))
+        if wind is not None:
+            log.add(mavlink.MAVLink_wind_cov_message(int(round((ti + 1.0) * 1e6)), *wind(ti), 0.5, 0.1, 490.0, 0, 0),
+                    ti + 1.0)
         log.add(mavlink.MAVLink_set_position_target_local_ned_message(
             int(round((ti + 1.0) * 1000)), SYSID, 1, 1, 0x0DF8, *r, 0, 0, 0, 0, 0, 0, 0, 0), ti + 1.0, from_gcs=True)
     for ti in np.arange(duration_s, duration_s + 1.0, 0.02):

@@ -26,6 +26,18 @@ def test_constant_offset_has_that_rmse_per_axis_and_3d(tmp_path):
     assert score(flight, "target", "all")["time_to_complete_s"] == pytest.approx(8.0, abs=0.03)
 
 
+def test_the_wind_of_the_log_is_summed_up_over_the_window(tmp_path):
+    """WIND_COV of 3 m/s north with a 1 Hz swing of 1 m/s: mean 3, standard deviation 1/sqrt(2); none
+    without WIND_COV."""
+    flight = load_flight(offset_circle_log(tmp_path / "w.tlog", wind=lambda t: (3.0 + math.sin(2 * math.pi * t),
+                                                                                -1.0, 0.0)))
+    wind = score(flight, "target", "all")["wind"]
+    assert wind["mean_m_s"]["n"] == pytest.approx(3.0, abs=1e-3) and wind["mean_m_s"]["e"] == pytest.approx(-1.0)
+    assert wind["std_m_s"]["n"] == pytest.approx(1 / math.sqrt(2), abs=1e-3) and wind["std_m_s"]["e"] < 1e-9
+    assert wind["max_speed_m_s"] == pytest.approx(math.hypot(4.0, 1.0), abs=5e-3)  # sampled at 50 Hz
+    assert score(load_flight(offset_circle_log(tmp_path / "c.tlog")), "target", "all")["wind"] is None
+
+
 def test_windows_come_from_the_modes_or_the_flight_record(tmp_path):
     flight = load_flight(offset_circle_log(tmp_path / "c.tlog"))
     assert tracking_window(flight, "all") == pytest.approx((1.0, 9.0), abs=0.03)
