@@ -13,6 +13,10 @@
   older than ``COM_RC_LOSS_T`` while flying in Position or Altitude mode trigger the action (default 2,
   RTL; 1 hold, 3 land, 0 off). Other modes do not use the sticks, so their loss does not matter there
   (PX4's ``COM_RCL_EXCEPT`` for Mission, Hold and Offboard). The timeout is sim time.
+- **Battery** (PX4's ``BAT_LOW_THR``, ``BAT_CRIT_THR``, ``BAT_EMERGEN_THR``, ``COM_LOW_BAT_ACT``): the
+  remaining charge the power module counts (:attr:`~sitl.autopilot.vehicle.Vehicle.battery_remaining`)
+  falling to the low threshold warns; to the critical one acts (0 warns, 2 lands, 3 returns); to the
+  emergency one lands (0 warns). Each level is announced once, at the tick it is reached.
 - **Estimator health**: :class:`~sitl.autopilot.vehicle.Vehicle` replaces a non-finite or absurd estimate by dead
   reckoning from the last good one (no truth used); the vehicle then lands.
 - **Crash** (hard or tilted touchdown, divergence, from :mod:`sitl.model.dynamics`): announced, motors off.
@@ -37,6 +41,10 @@ if TYPE_CHECKING:
 DLL_OFF, DLL_HOLD_THEN_LAND, DLL_RTL, DLL_LAND = 0, 1, 2, 3
 RCL_OFF, RCL_HOLD, RCL_RTL, RCL_LAND = 0, 1, 2, 3
 GF_NONE, GF_HOLD, GF_RTL, GF_TERMINATE, GF_LAND = 0, 2, 3, 4, 5  # 1 (and anything else): warn only
+BAT_WARN, BAT_LAND, BAT_RTL = 0, 2, 3  # COM_LOW_BAT_ACT (1: warn)
+BATTERY_OK, BATTERY_LOW, BATTERY_CRITICAL, BATTERY_EMERGENCY = range(4)
+BATTERY_DRAIN_MARGIN = 3.0
+"""How much faster than now the charge may drain within a block of ticks (so that a level is met at its tick)."""
 SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE = 2, 4, 5
 FENCE_CEILING_MARGIN_M = 1.0
 
@@ -53,6 +61,8 @@ class Failsafes:
         self._estimator_faults_seen = 0
         self._crash_reported = False
         self._sticks_lost = False
+        self.battery_level = BATTERY_OK
+        """The lowest battery level reached (BATTERY_OK .. BATTERY_EMERGENCY): announced once each."""
 
     def gcs_heartbeat(self) -> None:
         """A ground station's heartbeat arrived (the MAVLink server calls this)."""
@@ -73,6 +83,7 @@ class Failsafes:
         """Run every failsafe once (after the tick's mode logic)."""
         self._crash()
         self._estimator()
+        self._battery()
         self._link()
         self._sticks()
         self._fence()
@@ -81,7 +92,51 @@ class Failsafes:
         """Would :meth:`check` do nothing at every tick up to one ending at ``t_s``, whatever the vehicle does
         meanwhile? (A crash and an estimator fault end a block of ticks where they happen.) The timeouts are
         monotonic in time, so asking at ``t_s`` answers for every tick before it."""
-        return not (self._link_due(t_s) or self._sticks_due(t_s) or self._fence_on())
+        return not (self._link_due(t_s) or self._sticks_due(t_s) or self._fence_on() or self._battery_due(t_s))
+
+    def _battery_thresholds(self) -> tuple[float, float, float]:
+        p = self.autopilot.params
+        return p.battery_low, p.battery_critical, p.battery_emergency
+
+    def _battery_level(self, remaining: float) -> int:
+        low, critical, emergency = self._battery_thresholds()
+        return (BATTERY_EMERGENCY if remaining <= emergency else BATTERY_CRITICAL if remaining <= critical
+                else BATTERY_LOW if remaining <= low else BATTERY_OK)
+
+    def _battery_due(self, t_s: float) -> bool:
+        """Might the charge reach the next level by ``t_s``, draining BATTERY_DRAIN_MARGIN times as fast as now?"""
+        v = self.autopilot.vehicle
+        if self.battery_level == BATTERY_EMERGENCY or not v.config.battery.enabled:
+            return False
+        remaining = v.battery_remaining
+        if self._battery_level(remaining) > self.battery_level:
+            return True
+        rate = BATTERY_DRAIN_MARGIN * v.battery_current_a / 3.6 / v.config.battery.capacity_mah  # per second
+        nxt = self._battery_thresholds()[self.battery_level]  # the threshold of the next level down
+        return remaining - rate * max(t_s - self.autopilot.t_s, 0.0) <= nxt
+
+    def _battery(self) -> None:
+        ap, p = self.autopilot, self.autopilot.params
+        level = self._battery_level(ap.vehicle.battery_remaining)
+        if level <= self.battery_level:
+            return
+        self.battery_level = level
+        percent = round(100 * ap.vehicle.battery_remaining)
+        flying = self._flying()
+        if level == BATTERY_LOW:
+            ap.announce(f"Low battery level ({percent} %): return advised", SEVERITY_WARNING)
+        elif level == BATTERY_CRITICAL and flying and p.low_battery_action == BAT_RTL and ap.mode not in (
+                Mode.RTL, Mode.LAND):
+            ap.request_mode(Mode.RTL, f"Failsafe: critical battery level ({percent} %), returning", SEVERITY_CRITICAL,
+                            ceiling_m=self.ceiling_m())
+        elif (level == BATTERY_CRITICAL and flying and p.low_battery_action == BAT_LAND
+              or level == BATTERY_EMERGENCY and flying and p.low_battery_action in (BAT_LAND, BAT_RTL)) \
+                and ap.mode is not Mode.LAND:
+            ap.request_mode(Mode.LAND, f"Failsafe: {'critical' if level == BATTERY_CRITICAL else 'emergency'} "
+                            f"battery level ({percent} %), landing", SEVERITY_CRITICAL)
+        else:
+            ap.announce(f"{'Critical' if level == BATTERY_CRITICAL else 'Emergency'} battery level ({percent} %)",
+                        SEVERITY_CRITICAL)
 
     def _flying(self) -> bool:
         return self.autopilot.flying()

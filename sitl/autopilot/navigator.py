@@ -78,6 +78,11 @@ class AutopilotParams:
     rc_loss_s: float = 0.5                  # COM_RC_LOSS_T: sticks older than this are lost
     rc_loss_action: int = 2                 # NAV_RCL_ACT: 0 off, 1 hold, 2 RTL, 3 land
     max_speed_m_s: float = 10.0             # MPC_XY_VEL_MAX: DO_REPOSITION / DO_ORBIT speeds above are refused
+    battery_low: float = 0.15               # BAT_LOW_THR: remaining charge that warns
+    battery_critical: float = 0.07          # BAT_CRIT_THR: ... that acts (COM_LOW_BAT_ACT)
+    battery_emergency: float = 0.05         # BAT_EMERGEN_THR: ... that lands
+    low_battery_action: int = 3             # COM_LOW_BAT_ACT: 0 warn, 2 land at critical, 3 RTL at critical
+                                            # and land at emergency (1, not a PX4 value, warns)
 
 
 class Autopilot:

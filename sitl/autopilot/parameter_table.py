@@ -103,6 +103,7 @@ class ParameterTable:
         rates = [("BIC_PHYS_HZ", timing.physics_hz, "physics (RK4) rate [Hz], read-only"),
                  ("BIC_CTRL_HZ", timing.control_hz, "control rate [Hz], read-only")]
         hover = self._hover_thrust()
+        cells = ap.vehicle.config.battery.cells
         # The simulated air (sitl.model.wind), ArduPilot's SIM_WIND_* where they mean the same.
         wind = [
             ("SIM_WIND_SPD", "speed_m_s", 0.0, 50.0, "steady wind speed [m/s]"),
@@ -193,6 +194,23 @@ class ParameterTable:
                       "hover thrust, 0..1 of the rotors' maximum, read-only (offboard attitude thrust scale)"),
             *[Parameter(name, False, lo, hi, self._wind_getter(attr), self._wind_setter(attr), text)
               for name, attr, lo, hi, text in wind],
+            field("BAT_LOW_THR", "battery_low", 0.0, 0.5, "battery remaining that warns (0..1)"),
+            field("BAT_CRIT_THR", "battery_critical", 0.0, 0.5, "battery remaining that acts, COM_LOW_BAT_ACT (0..1)"),
+            field("BAT_EMERGEN_THR", "battery_emergency", 0.0, 0.5, "battery remaining that lands (0..1)"),
+            integer("COM_LOW_BAT_ACT", "low_battery_action", 0, 3,
+                    "battery failsafe: 0 warn, 2 land at critical, 3 RTL at critical and land at emergency"),
+            Parameter("SIM_BAT_ENABLE", True, 0, 1, lambda: float(self._battery().enabled),
+                      self._battery_setter("enabled", bool), "simulated battery drains (1) or is endless (0)"),
+            Parameter("SIM_BAT_MIN_PCT", False, 0.0, 100.0, lambda: 100.0 * self._battery().min_charge,
+                      lambda v: self._battery_setter("min_charge", float)(v / 100.0),
+                      "the simulated battery never drains below this [%]"),
+            Parameter("BAT1_CAPACITY", False, 10.0, 1e5, lambda: self._battery().capacity_mah,
+                      self._battery_setter("capacity_mah", float), "simulated battery capacity [mAh]"),
+            Parameter("BAT1_R_INTERNAL", False, 0.0, 1.0, lambda: self._battery().internal_resistance_ohm,
+                      self._battery_setter("internal_resistance_ohm", float),
+                      "simulated pack's internal resistance [ohm]"),
+            Parameter("BAT1_N_CELLS", True, cells, cells, lambda: float(self._battery().cells), lambda v: None,
+                      "cells in series, read-only (the vehicle file's)"),
         ]
 
     def _hover_thrust(self) -> float:
@@ -227,6 +245,14 @@ class ParameterTable:
         def apply(value: float) -> None:
             vehicle = self.autopilot.vehicle
             self._apply(replace(vehicle.config, noise=replace(vehicle.config.noise, **{attr: float(value)})))
+        return apply
+
+    def _battery(self):
+        return self.autopilot.vehicle.config.battery
+
+    def _battery_setter(self, attr: str, kind: type) -> Callable[[float], None]:
+        def apply(value: float) -> None:
+            self.autopilot.vehicle.set_battery(replace(self._battery(), **{attr: kind(value)}))
         return apply
 
     def _wind_getter(self, attr: str) -> Callable[[], float]:

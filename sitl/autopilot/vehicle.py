@@ -17,8 +17,17 @@ from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.control.controller import ControllerDesign, design, drag_feedforward, learned_mass, reference_state
 from sitl.control.estimator import N_FILTER
 from sitl.jit import kernel
-from sitl.model.config import Payload, SimConfig, WindParams
-from sitl.model.dynamics import P_AIR, P_THRUST_MAX, PLANT_ROW_SIZE, drag_accel, plant_row, rk4_step
+from sitl.model.battery import B_CURRENT_A, B_ENERGY_J, B_USED_C, B_VOLTAGE_V, battery_step, new_battery_state
+from sitl.model.config import BatteryParams, Payload, SimConfig, WindParams
+from sitl.model.dynamics import (
+    P_AIR,
+    P_THRUST_MAX,
+    P_THRUST_MAX_NOMINAL,
+    PLANT_ROW_SIZE,
+    drag_accel,
+    plant_row,
+    rk4_step,
+)
 from sitl.model.sensors import AIR_STREAM, rng_states
 from sitl.model.wind import air_step, new_air_state
 from sitl.sim.tick import (
@@ -34,8 +43,9 @@ from sitl.sim.tick import (
 
 
 @kernel
-def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air):
-    """One control period of physics (and air) with the motors off; returns the contact flags."""
+def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air, battery):
+    """One control period of physics (air, and a battery at rest) with the motors off; returns the contact flags."""
+    battery_step(p, battery, zero_u, dt_phys * substeps)
     air_step(p, air, rng_air, 0, dt_phys * substeps, x)
     contact = 0
     for _ in range(substeps):
@@ -72,11 +82,11 @@ def armed_block(plant, gains, refs, n, state, noise, status, out, limits, last_g
 
 
 @kernel
-def motors_off_block(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air, n, status):
+def motors_off_block(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air, battery, n, status):
     """Up to ``n`` control periods with the motors off; ends early after a tick that changed the contact
     flags. Returns (ticks run, status)."""
     for i in range(n):
-        contact = motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air)
+        contact = motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air, battery)
         if contact != status:
             return i + 1, contact
     return n, status
@@ -104,11 +114,12 @@ class Vehicle:
         self.controller: ControllerDesign = design(config)
         self._gains = self.controller.gains()
         self.payload = config.payload
-        self._plant = plant_row(config.plant, config.actuators, config.noise, config.wind)
+        self._plant = plant_row(config.plant, config.actuators, config.noise, config.wind, config.battery)
         seed = config.noise.seed if seed is None else seed
         self._rng = rng_states([seed])
         self._rng_air = rng_states([seed], AIR_STREAM)
         self._air = new_air_state()
+        self._battery = new_battery_state(self._plant, config.battery.charge_start)
         self.x = np.zeros(N_STATES)
         self._xp = np.zeros(N_FILTER)
         self._xh = np.zeros(N_FILTER)
@@ -152,7 +163,7 @@ class Vehicle:
         timing = self.config.timing
         self._plant_t = Plant(self._plant, timing.substeps, timing.physics_dt_s)
         self._state_t = VehicleState(self.x, self._xp, self._xh, self._zi, self._tilt, self._buf, self._model,
-                                     self._air)
+                                     self._air, self._battery)
         self._out_t = TickOutputs(self.estimate, self.reference, self.u_commanded, self.u_applied)
         self._noise = Noise(self._rng, 0, self._rng_air)
 
@@ -167,8 +178,41 @@ class Vehicle:
 
     @property
     def thrust_max_n(self) -> float:
-        """Largest total thrust the two rotors can give [N]."""
+        """Largest total thrust the two rotors can give at the pack's nominal voltage [N] (the scale of a thrust
+        setpoint)."""
+        return 2.0 * float(self._plant[P_THRUST_MAX_NOMINAL])
+
+    @property
+    def thrust_limit_n(self) -> float:
+        """Largest total thrust the two rotors can give now, at the battery's voltage [N]."""
         return 2.0 * float(self._plant[P_THRUST_MAX])
+
+    @property
+    def battery_voltage_v(self) -> float:
+        """The pack's terminal voltage (under the last tick's load) [V]: what the power module measures."""
+        return float(self._battery[B_VOLTAGE_V])
+
+    @property
+    def battery_current_a(self) -> float:
+        """The current the last tick drew [A] (0 with the motors off)."""
+        return float(self._battery[B_CURRENT_A]) if self.armed else 0.0
+
+    @property
+    def battery_used_mah(self) -> float:
+        """Charge drawn so far [mAh] (coulomb counting, as a power module's current sensor integrates it)."""
+        return float(self._battery[B_USED_C]) / 3.6
+
+    @property
+    def battery_energy_j(self) -> float:
+        """Energy drawn so far [J]."""
+        return float(self._battery[B_ENERGY_J])
+
+    @property
+    def battery_remaining(self) -> float:
+        """The charge left, 0..1, from the capacity and the charge counted out; 1 for an endless battery."""
+        if not self.config.battery.enabled:
+            return 1.0
+        return max(0.0, 1.0 - self.battery_used_mah / self.config.battery.capacity_mah)
 
     @property
     def measurement(self) -> np.ndarray:
@@ -267,12 +311,19 @@ class Vehicle:
         The flight controller's z integrator learns the new mass; its gains stay those of the nominal
         vehicle, which is the paper's inertial-disturbance scenario.
         """
-        air = self._plant[P_AIR:P_AIR + 3].copy()
+        air, thrust_max = self._plant[P_AIR:P_AIR + 3].copy(), self._plant[P_THRUST_MAX]
         self._plant = plant_row(self.config.plant_with(payload), self.config.actuators, self.config.noise,
-                                self.config.wind)
-        self._plant[P_AIR:P_AIR + 3] = air  # the air of this tick stays until the next tick's
+                                self.config.wind, self.config.battery)
+        self._plant[P_AIR:P_AIR + 3] = air  # the air and the battery's thrust limit of this tick stay until the next
+        if self.config.battery.enabled:
+            self._plant[P_THRUST_MAX] = thrust_max
         self.payload = payload
         self._bind()
+
+    def set_battery(self, battery: BatteryParams) -> None:
+        """Change the battery's settings from the next tick on; the charge drawn so far stays drawn."""
+        self.config = replace(self.config, battery=battery)
+        self.set_payload(self.payload)
 
     def set_wind(self, wind: WindParams) -> None:
         """Change the air from the next tick on (steady wind, gust, turbulence); the air's clock and the
@@ -299,7 +350,7 @@ class Vehicle:
         elif not self.crashed:
             ran, self.status = motors_off_block(self.x, self._plant, timing.substeps, timing.physics_dt_s,
                                                 self._zero_u, self._zero_disturbance, self._buf[B_RK4:],
-                                                self._air, self._rng_air, n, self.status)
+                                                self._air, self._rng_air, self._battery, n, self.status)
             self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
         else:
             ran = n

@@ -61,6 +61,7 @@ MAV_AUTOPILOT_PX4 = 12
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
+UINT16_MAX, INT16_MAX = 65535, 32767
 SENSORS_PRESENT = 0x1220FC2F
 SENSORS_HEALTH_OK = SENSORS_PRESENT | 0x100000  # plus GEOFENCE, health only (contract section 7)
 PREARM_CHECK = 0x10000000
@@ -92,7 +93,7 @@ DEFAULT_RATES_HZ = {
     "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
     "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
     "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
-    "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0,
+    "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0, "BATTERY_STATUS": 1.0,
 }
 """The IMU, pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL:
 MAVSDK's set_rate_imu, set_rate_scaled_imu, set_rate_raw_imu, set_rate_altitude, set_rate_ground_truth)."""
@@ -723,7 +724,7 @@ class VehicleServer:
             "POSITION_TARGET_LOCAL_NED": self._position_target, "SIM_STATE": self._sim_state,
             "MISSION_CURRENT": self.missions.current_message, "ODOMETRY": self._odometry,
             "ACTUATOR_OUTPUT_STATUS": self._actuator_output_status, "AUTOPILOT_VERSION": self._autopilot_version,
-            "WIND_COV": self._wind_cov,
+            "WIND_COV": self._wind_cov, "BATTERY_STATUS": self._battery_status,
             **{name: (lambda name=name: self._imu(name, self._boot_ms())) for name in SENSOR_MESSAGES}}
 
     def _boot_ms(self) -> int:
@@ -735,10 +736,36 @@ class VehicleServer:
         return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base, ap.mode.custom_mode,
                                                  MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY, 3)
 
+    def _battery_fields(self) -> tuple[int, int, int]:
+        """(voltage [mV], current [cA], remaining [%]) as SYS_STATUS and BATTERY_STATUS carry them."""
+        v = self.autopilot.vehicle
+        return (min(round(v.battery_voltage_v * 1000), 65534), round(v.battery_current_a * 100),
+                round(100 * v.battery_remaining))
+
     def _sys_status(self):
         health = SENSORS_HEALTH_OK & ~PREARM_CHECK if self.autopilot.prearm_failure() else SENSORS_HEALTH_OK
-        return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, 12600, -1, 100,
-                                                  0, 0, 0, 0, 0, 0)
+        millivolts, centiamps, percent = self._battery_fields()
+        return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, millivolts, centiamps,
+                                                  percent, 0, 0, 0, 0, 0, 0)
+
+    def _battery_status(self):
+        """BATTERY_STATUS of the one pack: per-cell voltages (the pack's share each; the rest unused), current,
+        charge and energy drawn, remaining and PX4's charge state (the failsafe's level)."""
+        v = self.autopilot.vehicle
+        millivolts, centiamps, percent = self._battery_fields()
+        cells = v.config.battery.cells
+        per_cell = [round(millivolts / cells)] * min(cells, 10) + [UINT16_MAX] * (10 - min(cells, 10))
+        state = (mavlink.MAV_BATTERY_CHARGE_STATE_OK, mavlink.MAV_BATTERY_CHARGE_STATE_LOW,
+                 mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+                 mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY)[self.autopilot.failsafes.battery_level]
+        current = v.battery_current_a
+        remaining_s = 0
+        if v.config.battery.enabled and current > 0.1:
+            remaining_s = round(v.battery_remaining * v.config.battery.capacity_mah * 3.6 / current)
+        return mavlink.MAVLink_battery_status_message(
+            0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, INT16_MAX, per_cell, centiamps,
+            round(v.battery_used_mah), round(v.battery_energy_j / 100), percent, remaining_s, state,
+            [0, 0, 0, 0], mavlink.MAV_BATTERY_MODE_UNKNOWN, 0)
 
     def _estimate(self) -> list[float]:
         """The estimate as Python floats (what the messages report of the vehicle's own belief)."""

@@ -34,6 +34,7 @@ STRICTLY_POSITIVE = {
     "actuators.rotor_speed_max", "actuators.tilt_max_rad", "timing.physics_hz", "timing.control_hz",
     "controller.paper.r_weight", "controller.paper.observer_w", "controller.paper.observer_v",
     "wind.gust_rise_s", "wind.air_density_kg_m3",
+    "battery.cells", "battery.capacity_mah", "battery.rotor_radius_m", "battery.efficiency",
 }
 SIGNED = {"payload.offset_m", "wind.elevation_deg"}
 
@@ -309,6 +310,35 @@ def air_velocity_ned(speed_m_s: float, from_deg: float, elevation_deg: float) ->
 
 
 @dataclass(frozen=True)
+class BatteryParams:
+    """The flight battery and what draws on it (:mod:`sitl.model.battery`): a LiPo pack, its sag and drain.
+
+    Not in the paper. The rotors' power is momentum theory's ideal induced power at each rotor's actual
+    thrust, ``T^1.5 / sqrt(2 rho A)``, over ``efficiency`` (the rotor's figure of merit times the motor's
+    and ESC's efficiency). 0.5 and 0.1 m rotors are order-of-magnitude figures for this frame, not
+    measurements: they give 97 W in hover without payload, 15 minutes on the default pack.
+    """
+
+    enabled: bool = True
+    """False: an endless battery (full voltage, no drain, no sag): for runs that do not care (SIM_BAT_ENABLE)."""
+    cells: int = 3
+    capacity_mah: float = 2200.0
+    internal_resistance_ohm: float = 0.03
+    """The pack's: the voltage sags by current times this."""
+    charge_start: float = 1.0
+    """State of charge at start (0..1)."""
+    min_charge: float = 0.0
+    """The charge never drains below this (PX4 SITL's SIM_BAT_MIN_PCT, as a fraction)."""
+    rotor_radius_m: float = 0.1
+    efficiency: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("charge_start", "min_charge", "efficiency"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"battery.{name} must be in [0, 1], got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
 class Timing:
     """Fixed-step rates. The controller runs every ``physics_hz / control_hz`` physics steps."""
 
@@ -401,6 +431,7 @@ class SimConfig:
     noise: NoiseParams = field(default_factory=NoiseParams)
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     wind: WindParams = field(default_factory=WindParams)
+    battery: BatteryParams = field(default_factory=BatteryParams)
 
     @property
     def plant(self) -> VehicleParams:
@@ -439,6 +470,7 @@ def _build(tree: dict[str, Any], source: str) -> SimConfig:
                 flight=FlightControllerSettings(**ctrl["flight"]),
             ),
             wind=WindParams(**tree["wind"]),
+            battery=BatteryParams(**tree["battery"]),
         )
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None

@@ -26,7 +26,7 @@ import numpy as np
 from sitl.contract.layout import N_STATES, PITCH, ROLL, VX, VY, VZ, YAW, Z
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.jit import kernel
-from sitl.model.config import ActuatorLimits, NoiseParams, VehicleParams, WindParams
+from sitl.model.config import ActuatorLimits, BatteryParams, NoiseParams, VehicleParams, WindParams
 
 # Plant row layout.
 P_MASS, P_G, P_H, P_L, P_IXX, P_IYY, P_IZZ, P_CT = range(8)
@@ -40,7 +40,11 @@ P_AIR = 42  # 3 entries: the air's velocity this control period, NED [m/s] (writ
 P_WIND = 45  # 3 entries: the steady wind, the air's velocity NED [m/s]
 P_GUST = 48  # 3 entries: the gust's amplitude, NED [m/s]
 P_GUST_START, P_GUST_RISE, P_GUST_HOLD, P_W20 = range(51, 55)  # [s], [s], [s], Dryden's W20 [m/s]
-PLANT_ROW_SIZE = 55
+# The battery (sitl.model.battery): on (1) or endless (0), cells, capacity [C], resistance [ohm], the lowest
+# charge (fraction), the induced-power factor 1 / (efficiency sqrt(2 rho A)) [W / N^1.5], and the rotor thrust
+# limit at the pack's nominal voltage (P_THRUST_MAX above follows the battery's voltage, tick by tick).
+P_BAT_ON, P_BAT_CELLS, P_BAT_CAPACITY, P_BAT_R, P_BAT_MIN, P_POWER_K, P_THRUST_MAX_NOMINAL = range(55, 62)
+PLANT_ROW_SIZE = 62
 
 # Ground contact and divergence. The ground is the plane z = 0 (home altitude).
 CRASH_SPEED_M_S = 3.0
@@ -54,9 +58,11 @@ DIVERGED_RATE_RAD_S = 1.0e6
 
 
 def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams,
-              wind: WindParams | None = None) -> np.ndarray:
-    """Pack one vehicle's parameters, actuator limits, noise levels and air (None: still) for the compiled loop."""
+              wind: WindParams | None = None, battery: BatteryParams | None = None) -> np.ndarray:
+    """Pack one vehicle's parameters, actuator limits, noise levels, air (None: still) and battery (None: the
+    default pack, endless) for the compiled loop."""
     wind = WindParams() if wind is None else wind
+    battery = BatteryParams(enabled=False) if battery is None else battery
     row = np.zeros(PLANT_ROW_SIZE)
     row[:8] = (
         vehicle.mass_kg, vehicle.gravity_m_s2, vehicle.rotor_height_m, vehicle.arm_length_m,
@@ -78,6 +84,14 @@ def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams
     row[P_GUST:P_GUST + 3] = wind.gust_ned_m_s
     row[P_GUST_START], row[P_GUST_RISE], row[P_GUST_HOLD] = wind.gust_start_s, wind.gust_rise_s, wind.gust_hold_s
     row[P_W20] = wind.turbulence_w20_m_s
+    row[P_BAT_ON] = 1.0 if battery.enabled else 0.0
+    row[P_BAT_CELLS] = battery.cells
+    row[P_BAT_CAPACITY] = battery.capacity_mah * 3.6
+    row[P_BAT_R] = battery.internal_resistance_ohm
+    row[P_BAT_MIN] = battery.min_charge
+    disk_m2 = np.pi * battery.rotor_radius_m**2
+    row[P_POWER_K] = 1.0 / (battery.efficiency * np.sqrt(2.0 * wind.air_density_kg_m3 * disk_m2))
+    row[P_THRUST_MAX_NOMINAL] = row[P_THRUST_MAX]
     return row
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from sitl.contract.layout import N_INPUTS, N_STATES
 from sitl.contract.status_bits import FLAG_CRASHED, SATURATED
 from sitl.control.controller import ControllerDesign, design
+from sitl.model.battery import BATTERY_STATE_SIZE, new_battery_state
 from sitl.model.config import Payload, SimConfig, WindParams
 from sitl.model.dynamics import PLANT_ROW_SIZE, plant_row
 from sitl.model.sensors import AIR_STREAM, rng_states
@@ -34,6 +35,8 @@ class RunResult:
     flags : (R,) status bit masks (landed, crashed, saturation)
     rmse_m, steady_rmse_m : (3,) position RMSE [m] (x, y, z) over the run and from ``steady_from_s``
     air_m_s : (R, 3) the air's velocity each recorded tick flew through, NED [m/s] (:mod:`sitl.model.wind`)
+    battery : (R, 4) charge used [C], voltage [V], current [A], energy drawn [J] after each recorded tick
+        (:mod:`sitl.model.battery`)
     """
 
     t_s: np.ndarray
@@ -51,6 +54,7 @@ class RunResult:
     saturated_fraction: float
     design: ControllerDesign
     air_m_s: np.ndarray
+    battery: np.ndarray
 
     @property
     def saturated(self) -> np.ndarray:
@@ -84,6 +88,8 @@ class BatchResult:
     design: ControllerDesign
     air_m_s: np.ndarray
     """(N, R, 3) the air's velocity, NED [m/s]."""
+    battery: np.ndarray
+    """(N, R, 4) the battery (:attr:`RunResult.battery`)."""
 
     def vehicle(self, i: int) -> RunResult:
         """Vehicle ``i`` as a :class:`RunResult`."""
@@ -91,7 +97,7 @@ class BatchResult:
             self.t_s, self.truth[i], self.estimate[i], self.reference, self.u_commanded[i], self.u_applied[i],
             self.flags[i], self.rmse_m[i], self.steady_rmse_m[i], self.steady_from_s, bool(self.crashed[i]),
             None if np.isnan(self.crash_time_s[i]) else float(self.crash_time_s[i]),
-            float(self.saturated_fraction[i]), self.design, self.air_m_s[i],
+            float(self.saturated_fraction[i]), self.design, self.air_m_s[i], self.battery[i],
         )
 
 
@@ -152,7 +158,8 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     payload_list = [config.payload] * n if payloads is None else _broadcast(payloads, n, "payloads")
     wind_list = [config.wind] * n if winds is None else _broadcast(winds, n, "winds")
     for i, (payload, wind) in enumerate(zip(payload_list, wind_list, strict=True)):
-        plants[i] = plant_row(config.plant_with(payload), config.actuators, config.noise, wind)
+        plants[i] = plant_row(config.plant_with(payload), config.actuators, config.noise, wind, config.battery)
+    battery0 = np.array([new_battery_state(row, config.battery.charge_start) for row in plants])
     seed_list = list(seeds) if seeds is not None else [config.noise.seed + i for i in range(n)]
     if len(seed_list) != n:
         raise ValueError(f"seeds: expected {n} entries, got {len(seed_list)}")
@@ -175,11 +182,12 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     n_rec = 0 if record_every == 0 else -(-n_ticks // record_every)
     record = Recording(record_every, np.zeros((n, n_rec, N_STATES)), np.zeros((n, n_rec, N_STATES)),
                        np.zeros((n_rec, N_STATES)), np.zeros((n, n_rec, N_INPUTS)), np.zeros((n, n_rec, N_INPUTS)),
-                       np.zeros((n, n_rec), dtype=np.int64), np.zeros((n, n_rec, 3)))
+                       np.zeros((n, n_rec), dtype=np.int64), np.zeros((n, n_rec, 3)),
+                       np.zeros((n, n_rec, BATTERY_STATE_SIZE)))
     totals = BatchTotals(steady_tick, window_tick, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n),
                          np.zeros((n, N_STATES)), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
                          np.zeros(n, dtype=np.int64))
-    run_kernel(plants, config.timing.substeps, config.timing.physics_dt_s, ctrl.gains(), refs, x0,
+    run_kernel(plants, config.timing.substeps, config.timing.physics_dt_s, ctrl.gains(), refs, x0, battery0,
                rng_states(seed_list), rng_states(seed_list, AIR_STREAM), record, totals)
     crashed = (totals.final_status & FLAG_CRASHED) != 0
     return BatchResult(
@@ -192,6 +200,7 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
         crashed=crashed,
         crash_time_s=np.where(totals.crash_tick >= 0, totals.crash_tick * dt, np.nan),
         saturated_fraction=totals.saturated_ticks / n_ticks, design=ctrl, air_m_s=record.air,
+        battery=record.battery,
     )
 
 

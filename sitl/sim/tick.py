@@ -3,7 +3,8 @@
 One call of :func:`closed_loop_step` is one control period::
 
     sensors -> reference -> estimator (correct) -> control law -> actuator limits
-            -> integrators -> estimator (predict) -> air (wind) -> physics (RK4 substeps, drag, ground contact)
+            -> integrators -> estimator (predict) -> battery (power, sag, thrust limit) -> air (wind)
+            -> physics (RK4 substeps, drag, ground contact)
 
 Every piece it calls lives in its own module (dynamics, actuators, sensors, estimator, controller);
 this is the only place they are wired together. :func:`run_kernel` repeats it over a reference
@@ -43,6 +44,7 @@ from sitl.control.controller import (
 from sitl.control.estimator import N_FILTER, correct, predict
 from sitl.jit import kernel
 from sitl.model.actuators import allocate
+from sitl.model.battery import BATTERY_STATE_SIZE, battery_step
 from sitl.model.dynamics import P_AIR, P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
 from sitl.model.sensors import fill_normal
 from sitl.model.wind import AIR_STATE_SIZE, air_step
@@ -83,6 +85,8 @@ class VehicleState(NamedTuple):
     """(PLANT_ROW_SIZE,) scratch: the flight filter's model of the plant, at the mass learned this tick."""
     air: np.ndarray
     """(AIR_STATE_SIZE,) the air around the vehicle: its clock and turbulence (:mod:`sitl.model.wind`)."""
+    battery: np.ndarray
+    """(BATTERY_STATE_SIZE,) charge used, voltage, current, energy (:mod:`sitl.model.battery`)."""
 
 
 class Noise(NamedTuple):
@@ -127,6 +131,8 @@ class Recording(NamedTuple):
     """(N, R) status bits."""
     air: np.ndarray
     """(N, R, 3) the air's velocity the tick flew through, NED [m/s]."""
+    battery: np.ndarray
+    """(N, R, BATTERY_STATE_SIZE) the battery after the tick (:mod:`sitl.model.battery`)."""
 
 
 class BatchTotals(NamedTuple):
@@ -159,11 +165,13 @@ def new_buffer() -> np.ndarray:
     return np.zeros((BUFFER_ROWS, N_STATES))
 
 
-def new_state(x0: np.ndarray | None = None) -> VehicleState:
-    """A vehicle at ``x0`` (default: at rest at the origin) with a fresh estimator and scratch."""
+def new_state(x0: np.ndarray | None = None, battery: np.ndarray | None = None) -> VehicleState:
+    """A vehicle at ``x0`` (default: at rest at the origin) with a fresh estimator and scratch, and ``battery``
+    (:func:`sitl.model.battery.new_battery_state`; default: a state that has drawn nothing)."""
     x = np.zeros(N_STATES) if x0 is None else np.array(x0, dtype=float)
+    bat = np.zeros(BATTERY_STATE_SIZE) if battery is None else np.array(battery, dtype=float)
     return VehicleState(x, np.zeros(N_FILTER), np.zeros(N_FILTER), np.zeros(3), np.zeros(2), new_buffer(),
-                        np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE))
+                        np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE), bat)
 
 
 def new_outputs() -> TickOutputs:
@@ -194,6 +202,7 @@ def closed_loop_step(plant, gains, ref, state, noise, status, out):
         return flags
     dist, work = state.buf[B_DIST], state.buf[B_RK4:]
     fill_normal(noise.states, noise.index, plant.row[P_PROCESS_STD:P_PROCESS_STD + N_STATES], dist)
+    battery_step(plant.row, state.battery, out.u_applied, plant.dt_s * plant.substeps)
     air_step(plant.row, state.air, noise.air, noise.index, plant.dt_s * plant.substeps, state.x)
     contact = 0
     for _ in range(plant.substeps):
@@ -296,8 +305,9 @@ def predict_with_model(nominal, mass, xh, u, dt, model, dist, work, xp):
 
 
 @kernel(parallel=True)
-def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, rng_air, record, totals):
-    """Fly N vehicles (``plants`` (N, P) rows) along ``refs`` (T, 14) from ``x0`` (N, 12).
+def run_kernel(plants, substeps, dt_phys, gains, refs, x0, battery0, rng, rng_air, record, totals):
+    """Fly N vehicles (``plants`` (N, P) rows) along ``refs`` (T, 14) from ``x0`` (N, 12) with batteries ``battery0``
+    (N, BATTERY_STATE_SIZE).
 
     ``gains`` is shared, ``rng`` and ``rng_air`` hold one stream per vehicle; ``record`` (:class:`Recording`) receives
     every ``record.every``-th tick and ``totals`` (:class:`BatchTotals`) the sums and final values.
@@ -311,6 +321,7 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, rng_air, record,
     every, steady_from, window_from = record.every, totals.steady_from, totals.window_from
     rec_x, rec_xh, rec_xr = record.x, record.estimate, record.reference
     rec_uc, rec_ua, rec_flags, rec_air = record.u_commanded, record.u_applied, record.flags, record.air
+    rec_bat = record.battery
     sq_all, sq_steady, final_x = totals.sq_all, totals.sq_steady, totals.final_x
     sq_window, max_deviation = totals.sq_window, totals.max_deviation
     final_status, saturated_ticks, crash_tick = totals.final_status, totals.saturated_ticks, totals.crash_tick
@@ -323,7 +334,8 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, rng_air, record,
         my_refs = refs.copy()
         my_gains = Gains(K.copy(), est_index.copy(), est_value.copy(), cflags.copy(), cscal.copy(), model.copy())
         state = VehicleState(x0[v].copy(), np.zeros(N_FILTER), np.zeros(N_FILTER), np.zeros(3), np.zeros(2),
-                             np.zeros((BUFFER_ROWS, N_STATES)), np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE))
+                             np.zeros((BUFFER_ROWS, N_STATES)), np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE),
+                             battery0[v].copy())
         out = TickOutputs(np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS))
         noise = Noise(rng, v, rng_air)
         x = state.x
@@ -359,6 +371,8 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, rng, rng_air, record,
                 rec_flags[v, r] = status
                 for a in range(3):
                     rec_air[v, r, a] = plant.row[P_AIR + a]
+                for a in range(BATTERY_STATE_SIZE):
+                    rec_bat[v, r, a] = state.battery[a]
                 if v == 0:
                     rec_xr[r] = out.reference
         final_x[v] = x

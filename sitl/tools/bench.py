@@ -67,8 +67,10 @@ class BenchSettings:
 
 
 def scenario_config() -> SimConfig:
-    """Flight-mode LQG with the paper's payload and default noise."""
-    return load_config(overrides={"payload": {"attached": True}, "controller": {"estimator": "kalman"}})
+    """Flight-mode LQG with the paper's payload and default noise, on an endless battery: the peer
+    integrators fly the same autopilot, which does not simulate the battery's sag."""
+    return load_config(overrides={"payload": {"attached": True}, "controller": {"estimator": "kalman"},
+                                  "battery": {"enabled": False}})
 
 
 def peak_rss_mb() -> float:

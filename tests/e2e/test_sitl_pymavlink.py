@@ -162,3 +162,20 @@ def test_wind_set_by_parameter_blows_reports_in_wind_cov_and_tilts_the_vehicle(c
     drag_n = 0.5 * 1.225 * 0.01 * 8.0**2
     assert np.mean(rolls) == pytest.approx(math.atan(drag_n / (0.725 * 9.81)), rel=0.2)
     assert max(abs(e) for e in easts) < 0.1
+
+
+def test_battery_status_and_sys_status_report_the_draining_pack(client):
+    """In hover the pack draws ~8 A: BATTERY_STATUS and SYS_STATUS agree on its sagging voltage and current,
+    the charge drawn grows, and BAT1_CAPACITY set to 100 mAh shows as the remaining charge falling."""
+    takeoff(client, 2.5)
+    client.wait("LOCAL_POSITION_NED", lambda msg: abs(msg.z + 2.5) < 0.05, timeout=20)
+    first = client.wait("BATTERY_STATUS", lambda msg: msg.current_battery > 500)
+    status = client.wait("SYS_STATUS")
+    assert 6.0 < first.current_battery / 100 < 11.0 and first.voltages[3] == 65535
+    assert abs(sum(first.voltages[:3]) - status.voltage_battery) < 200 and 11000 < status.voltage_battery < 12600
+    assert first.charge_state == m.MAV_BATTERY_CHARGE_STATE_OK and first.battery_remaining >= 95
+    client.conn.mav.param_set_send(SYSID, 1, b"BAT1_CAPACITY", 100.0, m.MAV_PARAM_TYPE_REAL32)
+    client.wait("PARAM_VALUE", lambda msg: msg.param_id == "BAT1_CAPACITY")
+    later = client.wait("BATTERY_STATUS", lambda msg: msg.current_consumed > first.current_consumed)
+    assert abs(later.battery_remaining - 100 * (1 - later.current_consumed / 100)) <= 1  # both rounded
+    assert later.battery_remaining < 95
