@@ -17,6 +17,11 @@
   remaining charge the power module counts (:attr:`~sitl.autopilot.vehicle.Vehicle.battery_remaining`)
   falling to the low threshold warns; to the critical one acts (0 warns, 2 lands, 3 returns); to the
   emergency one lands (0 warns). Each level is announced once, at the tick it is reached.
+- **Sensor and actuator health** (:mod:`sitl.model.faults`): a sensor the monitor judges unhealthy from
+  what it delivers (no data, values its innovation gate refuses, values stuck), or an actuator whose
+  telemetry reports it failed, is announced, and while flying the vehicle lands (PX4 lands or descends
+  when it loses its position, height or attitude estimate). Its recovery is announced too; the vehicle
+  keeps landing.
 - **Estimator health**: :class:`~sitl.autopilot.vehicle.Vehicle` replaces a non-finite or absurd estimate by dead
   reckoning from the last good one (no truth used); the vehicle then lands.
 - **Crash** (hard or tilted touchdown, divergence, from :mod:`sitl.model.dynamics`): announced, motors off.
@@ -42,6 +47,9 @@ DLL_OFF, DLL_HOLD_THEN_LAND, DLL_RTL, DLL_LAND = 0, 1, 2, 3
 RCL_OFF, RCL_HOLD, RCL_RTL, RCL_LAND = 0, 1, 2, 3
 GF_NONE, GF_HOLD, GF_RTL, GF_TERMINATE, GF_LAND = 0, 2, 3, 4, 5  # 1 (and anything else): warn only
 BAT_WARN, BAT_LAND, BAT_RTL = 0, 2, 3  # COM_LOW_BAT_ACT (1: warn)
+UNIT_NAMES = ("gyro", "accelerometer", "magnetometer", "barometer", "GPS", "right rotor", "left rotor",
+              "right tilt servo", "left tilt servo")
+"""The units of :mod:`sitl.model.faults` (U_*), as the announcements name them."""
 BATTERY_OK, BATTERY_LOW, BATTERY_CRITICAL, BATTERY_EMERGENCY = range(4)
 BATTERY_DRAIN_MARGIN = 3.0
 """How much faster than now the charge may drain within a block of ticks (so that a level is met at its tick)."""
@@ -61,6 +69,7 @@ class Failsafes:
         self._estimator_faults_seen = 0
         self._crash_reported = False
         self._sticks_lost = False
+        self._unhealthy = 0
         self.battery_level = BATTERY_OK
         """The lowest battery level reached (BATTERY_OK .. BATTERY_EMERGENCY): announced once each."""
 
@@ -83,6 +92,7 @@ class Failsafes:
         """Run every failsafe once (after the tick's mode logic)."""
         self._crash()
         self._estimator()
+        self._health()
         self._battery()
         self._link()
         self._sticks()
@@ -93,6 +103,25 @@ class Failsafes:
         meanwhile? (A crash and an estimator fault end a block of ticks where they happen.) The timeouts are
         monotonic in time, so asking at ``t_s`` answers for every tick before it."""
         return not (self._link_due(t_s) or self._sticks_due(t_s) or self._fence_on() or self._battery_due(t_s))
+
+    def _health(self) -> None:
+        ap = self.autopilot
+        unhealthy = ap.vehicle.unhealthy_units
+        if unhealthy == self._unhealthy:
+            return
+        failed, recovered = unhealthy & ~self._unhealthy, self._unhealthy & ~unhealthy
+        self._unhealthy = unhealthy
+        for unit, name in enumerate(UNIT_NAMES):
+            if recovered & (1 << unit):
+                ap.announce(f"{name} healthy again", SEVERITY_NOTICE)
+        names = [name for unit, name in enumerate(UNIT_NAMES) if failed & (1 << unit)]
+        if not names:
+            return
+        what = ", ".join(names)
+        if self._flying() and ap.mode is not Mode.LAND:
+            ap.request_mode(Mode.LAND, f"Failsafe: {what} unhealthy, landing", SEVERITY_CRITICAL)
+        else:
+            ap.announce(f"{what} unhealthy", SEVERITY_CRITICAL)
 
     def _battery_thresholds(self) -> tuple[float, float, float]:
         p = self.autopilot.params

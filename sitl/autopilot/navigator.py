@@ -81,6 +81,7 @@ class AutopilotParams:
     battery_low: float = 0.15               # BAT_LOW_THR: remaining charge that warns
     battery_critical: float = 0.07          # BAT_CRIT_THR: ... that acts (COM_LOW_BAT_ACT)
     battery_emergency: float = 0.05         # BAT_EMERGEN_THR: ... that lands
+    failure_injection: int = 0              # SYS_FAILURE_EN: MAV_CMD_INJECT_FAILURE is denied unless 1
     low_battery_action: int = 3             # COM_LOW_BAT_ACT: 0 warn, 2 land at critical, 3 RTL at critical
                                             # and land at emergency (1, not a PX4 value, warns)
 

@@ -197,6 +197,7 @@ class ParameterTable:
             field("BAT_LOW_THR", "battery_low", 0.0, 0.5, "battery remaining that warns (0..1)"),
             field("BAT_CRIT_THR", "battery_critical", 0.0, 0.5, "battery remaining that acts, COM_LOW_BAT_ACT (0..1)"),
             field("BAT_EMERGEN_THR", "battery_emergency", 0.0, 0.5, "battery remaining that lands (0..1)"),
+            integer("SYS_FAILURE_EN", "failure_injection", 0, 1, "1: MAV_CMD_INJECT_FAILURE is taken (PX4 SITL's)"),
             integer("COM_LOW_BAT_ACT", "low_battery_action", 0, 3,
                     "battery failsafe: 0 warn, 2 land at critical, 3 RTL at critical and land at emergency"),
             Parameter("SIM_BAT_ENABLE", True, 0, 1, lambda: float(self._battery().enabled),

@@ -28,6 +28,7 @@ from sitl.model.dynamics import (
     plant_row,
     rk4_step,
 )
+from sitl.model.faults import F_HEALTH, F_HELD, F_TYPE, new_fault_state, set_failure
 from sitl.model.sensors import AIR_STREAM, rng_states
 from sitl.model.wind import air_step, new_air_state
 from sitl.sim.tick import (
@@ -64,11 +65,13 @@ def armed_block(plant, gains, refs, n, state, noise, status, out, limits, last_g
     """Up to ``n`` control periods of the closed loop along ``refs[:n]``, as one call.
 
     After each tick the estimate is checked against ``limits`` (finite, and no larger in magnitude); a
-    sane one is kept in ``last_good``. The block ends early after a tick whose estimate is not sane or
-    which changed a :data:`WATCHED` bit. Returns (ticks run, status, estimate sane).
+    sane one is kept in ``last_good``. The block ends early after a tick whose estimate is not sane, which
+    changed a :data:`WATCHED` bit or a health bit (:mod:`sitl.model.faults`). Returns (ticks run, status,
+    estimate sane).
     """
     for i in range(n):
         before = status & WATCHED
+        health = state.faults[F_HEALTH]
         status = closed_loop_step(plant, gains, refs[i], state, noise, status, out)
         estimate = out.estimate
         for j in range(estimate.shape[0]):
@@ -76,7 +79,7 @@ def armed_block(plant, gains, refs, n, state, noise, status, out, limits, last_g
                 return i + 1, status, False
         for j in range(estimate.shape[0]):
             last_good[j] = estimate[j]
-        if status & WATCHED != before:
+        if status & WATCHED != before or state.faults[F_HEALTH] != health:
             return i + 1, status, True
     return n, status, True
 
@@ -120,6 +123,7 @@ class Vehicle:
         self._rng_air = rng_states([seed], AIR_STREAM)
         self._air = new_air_state()
         self._battery = new_battery_state(self._plant, config.battery.charge_start)
+        self._faults = new_fault_state()
         self.x = np.zeros(N_STATES)
         self._xp = np.zeros(N_FILTER)
         self._xh = np.zeros(N_FILTER)
@@ -163,7 +167,7 @@ class Vehicle:
         timing = self.config.timing
         self._plant_t = Plant(self._plant, timing.substeps, timing.physics_dt_s)
         self._state_t = VehicleState(self.x, self._xp, self._xh, self._zi, self._tilt, self._buf, self._model,
-                                     self._air, self._battery)
+                                     self._air, self._battery, self._faults)
         self._out_t = TickOutputs(self.estimate, self.reference, self.u_commanded, self.u_applied)
         self._noise = Noise(self._rng, 0, self._rng_air)
 
@@ -270,6 +274,7 @@ class Vehicle:
         state = self.x if on is None else on
         self._xp[:N_STATES] = state
         self._xp[N_STATES:] = 0.0  # no disturbance known yet
+        self._faults[F_HELD:F_HELD + N_STATES] = state
         self._last_good[:] = state
 
     def _dead_reckon(self) -> None:
@@ -319,6 +324,20 @@ class Vehicle:
             self._plant[P_THRUST_MAX] = thrust_max
         self.payload = payload
         self._bind()
+
+    def inject_failure(self, unit: int, failure_type: int) -> None:
+        """Make ``unit`` (:mod:`sitl.model.faults`' U_*) fail as ``failure_type`` (FAILURE_TYPE; OK clears it)
+        from the next tick on. Nothing else changes: the monitor finds it from what the sensors deliver."""
+        set_failure(self._faults, unit, failure_type)
+
+    def failure(self, unit: int) -> int:
+        """The failure type injected into ``unit`` (0: none)."""
+        return int(self._faults[F_TYPE + unit])
+
+    @property
+    def unhealthy_units(self) -> int:
+        """Bit k set: unit k (U_*) judged unhealthy by the sensor monitor or its actuator's telemetry."""
+        return int(self._faults[F_HEALTH])
 
     def set_battery(self, battery: BatteryParams) -> None:
         """Change the battery's settings from the next tick on; the charge drawn so far stays drawn."""

@@ -10,6 +10,10 @@ Parameter cache (PX4's ``_HASH_CHECK``): a list request is answered first with a
 bytes in name order, as QGroundControl computes it over its cache; it is also served by name. A
 ground station whose cache matches writes the hash back (PARAM_SET ``_HASH_CHECK``), and the rest of
 its list is not sent: QGroundControl then connects without downloading the parameters.
+
+A write that changed a value is announced once more on every link at the next stream, as a change
+notification apart from the echo: MAVSDK takes the echo as its write's answer and tells its parameter
+subscriptions only of values that come unasked (its failure plugin follows SYS_FAILURE_EN that way).
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ class ParamService:
         self.table = table
         self._broadcast = broadcast
         self._queue: deque[tuple[int, UdpLink, tuple[str, int]]] = deque()
+        self._changed: deque[int] = deque()
 
     def _value(self, index: int) -> mavlink.MAVLink_param_value_message:
         param = self.table.entries[index]
@@ -100,17 +105,20 @@ class ParamService:
                                         mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8)
         try:
             self.table.set(name, decode_value(msg.param_value, is_integer), is_integer)
+            self._changed.append(index)
         except ParameterError as exc:
             self._error(msg, name, index, exc.code, link, addr)
         self._broadcast(self._value(index))
 
     @property
     def pending(self) -> bool:
-        """A parameter list is being sent (a burst per tick)."""
-        return bool(self._queue)
+        """A parameter list is being sent (a burst per tick), or a change is to be announced."""
+        return bool(self._queue or self._changed)
 
     def pump(self) -> None:
-        """Send the next burst of a pending list."""
+        """Announce the changes written since the last pump; send the next burst of a pending list."""
+        while self._changed:
+            self._broadcast(self._value(self._changed.popleft()))
         for _ in range(min(BURST, len(self._queue))):
             index, link, addr = self._queue.popleft()
             link.send(self._value(index), addr)

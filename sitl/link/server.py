@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.autopilot.failsafe import UNIT_NAMES
 from sitl.autopilot.guidance import wrap_pi
 from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
@@ -53,6 +54,7 @@ from sitl.link.pacing import Pacing
 from sitl.link.param_protocol import ParamService
 from sitl.link.signing import SigningPolicy
 from sitl.link.udp import UdpLink
+from sitl.model import faults
 from sitl.model.wind import dryden_scales
 
 log = logging.getLogger("bicopter-sitl")
@@ -62,6 +64,26 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
 UINT16_MAX, INT16_MAX = 65535, 32767
+HEALTH_BITS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO, mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+               mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG, mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+               mavlink.MAV_SYS_STATUS_SENSOR_GPS, *(mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS,) * 4)
+"""SYS_STATUS health bit of each unit of :mod:`sitl.model.faults` (U_*): rotors and servos share the motor outputs'."""
+FAILURE_TYPE_NAMES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
+
+
+def failure_units(unit: int, instance: int) -> tuple[int, ...]:
+    """Our units (U_*) for a MAV_CMD_INJECT_FAILURE unit and instance (0: all; motors and servos 1 right, 2 left);
+    () for a unit this vehicle does not have."""
+    sensors = {mavlink.FAILURE_UNIT_SENSOR_GYRO: faults.U_GYRO, mavlink.FAILURE_UNIT_SENSOR_ACCEL: faults.U_ACCEL,
+               mavlink.FAILURE_UNIT_SENSOR_MAG: faults.U_MAG, mavlink.FAILURE_UNIT_SENSOR_BARO: faults.U_BARO,
+               mavlink.FAILURE_UNIT_SENSOR_GPS: faults.U_GPS}
+    if unit in sensors:
+        return (sensors[unit],) if instance in (0, 1) else ()
+    pairs = {mavlink.FAILURE_UNIT_SYSTEM_MOTOR: (faults.U_MOTOR_RIGHT, faults.U_MOTOR_LEFT),
+             mavlink.FAILURE_UNIT_SYSTEM_SERVO: (faults.U_SERVO_RIGHT, faults.U_SERVO_LEFT)}
+    if unit in pairs and instance <= 2:
+        return pairs[unit] if instance == 0 else (pairs[unit][instance - 1],)
+    return ()
 SENSORS_PRESENT = 0x1220FC2F
 SENSORS_HEALTH_OK = SENSORS_PRESENT | 0x100000  # plus GEOFENCE, health only (contract section 7)
 PREARM_CHECK = 0x10000000
@@ -327,7 +349,7 @@ class VehicleServer:
         elif c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             message_id = param_int(p[0], low=0, high=0xFFFFFF)
             if message_id is not None and message_id not in NAMES_BY_ID:
-                self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)  # e.g. BATTERY_STATUS: no battery yet
+                self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)  # e.g. a message this vehicle never sends
             else:
                 ok = message_id is not None and self._set_interval(message_id, p[1])
                 self._ack(msg, accepted if ok else denied, link, addr)
@@ -341,6 +363,8 @@ class VehicleServer:
             self._outcome(msg, self._set_home(msg, p), link, addr)
         elif c == mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
             self._reboot(msg, p, link, addr)
+        elif c == mavlink.MAV_CMD_INJECT_FAILURE:
+            self._ack(msg, self._inject_failure(p), link, addr)
         else:
             self.counters.unsupported_commands += 1
             self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED, link, addr)
@@ -462,6 +486,34 @@ class VehicleServer:
             ap.home_ned = np.array([north, east, down])
         self._broadcast(self._build("HOME_POSITION"))
         return ap.say("Home set")
+
+    def _inject_failure(self, p) -> int:
+        """MAV_CMD_INJECT_FAILURE (unit, type, instance) as PX4 SITL takes it: denied unless SYS_FAILURE_EN is 1;
+        units and types this vehicle does not have are unsupported (:mod:`sitl.model.faults`). Returns the
+        MAV_RESULT."""
+        ap = self.autopilot
+        if ap.params.failure_injection != 1:
+            self._statustext("Failure injection denied: SYS_FAILURE_EN is 0", mavlink.MAV_SEVERITY_WARNING)
+            return mavlink.MAV_RESULT_DENIED
+        unit, kind, instance = param_int(p[0], low=0, high=255), param_int(p[1], low=0, high=255), \
+            param_int(p[2], default=0, low=0, high=255)
+        if unit is None or kind is None or instance is None:
+            return mavlink.MAV_RESULT_DENIED
+        targets = failure_units(unit, instance)
+        allowed = (faults.MOTOR_TYPES if unit == mavlink.FAILURE_UNIT_SYSTEM_MOTOR else faults.SERVO_TYPES
+                   if unit == mavlink.FAILURE_UNIT_SYSTEM_SERVO else faults.SENSOR_TYPES
+                   + ((faults.TYPE_INTERMITTENT,) if unit == mavlink.FAILURE_UNIT_SENSOR_GPS else ()))
+        if not targets or (kind != faults.TYPE_OK and kind not in allowed):
+            self._statustext(f"Failure injection: unit {unit} instance {instance} type {kind} not supported",
+                             mavlink.MAV_SEVERITY_WARNING)
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        for target in targets:
+            ap.vehicle.inject_failure(target, kind)
+        names = ", ".join(UNIT_NAMES[t] for t in targets)
+        what = FAILURE_TYPE_NAMES[kind]
+        self._statustext(f"Failure cleared: {names}" if kind == faults.TYPE_OK else f"Failure injected: {names} {what}",
+                         mavlink.MAV_SEVERITY_WARNING)
+        return mavlink.MAV_RESULT_ACCEPTED
 
     def _reboot(self, msg, p, link, addr) -> None:
         """PREFLIGHT_REBOOT_SHUTDOWN: param1 1 reboots the autopilot (only disarmed, as PX4), answered
@@ -744,6 +796,10 @@ class VehicleServer:
 
     def _sys_status(self):
         health = SENSORS_HEALTH_OK & ~PREARM_CHECK if self.autopilot.prearm_failure() else SENSORS_HEALTH_OK
+        unhealthy = self.autopilot.vehicle.unhealthy_units
+        for unit, bit in enumerate(HEALTH_BITS):
+            if unhealthy & (1 << unit):
+                health &= ~bit
         millivolts, centiamps, percent = self._battery_fields()
         return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, millivolts, centiamps,
                                                   percent, 0, 0, 0, 0, 0, 0)

@@ -46,11 +46,12 @@ from sitl.jit import kernel
 from sitl.model.actuators import allocate
 from sitl.model.battery import BATTERY_STATE_SIZE, battery_step
 from sitl.model.dynamics import P_AIR, P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
+from sitl.model.faults import F_HELD, FAULT_STATE_SIZE, actuator_faults, sensor_faults, sensor_monitor
 from sitl.model.sensors import fill_normal
 from sitl.model.wind import AIR_STATE_SIZE, air_step
 
 # Rows of the per-vehicle scratch buffer.
-B_Y, B_NOISE, B_ERR, B_UFF, B_DIST, B_CMD, B_FLAT, B_MODEL_DIST, B_RK4 = range(9)
+B_Y, B_NOISE, B_ERR, B_UFF, B_DIST, B_CMD, B_FLAT, B_MODEL_DIST, B_MISSING, B_RK4 = range(10)
 RK4_ROWS = 5
 BUFFER_ROWS = B_RK4 + RK4_ROWS
 
@@ -87,6 +88,8 @@ class VehicleState(NamedTuple):
     """(AIR_STATE_SIZE,) the air around the vehicle: its clock and turbulence (:mod:`sitl.model.wind`)."""
     battery: np.ndarray
     """(BATTERY_STATE_SIZE,) charge used, voltage, current, energy (:mod:`sitl.model.battery`)."""
+    faults: np.ndarray
+    """(FAULT_STATE_SIZE,) injected failures and the sensor monitor's judgement (:mod:`sitl.model.faults`)."""
 
 
 class Noise(NamedTuple):
@@ -171,7 +174,7 @@ def new_state(x0: np.ndarray | None = None, battery: np.ndarray | None = None) -
     x = np.zeros(N_STATES) if x0 is None else np.array(x0, dtype=float)
     bat = np.zeros(BATTERY_STATE_SIZE) if battery is None else np.array(battery, dtype=float)
     return VehicleState(x, np.zeros(N_FILTER), np.zeros(N_FILTER), np.zeros(3), np.zeros(2), new_buffer(),
-                        np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE), bat)
+                        np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE), bat, np.zeros(FAULT_STATE_SIZE))
 
 
 def new_outputs() -> TickOutputs:
@@ -237,19 +240,30 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
             u_app[i] = 0.0
         return status
 
-    fill_normal(noise.states, noise.index, p[P_SENSOR_STD:P_SENSOR_STD + N_STATES], noise_row)
+    std = p[P_SENSOR_STD:P_SENSOR_STD + N_STATES]
+    fill_normal(noise.states, noise.index, std, noise_row)
     for i in range(N_STATES):
         y[i] = x[i] + noise_row[i]
+    # Injected sensor failures change what is delivered; the monitor judges it (sitl.model.faults).
+    faults, missing = state.faults, buf[B_MISSING]
+    sensor_faults(faults, y, missing, noise.states, noise.index, dt)
 
     if cflags[CF_ESTIMATOR]:
-        # The yaw innovation is wrapped, so that an estimate and a measurement a turn apart agree.
+        # The flight filter refuses what fails its gate; the paper's observer, as printed, has no gate.
+        sensor_monitor(faults, y, xp, missing, std, dt, cflags[CF_MODEL] != 0)
+        # The yaw innovation is wrapped, so that an estimate and a measurement a turn apart agree. A channel
+        # with no data, or refused at the gate, corrects nothing: the prediction stands in for it.
         for i in range(N_STATES):
             ym[i] = y[i]
         ym[YAW] = xp[YAW] + wrap_angle(y[YAW] - xp[YAW])
+        for i in range(N_STATES):
+            if missing[i] != 0.0:
+                ym[i] = xp[i]
         correct(gains.est_index, gains.est_value, cflags[CF_ESTIMATOR_ENDS:], xp, ym, xh)
         for i in range(N_STATES):
             xh_abs[i] = xh[i]
     else:
+        sensor_monitor(faults, y, faults[F_HELD:F_HELD + N_STATES], missing, std, dt, False)
         for i in range(N_STATES):
             xh_abs[i] = y[i]
 
@@ -263,10 +277,11 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
         for i in range(N_INPUTS):
             u_cmd[i] = 0.0
     flags |= allocate(u_cmd, tilt, dt, p, cmd, u_app)
-    tilt[0], tilt[1] = cmd[2], cmd[3]
     if not cflags[CF_LIMITS]:  # paper mode: saturation reported, u applied as commanded
         for i in range(N_INPUTS):
             u_app[i] = u_cmd[i]
+    actuator_faults(faults, u_app, tilt, dt, cmd[2:4])  # a rotor off or degraded, a servo stuck or slow
+    tilt[0], tilt[1] = cmd[2], cmd[3]
 
     mass = learned_mass(gains.K, zi, m, g)
     if cflags[CF_INTEGRAL] and not (flags & SATURATED) and not (status & FLAG_LANDED):
@@ -333,9 +348,15 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, battery0, rng, rng_ai
         plant = Plant(plants[v].copy(), substeps, dt_phys)
         my_refs = refs.copy()
         my_gains = Gains(K.copy(), est_index.copy(), est_value.copy(), cflags.copy(), cscal.copy(), model.copy())
-        state = VehicleState(x0[v].copy(), np.zeros(N_FILTER), np.zeros(N_FILTER), np.zeros(3), np.zeros(2),
+        # The filter starts aligned on the vehicle, as the SITL's does at arming (filled before the tuple is
+        # made: a write through the tuple inside prange would land in a copy).
+        xp0, faults0 = np.zeros(N_FILTER), np.zeros(FAULT_STATE_SIZE)
+        for i in range(N_STATES):
+            xp0[i] = x0[v, i]
+            faults0[F_HELD + i] = x0[v, i]
+        state = VehicleState(x0[v].copy(), xp0, np.zeros(N_FILTER), np.zeros(3), np.zeros(2),
                              np.zeros((BUFFER_ROWS, N_STATES)), np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE),
-                             battery0[v].copy())
+                             battery0[v].copy(), faults0)
         out = TickOutputs(np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS))
         noise = Noise(rng, v, rng_air)
         x = state.x

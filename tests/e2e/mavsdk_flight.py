@@ -16,6 +16,7 @@ import time
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync, OrbitYawBehavior
+from mavsdk.asyncio.plugins.failure import FailureAsync, FailureError, FailureResult, FailureType, FailureUnit
 from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon
 from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
@@ -408,11 +409,39 @@ async def mission_import(url: str) -> None:
     await until(lambda: near(telemetry, 5.0, 5.0, 0.0, 0.4), "landed at the rally point", 90)
 
 
+async def failure_gps(url: str) -> None:
+    """The failure plugin as PX4 SITL's users call it: with SYS_FAILURE_EN 0 the injection is refused (MAVSDK
+    reports DISABLED if it has read the parameter, else the vehicle's DENIED, which MAVSDK 4.1 gives); set
+    to 1, a GPS failure injected in flight turns SYS_STATUS's GPS health off (MAVSDK's global position is
+    no longer ok) and the vehicle lands; type OK clears it."""
+    _, system, telemetry = await connect(url)
+    action, failure, param = ActionAsync(system), FailureAsync(system), ParamAsync(system)
+    try:
+        await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+        raise AssertionError("injected with SYS_FAILURE_EN 0")
+    except FailureError as exc:
+        assert exc.result in (FailureResult.DISABLED, FailureResult.DENIED), exc
+    await param.set_param_int("SYS_FAILURE_EN", 1)
+    await take_off(action, telemetry)
+    await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+
+    async def gps_unhealthy():
+        return not (await telemetry.health()).is_global_position_ok
+    await until(gps_unhealthy, "GPS unhealthy in the health report", 10)
+    await until(lambda: _mode_is(telemetry, FlightMode.LAND), "the failsafe's Land", 10)
+    await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OK, 0)
+
+    async def gps_healthy():
+        return (await telemetry.health()).is_global_position_ok
+    await until(gps_healthy, "GPS healthy again", 15)
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
              "offboard_attitude_rate": offboard_attitude_rate, "geofence_breach": geofence_breach,
-             "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import}
+             "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
+             "failure_gps": failure_gps}
 
 
 def main() -> None:

@@ -72,3 +72,7 @@ def test_mavsdk_telemetry_rate_setters(sitl_process):
 
 def test_mavsdk_imports_a_qgc_plan_with_fence_and_rally_and_flies_it(sitl_process):
     run_scenario("mission_import")
+
+
+def test_mavsdk_failure_plugin_injects_and_clears_a_gps_failure(sitl_process):
+    run_scenario("failure_gps")

@@ -179,3 +179,27 @@ def test_battery_status_and_sys_status_report_the_draining_pack(client):
     later = client.wait("BATTERY_STATUS", lambda msg: msg.current_consumed > first.current_consumed)
     assert abs(later.battery_remaining - 100 * (1 - later.current_consumed / 100)) <= 1  # both rounded
     assert later.battery_remaining < 95
+
+
+def test_inject_failure_is_denied_until_sys_failure_en_and_turns_the_gps_health_bit_off(client):
+    """MAV_CMD_INJECT_FAILURE as a raw client sends it (unused params NaN): DENIED with SYS_FAILURE_EN 0, NaN
+    or an unknown unit refused, then a GPS failure clears SYS_STATUS's GPS health bit within a second of
+    sim time and OK sets it again."""
+    gps_bit = m.MAV_SYS_STATUS_SENSOR_GPS
+    client.command(m.MAV_CMD_INJECT_FAILURE, m.FAILURE_UNIT_SENSOR_GPS, m.FAILURE_TYPE_OFF, 0, NAN, NAN, NAN, NAN)
+    assert client.ack(m.MAV_CMD_INJECT_FAILURE).result == m.MAV_RESULT_DENIED
+    client.conn.mav.param_set_send(SYSID, 1, b"SYS_FAILURE_EN", encode_value(1, True), m.MAV_PARAM_TYPE_INT32)
+    client.wait("PARAM_VALUE", lambda msg: msg.param_id == "SYS_FAILURE_EN")
+    client.command(m.MAV_CMD_INJECT_FAILURE, NAN, m.FAILURE_TYPE_OFF, 0)
+    assert client.ack(m.MAV_CMD_INJECT_FAILURE).result == m.MAV_RESULT_DENIED
+    client.command(m.MAV_CMD_INJECT_FAILURE, m.FAILURE_UNIT_SENSOR_OPTICAL_FLOW, m.FAILURE_TYPE_OFF, 0)
+    assert client.ack(m.MAV_CMD_INJECT_FAILURE).result == m.MAV_RESULT_UNSUPPORTED
+    takeoff(client, 2.5)
+    assert client.wait("SYS_STATUS").onboard_control_sensors_health & gps_bit
+    client.command(m.MAV_CMD_INJECT_FAILURE, m.FAILURE_UNIT_SENSOR_GPS, m.FAILURE_TYPE_OFF, 0, NAN, NAN, NAN, NAN)
+    assert client.ack(m.MAV_CMD_INJECT_FAILURE).result == m.MAV_RESULT_ACCEPTED
+    client.wait("STATUSTEXT", lambda msg: "GPS unhealthy, landing" in msg.text)
+    client.wait("SYS_STATUS", lambda msg: not msg.onboard_control_sensors_health & gps_bit, timeout=5)
+    client.command(m.MAV_CMD_INJECT_FAILURE, m.FAILURE_UNIT_SENSOR_GPS, m.FAILURE_TYPE_OK, 0)
+    assert client.ack(m.MAV_CMD_INJECT_FAILURE).result == m.MAV_RESULT_ACCEPTED
+    client.wait("SYS_STATUS", lambda msg: msg.onboard_control_sensors_health & gps_bit, timeout=10)

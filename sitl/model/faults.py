@@ -1,0 +1,235 @@
+"""Injected failures (MAV_CMD_INJECT_FAILURE, as PX4 SITL takes it) and the sensor monitor that finds them.
+
+A failure changes what a sensor delivers or what an actuator does, inside the shared closed loop; nothing
+downstream reads the failure itself. The estimator sees the bad measurement (or none), the monitor judges
+each sensor from what it delivers, and the health bits (:data:`F_HEALTH`) that SYS_STATUS reports and the
+failsafes act on come from that judgement alone.
+
+**Sensors.** The vehicle measures its full state (a navigation solution, ``C = I``); each channel comes
+from one sensor (:data:`SENSOR_OF_STATE`): the GPS gives x, y and the three velocities, the barometer z,
+the accelerometer roll and pitch, the magnetometer yaw, the gyro the three rates. Per sensor:
+
+- ``OFF``: no data; the estimator goes without (its prediction stands in), the LQR keeps the last value;
+- ``STUCK``: the value at the moment of injection, repeated;
+- ``GARBAGE``: zero-mean noise of :data:`GARBAGE_STD` (50 m, 20 m/s, pi rad, 200 rad/s);
+- ``WRONG``: offset by :data:`WRONG_OFFSET`, beyond the gate (the GPS's position 5 m north and east with
+  its velocities right, as a shifted fix; the barometer 2 m; the accelerometer's angles and the
+  magnetometer 1 rad; the gyro 40 rad/s): an offset inside the gate would pass as noise;
+- ``INTERMITTENT``: off for the second half of every second of sim time (the GPS only, as PX4's).
+
+The monitor, per sensor, every tick, counts evidence: no data, or a value beyond the innovation gate
+(:data:`GATE`, or 10 of the sensor's own standard deviations if that is larger) from the filter's
+prediction, which the flight filter then also refuses (for the LQR: from the last value, which it cannot
+refuse). The count rises by one on such a tick and falls by one on a clean one, so that garbage which
+now and then lands inside the gate is still found; :data:`UNHEALTHY_S` of it makes the sensor unhealthy,
+and so do values that repeat exactly for that long although the sensor is noisy (a sensor without noise
+cannot be seen to stick). A sensor refused for :data:`RESET_S` on end while its values agree with each
+other (a steady offset, not garbage) is believed again: the filter resets onto it, as PX4's EKF2 resets
+onto a GPS it has rejected for a while, and its evidence then drains away. A constant offset
+(``WRONG``) passes an LQR's jump test after its first tick: only the filter's gate finds it.
+
+**Actuators**, from their own telemetry (an ESC reports its rotor's speed, a servo its angle), so their
+health bits follow at once. A rotor ``OFF`` gives no thrust; ``WRONG`` (degraded) gives
+:data:`DEGRADED_THRUST` of what it is asked for. A tilt servo ``STUCK`` holds the angle it had;
+``SLOW`` turns at :data:`SLOW_SERVO_RAD_S` at most.
+
+``OK`` clears a failure; the monitor's evidence then clears after a clean tick.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sitl.contract.layout import N_STATES, YAW
+from sitl.jit import kernel
+from sitl.model.sensors import normal_pair
+
+# FAILURE_TYPE values (MAVLink common.xml).
+TYPE_OK, TYPE_OFF, TYPE_STUCK, TYPE_GARBAGE, TYPE_WRONG, TYPE_SLOW, TYPE_DELAYED, TYPE_INTERMITTENT = range(8)
+# The units this vehicle has: five sensors, two rotors, two tilt servos.
+U_GYRO, U_ACCEL, U_MAG, U_BARO, U_GPS, U_MOTOR_RIGHT, U_MOTOR_LEFT, U_SERVO_RIGHT, U_SERVO_LEFT = range(9)
+N_SENSORS, N_UNITS = 5, 9
+SENSOR_TYPES = (TYPE_OFF, TYPE_STUCK, TYPE_GARBAGE, TYPE_WRONG)
+"""What every sensor can be made to do; the GPS can also be INTERMITTENT."""
+MOTOR_TYPES = (TYPE_OFF, TYPE_WRONG)
+SERVO_TYPES = (TYPE_STUCK, TYPE_SLOW)
+
+SENSOR_OF_STATE = np.array([U_GPS, U_GPS, U_GPS, U_GPS, U_BARO, U_GPS, U_ACCEL, U_GYRO, U_ACCEL, U_GYRO, U_MAG, U_GYRO])
+GARBAGE_STD = np.array([50.0, 20.0, 50.0, 20.0, 50.0, 20.0, np.pi, 200.0, np.pi, 200.0, np.pi, 200.0])
+WRONG_OFFSET = np.array([5.0, 0.0, 5.0, 0.0, 2.0, 0.0, 1.0, 40.0, 1.0, 40.0, 1.0, 40.0])
+GATE = np.array([1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 0.5, 20.0, 0.5, 20.0, 0.5, 20.0])
+"""Innovation gates [m, m/s, rad, rad/s] per state, in the state order."""
+GATE_SIGMAS = 10.0
+UNHEALTHY_S = 0.2
+RESET_S = 1.0
+"""A sensor the filter has refused this long on end, its values agreeing with each other, is believed again."""
+INTERMITTENT_PERIOD_S = 1.0
+DEGRADED_THRUST = 0.5
+SLOW_SERVO_RAD_S = 0.5
+
+# The fault state (float64): each unit's failure type, the stuck values, the last delivered measurement,
+# the monitor's counters (ticks), the health bits (bit k: unit k unhealthy), a clock, the stuck servo angles.
+F_TYPE = 0
+F_STUCK = F_TYPE + N_UNITS
+F_STUCK_SET = F_STUCK + N_STATES
+F_HELD = F_STUCK_SET + N_SENSORS
+F_BAD = F_HELD + N_STATES
+F_SAME = F_BAD + N_SENSORS
+F_STEADY = F_SAME + N_SENSORS
+F_HEALTH = F_STEADY + N_SENSORS
+F_TICK = F_HEALTH + 1
+F_SERVO = F_TICK + 1
+F_SERVO_SET = F_SERVO + 2
+FAULT_STATE_SIZE = F_SERVO_SET + 2
+
+
+def new_fault_state() -> np.ndarray:
+    """No failure, every sensor healthy."""
+    return np.zeros(FAULT_STATE_SIZE)
+
+
+def set_failure(f: np.ndarray, unit: int, failure_type: int) -> None:
+    """Inject (or, with TYPE_OK, clear) a failure; its snapshot (stuck values) is taken at the next tick."""
+    f[F_TYPE + unit] = failure_type
+    if unit < N_SENSORS:
+        f[F_STUCK_SET + unit] = 0.0
+    elif unit >= U_SERVO_RIGHT:
+        f[F_SERVO_SET + unit - U_SERVO_RIGHT] = 0.0
+
+
+@kernel
+def sensor_faults(f, y, missing, rng, i, dt):
+    """Apply the sensors' failures to the measurement ``y`` (12,) in place; ``missing`` (12,) gets 1 where a
+    channel delivered nothing (it then holds the last delivered value)."""
+    tick = f[F_TICK]
+    f[F_TICK] = tick + 1.0
+    off_half = (tick * dt) % INTERMITTENT_PERIOD_S >= 0.5 * INTERMITTENT_PERIOD_S
+    pending = -1.0
+    for k in range(N_STATES):
+        missing[k] = 0.0
+        unit = SENSOR_OF_STATE[k]
+        kind = f[F_TYPE + unit]
+        if kind == TYPE_OK:
+            continue
+        if kind == TYPE_OFF or (kind == TYPE_INTERMITTENT and off_half):
+            missing[k] = 1.0
+            y[k] = f[F_HELD + k]
+        elif kind == TYPE_STUCK:
+            if f[F_STUCK_SET + unit] == 0.0:
+                for j in range(N_STATES):
+                    if SENSOR_OF_STATE[j] == unit:
+                        f[F_STUCK + j] = f[F_HELD + j]
+            y[k] = f[F_STUCK + k]
+        elif kind == TYPE_GARBAGE:
+            if pending < 0.0:
+                first, second = normal_pair(rng, i)
+                y[k] = GARBAGE_STD[k] * first
+                pending = second
+            else:
+                y[k] = GARBAGE_STD[k] * pending
+                pending = -1.0
+        elif kind == TYPE_WRONG:
+            y[k] += WRONG_OFFSET[k]
+    for unit in range(N_SENSORS):
+        if f[F_TYPE + unit] == TYPE_STUCK:
+            f[F_STUCK_SET + unit] = 1.0
+
+
+@kernel
+def sensor_monitor(f, y, reference, missing, std, dt, refuse):
+    """Judge each sensor from what it delivered this tick (see the module docstring); update the health bits.
+
+    ``reference`` is the filter's prediction (``refuse`` True: a channel beyond the gate is refused, its
+    ``missing`` set; a sensor refused for :data:`RESET_S` while delivering data is believed again, the
+    prediction reset onto it) or, without a filter, the last delivered value. Then the delivered values
+    are kept.
+    """
+    limit = max(1.0, UNHEALTHY_S / dt)
+    reset = max(1.0, RESET_S / dt)
+    for unit in range(N_SENSORS):
+        no_data, beyond, jumped, same, noisy = False, False, False, True, False
+        for k in range(N_STATES):
+            if SENSOR_OF_STATE[k] != unit:
+                continue
+            if missing[k] != 0.0:
+                no_data = True
+                same = False
+                continue
+            gate = max(GATE[k], GATE_SIGMAS * std[k])
+            d, step = y[k] - reference[k], y[k] - f[F_HELD + k]
+            if k == YAW:
+                d = (d + np.pi) % (2.0 * np.pi) - np.pi
+                step = (step + np.pi) % (2.0 * np.pi) - np.pi
+            if abs(d) > gate:
+                beyond = True
+            if abs(step) > gate:
+                jumped = True
+            if step != 0.0:
+                same = False
+            if std[k] > 0.0:
+                noisy = True
+        f[F_BAD + unit] = f[F_BAD + unit] + 1.0 if (no_data or beyond) else max(f[F_BAD + unit] - 1.0, 0.0)
+        f[F_SAME + unit] = f[F_SAME + unit] + 1.0 if (same and noisy) else 0.0
+        f[F_STEADY + unit] = f[F_STEADY + unit] + 1.0 if (beyond and not jumped and not no_data) else 0.0
+        if refuse and beyond:
+            if f[F_STEADY + unit] >= reset:  # refused long enough, and consistent: believed again
+                for k in range(N_STATES):
+                    if SENSOR_OF_STATE[k] == unit:
+                        reference[k] = y[k]
+                f[F_STEADY + unit] = 0.0
+            else:
+                for k in range(N_STATES):
+                    if SENSOR_OF_STATE[k] == unit:
+                        missing[k] = 1.0
+    health = 0
+    for unit in range(N_SENSORS):
+        if f[F_BAD + unit] >= limit or f[F_SAME + unit] >= limit:
+            health |= 1 << unit
+    for unit in range(N_SENSORS, N_UNITS):
+        if f[F_TYPE + unit] != TYPE_OK:
+            health |= 1 << unit
+    f[F_HEALTH] = health
+    for k in range(N_STATES):
+        f[F_HELD + k] = y[k]
+
+
+@kernel
+def _rotor_fault(f, r, vertical, horizontal, tilt_prev, dt):
+    """Rotor ``r`` (0 right, 1 left) with its rotor's and servo's failures: its thrust vector and angle."""
+    thrust = np.sqrt(vertical * vertical + horizontal * horizontal)
+    angle = np.arctan2(horizontal, vertical) if thrust > 0.0 else tilt_prev
+    servo = f[F_TYPE + U_SERVO_RIGHT + r]
+    if servo == TYPE_STUCK:
+        if f[F_SERVO_SET + r] == 0.0:
+            f[F_SERVO + r] = tilt_prev
+            f[F_SERVO_SET + r] = 1.0
+        angle = f[F_SERVO + r]
+    elif servo == TYPE_SLOW:
+        step = SLOW_SERVO_RAD_S * dt
+        angle = min(max(angle, tilt_prev - step), tilt_prev + step)
+    motor = f[F_TYPE + U_MOTOR_RIGHT + r]
+    if motor == TYPE_OFF:
+        thrust = 0.0
+    elif motor == TYPE_WRONG:
+        thrust *= DEGRADED_THRUST
+    return thrust * np.cos(angle), thrust * np.sin(angle), angle
+
+
+@kernel
+def actuator_faults(f, u, tilt_prev, dt, tilts):
+    """Apply the rotors' and servos' failures to the applied inputs ``u`` (u1..u4, in place) and to the servo
+    angles ``tilts`` (2,: right, left) the rotors really have. Without one, nothing is touched."""
+    failed = False
+    for unit in range(N_SENSORS, N_UNITS):
+        if f[F_TYPE + unit] != TYPE_OK:
+            failed = True
+    if not failed:
+        return
+    vr, hr, tilts[0] = _rotor_fault(f, 0, 0.5 * (u[0] + u[1]), 0.5 * (u[2] + u[3]), tilt_prev[0], dt)
+    vl, hl, tilts[1] = _rotor_fault(f, 1, 0.5 * (u[0] - u[1]), 0.5 * (u[2] - u[3]), tilt_prev[1], dt)
+    u[0], u[1] = vr + vl, vr - vl
+    u[2], u[3] = hr + hl, hr - hl
+
+
+def any_actuator_failure(f: np.ndarray) -> bool:
+    return bool(np.any(f[F_TYPE + N_SENSORS:F_TYPE + N_UNITS] != TYPE_OK))
