@@ -17,7 +17,7 @@
   remaining charge the power module counts (:attr:`~sitl.autopilot.vehicle.Vehicle.battery_remaining`)
   falling to the low threshold warns; to the critical one acts (0 warns, 2 lands, 3 returns); to the
   emergency one lands (0 warns). Each level is announced once, at the tick it is reached.
-- **Sensor and actuator health** (:mod:`sitl.model.faults`): a sensor the monitor judges unhealthy from
+- **Sensor and actuator health** (:mod:`sitl.model.failures`): a sensor the monitor judges unhealthy from
   what it delivers (no data, values its innovation gate refuses, values stuck), or an actuator whose
   telemetry reports it failed, is announced, and while flying the vehicle lands (PX4 lands or descends
   when it loses its position, height or attitude estimate). Its recovery is announced too; the vehicle
@@ -49,7 +49,7 @@ GF_NONE, GF_HOLD, GF_RTL, GF_TERMINATE, GF_LAND = 0, 2, 3, 4, 5  # 1 (and anythi
 BAT_WARN, BAT_LAND, BAT_RTL = 0, 2, 3  # COM_LOW_BAT_ACT (1: warn)
 UNIT_NAMES = ("gyro", "accelerometer", "magnetometer", "barometer", "GPS", "right rotor", "left rotor",
               "right tilt servo", "left tilt servo")
-"""The units of :mod:`sitl.model.faults` (U_*), as the announcements name them."""
+"""The units of :mod:`sitl.model.failures` (U_*), as the announcements name them."""
 BATTERY_OK, BATTERY_LOW, BATTERY_CRITICAL, BATTERY_EMERGENCY = range(4)
 BATTERY_DRAIN_MARGIN = 3.0
 """How much faster than now the charge may drain within a block of ticks (so that a level is met at its tick)."""

@@ -28,7 +28,7 @@ from sitl.model.dynamics import (
     plant_row,
     rk4_step,
 )
-from sitl.model.faults import F_HEALTH, F_HELD, F_TYPE, new_fault_state, set_failure
+from sitl.model.failures import F_HEALTH, F_HELD, F_TYPE, new_fault_state, set_failure
 from sitl.model.sensors import AIR_STREAM, rng_states
 from sitl.model.wind import air_step, new_air_state
 from sitl.sim.tick import (
@@ -66,7 +66,7 @@ def armed_block(plant, gains, refs, n, state, noise, status, out, limits, last_g
 
     After each tick the estimate is checked against ``limits`` (finite, and no larger in magnitude); a
     sane one is kept in ``last_good``. The block ends early after a tick whose estimate is not sane, which
-    changed a :data:`WATCHED` bit or a health bit (:mod:`sitl.model.faults`). Returns (ticks run, status,
+    changed a :data:`WATCHED` bit or a health bit (:mod:`sitl.model.failures`). Returns (ticks run, status,
     estimate sane).
     """
     for i in range(n):
@@ -326,7 +326,7 @@ class Vehicle:
         self._bind()
 
     def inject_failure(self, unit: int, failure_type: int) -> None:
-        """Make ``unit`` (:mod:`sitl.model.faults`' U_*) fail as ``failure_type`` (FAILURE_TYPE; OK clears it)
+        """Make ``unit`` (:mod:`sitl.model.failures`' U_*) fail as ``failure_type`` (FAILURE_TYPE; OK clears it)
         from the next tick on. Nothing else changes: the monitor finds it from what the sensors deliver."""
         set_failure(self._faults, unit, failure_type)
 

@@ -11,14 +11,17 @@ bytes in name order, as QGroundControl computes it over its cache; it is also se
 ground station whose cache matches writes the hash back (PARAM_SET ``_HASH_CHECK``), and the rest of
 its list is not sent: QGroundControl then connects without downloading the parameters.
 
-A write that changed a value is announced once more on every link at the next stream, as a change
-notification apart from the echo: MAVSDK takes the echo as its write's answer and tells its parameter
-subscriptions only of values that come unasked (its failure plugin follows SYS_FAILURE_EN that way).
+A write that changed a value is announced once more on every link :data:`CHANGE_NOTICE_S` of wall time
+later, as a change notification apart from the echo: MAVSDK takes the echo as its write's answer and tells
+its parameter subscriptions only of values that come unasked once that write is done (its failure plugin
+follows SYS_FAILURE_EN that way; sent in the echo's datagram, the notice was sometimes taken as a second
+answer).
 """
 
 from __future__ import annotations
 
 import struct
+import time
 import zlib
 from collections import deque
 
@@ -31,6 +34,7 @@ from sitl.link.udp import UdpLink
 BURST = 20
 HASH_CHECK = "_HASH_CHECK"
 UNSOLICITED_INDEX = 65535
+CHANGE_NOTICE_S = 0.1
 
 
 def _crc32_raw(data: bytes, state: int) -> int:
@@ -55,7 +59,7 @@ class ParamService:
         self.table = table
         self._broadcast = broadcast
         self._queue: deque[tuple[int, UdpLink, tuple[str, int]]] = deque()
-        self._changed: deque[int] = deque()
+        self._changed: deque[tuple[int, float]] = deque()
 
     def _value(self, index: int) -> mavlink.MAVLink_param_value_message:
         param = self.table.entries[index]
@@ -105,7 +109,7 @@ class ParamService:
                                         mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8)
         try:
             self.table.set(name, decode_value(msg.param_value, is_integer), is_integer)
-            self._changed.append(index)
+            self._changed.append((index, time.monotonic() + CHANGE_NOTICE_S))
         except ParameterError as exc:
             self._error(msg, name, index, exc.code, link, addr)
         self._broadcast(self._value(index))
@@ -116,9 +120,10 @@ class ParamService:
         return bool(self._queue or self._changed)
 
     def pump(self) -> None:
-        """Announce the changes written since the last pump; send the next burst of a pending list."""
-        while self._changed:
-            self._broadcast(self._value(self._changed.popleft()))
+        """Announce the changes whose notice is due; send the next burst of a pending list."""
+        now = time.monotonic()
+        while self._changed and self._changed[0][1] <= now:
+            self._broadcast(self._value(self._changed.popleft()[0]))
         for _ in range(min(BURST, len(self._queue))):
             index, link, addr = self._queue.popleft()
             link.send(self._value(index), addr)

@@ -54,7 +54,7 @@ from sitl.link.pacing import Pacing
 from sitl.link.param_protocol import ParamService
 from sitl.link.signing import SigningPolicy
 from sitl.link.udp import UdpLink
-from sitl.model import faults
+from sitl.model import failures
 from sitl.model.wind import dryden_scales
 
 log = logging.getLogger("bicopter-sitl")
@@ -67,20 +67,20 @@ UINT16_MAX, INT16_MAX = 65535, 32767
 HEALTH_BITS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO, mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
                mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG, mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
                mavlink.MAV_SYS_STATUS_SENSOR_GPS, *(mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS,) * 4)
-"""SYS_STATUS health bit of each unit of :mod:`sitl.model.faults` (U_*): rotors and servos share the motor outputs'."""
+"""SYS_STATUS health bit of each unit of :mod:`sitl.model.failures` (U_*); rotors and servos share one."""
 FAILURE_TYPE_NAMES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
 
 
 def failure_units(unit: int, instance: int) -> tuple[int, ...]:
     """Our units (U_*) for a MAV_CMD_INJECT_FAILURE unit and instance (0: all; motors and servos 1 right, 2 left);
     () for a unit this vehicle does not have."""
-    sensors = {mavlink.FAILURE_UNIT_SENSOR_GYRO: faults.U_GYRO, mavlink.FAILURE_UNIT_SENSOR_ACCEL: faults.U_ACCEL,
-               mavlink.FAILURE_UNIT_SENSOR_MAG: faults.U_MAG, mavlink.FAILURE_UNIT_SENSOR_BARO: faults.U_BARO,
-               mavlink.FAILURE_UNIT_SENSOR_GPS: faults.U_GPS}
+    sensors = {mavlink.FAILURE_UNIT_SENSOR_GYRO: failures.U_GYRO, mavlink.FAILURE_UNIT_SENSOR_ACCEL: failures.U_ACCEL,
+               mavlink.FAILURE_UNIT_SENSOR_MAG: failures.U_MAG, mavlink.FAILURE_UNIT_SENSOR_BARO: failures.U_BARO,
+               mavlink.FAILURE_UNIT_SENSOR_GPS: failures.U_GPS}
     if unit in sensors:
         return (sensors[unit],) if instance in (0, 1) else ()
-    pairs = {mavlink.FAILURE_UNIT_SYSTEM_MOTOR: (faults.U_MOTOR_RIGHT, faults.U_MOTOR_LEFT),
-             mavlink.FAILURE_UNIT_SYSTEM_SERVO: (faults.U_SERVO_RIGHT, faults.U_SERVO_LEFT)}
+    pairs = {mavlink.FAILURE_UNIT_SYSTEM_MOTOR: (failures.U_MOTOR_RIGHT, failures.U_MOTOR_LEFT),
+             mavlink.FAILURE_UNIT_SYSTEM_SERVO: (failures.U_SERVO_RIGHT, failures.U_SERVO_LEFT)}
     if unit in pairs and instance <= 2:
         return pairs[unit] if instance == 0 else (pairs[unit][instance - 1],)
     return ()
@@ -489,7 +489,7 @@ class VehicleServer:
 
     def _inject_failure(self, p) -> int:
         """MAV_CMD_INJECT_FAILURE (unit, type, instance) as PX4 SITL takes it: denied unless SYS_FAILURE_EN is 1;
-        units and types this vehicle does not have are unsupported (:mod:`sitl.model.faults`). Returns the
+        units and types this vehicle does not have are unsupported (:mod:`sitl.model.failures`). Returns the
         MAV_RESULT."""
         ap = self.autopilot
         if ap.params.failure_injection != 1:
@@ -500,19 +500,19 @@ class VehicleServer:
         if unit is None or kind is None or instance is None:
             return mavlink.MAV_RESULT_DENIED
         targets = failure_units(unit, instance)
-        allowed = (faults.MOTOR_TYPES if unit == mavlink.FAILURE_UNIT_SYSTEM_MOTOR else faults.SERVO_TYPES
-                   if unit == mavlink.FAILURE_UNIT_SYSTEM_SERVO else faults.SENSOR_TYPES
-                   + ((faults.TYPE_INTERMITTENT,) if unit == mavlink.FAILURE_UNIT_SENSOR_GPS else ()))
-        if not targets or (kind != faults.TYPE_OK and kind not in allowed):
+        allowed = (failures.MOTOR_TYPES if unit == mavlink.FAILURE_UNIT_SYSTEM_MOTOR else failures.SERVO_TYPES
+                   if unit == mavlink.FAILURE_UNIT_SYSTEM_SERVO else failures.SENSOR_TYPES
+                   + ((failures.TYPE_INTERMITTENT,) if unit == mavlink.FAILURE_UNIT_SENSOR_GPS else ()))
+        if not targets or (kind != failures.TYPE_OK and kind not in allowed):
             self._statustext(f"Failure injection: unit {unit} instance {instance} type {kind} not supported",
                              mavlink.MAV_SEVERITY_WARNING)
             return mavlink.MAV_RESULT_UNSUPPORTED
         for target in targets:
             ap.vehicle.inject_failure(target, kind)
         names = ", ".join(UNIT_NAMES[t] for t in targets)
-        what = FAILURE_TYPE_NAMES[kind]
-        self._statustext(f"Failure cleared: {names}" if kind == faults.TYPE_OK else f"Failure injected: {names} {what}",
-                         mavlink.MAV_SEVERITY_WARNING)
+        text = f"Failure cleared: {names}" if kind == failures.TYPE_OK else \
+            f"Failure injected: {names} {FAILURE_TYPE_NAMES[kind]}"
+        self._statustext(text, mavlink.MAV_SEVERITY_WARNING)
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _reboot(self, msg, p, link, addr) -> None:

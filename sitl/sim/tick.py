@@ -46,7 +46,7 @@ from sitl.jit import kernel
 from sitl.model.actuators import allocate
 from sitl.model.battery import BATTERY_STATE_SIZE, battery_step
 from sitl.model.dynamics import P_AIR, P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
-from sitl.model.faults import F_HELD, FAULT_STATE_SIZE, actuator_faults, sensor_faults, sensor_monitor
+from sitl.model.failures import F_HELD, FAULT_STATE_SIZE, actuator_faults, sensor_faults, sensor_monitor
 from sitl.model.sensors import fill_normal
 from sitl.model.wind import AIR_STATE_SIZE, air_step
 
@@ -89,7 +89,7 @@ class VehicleState(NamedTuple):
     battery: np.ndarray
     """(BATTERY_STATE_SIZE,) charge used, voltage, current, energy (:mod:`sitl.model.battery`)."""
     faults: np.ndarray
-    """(FAULT_STATE_SIZE,) injected failures and the sensor monitor's judgement (:mod:`sitl.model.faults`)."""
+    """(FAULT_STATE_SIZE,) injected failures and the sensor monitor's judgement (:mod:`sitl.model.failures`)."""
 
 
 class Noise(NamedTuple):
@@ -244,7 +244,7 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
     fill_normal(noise.states, noise.index, std, noise_row)
     for i in range(N_STATES):
         y[i] = x[i] + noise_row[i]
-    # Injected sensor failures change what is delivered; the monitor judges it (sitl.model.faults).
+    # Injected sensor failures change what is delivered; the monitor judges it (sitl.model.failures).
     faults, missing = state.faults, buf[B_MISSING]
     sensor_faults(faults, y, missing, noise.states, noise.index, dt)
 

@@ -30,7 +30,7 @@ from mavsdk.asyncio.plugins.offboard import (
     VelocityBodyYawspeed,
 )
 from mavsdk.asyncio.plugins.param import ParamAsync
-from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync, TelemetryError
+from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 HOME_LAT, HOME_LON = 47.397742, 8.545594
 
@@ -357,12 +357,10 @@ async def telemetry_rates(url: str) -> None:
     assert abs(truth.latitude_deg - HOME_LAT) < 1e-6 and abs(truth.absolute_altitude_m - 488.0) < 0.01, truth
     altitude = await telemetry.altitude()
     assert abs(altitude.altitude_amsl_m - 488.0) < 0.05, altitude
-    try:
-        await telemetry.set_rate_battery(1.0)
-    except TelemetryError as exc:
-        assert "UNSUPPORTED" in str(exc).upper(), exc
-    else:
-        raise AssertionError("set_rate_battery succeeded on a vehicle without a battery")
+    await telemetry.set_rate_battery(2.0)
+    await asyncio.sleep(0.5)
+    battery = await telemetry.battery()  # BATTERY_STATUS: a full 3S pack at rest
+    assert 12.5 < battery.voltage_v < 12.7 and battery.remaining_percent > 99.0, battery
     version = await InfoAsync(system).get_version()
     assert version.flight_sw_major == 1, version
 

@@ -6,7 +6,7 @@ from autopilot_helpers import new_autopilot, run_for, run_until
 
 from sitl.contract.layout import X, Z
 from sitl.contract.modes import Mode
-from sitl.model import faults
+from sitl.model import failures
 from sitl.model.actuators import rotor_commands
 from sitl.model.config import load_config
 
@@ -30,7 +30,7 @@ def seconds_until(ap, condition, timeout_s=5.0) -> float:
     return ap.t_s - start
 
 
-@pytest.mark.parametrize("kind", [faults.TYPE_OFF, faults.TYPE_STUCK, faults.TYPE_GARBAGE, faults.TYPE_WRONG])
+@pytest.mark.parametrize("kind", [failures.TYPE_OFF, failures.TYPE_STUCK, failures.TYPE_GARBAGE, failures.TYPE_WRONG])
 def test_a_failed_gps_is_found_from_what_it_delivers_and_the_vehicle_lands(kind):
     """Off, stuck, garbage or 5 m wrong: the monitor finds it within 0.2 s of evidence (garbage that now and
     then lands inside the gate, a little later), the failsafe lands, and the filter, which refuses what
@@ -38,31 +38,32 @@ def test_a_failed_gps_is_found_from_what_it_delivers_and_the_vehicle_lands(kind)
     ap = hovering()
     v = ap.vehicle
     assert not v.unhealthy_units
-    v.inject_failure(faults.U_GPS, kind)
-    found = seconds_until(ap, lambda: unhealthy(ap, faults.U_GPS), 2.0)
-    assert found <= (0.4 if kind == faults.TYPE_GARBAGE else faults.UNHEALTHY_S + 2 * v.dt_s)
+    v.inject_failure(failures.U_GPS, kind)
+    found = seconds_until(ap, lambda: unhealthy(ap, failures.U_GPS), 2.0)
+    assert found <= (0.4 if kind == failures.TYPE_GARBAGE else failures.UNHEALTHY_S + 2 * v.dt_s)
     run_for(ap, 0.1)
     assert ap.mode is Mode.LAND and "Failsafe: GPS unhealthy, landing" in ap.messages
-    if kind in (faults.TYPE_OFF, faults.TYPE_GARBAGE):
+    if kind in (failures.TYPE_OFF, failures.TYPE_GARBAGE):
         run_for(ap, 2.0)
         assert np.abs(v.estimate[[X, 2, Z]] - v.x[[X, 2, Z]]).max() < 1.0  # dead reckoning, or the gate
-    v.inject_failure(faults.U_GPS, faults.TYPE_OK)
-    assert seconds_until(ap, lambda: not unhealthy(ap, faults.U_GPS), 5.0) < 3.0
+    v.inject_failure(failures.U_GPS, failures.TYPE_OK)
+    assert seconds_until(ap, lambda: not unhealthy(ap, failures.U_GPS), 5.0) < 3.0
     assert "GPS healthy again" in ap.messages
 
 
 def test_a_wrong_gps_is_refused_then_believed_after_a_second_as_the_ekf_resets_onto_it():
     ap = hovering()
     v = ap.vehicle
-    v.inject_failure(faults.U_GPS, faults.TYPE_WRONG)
+    v.inject_failure(failures.U_GPS, failures.TYPE_WRONG)
     run_for(ap, 0.5)
     assert abs(v.estimate[X] - v.x[X]) < 0.2  # refused: the estimate stays on the truth
     run_for(ap, 1.5)
-    assert v.estimate[X] - v.x[X] == pytest.approx(faults.WRONG_OFFSET[X], abs=0.5)  # reset onto it
+    assert v.estimate[X] - v.x[X] == pytest.approx(failures.WRONG_OFFSET[X], abs=0.5)  # reset onto it
 
 
-@pytest.mark.parametrize(("unit", "kind"), [(faults.U_BARO, faults.TYPE_OFF), (faults.U_GYRO, faults.TYPE_GARBAGE),
-                                            (faults.U_MAG, faults.TYPE_STUCK), (faults.U_ACCEL, faults.TYPE_WRONG)])
+@pytest.mark.parametrize(("unit", "kind"), [
+    (failures.U_BARO, failures.TYPE_OFF), (failures.U_GYRO, failures.TYPE_GARBAGE),
+    (failures.U_MAG, failures.TYPE_STUCK), (failures.U_ACCEL, failures.TYPE_WRONG)])
 def test_each_sensor_failure_makes_its_sensor_unhealthy(unit, kind):
     ap = hovering()
     ap.vehicle.inject_failure(unit, kind)
@@ -73,28 +74,28 @@ def test_each_sensor_failure_makes_its_sensor_unhealthy(unit, kind):
 def test_without_a_filter_an_off_gps_holds_its_last_value_and_is_found():
     ap = hovering(estimator="none")
     v = ap.vehicle
-    v.inject_failure(faults.U_GPS, faults.TYPE_OFF)
+    v.inject_failure(failures.U_GPS, failures.TYPE_OFF)
     run_for(ap, 0.02)
     held = v.measurement[X]
     run_for(ap, 0.1)
     assert v.measurement[X] == held and v.estimate[X] == held
-    assert seconds_until(ap, lambda: unhealthy(ap, faults.U_GPS), 1.0) < 0.3
+    assert seconds_until(ap, lambda: unhealthy(ap, failures.U_GPS), 1.0) < 0.3
 
 
 def test_a_degraded_rotor_gives_half_its_thrust_and_an_off_one_brings_the_vehicle_down():
     ap = hovering()
     v = ap.vehicle
-    v.inject_failure(faults.U_MOTOR_RIGHT, faults.TYPE_WRONG)
+    v.inject_failure(failures.U_MOTOR_RIGHT, failures.TYPE_WRONG)
     run_for(ap, 0.004)
     omega, tilt, _ = rotor_commands(v.u_commanded, v._plant, v._tilt)
     asked = v._plant[7] * omega[0] ** 2
     given = np.hypot(0.5 * (v.u_applied[0] + v.u_applied[1]), 0.5 * (v.u_applied[2] + v.u_applied[3]))
-    assert given == pytest.approx(faults.DEGRADED_THRUST * asked, rel=1e-6)
-    assert unhealthy(ap, faults.U_MOTOR_RIGHT)
+    assert given == pytest.approx(failures.DEGRADED_THRUST * asked, rel=1e-6)
+    assert unhealthy(ap, failures.U_MOTOR_RIGHT)
     run_for(ap, 0.1)
     assert ap.mode is Mode.LAND
     other = hovering(seed=5)
-    other.vehicle.inject_failure(faults.U_MOTOR_LEFT, faults.TYPE_OFF)
+    other.vehicle.inject_failure(failures.U_MOTOR_LEFT, failures.TYPE_OFF)
     assert run_until(other, lambda: other.vehicle.crashed or other.vehicle.landed, 10.0)
     assert other.vehicle.crashed  # one rotor cannot hold a bicopter up
 
@@ -102,18 +103,18 @@ def test_a_degraded_rotor_gives_half_its_thrust_and_an_off_one_brings_the_vehicl
 def test_a_stuck_tilt_servo_holds_its_angle_and_a_slow_one_turns_at_its_rate():
     ap = hovering()
     v = ap.vehicle
-    ap.vehicle.inject_failure(faults.U_SERVO_RIGHT, faults.TYPE_STUCK)
+    ap.vehicle.inject_failure(failures.U_SERVO_RIGHT, failures.TYPE_STUCK)
     run_for(ap, 0.004)
     stuck = v._tilt[0]
     for _ in range(50):
         run_for(ap, 0.004)
         assert v._tilt[0] == stuck
-    v.inject_failure(faults.U_SERVO_RIGHT, faults.TYPE_SLOW)
+    v.inject_failure(failures.U_SERVO_RIGHT, failures.TYPE_SLOW)
     previous = v._tilt.copy()
     for _ in range(200):
         run_for(ap, 0.004)
-        assert abs(v._tilt[0] - previous[0]) <= faults.SLOW_SERVO_RAD_S * 0.004 + 1e-12
+        assert abs(v._tilt[0] - previous[0]) <= failures.SLOW_SERVO_RAD_S * 0.004 + 1e-12
         previous = v._tilt.copy()
-    v.inject_failure(faults.U_SERVO_RIGHT, faults.TYPE_OK)
+    v.inject_failure(failures.U_SERVO_RIGHT, failures.TYPE_OK)
     run_for(ap, 0.01)
-    assert not unhealthy(ap, faults.U_SERVO_RIGHT)
+    assert not unhealthy(ap, failures.U_SERVO_RIGHT)
