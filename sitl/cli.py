@@ -326,10 +326,10 @@ def sweep_main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="bicopter-sweep",
         description="Fly every combination of a spec's axes (payload, sensor noise, flight-mode tolerances, "
-                    "controller) times its seeds with the batch kernel, on Dask: an embedded LocalCluster by "
-                    "default, or an existing cluster. Writes runs.parquet (one row per vehicle-run), "
-                    "summary.json and a table of quantiles per grid point; an interrupted sweep keeps what it "
-                    "finished and --resume completes the rest.")
+                    "wind, turbulence, gust, controller) times its seeds with the batch kernel, on Dask: an "
+                    "embedded LocalCluster by default, or an existing cluster. Writes runs.parquet (one row per "
+                    "vehicle-run), summary.json and a table of quantiles per grid point; an interrupted sweep "
+                    "keeps what it finished and --resume completes the rest.")
     parser.add_argument("spec", type=Path, nargs="?",
                         help="the sweep's TOML file (see sitl/tools/sweep_example.toml)")
     parser.add_argument("--out", type=Path, default=Path("sweep-output"), help="output folder (default: %(default)s)")
