@@ -11,10 +11,10 @@ the accelerometer roll and pitch, the magnetometer yaw, the gyro the three rates
 
 - ``OFF``: no data; the estimator goes without (its prediction stands in), the LQR keeps the last value;
 - ``STUCK``: the value at the moment of injection, repeated;
-- ``GARBAGE``: zero-mean noise of :data:`GARBAGE_STD` (50 m, 20 m/s, pi rad, 200 rad/s);
+- ``GARBAGE``: zero-mean noise of :data:`GARBAGE_STD` (50 m, 20 m/s, pi rad, 1000 rad/s);
 - ``WRONG``: offset by :data:`WRONG_OFFSET`, beyond the gate (the GPS's position 5 m north and east with
   its velocities right, as a shifted fix; the barometer 2 m; the accelerometer's angles and the
-  magnetometer 1 rad; the gyro 40 rad/s): an offset inside the gate would pass as noise;
+  magnetometer 1 rad; the gyro 200 rad/s): an offset inside the gate would pass as noise;
 - ``INTERMITTENT``: off for the second half of every second of sim time (the GPS only, as PX4's).
 
 The monitor, per sensor, every tick, counts evidence: no data, or a value beyond the innovation gate
@@ -55,10 +55,13 @@ MOTOR_TYPES = (TYPE_OFF, TYPE_WRONG)
 SERVO_TYPES = (TYPE_STUCK, TYPE_SLOW)
 
 SENSOR_OF_STATE = np.array([U_GPS, U_GPS, U_GPS, U_GPS, U_BARO, U_GPS, U_ACCEL, U_GYRO, U_ACCEL, U_GYRO, U_MAG, U_GYRO])
-GARBAGE_STD = np.array([50.0, 20.0, 50.0, 20.0, 50.0, 20.0, np.pi, 200.0, np.pi, 200.0, np.pi, 200.0])
-WRONG_OFFSET = np.array([5.0, 0.0, 5.0, 0.0, 2.0, 0.0, 1.0, 40.0, 1.0, 40.0, 1.0, 40.0])
-GATE = np.array([1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 0.5, 20.0, 0.5, 20.0, 0.5, 20.0])
-"""Innovation gates [m, m/s, rad, rad/s] per state, in the state order."""
+GARBAGE_STD = np.array([50.0, 20.0, 50.0, 20.0, 50.0, 20.0, np.pi, 1000.0, np.pi, 1000.0, np.pi, 1000.0])
+WRONG_OFFSET = np.array([5.0, 0.0, 5.0, 0.0, 2.0, 0.0, 1.0, 200.0, 1.0, 200.0, 1.0, 200.0])
+GATE = np.array([1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 0.5, 100.0, 0.5, 100.0, 0.5, 100.0])
+"""Innovation gates [m, m/s, rad, rad/s] per state, in the state order: about ten times the largest
+innovation of a healthy flight into the circle over MAVLink with the unknown payload (0.09-0.22 m and m/s,
+0.09 rad, and 24 rad/s on the rates: the filter's model has a sixth of the pitch inertia). A tighter rate
+gate refused the gyro in that transient, the attitude drifted and the accelerometer was refused in turn."""
 GATE_SIGMAS = 10.0
 UNHEALTHY_S = 0.2
 RESET_S = 1.0
