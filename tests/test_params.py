@@ -46,6 +46,9 @@ def test_paper_mode_treats_the_payload_as_inertia_only():
     assert paper.plant.mass_kg == pytest.approx(0.725)
     assert flight.plant.mass_kg == pytest.approx(0.925)
     assert paper.plant.ixx_kg_m2 == pytest.approx(flight.plant.ixx_kg_m2)
+    # ... and flies without drag, as the paper's model has none.
+    assert paper.plant.drag_area_m2 == 0.0 and paper.plant_with(None).drag_area_m2 == 0.0
+    assert flight.plant.drag_area_m2 == flight.vehicle.drag_area_m2 == 0.01
 
 
 def test_user_file_overrides_only_what_it_names(tmp_path):

@@ -439,14 +439,17 @@ class SimConfig:
         return self.plant_with(self.payload)
 
     def plant_with(self, payload: Payload | None) -> VehicleParams:
-        """The vehicle as flown with ``payload`` (None: none), the one place the payload rule lives.
+        """The vehicle as flown with ``payload`` (None: none), the one place the payload and drag rules live.
 
-        Paper mode always treats the payload as an inertial disturbance only, as the paper models it;
-        flight mode adds its mass too unless ``payload.mass_in_plant`` is false.
+        Paper mode always treats the payload as an inertial disturbance only, as the paper models it, and
+        flies without drag, as the paper's model has none; flight mode adds the payload's mass too unless
+        ``payload.mass_in_plant`` is false.
         """
+        flight = self.controller.mode == "flight"
+        vehicle = self.vehicle if flight else replace(self.vehicle, drag_area_m2=0.0)
         if payload is None:
-            return self.vehicle
-        return with_payload(self.vehicle, payload, payload.mass_in_plant and self.controller.mode == "flight")
+            return vehicle
+        return with_payload(vehicle, payload, payload.mass_in_plant and flight)
 
 
 def _build(tree: dict[str, Any], source: str) -> SimConfig:

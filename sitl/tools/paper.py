@@ -101,11 +101,11 @@ def paper_config(rate_hz: float = PAPER_RATE_HZ, q_variant: int = 5, estimator: 
                  seed: int = 0, reference: str = "position", ground: bool = True) -> SimConfig:
     """A paper-mode configuration: noise-free (the paper's w and v are design values), payload optional.
 
-    ``ground`` False removes the ground plane, as the paper's ode45 model has none. No drag: the paper's
-    model has no aerodynamic force.
+    ``ground`` False removes the ground plane, as the paper's ode45 model has none. Paper mode flies no
+    drag (:meth:`~sitl.model.config.SimConfig.plant_with`).
     """
     return load_config(overrides={
-        "vehicle": {"ground_contact": ground, "drag_area_m2": 0.0},
+        "vehicle": {"ground_contact": ground},
         "timing": {"physics_hz": rate_hz, "control_hz": rate_hz},
         "payload": {"attached": payload},
         "noise": {"preset": "none", "seed": seed},
