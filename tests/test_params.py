@@ -49,6 +49,7 @@ def test_paper_mode_treats_the_payload_as_inertia_only():
     # ... and flies without drag, as the paper's model has none.
     assert paper.plant.drag_area_m2 == 0.0 and paper.plant_with(None).drag_area_m2 == 0.0
     assert flight.plant.drag_area_m2 == flight.vehicle.drag_area_m2 == 0.01
+    assert not paper.battery_flown.enabled and flight.battery_flown.enabled  # no battery in the paper either
 
 
 def test_user_file_overrides_only_what_it_names(tmp_path):

@@ -135,7 +135,7 @@ class Failsafes:
     def _battery_due(self, t_s: float) -> bool:
         """Might the charge reach the next level by ``t_s``, draining BATTERY_DRAIN_MARGIN times as fast as now?"""
         v = self.autopilot.vehicle
-        if self.battery_level == BATTERY_EMERGENCY or not v.config.battery.enabled:
+        if self.battery_level == BATTERY_EMERGENCY or not v.config.battery_flown.enabled:
             return False
         remaining = v.battery_remaining
         if self._battery_level(remaining) > self.battery_level:

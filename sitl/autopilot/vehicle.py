@@ -117,7 +117,7 @@ class Vehicle:
         self.controller: ControllerDesign = design(config)
         self._gains = self.controller.gains()
         self.payload = config.payload
-        self._plant = plant_row(config.plant, config.actuators, config.noise, config.wind, config.battery)
+        self._plant = plant_row(config.plant, config.actuators, config.noise, config.wind, config.battery_flown)
         seed = config.noise.seed if seed is None else seed
         self._rng = rng_states([seed])
         self._rng_air = rng_states([seed], AIR_STREAM)
@@ -214,7 +214,7 @@ class Vehicle:
     @property
     def battery_remaining(self) -> float:
         """The charge left, 0..1, from the capacity and the charge counted out; 1 for an endless battery."""
-        if not self.config.battery.enabled:
+        if not self.config.battery_flown.enabled:
             return 1.0
         return max(0.0, 1.0 - self.battery_used_mah / self.config.battery.capacity_mah)
 
@@ -318,9 +318,9 @@ class Vehicle:
         """
         air, thrust_max = self._plant[P_AIR:P_AIR + 3].copy(), self._plant[P_THRUST_MAX]
         self._plant = plant_row(self.config.plant_with(payload), self.config.actuators, self.config.noise,
-                                self.config.wind, self.config.battery)
+                                self.config.wind, self.config.battery_flown)
         self._plant[P_AIR:P_AIR + 3] = air  # the air and the battery's thrust limit of this tick stay until the next
-        if self.config.battery.enabled:
+        if self.config.battery_flown.enabled:
             self._plant[P_THRUST_MAX] = thrust_max
         self.payload = payload
         self._bind()

@@ -816,7 +816,7 @@ class VehicleServer:
                  mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY)[self.autopilot.failsafes.battery_level]
         current = v.battery_current_a
         remaining_s = 0
-        if v.config.battery.enabled and current > 0.1:
+        if v.config.battery_flown.enabled and current > 0.1:
             remaining_s = round(v.battery_remaining * v.config.battery.capacity_mah * 3.6 / current)
         return mavlink.MAVLink_battery_status_message(
             0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, INT16_MAX, per_cell, centiamps,

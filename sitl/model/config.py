@@ -438,6 +438,12 @@ class SimConfig:
         """The vehicle as flown: with ``payload`` attached when it is (:meth:`plant_with`)."""
         return self.plant_with(self.payload)
 
+    @property
+    def battery_flown(self) -> BatteryParams:
+        """The battery as flown: ``battery``, but endless in paper mode, which has none (its unconstrained
+        inputs would drain any pack, and the sagging thrust limit would show as saturation)."""
+        return self.battery if self.controller.mode == "flight" else replace(self.battery, enabled=False)
+
     def plant_with(self, payload: Payload | None) -> VehicleParams:
         """The vehicle as flown with ``payload`` (None: none), the one place the payload and drag rules live.
 
