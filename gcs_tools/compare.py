@@ -58,11 +58,12 @@ def comparison_table(comparison: dict) -> str:
                      "-" if r["payload_kg"] is None else f"{r['payload_kg']:g}",
                      "-" if wind is None else f"{wind['mean_speed_m_s']:.1f}",
                      "-" if wind is None else f"{max(wind['std_m_s'].values()):.2f}",
+                     "-" if r.get("battery") is None else f"{r['battery']['min_voltage_v']:.2f}",
                      r["rmse_m"]["x"], r["rmse_m"]["y"], r["rmse_m"]["z"], r["rmse_m"]["3d"], r["max_deviation_m"],
                      None if est is None else est["position_rmse_m"]["3d"],
                      None if paper is None else paper["x"], None if paper is None else paper["y"]])
-    headers = ["log", "plan", "ctrl", "payload [kg]", "wind [m/s]", "wind std [m/s]", "RMSE x", "RMSE y", "RMSE z",
-               "RMSE 3D", "max dev",
+    headers = ["log", "plan", "ctrl", "payload [kg]", "wind [m/s]", "wind std [m/s]", "bat min [V]", "RMSE x",
+               "RMSE y", "RMSE z", "RMSE 3D", "max dev",
                "est. err 3D", "paper x", "paper y"]
     return (f"tracking RMSE [m], {comparison['window']} window (ours: flight-mode autopilot over MAVLink; "
             "paper: its controller as printed)\n" + text_table(headers, rows))

@@ -14,6 +14,8 @@ series                  message                        meaning
 ``setpoints``           SET_POSITION_TARGET_LOCAL_NED  what the ground station sent (its own frames)
 ``wind``                WIND_COV                       the air's velocity and its variances (the
                                                        simulated air on bicopter-sitl; PX4's estimate)
+``battery``             BATTERY_STATUS                 voltage [V], current [A], charge drawn [mAh],
+                                                       remaining [0..1]
 ======================  =============================  ==========================================
 
 A vehicle restart shows as its clock jumping back; the log keeps the last boot in which the vehicle
@@ -83,6 +85,7 @@ COLUMNS = {
     "modes": ("custom_mode", "armed"),
     "landed": ("landed_state",),
     "wind": ("n", "e", "d", "var_horiz", "var_vert"),
+    "battery": ("voltage_v", "current_a", "used_mah", "remaining"),
 }
 
 
@@ -205,6 +208,13 @@ def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
                                   msg.rollspeed, msg.pitchspeed, msg.yawspeed))
         elif kind == "ACTUATOR_OUTPUT_STATUS":
             rows["inputs"].append((boot, t, *msg.actuator[:9]))
+        elif kind == "BATTERY_STATUS" and msg.id == 0:
+            cells = [v for v in msg.voltages if v != 65535]
+            current = math.nan if msg.current_battery == -1 else msg.current_battery / 100.0
+            remaining = math.nan if msg.battery_remaining == -1 else msg.battery_remaining / 100.0
+            rows["battery"].append((boot, t, sum(cells) / 1000.0 if cells else math.nan, current,
+                                    math.nan if msg.current_consumed == -1 else float(msg.current_consumed),
+                                    remaining))
         elif kind == "WIND_COV":
             rows["wind"].append((boot, t, msg.wind_x, msg.wind_y, msg.wind_z, msg.var_horiz, msg.var_vert))
         elif kind == "HEARTBEAT":

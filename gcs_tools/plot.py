@@ -33,7 +33,7 @@ def _tracking(flight: FlightLog):
     """The tracking window and the series cut to it (a little margin before)."""
     start, end = tracking_window(flight, "all")
     cut = {name: getattr(flight, name).window(start - 0.5, end) for name in
-           ("reference", "truth", "estimate", "attitude", "inputs", "wind")}
+           ("reference", "truth", "estimate", "attitude", "inputs", "wind", "battery")}
     return start, end, cut
 
 
@@ -135,6 +135,18 @@ def plot_flight(flight: FlightLog, out: Path) -> list[Path]:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right")
         paths.append(_save(fig, out / "wind.png"))
+
+    if len(s["battery"]):
+        battery = s["battery"]
+        t = battery.t_s - start
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        axes[0].plot(t, battery.column("voltage_v"), color="tab:blue", linewidth=1.2)
+        axes[0].set(ylabel="voltage [V]", title=f"{title}: battery (BATTERY_STATUS)")
+        axes[1].plot(t, battery.column("current_a"), color="tab:orange", linewidth=1.2)
+        axes[1].set(ylabel="current [A]", xlabel="time from the start of tracking [s]")
+        for ax in axes:
+            ax.grid(True, alpha=0.3)
+        paths.append(_save(fig, out / "battery.png"))
 
     if len(s["truth"]) and len(s["estimate"]):
         fig, ax = plt.subplots(figsize=(8, 3.5))

@@ -194,6 +194,19 @@ def wind_summary(flight: FlightLog, start_s: float, end_s: float) -> dict | None
             "std_m_s": {a: float(v) for a, v in zip("ned", air.std(axis=0), strict=True)}}
 
 
+def battery_summary(flight: FlightLog, start_s: float, end_s: float) -> dict | None:
+    """The battery over the window (BATTERY_STATUS), or None if the log has none: its lowest and last
+    voltage, mean current, the charge drawn in the window and the remaining charge at its end."""
+    battery = flight.battery.window(start_s, end_s)
+    if not len(battery):
+        return None
+    voltage, current = battery.column("voltage_v"), battery.column("current_a")
+    used, remaining = battery.column("used_mah"), battery.column("remaining")
+    return {"samples": len(battery), "min_voltage_v": float(np.nanmin(voltage)), "end_voltage_v": float(voltage[-1]),
+            "mean_current_a": float(np.nanmean(current)), "used_mah": float(used[-1] - used[0]),
+            "end_remaining": float(remaining[-1])}
+
+
 def score(flight: FlightLog, reference: str = "target", window: str = "steady") -> dict:
     """Score one flight; returns a JSON-ready dict (see the module docstring)."""
     start, end = tracking_window(flight, window)
@@ -229,6 +242,7 @@ def score(flight: FlightLog, reference: str = "target", window: str = "steady") 
         "steps": altitude_steps(flight),
         "estimator": estimator_error(flight, start, end),
         "wind": wind_summary(flight, start, end),
+        "battery": battery_summary(flight, start, end),
         "notes": flight.notes,
     }
 
@@ -263,6 +277,13 @@ def score_table(result: dict) -> str:
         rows.append(["wind mean N / E / D [m/s]", f"{m['n']:.2f} / {m['e']:.2f} / {m['d']:.2f}"])
         rows.append(["wind speed mean / max [m/s]", f"{wind['mean_speed_m_s']:.2f} / {wind['max_speed_m_s']:.2f}"])
         rows.append(["wind std N / E / D [m/s]", f"{sd['n']:.2f} / {sd['e']:.2f} / {sd['d']:.2f}"])
+    battery = result.get("battery")
+    if battery is not None:
+        rows.append(["battery lowest / last voltage [V]",
+                     f"{battery['min_voltage_v']:.2f} / {battery['end_voltage_v']:.2f}"])
+        rows.append(["battery mean current [A], drawn [mAh]",
+                     f"{battery['mean_current_a']:.1f}, {battery['used_mah']:.0f}"])
+        rows.append(["battery remaining at the end", f"{100 * battery['end_remaining']:.0f} %"])
     out = text_table(["metric", "value"], rows)
     if result["steps"]:
         out += "\n\n" + text_table(

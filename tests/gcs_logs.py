@@ -58,9 +58,10 @@ def circle(t: np.ndarray) -> np.ndarray:
 
 
 def offset_circle_log(path, offset=(0.1, -0.2, 0.05), duration_s=8.0, estimate_offset=(0.0, 0.0, 0.0),
-                      record: dict | None = None, wind=None):
+                      record: dict | None = None, wind=None, battery: bool = False):
     """An offboard circle flown exactly ``offset`` away from its reference, between two ground phases; with
-    ``wind`` (t_s -> air velocity NED), a WIND_COV with each sample of the circle."""
+    ``wind`` (t_s -> air velocity NED), a WIND_COV with each sample of the circle; with ``battery``, a
+    BATTERY_STATUS whose 3S pack sags from 12.0 V by 0.05 V a second at 8 A, 1 mAh drawn a second."""
     log = SyntheticLog(path)
     log.home()
     t = np.arange(0.0, duration_s, 0.02)
@@ -73,6 +74,10 @@ def offset_circle_log(path, offset=(0.1, -0.2, 0.05), duration_s=8.0, estimate_o
         if wind is not None:
             log.add(mavlink.MAVLink_wind_cov_message(int(round((ti + 1.0) * 1e6)), *wind(ti), 0.5, 0.1, 490.0, 0, 0),
                     ti + 1.0)
+        if battery:
+            cell_mv = round((12.0 - 0.05 * ti) * 1000 / 3)
+            log.add(mavlink.MAVLink_battery_status_message(0, 0, 1, 32767, [cell_mv] * 3 + [65535] * 7, 800,
+                                                           round(ti), -1, round(90 - ti)), ti + 1.0)
         log.add(mavlink.MAVLink_set_position_target_local_ned_message(
             int(round((ti + 1.0) * 1000)), SYSID, 1, 1, 0x0DF8, *r, 0, 0, 0, 0, 0, 0, 0, 0), ti + 1.0, from_gcs=True)
     for ti in np.arange(duration_s, duration_s + 1.0, 0.02):

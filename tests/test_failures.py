@@ -64,11 +64,29 @@ def test_a_wrong_gps_is_refused_then_believed_after_a_second_as_the_ekf_resets_o
 @pytest.mark.parametrize(("unit", "kind"), [
     (failures.U_BARO, failures.TYPE_OFF), (failures.U_GYRO, failures.TYPE_GARBAGE),
     (failures.U_MAG, failures.TYPE_STUCK), (failures.U_ACCEL, failures.TYPE_WRONG)])
-def test_each_sensor_failure_makes_its_sensor_unhealthy(unit, kind):
+def test_each_sensor_failure_makes_its_sensor_unhealthy_and_ok_clears_it(unit, kind):
     ap = hovering()
     ap.vehicle.inject_failure(unit, kind)
     assert seconds_until(ap, lambda: unhealthy(ap, unit), 2.0) < 0.5
     assert ap.vehicle.unhealthy_units == 1 << unit  # only that one
+    ap.vehicle.inject_failure(unit, failures.TYPE_OK)
+    assert seconds_until(ap, lambda: not ap.vehicle.unhealthy_units, 5.0) < 3.5
+
+
+def test_an_intermittent_gps_stays_unhealthy_instead_of_flapping_and_recovers_a_second_after_ok():
+    """Off half of every second: found in its first off half, and unhealthy throughout (it is never clean
+    for RECOVER_S), so the failsafe speaks once; after OK it is healthy again once clean for a second."""
+    ap = hovering()
+    v = ap.vehicle
+    v.inject_failure(failures.U_GPS, failures.TYPE_INTERMITTENT)
+    assert seconds_until(ap, lambda: unhealthy(ap, failures.U_GPS), 2.0) < 1.0 + failures.UNHEALTHY_S
+    for _ in range(round(4.0 / v.dt_s)):
+        ap.tick()
+        assert unhealthy(ap, failures.U_GPS)
+    assert sum("GPS unhealthy" in m for m in ap.messages) == 1
+    v.inject_failure(failures.U_GPS, failures.TYPE_OK)
+    recovered = seconds_until(ap, lambda: not unhealthy(ap, failures.U_GPS), 5.0)
+    assert failures.RECOVER_S <= recovered < failures.RECOVER_S + 1.5
 
 
 def test_without_a_filter_an_off_gps_holds_its_last_value_and_is_found():

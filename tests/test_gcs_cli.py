@@ -36,12 +36,13 @@ def test_score_prints_a_table_and_json(tmp_path, capsys):
 
 
 def test_plot_writes_valid_pngs(tmp_path, capsys):
-    log = offset_circle_log(tmp_path / "c.tlog", wind=lambda t: (2.0 + math.sin(t), 0.0, 0.0))
+    log = offset_circle_log(tmp_path / "c.tlog", wind=lambda t: (2.0 + math.sin(t), 0.0, 0.0), battery=True)
     code, out, _ = run(capsys, "plot", str(log), "--out", str(tmp_path / "plots"))
     files = out.split()
     names = {p.rsplit("/", 1)[-1] for p in files}
     assert code == 0 and {"trajectory_2d.png", "trajectory_3d.png", "position_time.png", "attitude_time.png",
-                          "inputs.png", "estimator_error.png", "tracking_error.png", "wind.png"} <= names
+                          "inputs.png", "estimator_error.png", "tracking_error.png", "wind.png",
+                          "battery.png"} <= names
     for path in files:
         with open(path, "rb") as handle:
             assert handle.read(8) == PNG_SIGNATURE
@@ -52,12 +53,13 @@ def test_plot_writes_valid_pngs(tmp_path, capsys):
 def test_compare_table_with_the_papers_values_and_overlays(tmp_path, capsys):
     record = {"plan": {"name": "circle"}, "controller": "lqg", "payload_kg": 0.2}
     a = offset_circle_log(tmp_path / "circle_lqr.tlog", (0.1, 0, 0), record=record | {"controller": "lqr"})
-    b = offset_circle_log(tmp_path / "circle_lqg.tlog", (0, 0.3, 0), record=record, wind=lambda t: (0.0, 4.0, 0.0))
+    b = offset_circle_log(tmp_path / "circle_lqg.tlog", (0, 0.3, 0), record=record, wind=lambda t: (0.0, 4.0, 0.0),
+                          battery=True)
     code, out, _ = run(capsys, "compare", str(a), str(b), "--out", str(tmp_path / "cmp"))
     assert code == 0
     rows = {line.split()[0]: line.split() for line in out.splitlines() if line.strip().startswith("circle_")}
-    assert rows["circle_lqr"][4:7] == ["-", "-", "0.1000"] and rows["circle_lqr"][-2:] == ["1.0204", "0.7453"]
-    assert rows["circle_lqg"][4:6] == ["4.0", "0.00"] and rows["circle_lqg"][7] == "0.3000"
+    assert rows["circle_lqr"][4:8] == ["-", "-", "-", "0.1000"] and rows["circle_lqr"][-2:] == ["1.0204", "0.7453"]
+    assert rows["circle_lqg"][4:7] == ["4.0", "0.00", "11.60"] and rows["circle_lqg"][8] == "0.3000"
     assert rows["circle_lqg"][-2:] == ["0.8630", "0.7426"]
     saved = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
     assert len(saved["flights"]) == 2 and all(p.endswith(".png") for p in saved["plots"])

@@ -38,6 +38,17 @@ def test_the_wind_of_the_log_is_summed_up_over_the_window(tmp_path):
     assert score(load_flight(offset_circle_log(tmp_path / "c.tlog")), "target", "all")["wind"] is None
 
 
+def test_the_battery_of_the_log_is_summed_up_over_the_window(tmp_path):
+    """BATTERY_STATUS of a pack sagging 0.05 V a second from 12.0 V at 8 A: over the 8 s circle the lowest
+    voltage is 11.6 V, 8 mAh are drawn, and the remaining charge ends at 82 %; none without BATTERY_STATUS."""
+    flight = load_flight(offset_circle_log(tmp_path / "b.tlog", battery=True))
+    battery = score(flight, "target", "all")["battery"]
+    assert battery["min_voltage_v"] == pytest.approx(11.6, abs=0.01)
+    assert battery["mean_current_a"] == pytest.approx(8.0) and battery["used_mah"] == pytest.approx(8.0, abs=1.0)
+    assert battery["end_remaining"] == pytest.approx(0.82, abs=0.011)
+    assert score(load_flight(offset_circle_log(tmp_path / "c.tlog")), "target", "all")["battery"] is None
+
+
 def test_windows_come_from_the_modes_or_the_flight_record(tmp_path):
     flight = load_flight(offset_circle_log(tmp_path / "c.tlog"))
     assert tracking_window(flight, "all") == pytest.approx((1.0, 9.0), abs=0.03)

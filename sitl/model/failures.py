@@ -23,9 +23,10 @@ prediction, which the flight filter then also refuses (for the LQR: from the las
 refuse). The count rises by one on such a tick and falls by one on a clean one, so that garbage which
 now and then lands inside the gate is still found; :data:`UNHEALTHY_S` of it makes the sensor unhealthy,
 and so do values that repeat exactly for that long although the sensor is noisy (a sensor without noise
-cannot be seen to stick). A sensor refused for :data:`RESET_S` on end while its values agree with each
-other (a steady offset, not garbage) is believed again: the filter resets onto it, as PX4's EKF2 resets
-onto a GPS it has rejected for a while, and its evidence then drains away. A constant offset
+cannot be seen to stick); it is healthy again after :data:`RECOVER_S` without evidence, so that an
+intermittent one stays unhealthy. A sensor refused for :data:`RESET_S` on end while its values agree
+with each other (a steady offset, not garbage) is believed again: the filter resets onto it, as PX4's
+EKF2 resets onto a GPS it has rejected for a while, and its evidence then drains away. A constant offset
 (``WRONG``) passes an LQR's jump test after its first tick: only the filter's gate finds it.
 
 **Actuators**, from their own telemetry (an ESC reports its rotor's speed, a servo its angle), so their
@@ -64,6 +65,9 @@ innovation of a healthy flight into the circle over MAVLink with the unknown pay
 gate refused the gyro in that transient, the attitude drifted and the accelerometer was refused in turn."""
 GATE_SIGMAS = 10.0
 UNHEALTHY_S = 0.2
+RECOVER_S = 1.0
+"""An unhealthy sensor is healthy again after this long without evidence (so an intermittent one stays
+unhealthy instead of flapping)."""
 RESET_S = 1.0
 """A sensor the filter has refused this long on end, its values agreeing with each other, is believed again."""
 INTERMITTENT_PERIOD_S = 1.0
@@ -79,7 +83,8 @@ F_HELD = F_STUCK_SET + N_SENSORS
 F_BAD = F_HELD + N_STATES
 F_SAME = F_BAD + N_SENSORS
 F_STEADY = F_SAME + N_SENSORS
-F_HEALTH = F_STEADY + N_SENSORS
+F_CLEAN = F_STEADY + N_SENSORS
+F_HEALTH = F_CLEAN + N_SENSORS
 F_TICK = F_HEALTH + 1
 F_SERVO = F_TICK + 1
 F_SERVO_SET = F_SERVO + 2
@@ -174,6 +179,7 @@ def sensor_monitor(f, y, reference, missing, std, dt, refuse):
         f[F_BAD + unit] = f[F_BAD + unit] + 1.0 if (no_data or beyond) else max(f[F_BAD + unit] - 1.0, 0.0)
         f[F_SAME + unit] = f[F_SAME + unit] + 1.0 if (same and noisy) else 0.0
         f[F_STEADY + unit] = f[F_STEADY + unit] + 1.0 if (beyond and not jumped and not no_data) else 0.0
+        f[F_CLEAN + unit] = 0.0 if (no_data or beyond or (same and noisy)) else f[F_CLEAN + unit] + 1.0
         if refuse and beyond:
             if f[F_STEADY + unit] >= reset:  # refused long enough, and consistent: believed again
                 for k in range(N_STATES):
@@ -185,9 +191,13 @@ def sensor_monitor(f, y, reference, missing, std, dt, refuse):
                     if SENSOR_OF_STATE[k] == unit:
                         missing[k] = 1.0
     health = 0
+    was = int(f[F_HEALTH])
+    recover = max(1.0, RECOVER_S / dt)
     for unit in range(N_SENSORS):
         if f[F_BAD + unit] >= limit or f[F_SAME + unit] >= limit:
             health |= 1 << unit
+        elif was & (1 << unit) and f[F_CLEAN + unit] < recover:
+            health |= 1 << unit  # still unhealthy until it has been clean for RECOVER_S
     for unit in range(N_SENSORS, N_UNITS):
         if f[F_TYPE + unit] != TYPE_OK:
             health |= 1 << unit
