@@ -15,7 +15,7 @@ the accelerometer roll and pitch, the magnetometer yaw, the gyro the three rates
 - ``WRONG``: offset by :data:`WRONG_OFFSET`, beyond the gate (the GPS's position 5 m north and east with
   its velocities right, as a shifted fix; the barometer 2 m; the accelerometer's angles and the
   magnetometer 1 rad; the gyro 200 rad/s): an offset inside the gate would pass as noise;
-- ``INTERMITTENT``: off for the second half of every second of sim time (the GPS only, as PX4's).
+- ``INTERMITTENT``: off for the second half of every second of sim time (the GPS only, here).
 
 The monitor, per sensor, every tick, counts evidence: no data, or a value beyond the innovation gate
 (:data:`GATE`, or 10 of the sensor's own standard deviations if that is larger) from the filter's
@@ -34,7 +34,8 @@ health bits follow at once. A rotor ``OFF`` gives no thrust; ``WRONG`` (degraded
 :data:`DEGRADED_THRUST` of what it is asked for. A tilt servo ``STUCK`` holds the angle it had;
 ``SLOW`` turns at :data:`SLOW_SERVO_RAD_S` at most.
 
-``OK`` clears a failure; the monitor's evidence then clears after a clean tick.
+``OK`` clears a failure; a sensor's health bit returns once it has delivered clean values for
+:data:`RECOVER_S`, an actuator's at once.
 """
 
 from __future__ import annotations
