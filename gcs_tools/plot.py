@@ -37,6 +37,17 @@ def _tracking(flight: FlightLog):
     return start, end, cut
 
 
+def _three_lines(t, values, labels, ylabel: str, title: str):
+    """One panel of three series against the time from the start of tracking (errors per axis, wind)."""
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for i, label in enumerate(labels):
+        ax.plot(t, values[:, i], label=label, linewidth=1.0)
+    ax.set(xlabel="time from the start of tracking [s]", ylabel=ylabel, title=title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right")
+    return fig, ax
+
+
 def _shade_steady(ax, flight: FlightLog, start: float) -> None:
     steady, _ = tracking_window(flight, "steady")
     if steady > start:
@@ -83,15 +94,10 @@ def plot_flight(flight: FlightLog, out: Path) -> list[Path]:
     paths.append(_save(fig, out / "position_time.png"))
 
     if len(s["reference"]) and len(s["truth"]):
-        fig, ax = plt.subplots(figsize=(8, 3.5))
         error = s["truth"].values[:, :3] - s["reference"].at(s["truth"].t_s)[:, :3]
-        for i, axis in enumerate("xyz"):
-            ax.plot(s["truth"].t_s - start, error[:, i], label=f"{axis} error", linewidth=1.0)
+        fig, ax = _three_lines(s["truth"].t_s - start, error, [f"{a} error" for a in "xyz"], "truth - reference [m]",
+                               f"{title}: tracking error")
         _shade_steady(ax, flight, start)
-        ax.set(xlabel="time from the start of tracking [s]", ylabel="truth - reference [m]",
-               title=f"{title}: tracking error")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right")
         paths.append(_save(fig, out / "tracking_error.png"))
 
     if len(s["attitude"]):
@@ -127,13 +133,8 @@ def plot_flight(flight: FlightLog, out: Path) -> list[Path]:
 
     if len(s["wind"]):
         wind = s["wind"]
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        for i, axis in enumerate(("north", "east", "down")):
-            ax.plot(wind.t_s - start, wind.values[:, i], label=axis, linewidth=1.0)
-        ax.set(xlabel="time from the start of tracking [s]", ylabel="air velocity [m/s]",
-               title=f"{title}: wind (WIND_COV)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right")
+        fig, _ = _three_lines(wind.t_s - start, wind.values[:, :3], ["north", "east", "down"], "air velocity [m/s]",
+                              f"{title}: wind (WIND_COV)")
         paths.append(_save(fig, out / "wind.png"))
 
     if len(s["battery"]):
@@ -149,14 +150,9 @@ def plot_flight(flight: FlightLog, out: Path) -> list[Path]:
         paths.append(_save(fig, out / "battery.png"))
 
     if len(s["truth"]) and len(s["estimate"]):
-        fig, ax = plt.subplots(figsize=(8, 3.5))
         error = s["estimate"].at(s["truth"].t_s)[:, :3] - s["truth"].values[:, :3]
-        for i, axis in enumerate("xyz"):
-            ax.plot(s["truth"].t_s - start, error[:, i], label=f"{axis}", linewidth=1.0)
-        ax.set(xlabel="time from the start of tracking [s]", ylabel="estimate - truth [m]",
-               title=f"{title}: estimator error")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right")
+        fig, _ = _three_lines(s["truth"].t_s - start, error, list("xyz"), "estimate - truth [m]",
+                              f"{title}: estimator error")
         paths.append(_save(fig, out / "estimator_error.png"))
     return paths
 

@@ -192,7 +192,7 @@ class ParameterTable:
             integer("NAV_RCL_ACT", "rc_loss_action", 0, 3, "manual control loss: 0 off, 1 hold, 2 RTL, 3 land"),
             Parameter("MPC_THR_HOVER", False, hover, hover, self._hover_thrust, lambda v: None,
                       "hover thrust, 0..1 of the rotors' maximum, read-only (offboard attitude thrust scale)"),
-            *[Parameter(name, False, lo, hi, self._wind_getter(attr), self._wind_setter(attr), text)
+            *[Parameter(name, False, lo, hi, self._world_getter("wind", attr), self._world_setter("wind", attr), text)
               for name, attr, lo, hi, text in wind],
             field("BAT_LOW_THR", "battery_low", 0.0, 0.5, "battery remaining that warns (0..1)"),
             field("BAT_CRIT_THR", "battery_critical", 0.0, 0.5, "battery remaining that acts, COM_LOW_BAT_ACT (0..1)"),
@@ -200,17 +200,17 @@ class ParameterTable:
             integer("SYS_FAILURE_EN", "failure_injection", 0, 1, "1: MAV_CMD_INJECT_FAILURE is taken (PX4 SITL's)"),
             integer("COM_LOW_BAT_ACT", "low_battery_action", 0, 3,
                     "battery failsafe: 0 warn, 2 land at critical, 3 RTL at critical and land at emergency"),
-            Parameter("SIM_BAT_ENABLE", True, 0, 1, lambda: float(self._battery().enabled),
-                      self._battery_setter("enabled", bool), "simulated battery drains (1) or is endless (0)"),
-            Parameter("SIM_BAT_MIN_PCT", False, 0.0, 100.0, lambda: 100.0 * self._battery().min_charge,
-                      lambda v: self._battery_setter("min_charge", float)(v / 100.0),
+            Parameter("SIM_BAT_ENABLE", True, 0, 1, self._world_getter("battery", "enabled"),
+                      self._world_setter("battery", "enabled", bool), "simulated battery drains (1) or is endless (0)"),
+            Parameter("SIM_BAT_MIN_PCT", False, 0.0, 100.0, self._world_getter("battery", "min_charge", 100.0),
+                      self._world_setter("battery", "min_charge", scale=100.0),
                       "the simulated battery never drains below this [%]"),
-            Parameter("BAT1_CAPACITY", False, 10.0, 1e5, lambda: self._battery().capacity_mah,
-                      self._battery_setter("capacity_mah", float), "simulated battery capacity [mAh]"),
-            Parameter("BAT1_R_INTERNAL", False, 0.0, 1.0, lambda: self._battery().internal_resistance_ohm,
-                      self._battery_setter("internal_resistance_ohm", float),
+            Parameter("BAT1_CAPACITY", False, 10.0, 1e5, self._world_getter("battery", "capacity_mah"),
+                      self._world_setter("battery", "capacity_mah"), "simulated battery capacity [mAh]"),
+            Parameter("BAT1_R_INTERNAL", False, 0.0, 1.0, self._world_getter("battery", "internal_resistance_ohm"),
+                      self._world_setter("battery", "internal_resistance_ohm"),
                       "simulated pack's internal resistance [ohm]"),
-            Parameter("BAT1_N_CELLS", True, cells, cells, lambda: float(self._battery().cells), lambda v: None,
+            Parameter("BAT1_N_CELLS", True, cells, cells, self._world_getter("battery", "cells"), lambda v: None,
                       "cells in series, read-only (the vehicle file's)"),
         ]
 
@@ -248,21 +248,17 @@ class ParameterTable:
             self._apply(replace(vehicle.config, noise=replace(vehicle.config.noise, **{attr: float(value)})))
         return apply
 
-    def _battery(self):
-        return self.autopilot.vehicle.config.battery
+    def _world_getter(self, section: str, attr: str, scale: float = 1.0) -> Callable[[], float]:
+        """A getter of ``[wind]`` or ``[battery]``'s ``attr``, times ``scale`` (the parameter's unit)."""
+        return lambda: scale * float(getattr(getattr(self.autopilot.vehicle.config, section), attr))
 
-    def _battery_setter(self, attr: str, kind: type) -> Callable[[float], None]:
-        def apply(value: float) -> None:
-            self.autopilot.vehicle.set_battery(replace(self._battery(), **{attr: kind(value)}))
-        return apply
-
-    def _wind_getter(self, attr: str) -> Callable[[], float]:
-        return lambda: getattr(self.autopilot.vehicle.config.wind, attr)
-
-    def _wind_setter(self, attr: str) -> Callable[[float], None]:
+    def _world_setter(self, section: str, attr: str, kind: type = float,
+                      scale: float = 1.0) -> Callable[[float], None]:
+        """The setter of :meth:`_world_getter`'s value (divided by ``scale``), through :meth:`Vehicle.set_world`."""
         def apply(value: float) -> None:
             vehicle = self.autopilot.vehicle
-            vehicle.set_wind(replace(vehicle.config.wind, **{attr: float(value)}))
+            changed = replace(getattr(vehicle.config, section), **{attr: kind(value / scale)})
+            vehicle.set_world(**{section: changed})
         return apply
 
     def _set_payload_size(self, value: float) -> None:

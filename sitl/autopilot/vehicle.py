@@ -339,16 +339,12 @@ class Vehicle:
         """Bit k set: unit k (U_*) judged unhealthy by the sensor monitor or its actuator's telemetry."""
         return int(self._faults[F_HEALTH])
 
-    def set_battery(self, battery: BatteryParams) -> None:
-        """Change the battery's settings from the next tick on; the charge drawn so far stays drawn."""
-        self.config = replace(self.config, battery=battery)
-        self.set_payload(self.payload)
-
-    def set_wind(self, wind: WindParams) -> None:
-        """Change the air from the next tick on (steady wind, gust, turbulence); the air's clock and the
-        turbulence's state carry on."""
-        self.config = replace(self.config, wind=wind)
-        self.set_payload(self.payload)
+    def set_world(self, wind: WindParams | None = None, battery: BatteryParams | None = None) -> None:
+        """Change the air (steady wind, gust, turbulence) and the battery's settings from the next tick on;
+        the air's clock, the turbulence's state and the charge drawn so far carry on."""
+        changes = {k: v for k, v in (("wind", wind), ("battery", battery)) if v is not None}
+        self.config = replace(self.config, **changes)
+        self.set_payload(self.payload)  # rebuilds the plant row
 
     def step(self, reference: np.ndarray) -> int:
         """Advance one control period towards the flat ``reference`` (14,); return the status flags."""
