@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.tlog import TlogWriter
 from sitl.contract.modes import Mode
-from sitl.link.server import euler_to_quaternion
+from sitl.contract.offboard import euler_to_quaternion
 
 SYSID = 1
 HOME = (47.397742, 8.545594, 488.0)

@@ -37,3 +37,15 @@ REF_SIZE = 14
 def altitude_to_ned(altitude_m):
     """NED ``z`` of a point ``altitude_m`` above home (a float or a numpy array)."""
     return -1.0 * altitude_m
+
+
+def rotor_thrust_vectors(u1, u2, u3, u4):
+    """Each rotor's thrust vector from the virtual inputs (the inverse of eqs. 38-41).
+
+    ``u1 = F_R cos g_R + F_L cos g_L``, ``u2 = F_R cos g_R - F_L cos g_L``, ``u3`` and ``u4`` the same with
+    the sines: so the right rotor's (vertical, horizontal) thrust is ``((u1 + u2) / 2, (u3 + u4) / 2)`` and
+    the left's ``((u1 - u2) / 2, (u3 - u4) / 2)`` [N]; its thrust is their hypot and its tilt their atan2.
+    Returns ``(vertical_right, horizontal_right, vertical_left, horizontal_left)``. Plain arithmetic, so
+    it takes floats or numpy arrays; the actuators' compiled allocation uses this same function.
+    """
+    return 0.5 * (u1 + u2), 0.5 * (u3 + u4), 0.5 * (u1 - u2), 0.5 * (u3 - u4)

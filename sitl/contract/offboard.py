@@ -77,6 +77,15 @@ def to_local_ned(frame: int, position, velocity, acceleration, here_ned, yaw_rad
     return position, velocity, acceleration
 
 
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of ZYX Euler angles (roll, pitch, yaw) [rad]: the inverse of :func:`quaternion_to_euler`."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
 def quaternion_to_euler(q) -> tuple[float, float, float] | None:
     """ZYX roll, pitch, yaw of a quaternion (w, x, y, z), normalised first; None if it is not finite or
     too far from unit length (norm outside [0.5, 1.5]) to be meant as a rotation."""

@@ -855,9 +855,9 @@ class VehicleServer:
 
     def _attitude_quaternion(self):
         est = self._estimate()
-        return mavlink.MAVLink_attitude_quaternion_message(self._boot_ms(),
-                                                           *euler_to_quaternion(est[ROLL], est[PITCH], est[YAW]),
-                                                           est[ROLL_RATE], est[PITCH_RATE], est[YAW_RATE])
+        q = offboard.euler_to_quaternion(est[ROLL], est[PITCH], est[YAW])
+        return mavlink.MAVLink_attitude_quaternion_message(self._boot_ms(), *q, est[ROLL_RATE], est[PITCH_RATE],
+                                                           est[YAW_RATE])
 
     def _extended_sys_state(self):
         return mavlink.MAVLink_extended_sys_state_message(0, int(self.autopilot.landed_state))
@@ -882,7 +882,7 @@ class VehicleServer:
         speed = math.sqrt(x[VX] ** 2 + x[VY] ** 2 + x[VZ] ** 2)
         force = self._specific_force_mg()
         return mavlink.MAVLink_hil_state_quaternion_message(
-            int(ap.t_s * 1e6), euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[ROLL_RATE], x[PITCH_RATE],
+            int(ap.t_s * 1e6), offboard.euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[ROLL_RATE], x[PITCH_RATE],
             x[YAW_RATE], round(t_lat * 1e7), round(t_lon * 1e7), round(t_alt * 1000), round(x[VX] * 100),
             round(x[VY] * 100), round(x[VZ] * 100), round(speed * 100), round(speed * 100), *force)
 
@@ -904,7 +904,7 @@ class VehicleServer:
 
     def _sim_state(self):
         x = self.autopilot.vehicle.x.tolist()
-        q = euler_to_quaternion(x[ROLL], x[PITCH], x[YAW])
+        q = offboard.euler_to_quaternion(x[ROLL], x[PITCH], x[YAW])
         t_lat, t_lon, t_alt = self.home.to_global(x[X], x[Y], x[Z])
         return mavlink.MAVLink_sim_state_message(
             *q, x[ROLL], x[PITCH], x[YAW], 0.0, 0.0, 9.81, x[ROLL_RATE], x[PITCH_RATE], x[YAW_RATE], t_lat, t_lon,
@@ -914,7 +914,7 @@ class VehicleServer:
         ap, x = self.autopilot, self.autopilot.vehicle.x.tolist()
         return mavlink.MAVLink_odometry_message(
             int(ap.t_s * 1e6), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, x[X], x[Y], x[Z],
-            euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[VX], x[VY], x[VZ], x[ROLL_RATE], x[PITCH_RATE],
+            offboard.euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[VX], x[VY], x[VZ], x[ROLL_RATE], x[PITCH_RATE],
             x[YAW_RATE], UNKNOWN_COVARIANCE, UNKNOWN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
 
     def _actuator_output_status(self):
@@ -991,12 +991,3 @@ def _ned_to_body(vector, roll: float, pitch: float, yaw: float) -> tuple[float, 
     y = (sr * sp * cy - cr * sy) * n + (sr * sp * sy + cr * cy) * e + sr * cp * d
     z = (cr * sp * cy + sr * sy) * n + (cr * sp * sy - sr * cy) * e + cr * cp * d
     return x, y, z
-
-
-def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of ZYX Euler angles."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)

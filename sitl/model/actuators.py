@@ -16,9 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.contract.layout import rotor_thrust_vectors
 from sitl.contract.status_bits import SAT_ROTOR_SPEED, SAT_TILT_ANGLE, SAT_TILT_RATE
 from sitl.jit import kernel
 from sitl.model.dynamics import P_CT, P_THRUST_MAX, P_THRUST_MIN, P_TILT_MAX, P_TILT_RATE
+
+_split = kernel(rotor_thrust_vectors)
+"""The contract's split of u1..u4 into the two rotors' thrust vectors, compiled (one copy of the rule)."""
 
 
 @kernel
@@ -96,8 +100,7 @@ def allocate(u, tilt_prev, dt, p, cmd, u_applied):
     int
         Saturation bit mask (``SAT_*``), 0 when nothing was clipped.
     """
-    v_right, v_left = 0.5 * (u[0] + u[1]), 0.5 * (u[0] - u[1])
-    h_right, h_left = 0.5 * (u[2] + u[3]), 0.5 * (u[2] - u[3])
+    v_right, h_right, v_left, h_left = _split(u[0], u[1], u[2], u[3])
     # Attitude first: shift the collective so that the roll differential u2 survives saturation.
     f_max, f_min = p[P_THRUST_MAX], p[P_THRUST_MIN]
     top = np.sqrt(max(f_max * f_max - max(h_right * h_right, h_left * h_left), 0.0))
