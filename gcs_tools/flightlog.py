@@ -190,37 +190,14 @@ def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
             elif kind == "MISSION_ITEM_INT" and msg.mission_type == 0:
                 items[msg.seq] = item_from_message(msg)
             continue
-        stamp = _vehicle_time(msg)
+        stamp = vehicle_time(msg)
         if stamp is not None:
             if stamp + RESTART_JUMP_S < t:
                 boot += 1
             t = stamp
-        if kind == "POSITION_TARGET_LOCAL_NED":
-            rows["reference"].append((boot, t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.yaw))
-        elif kind == "LOCAL_POSITION_NED":
-            rows["estimate"].append((boot, t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
-        elif kind == "ATTITUDE":
-            rows["attitude"].append((boot, t, msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed,
-                                     msg.yawspeed))
-        elif kind == "ODOMETRY" and msg.estimator_type == TRUTH_ESTIMATOR:
-            roll, pitch, yaw = quaternion_to_euler(np.array([msg.q]))[0]
-            rows["truth"].append((boot, t, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, roll, pitch, yaw,
-                                  msg.rollspeed, msg.pitchspeed, msg.yawspeed))
-        elif kind == "ACTUATOR_OUTPUT_STATUS":
-            rows["inputs"].append((boot, t, *msg.actuator[:9]))
-        elif kind == "BATTERY_STATUS" and msg.id == 0:
-            cells = [v for v in msg.voltages if v != 65535]
-            current = math.nan if msg.current_battery == -1 else msg.current_battery / 100.0
-            remaining = math.nan if msg.battery_remaining == -1 else msg.battery_remaining / 100.0
-            rows["battery"].append((boot, t, sum(cells) / 1000.0 if cells else math.nan, current,
-                                    math.nan if msg.current_consumed == -1 else float(msg.current_consumed),
-                                    remaining))
-        elif kind == "WIND_COV":
-            rows["wind"].append((boot, t, msg.wind_x, msg.wind_y, msg.wind_z, msg.var_horiz, msg.var_vert))
-        elif kind == "HEARTBEAT":
-            rows["modes"].append((boot, t, msg.custom_mode, msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
-        elif kind == "EXTENDED_SYS_STATE":
-            rows["landed"].append((boot, t, msg.landed_state))
+        row = vehicle_row(msg)
+        if row is not None:
+            rows[row[0]].append((boot, t, *row[1]))
         elif kind == "HOME_POSITION":
             home = Home(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
         elif kind == "STATUSTEXT":
@@ -243,7 +220,41 @@ def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
     return FlightLog(path, sysid, series, home, mission, texts, record, contents.truncated_at, notes)
 
 
-def _vehicle_time(msg) -> float | None:
+def vehicle_row(msg) -> tuple[str, tuple] | None:
+    """The series (of :data:`COLUMNS`) that one of the vehicle's messages feeds, and its values (its time is
+    :func:`vehicle_time`'s); None for a message that feeds none. Shared by :func:`load_flight` and the live
+    view (:mod:`gcs_tools.view`), so that both read a message the same way."""
+    kind = msg.get_type()
+    if kind == "POSITION_TARGET_LOCAL_NED":
+        return "reference", (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.yaw)
+    if kind == "LOCAL_POSITION_NED":
+        return "estimate", (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+    if kind == "ATTITUDE":
+        return "attitude", (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+    if kind == "ODOMETRY" and msg.estimator_type == TRUTH_ESTIMATOR:
+        roll, pitch, yaw = quaternion_to_euler(np.array([msg.q]))[0]
+        return "truth", (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, roll, pitch, yaw, msg.rollspeed,
+                         msg.pitchspeed, msg.yawspeed)
+    if kind == "ACTUATOR_OUTPUT_STATUS":
+        return "inputs", tuple(msg.actuator[:9])
+    if kind == "BATTERY_STATUS" and msg.id == 0:
+        cells = [v for v in msg.voltages if v != 65535]
+        current = math.nan if msg.current_battery == -1 else msg.current_battery / 100.0
+        remaining = math.nan if msg.battery_remaining == -1 else msg.battery_remaining / 100.0
+        return "battery", (sum(cells) / 1000.0 if cells else math.nan, current,
+                           math.nan if msg.current_consumed == -1 else float(msg.current_consumed), remaining)
+    if kind == "WIND_COV":
+        return "wind", (msg.wind_x, msg.wind_y, msg.wind_z, msg.var_horiz, msg.var_vert)
+    if kind == "HEARTBEAT":
+        return "modes", (msg.custom_mode, msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+    if kind == "EXTENDED_SYS_STATE":
+        return "landed", (msg.landed_state,)
+    return None
+
+
+def vehicle_time(msg) -> float | None:
+    """A message's time on the vehicle clock [s], from ``time_boot_ms`` or (for the messages that carry it as
+    such) ``time_usec``; None for a message without one."""
     boot_ms = getattr(msg, "time_boot_ms", None)
     if boot_ms is not None:
         return boot_ms / 1000.0
