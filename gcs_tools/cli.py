@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from sitl import __version__
-from sitl.contract.arguments import nonnegative_float, positive_float, progress_printer, whole_number
+from sitl.contract.arguments import nonnegative_float, port_number, positive_float, progress_printer, whole_number
 
 DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
 
@@ -92,6 +92,38 @@ def gcs_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", type=Path, metavar="DIR", help="write comparison.json and overlay plots here")
     compare.add_argument("--window", choices=("steady", "all"), default="steady", help="(default: %(default)s)")
     compare.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    view = sub.add_parser("view", help="watch flights in 3D and as time series (Rerun), live or from a .tlog",
+                          description="The airframe with its tilting thrust vectors, the truth beside the estimate, "
+                                      "the reference ahead and the path behind, in NED; position, attitude, u1..u4, "
+                                      "estimator error, wind and battery against the vehicle's clock. Live from "
+                                      "Zenoh or MAVLink, or a replayed log. Needs the view extra: pip install -e "
+                                      "'.[view]'. Rerun's viewers send usage analytics unless `rerun analytics "
+                                      "disable` was run once.")
+    source = view.add_mutually_exclusive_group()
+    source.add_argument("log", type=Path, nargs="?", metavar="LOG.tlog", help="replay this flight log")
+    source.add_argument("--zenoh", action="append", metavar="ENDPOINT",
+                        help="live from the bicopter/** key space at this endpoint (e.g. tcp/127.0.0.1:7447); "
+                             "repeat it for each vehicle of a swarm (peers do not route for each other)")
+    source.add_argument("--connect", metavar="URL",
+                        help=f"live from MAVLink: udpin:HOST:PORT or udpout:HOST:PORT (the default when no source "
+                             f"is given: {DEFAULT_CONNECT}, the port a PX4-style vehicle sends its GCS traffic to)")
+    view.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 (open the printed URL)")
+    view.add_argument("--port", type=port_number, default=9090, help="web viewer port (default: %(default)s)")
+    view.add_argument("--grpc-port", type=port_number, default=9876,
+                      help="port the viewers take the data from (default: %(default)s)")
+    view.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording")
+    view.add_argument("--spawn", action="store_true",
+                      help="start Rerun's desktop viewer (the default when neither --web nor --save is given)")
+    view.add_argument("--duration", type=positive_float, metavar="S",
+                      help="stop after this many wall seconds (default: a replay to a file ends when written; "
+                           "the rest run until Ctrl-C)")
+    view.add_argument("--vehicle", type=Path, metavar="FILE",
+                      help="vehicle file whose arm length and rotor height the airframe is drawn with "
+                           "(default: bicopter-sitl's defaults)")
+    view.add_argument("--trail", type=positive_float, default=30.0, metavar="S",
+                      help="seconds of path drawn behind each vehicle (default: %(default)s)")
+    view.add_argument("--allow-truncated", action="store_true", help="replay a log that was cut short")
     return parser
 
 
@@ -106,13 +138,15 @@ def gcs_main(argv: list[str] | None = None) -> int:
     from .missions import PlanError
     from .session import GcsError
     from .tlog import TlogError
+    from .view import ViewError
 
     try:
-        return {"fly": _fly, "log": _log, "score": _score, "plot": _plot, "compare": _compare}[args.command](args)
+        return {"fly": _fly, "log": _log, "score": _score, "plot": _plot, "compare": _compare,
+                "view": _view}[args.command](args)
     except (PlanError, LinkError) as exc:
         print(f"bicopter-gcs {args.command}: {exc}", file=sys.stderr)
         return 2
-    except (GcsError, TlogError, FlightLogError, OSError) as exc:
+    except (GcsError, TlogError, FlightLogError, ViewError, OSError) as exc:
         print(f"bicopter-gcs {args.command}: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
@@ -178,6 +212,18 @@ def _compare(args) -> int:
         print(json.dumps(result, indent=2))
     else:
         print(comparison_table(result))
+    return 0
+
+
+def _view(args) -> int:
+    from .view import ViewSettings, run_view
+
+    settings = ViewSettings(log=args.log, zenoh=args.zenoh or [], connect=args.connect or DEFAULT_CONNECT,
+                            web=args.web, port=args.port, grpc_port=args.grpc_port, save=args.save, spawn=args.spawn,
+                            duration_s=args.duration, vehicle_file=args.vehicle, trail_s=args.trail,
+                            allow_truncated=args.allow_truncated)
+    summary = run_view(settings, progress_printer(sys.stdout))
+    print(summary.describe(), flush=True)
     return 0
 
 

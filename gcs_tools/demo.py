@@ -25,6 +25,9 @@ FLIGHTS = (("circle", "lqr"), ("circle", "lqg"), ("figure8", "lqr"), ("figure8",
 DURATIONS_S = {"circle": 10.0, "figure8": 16.0}
 QUICK_DURATIONS_S = {"circle": 4.0, "figure8": 8.0}
 API_PORT = 14540
+VEHICLE_WAIT_S = 300.0
+"""How long a flight waits for the demo's own vehicle: its first run on a machine compiles the loop (about 20 s
+idle, and more than `bicopter-gcs fly`'s default 30 s on a loaded machine)."""
 
 
 class DemoError(Exception):
@@ -76,6 +79,7 @@ def run_demo(out: Path, quick: bool = False, speedup: float | None = None, insta
             say(f"flying {trajectory} with {controller.upper()} and the {payload_kg:g} kg payload")
             _run(_gcs("fly", trajectory, "--connect", connect, "--controller", controller, "--payload",
                       f"{payload_kg:g}", "--duration", f"{durations[trajectory]:g}", "--log", str(log),
+                      "--wait", f"{VEHICLE_WAIT_S:g}",
                       "--pacing", "on" if speedup is None else "off"),
                  say, f"  {name}: ")
             if vehicle.poll() is not None:

@@ -13,3 +13,25 @@ def default_config():
 @pytest.fixture
 def payload_config():
     return load_config(overrides={"payload": {"attached": True}})
+
+
+@pytest.fixture(scope="session", autouse=True)
+def rerun_analytics_off(tmp_path_factory):
+    """Rerun's usage analytics off for every test and every process a test starts (no network here): Rerun's
+    configuration and data directories in a temporary place of their own, with `rerun analytics disable` run
+    there, so that the user's own configuration is neither read nor changed."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    home = tmp_path_factory.mktemp("rerun-home")
+    os.environ["XDG_CONFIG_HOME"] = str(home / "config")
+    os.environ["XDG_DATA_HOME"] = str(home / "data")
+    cli = Path(sys.executable).with_name("rerun")
+    cli = str(cli) if cli.exists() else shutil.which("rerun")
+    if cli is not None:
+        subprocess.run([cli, "analytics", "disable"], check=True, capture_output=True, timeout=120)
+        assert '"analytics_enabled": false' in (home / "config" / "rerun" / "analytics.json").read_text().replace(
+            '":false', '": false')

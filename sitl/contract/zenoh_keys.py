@@ -28,13 +28,15 @@ def default_config(instance: int = 0):
     return config
 
 
-def client_config(endpoint: str):
-    """A session that connects to ``endpoint`` (e.g. ``tcp/127.0.0.1:7447``), multicast scouting off."""
+def client_config(*endpoints: str):
+    """A session that connects to each of ``endpoints`` (e.g. ``tcp/127.0.0.1:7447``), multicast scouting off.
+
+    Zenoh peers do not route for each other: to hear several vehicles, connect to each (or to a router)."""
     import zenoh
 
     config = zenoh.Config()
     config.insert_json5("mode", '"peer"')
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    config.insert_json5("connect/endpoints", json.dumps(list(endpoints)))
     config.insert_json5("listen/endpoints", "[]")
     config.insert_json5("scouting/multicast/enabled", "false")
     return config

@@ -1,0 +1,147 @@
+"""`bicopter-gcs view`: a replayed log becomes a Rerun recording whose entities and sample counts are the log's,
+read back with Rerun's own reader; the drawing's numbers; clear errors for what the view cannot use."""
+
+import math
+import socket
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from gcs_logs import SYSID, offset_circle_log
+
+from gcs_tools.flightlog import load_flight
+from gcs_tools.logger import decode_zenoh
+from gcs_tools.scene import FRAME_HZ, THRUST_M_PER_N, Airframe
+from gcs_tools.view import ViewSettings, run_view
+from sitl.contract.layout import rotor_thrust_vectors
+from sitl.contract.zenoh_keys import WIND_FORMAT
+
+rerun = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402 - only with the view extra
+
+V = f"vehicle_{SYSID}"
+
+
+def read_back(path):
+    """{entity path: (rows, {column name: values})} of the samples (static data left out) of a .rrd, through
+    Rerun's reader."""
+    out = {}
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        rows, columns = out.get(chunk.entity_path, (0, {}))
+        columns = dict(columns)
+        for name in batch.schema.names:
+            columns.setdefault(name, []).extend(batch.column(name).to_pylist())
+        out[chunk.entity_path] = (rows + chunk.num_rows, columns)
+    return out
+
+
+def test_a_replayed_log_gives_a_recording_with_the_logs_entities_and_sample_counts(tmp_path):
+    wind = lambda t: (3.0, -1.0, 0.2)  # noqa: E731
+    log = offset_circle_log(tmp_path / "circle.tlog", estimate_offset=(0.05, 0.0, -0.02), wind=wind, battery=True)
+    flight = load_flight(log)
+    out = tmp_path / "circle.rrd"
+    summary = run_view(ViewSettings(log=log, save=out), say=lambda _line: None)
+    assert summary.samples[SYSID] == sum(len(s) for s in flight.series.values())
+    got = read_back(out)
+    counts = {path: rows for path, (rows, _) in got.items()}
+    n_truth, n_estimate, n_inputs = len(flight.truth), len(flight.estimate), len(flight.inputs)
+    for axis in "xyz":
+        assert counts[f"/plots/{V}/position/{axis}/truth"] == n_truth
+        assert counts[f"/plots/{V}/position/{axis}/estimate"] == n_estimate
+        assert counts[f"/plots/{V}/position/{axis}/reference"] == len(flight.reference)
+        assert counts[f"/plots/{V}/estimator_error/{axis}"] == n_estimate
+    for axis in ("roll", "pitch", "yaw"):
+        assert counts[f"/plots/{V}/attitude/{axis}/truth"] == n_truth
+        assert counts[f"/plots/{V}/attitude/{axis}/estimate"] == len(flight.attitude)
+    for k in range(1, 5):
+        assert counts[f"/plots/{V}/inputs/u{k}/applied"] == counts[f"/plots/{V}/inputs/u{k}/commanded"] == n_inputs
+    assert counts[f"/plots/{V}/saturation/saturated"] == n_inputs
+    assert counts[f"/world/{V}/body"] == n_truth
+    assert counts[f"/world/{V}/body/rotor_right/thrust"] == counts[f"/world/{V}/body/rotor_left/thrust"] == n_inputs
+    assert counts[f"/world/{V}/estimate"] == n_estimate + len(flight.attitude)  # positions, then attitudes
+    assert len(flight.wind) > 300 and counts[f"/plots/{V}/wind/n"] == len(flight.wind)
+    assert len(flight.battery) > 300 and counts[f"/plots/{V}/battery/voltage_v"] == len(flight.battery)
+    # The paths are redrawn FRAME_HZ a second of vehicle time, from the first truth sample to the last.
+    t0, t1 = flight.truth.t_s[0], flight.truth.t_s[-1]
+    frames = math.floor(t1 * FRAME_HZ + 1e-6) - math.ceil(t0 * FRAME_HZ - 1e-6) + 1
+    for path in ("truth", "estimate", "reference"):
+        assert counts[f"/world/{V}/path/{path}"] == frames
+    # The values are the log's: the estimator error is the estimate's offset, the wind and battery as logged.
+    _, error = got[f"/plots/{V}/estimator_error/x"]
+    error_x = np.array([v[0] for v in error["Scalars:scalars"]])
+    circle = (flight.estimate.t_s >= 1.0) & (flight.estimate.t_s < 9.0 - 1e-9)  # offset only while on the circle
+    assert circle.sum() == 400 and np.allclose(np.sort(error_x), np.sort(np.where(circle, 0.05, 0.0)), atol=1e-5)
+    _, north = got[f"/plots/{V}/wind/n"]
+    assert np.allclose([v[0] for v in north["Scalars:scalars"]], 3.0)
+    _, volts = got[f"/plots/{V}/battery/voltage_v"]
+    assert np.allclose([v[0] for v in volts["Scalars:scalars"]], flight.battery.column("voltage_v"))
+    _, body = got[f"/world/{V}/body"]
+    truth_xyz = flight.truth.values[:, :3]
+    assert np.allclose(np.array([v[0] for v in body["Transform3D:translation"]]), truth_xyz, atol=1e-5)
+    # Events: the mode changes, each once.
+    _, events = got[f"/events/{V}"]
+    texts = [v[0] for v in events["TextLog:text"]]
+    assert texts == ["HOLD, disarmed", "OFFBOARD, armed", "LAND, disarmed"]
+
+
+def test_the_thrust_arrows_are_each_rotors_thrust_vector_tilted_by_its_servo(tmp_path):
+    # u = (7.3, 0, 0, 0) in the synthetic log: each rotor lifts 3.65 N straight up (-z).
+    log = offset_circle_log(tmp_path / "c.tlog", duration_s=1.0)
+    out = tmp_path / "c.rrd"
+    run_view(ViewSettings(log=log, save=out), say=lambda _line: None)
+    got = read_back(out)
+    _, thrust = got[f"/world/{V}/body/rotor_right/thrust"]
+    vectors = np.array([v[0] for v in thrust["Arrows3D:vectors"]])
+    assert np.allclose(vectors, [0.0, 0.0, -THRUST_M_PER_N * 3.65], atol=1e-6)
+    _, rotor = got[f"/world/{V}/body/rotor_right"]
+    assert np.allclose(np.array([v[0] for v in rotor["Transform3D:translation"]]), [0.0, 0.225, -0.042], atol=1e-6)
+    # A tilted rotor: u3 = 2 N of horizontal force on both rotors tilts each by atan2(1, 3.65).
+    vr, hr, vl, hl = rotor_thrust_vectors(7.3, 0.0, 2.0, 0.0)
+    assert (vr, hr, vl, hl) == (3.65, 1.0, 3.65, 1.0)
+    assert math.isclose(math.atan2(hr, vr), math.atan2(1.0, 3.65))
+
+
+def test_the_vehicle_file_sets_the_airframe_and_a_bad_one_is_refused(tmp_path):
+    good = tmp_path / "v.toml"
+    good.write_text("[vehicle]\narm_length_m = 0.3\n")
+    assert Airframe.from_vehicle_file(good) == Airframe(arm_length_m=0.3, rotor_height_m=0.042)
+    assert Airframe.from_vehicle_file(None) == Airframe()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle]\narm_length_m = nan\n")
+    with pytest.raises(ValueError, match="arm_length_m"):
+        Airframe.from_vehicle_file(bad)
+
+
+def run_gcs(*args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "gcs_tools", "view", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_the_command_refuses_what_it_cannot_use_with_one_line(tmp_path):
+    corrupt = tmp_path / "corrupt.tlog"
+    corrupt.write_bytes(b"\x00" * 7 + b"not a tlog at all")
+    done = run_gcs(str(corrupt), "--save", str(tmp_path / "x.rrd"))
+    assert done.returncode == 1 and "Traceback" not in done.stderr and "corrupt.tlog" in done.stderr
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        done = run_gcs(str(offset_circle_log(tmp_path / "c.tlog", duration_s=1.0)), "--web", "--port", str(port))
+    assert done.returncode == 1 and f"127.0.0.1:{port}" in done.stderr and "Traceback" not in done.stderr
+    done = run_gcs("--port", "70000")
+    assert done.returncode == 2 and "1..65535" in done.stderr
+    done = run_gcs(str(tmp_path / "c.tlog"), "--zenoh", "tcp/127.0.0.1:7447")
+    assert done.returncode == 2 and "not allowed with" in done.stderr
+    bad_vehicle = tmp_path / "bad.toml"
+    bad_vehicle.write_text("[vehicle\n")
+    done = run_gcs(str(tmp_path / "c.tlog"), "--save", str(tmp_path / "y.rrd"), "--vehicle", str(bad_vehicle))
+    assert done.returncode == 1 and "bad.toml" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_the_zenoh_wind_key_decodes_as_floats():
+    assert decode_zenoh("bicopter/1/wind", struct.pack(WIND_FORMAT, 2.5, 1.0, -2.0, 0.5)) == [2.5, 1.0, -2.0, 0.5]
