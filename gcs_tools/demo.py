@@ -5,12 +5,15 @@ each flight runs as fast as the two processes allow and is the same on every run
 free running at a speed-up if asked), flies the paper's circle and
 figure-8 with the paper's payload under LQR and then LQG (`bicopter-gcs fly`, each flight logged to a
 .tlog), plots each flight (`bicopter-gcs plot`), compares them beside the paper's values
-(`bicopter-gcs compare`), stops the vehicle and writes ``demo.json``. Every step is a separate process,
-as a user would run it; a failing step stops the demo with its command and its last words.
+(`bicopter-gcs compare`), stops the vehicle and writes ``demo.json``; with the view extra installed, it
+also writes each flight's Rerun recording beside its .tlog (`bicopter-gcs view LOG --save LOG.rrd`). Every
+step is a separate process, as a user would run it; a failing step stops the demo with its command and its
+last words.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import signal
 import subprocess
@@ -71,6 +74,7 @@ def run_demo(out: Path, quick: bool = False, speedup: float | None = None, insta
     say(f"started bicopter-sitl (pid {vehicle.pid}, instance {instance}, {described}); "
         f"its output goes to {out / 'sitl.log'}")
     connect = f"udpin:127.0.0.1:{API_PORT + instance}"
+    view = importlib.util.find_spec("rerun") is not None
     logs = []
     try:
         for trajectory, controller in FLIGHTS:
@@ -86,6 +90,8 @@ def run_demo(out: Path, quick: bool = False, speedup: float | None = None, insta
                 raise DemoError(f"bicopter-sitl exited (code {vehicle.returncode}); see {out / 'sitl.log'}")
             logs.append(log)
             _run(_gcs("plot", str(log), "--out", str(out / "plots" / name)), lambda _line: None, "")
+            if view:
+                _run(_gcs("view", str(log), "--save", str(log.with_suffix(".rrd"))), lambda _line: None, "")
         say("comparison (bicopter-gcs compare):")
         table = _run(_gcs("compare", *map(str, logs), "--out", str(out)), say, "")
     finally:
@@ -103,6 +109,12 @@ def run_demo(out: Path, quick: bool = False, speedup: float | None = None, insta
                                                   "max_deviation_m": f["max_deviation_m"]}
                            for f in comparison["flights"]},
                "table": table}
+    summary["recordings"] = [str(log.with_suffix(".rrd")) for log in logs] if view else []
     (out / "demo.json").write_text(json.dumps(summary, indent=2))
     say(f"done in {summary['wall_s']:.0f} s: logs, plots, comparison.json and demo.json in {out}/")
+    if view:
+        say(f"3D view of each flight (Rerun recordings beside the logs): rerun {out}/*.rrd "
+            f"(desktop), or bicopter-gcs view {logs[1]} --web (a browser)")
+    else:
+        say("for a 3D view of each flight: pip install -e '.[view]' (Rerun, about 0.5 GB), then bicopter-gcs view LOG")
     return 0

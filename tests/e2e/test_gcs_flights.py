@@ -1,5 +1,6 @@
 """`bicopter-gcs` against a real vehicle process: missions, timed targets, the logger, and the demo."""
 
+import importlib.util
 import json
 import re
 import signal
@@ -204,6 +205,13 @@ def test_the_demo_flies_scores_and_compares_the_same_on_every_run_and_under_load
     summary = json.loads((out / "demo.json").read_text())
     assert set(summary["flights"]) == {"circle_lqr", "circle_lqg", "figure8_lqr", "figure8_lqg"}
     assert summary["paced"] is True
+    if importlib.util.find_spec("rerun") is not None:  # the view extra: a recording beside each log
+        from rerun.chunk import RrdReader
+
+        assert summary["recordings"] == [str(out / n.replace(".tlog", ".rrd")) for n in names]
+        paths = {chunk.entity_path for chunk in RrdReader(out / "circle_lqg.rrd").stream().to_chunks()}
+        assert {f"/world/vehicle_{SYSID}/body", f"/plots/vehicle_{SYSID}/position/x/truth"} <= paths
+        assert f"rerun {out}/*.rrd" in proc.stdout
 
     # Again, with two CPU-bound programs competing for the machine's cores: the same flights, bit for bit.
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
