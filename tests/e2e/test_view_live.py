@@ -95,3 +95,42 @@ def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path):
         view.terminate()
         view.wait(timeout=20)
     assert view.returncode in (0, -15)
+
+
+def test_the_live_view_over_mavlink_draws_every_truth_sample_a_flight_logged(compiled_kernels, tmp_path):
+    instance, port = 33, 19650
+    vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--instance", str(instance), "--speedup", "4", "--seed",
+                                "3", "--no-zenoh", "--out", f"udp:127.0.0.1:{port}", "--log-level", "warning"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    out, log = tmp_path / "live.rrd", tmp_path / "circle.tlog"
+    view = subprocess.Popen([sys.executable, "-m", "gcs_tools", "view", "--connect", f"udpin:127.0.0.1:{port}",
+                             "--save", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        fly = subprocess.run([sys.executable, "-m", "gcs_tools", "fly", "circle", "--connect",
+                              f"udpin:127.0.0.1:{14540 + instance}", "--duration", "4", "--payload", "0.2", "--log",
+                              str(log)], capture_output=True, text=True, timeout=180)
+        assert fly.returncode == 0, fly.stdout[-2000:] + fly.stderr
+        time.sleep(1.0)
+        assert view.poll() is None, view.stderr.read()
+        view.terminate()  # SIGTERM: the view stops cleanly and finishes its recording
+        stdout, stderr = view.communicate(timeout=30)
+        assert view.returncode == 0, stderr
+    finally:
+        for proc in (view, vehicle):
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait(timeout=20)
+    from gcs_tools.flightlog import load_flight
+
+    flight = load_flight(log)
+    drawn = set()
+    for chunk in RrdReader(out).stream().to_chunks():
+        if chunk.entity_path == f"/plots/vehicle_{instance + 1}/position/x/truth" and not chunk.is_static:
+            times = chunk.to_record_batch().column("vehicle_time").to_pylist()
+            drawn |= {round(t.total_seconds() * 1000) for t in times}
+    logged = {round(t * 1000) for t in flight.truth.t_s}
+    assert len(logged) > 300 and logged <= drawn  # every truth sample of the flight, none lost on loopback
+    events = [text for chunk in RrdReader(out).stream().to_chunks() if chunk.entity_path.startswith("/events/")
+              for text in chunk.to_record_batch().column("TextLog:text").to_pylist()]
+    assert any("OFFBOARD, armed" in str(t) for t in events), events
+    assert f"vehicle {instance + 1}:" in stdout
