@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -123,6 +124,8 @@ def gcs_parser() -> argparse.ArgumentParser:
                            "(default: bicopter-sitl's defaults)")
     view.add_argument("--trail", type=positive_float, default=30.0, metavar="S",
                       help="seconds of path drawn behind each vehicle (default: %(default)s)")
+    view.add_argument("--window", type=positive_float, metavar="S",
+                      help="seconds of plot before the time cursor (default: 20 live, the whole flight for a log)")
     view.add_argument("--allow-truncated", action="store_true", help="replay a log that was cut short")
     return parser
 
@@ -221,7 +224,7 @@ def _view(args) -> int:
     settings = ViewSettings(log=args.log, zenoh=args.zenoh or [], connect=args.connect or DEFAULT_CONNECT,
                             web=args.web, port=args.port, grpc_port=args.grpc_port, save=args.save, spawn=args.spawn,
                             duration_s=args.duration, vehicle_file=args.vehicle, trail_s=args.trail,
-                            allow_truncated=args.allow_truncated)
+                            window_s=args.window, allow_truncated=args.allow_truncated)
     summary = run_view(settings, progress_printer(sys.stdout))
     print(summary.describe(), flush=True)
     return 0
@@ -243,6 +246,11 @@ def demo_main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from .demo import DemoError, run_demo
 
+    def interrupted(*_):
+        raise KeyboardInterrupt
+
+    # SIGTERM as SIGINT: the demo stops its vehicle process on the way out instead of leaving it running.
+    signal.signal(signal.SIGTERM, interrupted)
     try:
         return run_demo(args.out, quick=args.quick, speedup=args.speedup, instance=args.instance,
                         say=progress_printer(sys.stdout))

@@ -41,9 +41,14 @@ def _run(command: list[str], say: Callable[[str], None], prefix: str) -> str:
     """Run one public command, echo its output with a prefix, return its stdout; raise on failure."""
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines = []
-    for line in proc.stdout:
-        lines.append(line)
-        say(f"{prefix}{line.rstrip()}")
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            say(f"{prefix}{line.rstrip()}")
+    except BaseException:  # interrupted: the step goes with the demo
+        proc.kill()
+        proc.wait()
+        raise
     stderr = proc.stderr.read()
     if proc.wait() != 0:
         shown = " ".join(command[2:]) if command[:2] == [sys.executable, "-m"] else " ".join(command)

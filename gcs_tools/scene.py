@@ -413,22 +413,30 @@ class Scene:
                                                               colors=np.tile(rgb, (len(strips), 1))))
 
 
-def blueprint(sysids: list[int]) -> rrb.Blueprint:
-    """The layout: the 3D scene on the left, each vehicle's panels in a tab on the right."""
+def blueprint(sysids: list[int], window_s: float | None = None) -> rrb.Blueprint:
+    """The layout: the 3D scene on the left, each vehicle's panels in a tab on the right; with ``window_s``,
+    the plots show the last that many seconds before the time cursor (a live view scrolls, and draws less)."""
+    ranges = None if window_s is None else rrb.VisibleTimeRange(
+        TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
+        end=rrb.TimeRangeBoundary.cursor_relative())
+
+    def plot(name: str, origin: str, **kwargs) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(name=name, origin=origin, time_ranges=ranges, **kwargs)
+
     tabs = []
     for sysid in sysids:
         v = vehicle_entity(sysid)
         p = f"/plots/{v}"
-        views = [rrb.TimeSeriesView(name=f"{axis} [m]", origin=f"{p}/position/{axis}") for axis in AXIS_NAMES]
+        views = [plot(f"{axis} [m]", f"{p}/position/{axis}") for axis in AXIS_NAMES]
         views += [
-            rrb.TimeSeriesView(name="attitude [deg]", origin=f"{p}/attitude"),
-            rrb.TimeSeriesView(name="u1 [N]", origin=f"{p}/inputs/u1"),
-            rrb.TimeSeriesView(name="u2, u3, u4 [N]", origin=f"{p}/inputs",
-                               contents=[f"+ {p}/inputs/u2/**", f"+ {p}/inputs/u3/**", f"+ {p}/inputs/u4/**"]),
-            rrb.TimeSeriesView(name="saturated", origin=f"{p}/saturation"),
-            rrb.TimeSeriesView(name="estimator error [m]", origin=f"{p}/estimator_error"),
-            rrb.TimeSeriesView(name="wind [m/s]", origin=f"{p}/wind"),
-            rrb.TimeSeriesView(name="battery [V, A]", origin=f"{p}/battery"),
+            plot("attitude [deg]", f"{p}/attitude"),
+            plot("u1 [N]", f"{p}/inputs/u1"),
+            plot("u2, u3, u4 [N]", f"{p}/inputs",
+                 contents=[f"+ {p}/inputs/u2/**", f"+ {p}/inputs/u3/**", f"+ {p}/inputs/u4/**"]),
+            plot("saturated", f"{p}/saturation"),
+            plot("estimator error [m]", f"{p}/estimator_error"),
+            plot("wind [m/s]", f"{p}/wind"),
+            plot("battery [V, A]", f"{p}/battery"),
             rrb.TextLogView(name="events", origin=f"/events/{v}"),
         ]
         tabs.append(rrb.Grid(*views, name=f"vehicle {sysid}", grid_columns=3))

@@ -44,8 +44,10 @@ from .flightlog import COLUMNS, load_flight, vehicle_row, vehicle_time
 APPLICATION_ID = "bicopter-gcs-view"
 DEFAULT_WEB_PORT = 9090
 DEFAULT_GRPC_PORT = 9876
-BATCH_PERIOD_S = 0.1
-"""A live view sends what arrived every this many wall seconds."""
+BATCH_PERIOD_S = 0.5
+"""A live view sends what arrived every this many wall seconds: fewer, larger chunks are what a viewer
+ingests fast (at 0.1 s the web viewer in a software-rendered browser fell a minute behind a real-time flight)."""
+LIVE_WINDOW_S = 20.0
 PROGRESS_PERIOD_S = 5.0
 HEARTBEAT_PERIOD_S = 1.0
 TRUTH_ORDER = [layout.X, layout.Y, layout.Z, layout.VX, layout.VY, layout.VZ, layout.ROLL, layout.PITCH, layout.YAW,
@@ -71,6 +73,8 @@ class ViewSettings:
     duration_s: float | None = None
     vehicle_file: Path | None = None
     trail_s: float = 30.0
+    window_s: float | None = None
+    """Seconds of plot before the time cursor; None: LIVE_WINDOW_S live, the whole flight for a replay."""
     allow_truncated: bool = False
 
 
@@ -144,11 +148,12 @@ class View:
             rr.serve_web_viewer(web_port=settings.port, open_browser=False, connect_to=grpc_url)
             self.summary.url = web_url(settings.port, grpc_url)
             say(f"web viewer: {self.summary.url}")
+        self.window_s = settings.window_s if settings.window_s is not None or settings.log else LIVE_WINDOW_S
         self.scene = Scene(self.rec, airframe, trail_s=settings.trail_s, on_new_vehicle=self._new_vehicle)
-        self.rec.send_blueprint(blueprint([]))
+        self.rec.send_blueprint(blueprint([], self.window_s))
 
     def _new_vehicle(self, sysids: list[int]) -> None:
-        self.rec.send_blueprint(self._blueprint(sysids))
+        self.rec.send_blueprint(self._blueprint(sysids, self.window_s))
         self.say(f"vehicle {sysids[-1]} appeared" if len(sysids) == 1 else f"vehicles {', '.join(map(str, sysids))}")
 
     def close(self) -> None:
