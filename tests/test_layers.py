@@ -12,7 +12,7 @@ LAYERS = ["contract", "model", "control", "sim", "autopilot", "link", "tools"]
 
 def test_the_ground_station_loads_no_numba_and_only_the_contract_trajectories_and_step_response():
     code = ("import sys, gcs_tools.cli, gcs_tools.demo, gcs_tools.fly, gcs_tools.logger, gcs_tools.score, "
-            "gcs_tools.plot, gcs_tools.compare, gcs_tools.soak; "
+            "gcs_tools.plot, gcs_tools.compare, gcs_tools.soak, gcs_tools.view, gcs_tools.scene; "
             "print('\\n'.join(sorted(m for m in sys.modules if m.split('.')[0] in ('sitl', 'numba'))))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert not [m for m in loaded if m.startswith("numba")]

@@ -145,3 +145,57 @@ def test_the_command_refuses_what_it_cannot_use_with_one_line(tmp_path):
 
 def test_the_zenoh_wind_key_decodes_as_floats():
     assert decode_zenoh("bicopter/1/wind", struct.pack(WIND_FORMAT, 2.5, 1.0, -2.0, 0.5)) == [2.5, 1.0, -2.0, 0.5]
+
+
+def test_hostile_zenoh_samples_are_skipped_and_nan_stays_out_of_the_scene(tmp_path):
+    from collections import deque
+
+    from gcs_tools.view import View
+    from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT
+
+    out = tmp_path / "z.rrd"
+    view = View(ViewSettings(zenoh=["tcp/127.0.0.1:1"], save=out), say=lambda _line: None)
+    state = [0.5, 1.0, 0.0, 2.0, 0.0, -2.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]
+    queue = deque([
+        ("bicopter/7/truth", struct.pack(STATE_FORMAT, *state)),
+        ("bicopter/7/truth", struct.pack(STATE_FORMAT, 0.55, *[math.nan] * 12)),  # NaN everywhere
+        ("bicopter/7/truth", b"\x01\x02"),                                        # too short
+        ("bicopter/x/truth", struct.pack(STATE_FORMAT, *state)),                   # no sysid
+        ("bicopter/7/deep/truth", struct.pack(STATE_FORMAT, *state)),              # not our key space
+        ("bicopter/7/input", struct.pack(INPUT_FORMAT, 0.5, 7, 0, 0, 0, 8, 0, 0, 0)),
+        ("bicopter/7/status", b"{not json"),
+        ("bicopter/7/status", b'{"t_s": 0.5, "mode": "HOLD", "armed": false}'),
+        ("bicopter/7/status", b'{"t_s": "soon", "mode": 3}'),
+    ])
+    from gcs_tools.logger import decode_zenoh
+
+    view._drain_zenoh(queue, decode_zenoh, {})
+    view.close()
+    assert view.summary.samples == {7: 3}  # two truth samples and one input
+    got = read_back(out)
+    assert got["/plots/vehicle_7/position/x/truth"][0] == 2
+    assert got["/world/vehicle_7/body"][0] == 1  # the NaN sample is a gap in the plots, not a pose
+    _, inputs = got["/plots/vehicle_7/saturation/saturated"]
+    assert [v[0] for v in inputs["Scalars:scalars"]] == [1.0]  # commanded 8 N, applied 7 N: clipped
+    _, events = got["/events/vehicle_7"]
+    assert [v[0] for v in events["TextLog:text"]] == ["HOLD, disarmed"]
+
+
+def test_a_vehicle_clock_that_goes_back_starts_its_paths_afresh(tmp_path):
+    from gcs_tools.scene import Scene
+
+    rec = rerun.RecordingStream("test", recording_id="restart")
+    rec.save(str(tmp_path / "r.rrd"))
+    scene = Scene(rec)
+    t = np.arange(0.0, 2.0, 0.05)
+    truth = np.zeros((len(t), 12))
+    scene.send(3, "truth", 100.0 + t, truth)
+    scene.advance()
+    assert scene.tracks[3].history["truth"].t_s[0] == 100.0
+    scene.send(3, "truth", t, truth)
+    assert scene.tracks[3].history["truth"].t_s[0] == 0.0 and len(scene.tracks[3].history["truth"]) == len(t)
+    scene.advance()
+    rec.flush()
+    rec.disconnect()
+    _, events = read_back(tmp_path / "r.rrd")["/events/vehicle_3"]
+    assert [v[0] for v in events["TextLog:text"]] == ["the vehicle's clock went back: a restart"]
