@@ -28,6 +28,7 @@ import math
 import os
 import signal
 import socket
+import sys
 import threading
 import time
 from collections import deque
@@ -37,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from sitl.contract import layout
-from sitl.contract.mission_items import item_target
+from sitl.contract.mission_items import POSITIONAL, item_target
 
 from .flightlog import COLUMNS, load_flight, vehicle_row, vehicle_time
 
@@ -115,6 +116,7 @@ class View:
 
         self.rr, self.settings, self.say = rr, settings, say
         self._blueprint = blueprint
+        self._seen: set[int] = set()
         try:
             airframe = Airframe.from_vehicle_file(settings.vehicle_file)
         except ValueError as exc:
@@ -123,7 +125,8 @@ class View:
         if settings.web:
             _check_port(settings.port, "web viewer")
             _check_port(settings.grpc_port, "viewer's data (gRPC)")
-        if spawn and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        if spawn and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                               or os.environ.get("WAYLAND_DISPLAY")):
             raise ViewError("no display for the desktop viewer: use --web (a browser) or --save FILE.rrd")
         name = settings.log.name if settings.log else "live"
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{APPLICATION_ID}-{name}-{os.getpid()}")
@@ -136,12 +139,13 @@ class View:
         if settings.web:
             sinks.append(rr.GrpcServerSink(bind_ip="127.0.0.1", port=settings.grpc_port))
         if spawn:
+            # The desktop viewer listens for data on a port of its own (beside the web viewer's, with --web).
+            viewer_port = settings.grpc_port + 1 if settings.web else settings.grpc_port
             try:
-                rr.spawn(port=settings.grpc_port, connect=False)
+                rr.spawn(port=viewer_port, connect=False)
             except Exception as exc:  # noqa: BLE001 - rerun raises what the process start raised
                 raise ViewError(f"cannot start Rerun's desktop viewer: {exc}") from None
-            if not settings.web:
-                sinks.append(rr.GrpcSink(grpc_url))
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{viewer_port}/proxy"))
         rr.set_sinks(*sinks, recording=self.rec)
         self.rec.send_recording_name(name)
         if settings.web:
@@ -154,7 +158,9 @@ class View:
 
     def _new_vehicle(self, sysids: list[int]) -> None:
         self.rec.send_blueprint(self._blueprint(sysids, self.window_s))
-        self.say(f"vehicle {sysids[-1]} appeared" if len(sysids) == 1 else f"vehicles {', '.join(map(str, sysids))}")
+        new = sorted(set(sysids) - self._seen)
+        self._seen |= set(sysids)
+        self.say(f"vehicle {', '.join(map(str, new))} appeared ({len(sysids)} in view)")
 
     def close(self) -> None:
         self.summary.samples = {s: t.samples for s, t in self.scene.tracks.items()}
@@ -175,9 +181,13 @@ class View:
         for t_s, text in flight.statustexts:
             self.scene.event(sysid, t_s, text)
         if flight.home is not None and flight.mission:
-            here = (0.0, 0.0, 0.0)
-            points = [item_target(item, flight.home, here) for item in flight.mission if item.x or item.y]
-            self.scene.mission(points, [f"WP {k}" for k in range(len(points))])
+            here, points, labels = (0.0, 0.0, 0.0), [], []
+            for seq, item in enumerate(flight.mission):
+                if item.command in POSITIONAL:  # a take-off or landing at lat = lon = 0 is where the last one was
+                    here = item_target(item, flight.home, here)
+                    points.append(here)
+                    labels.append(f"{seq}")
+            self.scene.mission(points, labels)
         self.scene.advance()
         self.say(f"replayed {path}: {sum(len(s) for s in flight.series.values())} samples of vehicle {sysid}, "
                  f"{flight.flown.t_s[0] if len(flight.flown) else 0:.1f}-"

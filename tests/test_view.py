@@ -199,3 +199,34 @@ def test_a_vehicle_clock_that_goes_back_starts_its_paths_afresh(tmp_path):
     rec.disconnect()
     _, events = read_back(tmp_path / "r.rrd")["/events/vehicle_3"]
     assert [v[0] for v in events["TextLog:text"]] == ["the vehicle's clock went back: a restart"]
+
+
+def test_a_replayed_missions_waypoints_are_drawn_where_the_mission_puts_them(tmp_path):
+    from gcs_logs import HOME, SyntheticLog
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from sitl.contract.geodesy import Home
+    from sitl.contract.modes import Mode
+
+    log = SyntheticLog(tmp_path / "mission.tlog")
+    log.home()
+    home = Home(*HOME)
+    lat, lon, _ = home.to_global(10.0, -5.0, 0.0)
+    items = [(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 3.0), (mavlink.MAV_CMD_NAV_WAYPOINT, round(lat * 1e7),
+                                                         round(lon * 1e7), 4.0),
+             (mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 0, 0.0), (mavlink.MAV_CMD_NAV_LAND, 0, 0, 0.0)]
+    log.add(mavlink.MAVLink_mission_count_message(SYSID, 1, len(items), 0), 0.0, from_gcs=True)
+    for seq, (command, x, y, z) in enumerate(items):
+        log.add(mavlink.MAVLink_mission_item_int_message(SYSID, 1, seq, 6, command, 0, 1, 0, 0, 0, 0, x, y, z, 0),
+                0.0, from_gcs=True)
+    for t in np.arange(0.0, 1.0, 0.02):
+        log.sample(t, Mode.MISSION, True, (0, 0, -3), (0, 0, -3))
+    log.close()
+    out = tmp_path / "mission.rrd"
+    run_view(ViewSettings(log=log.path, save=out), say=lambda _line: None)
+    chunks = [c for c in RrdReader(out).stream().to_chunks() if c.entity_path == "/world/mission"]
+    batch = chunks[0].to_record_batch()
+    points = np.array(batch.column("Points3D:positions").to_pylist()[0])
+    # Take-off above home, the waypoint 10 m north and 5 m west at 4 m, the landing below it; no speed item.
+    assert np.allclose(points, [[0, 0, -3.0], [10.0, -5.0, -4.0], [10.0, -5.0, 0.0]], atol=0.01)
+    assert batch.column("Points3D:labels").to_pylist()[0] == ["0", "1", "3"]
