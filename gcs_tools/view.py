@@ -146,7 +146,10 @@ class View:
             except Exception as exc:  # noqa: BLE001 - rerun raises what the process start raised
                 raise ViewError(f"cannot start Rerun's desktop viewer: {exc}") from None
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{viewer_port}/proxy"))
-        rr.set_sinks(*sinks, recording=self.rec)
+        try:
+            rr.set_sinks(*sinks, recording=self.rec)
+        except RuntimeError as exc:  # e.g. the --save path is a directory or cannot be written
+            raise ViewError(f"cannot start the view's outputs: {exc}") from None
         self.rec.send_recording_name(name)
         if settings.web:
             rr.serve_web_viewer(web_port=settings.port, open_browser=False, connect_to=grpc_url)

@@ -137,6 +137,9 @@ def test_the_command_refuses_what_it_cannot_use_with_one_line(tmp_path):
     assert done.returncode == 2 and "1..65535" in done.stderr
     done = run_gcs(str(tmp_path / "c.tlog"), "--zenoh", "tcp/127.0.0.1:7447")
     assert done.returncode == 2 and "not allowed with" in done.stderr
+    (tmp_path / "a_directory.rrd").mkdir()
+    done = run_gcs(str(tmp_path / "c.tlog"), "--save", str(tmp_path / "a_directory.rrd"))
+    assert done.returncode == 1 and "a_directory.rrd" in done.stderr and "Traceback" not in done.stderr
     bad_vehicle = tmp_path / "bad.toml"
     bad_vehicle.write_text("[vehicle\n")
     done = run_gcs(str(tmp_path / "c.tlog"), "--save", str(tmp_path / "y.rrd"), "--vehicle", str(bad_vehicle))
