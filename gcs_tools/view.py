@@ -46,9 +46,11 @@ APPLICATION_ID = "bicopter-gcs-view"
 DEFAULT_WEB_PORT = 9090
 DEFAULT_GRPC_PORT = 9876
 BATCH_PERIOD_S = 0.5
-"""A live view sends what arrived every this many wall seconds: fewer, larger chunks are what a viewer
-ingests fast (at 0.1 s the web viewer in a software-rendered browser fell a minute behind a real-time flight)."""
+"""A live view draws what arrived every this many wall seconds (MAVLink is read as it comes): fewer, larger
+chunks are what a viewer ingests fast (at 0.1 s the web viewer in a software-rendered browser fell a minute
+behind a real-time flight)."""
 LIVE_WINDOW_S = 20.0
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 PROGRESS_PERIOD_S = 5.0
 HEARTBEAT_PERIOD_S = 1.0
 TRUTH_ORDER = [layout.X, layout.Y, layout.Z, layout.VX, layout.VY, layout.VZ, layout.ROLL, layout.PITCH, layout.YAW,
@@ -214,7 +216,11 @@ class View:
         self.say(f"listening on zenoh {', '.join(endpoints)} (bicopter/*/*)")
         modes: dict[int, tuple] = {}
         try:
-            self._loop(stop, lambda: self._drain_zenoh(queue, decode_zenoh, modes))
+            def collect(deadline: float) -> None:
+                stop.wait(max(deadline - time.monotonic(), 0.0))  # Zenoh's own thread fills the queue meanwhile
+                self._drain_zenoh(queue, decode_zenoh, modes)
+
+            self._loop(stop, collect)
         finally:
             subscriber.undeclare()
             session.close()
@@ -247,36 +253,47 @@ class View:
         from .link import GcsLink
 
         link = GcsLink(url)
+        # Bursts while a batch is drawn wait in the socket: a few MB of it (the default, about 200 kB, holds
+        # a few hundred datagrams: a quarter of a second of a fast vehicle's streams).
+        link.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         self.say(f"listening on MAVLink {url}")
         clocks: dict[int, float] = {}
         state = {"next_heartbeat": 0.0}
 
-        def drain() -> None:
-            if not link.endpoint.listen and time.monotonic() >= state["next_heartbeat"]:
-                link.heartbeat()
-                state["next_heartbeat"] = time.monotonic() + HEARTBEAT_PERIOD_S
+        def collect(deadline: float) -> None:
+            """Read every datagram as it comes until ``deadline``, then draw them as one batch."""
             batch: dict[tuple[int, str], list] = {}
-            for msg in link.receive(0.0):
-                if msg.get_srcComponent() != 1 or msg.get_srcSystem() == link.encoder.srcSystem:
-                    continue
-                sysid = msg.get_srcSystem()
-                stamp = vehicle_time(msg)
-                if stamp is not None:
-                    clocks[sysid] = stamp
-                t = clocks.get(sysid)
-                if t is None:
-                    continue
-                if msg.get_type() == "STATUSTEXT":
-                    text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
-                    self.scene.event(sysid, t, text.rstrip("\x00"))
-                    continue
-                row = vehicle_row(msg)
-                if row is not None:
-                    batch.setdefault((sysid, row[0]), []).append((t, *row[1]))
+            while True:
+                if not link.endpoint.listen and time.monotonic() >= state["next_heartbeat"]:
+                    link.heartbeat()
+                    state["next_heartbeat"] = time.monotonic() + HEARTBEAT_PERIOD_S
+                left = deadline - time.monotonic()
+                for msg in link.receive(min(max(left, 0.0), 0.05)):
+                    read(msg, batch)
+                if left <= 0 or stop.is_set():
+                    break
             self._send_batch(batch)
 
+        def read(msg, batch: dict) -> None:
+            if msg.get_srcComponent() != 1 or msg.get_srcSystem() == link.encoder.srcSystem:
+                return
+            sysid = msg.get_srcSystem()
+            stamp = vehicle_time(msg)
+            if stamp is not None:
+                clocks[sysid] = stamp
+            t = clocks.get(sysid)
+            if t is None:
+                return
+            if msg.get_type() == "STATUSTEXT":
+                text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+                self.scene.event(sysid, t, text.rstrip("\x00"))
+                return
+            row = vehicle_row(msg)
+            if row is not None:
+                batch.setdefault((sysid, row[0]), []).append((t, *row[1]))
+
         try:
-            self._loop(stop, drain)
+            self._loop(stop, collect)
         finally:
             link.close()
 
@@ -289,20 +306,20 @@ class View:
         if batch:
             self.scene.advance()
 
-    def _loop(self, stop: threading.Event, drain) -> None:
+    def _loop(self, stop: threading.Event, collect) -> None:
+        """``collect(deadline)`` gathers a batch until the wall-clock deadline and draws it, every BATCH_PERIOD_S,
+        until stopped or ``--duration``; a last batch on the way out."""
         start = time.monotonic()
         next_progress = start + PROGRESS_PERIOD_S
-        while not stop.is_set():
-            if self.settings.duration_s is not None and time.monotonic() - start >= self.settings.duration_s:
-                break
-            stop.wait(BATCH_PERIOD_S)
-            drain()
+        end = math.inf if self.settings.duration_s is None else start + self.settings.duration_s
+        while not stop.is_set() and time.monotonic() < end:
+            collect(min(time.monotonic() + BATCH_PERIOD_S, end))
             if time.monotonic() >= next_progress:
                 next_progress += PROGRESS_PERIOD_S
                 counts = ", ".join(f"vehicle {s}: {t.samples} samples, t={t.last_t_s:.1f} s"
                                    for s, t in sorted(self.scene.tracks.items()))
                 self.say(counts or "no vehicle heard yet")
-        drain()
+        collect(time.monotonic())
 
     def serve(self, stop: threading.Event) -> None:
         """Keep the viewers' data served until stopped (a replay on --web or --spawn)."""
