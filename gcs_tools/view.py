@@ -51,6 +51,8 @@ chunks are what a viewer ingests fast (at 0.1 s the web viewer in a software-ren
 behind a real-time flight)."""
 LIVE_WINDOW_S = 20.0
 RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+FLUSH_TIMEOUT_S = 10.0
+"""The longest the view waits on the way out for its sinks to take the last data."""
 PROGRESS_PERIOD_S = 5.0
 HEARTBEAT_PERIOD_S = 1.0
 TRUTH_ORDER = [layout.X, layout.Y, layout.Z, layout.VX, layout.VY, layout.VZ, layout.ROLL, layout.PITCH, layout.YAW,
@@ -169,7 +171,7 @@ class View:
 
     def close(self) -> None:
         self.summary.samples = {s: t.samples for s, t in self.scene.tracks.items()}
-        self.rec.flush()
+        self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         self.rec.disconnect()
 
     # -- sources -------------------------------------------------------------------------------------------
@@ -361,8 +363,15 @@ def run_view(settings: ViewSettings, say=print, stop: threading.Event | None = N
     ``stop``, ``settings.duration_s``)."""
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
+        def on_signal(signum, _frame):
+            if stop.is_set():  # a second signal: do not wait for the viewers' connections to close
+                print(f"bicopter-gcs view: {signal.Signals(signum).name} again: exiting now", file=sys.stderr,
+                      flush=True)
+                os._exit(128 + signum)
+            stop.set()
+
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+            signal.signal(sig, on_signal)
     view = View(settings, say)
     try:
         if settings.log is not None:

@@ -62,6 +62,7 @@ FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, -0.0, 1e38, -1e38, 0.0)
 STATES = ("disarmed", "hold", "offboard", "mission")
 NAN = math.nan
 HEARTBEAT_GAP_LIMIT_S = 1.5
+ENTER_BLOCK_TICKS = 25
 ACK_RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(mavlink).items()
                if k.startswith("MAV_RESULT_") and isinstance(v, int) and k != "MAV_RESULT_ENUM_END"}
 ANSWERS = {mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED}
@@ -333,10 +334,11 @@ class StructuredHarness:
         if state != "disarmed":
             must(ap.arm())
             must(ap.takeoff(2.5))
-            for _ in range(4000):
-                self._ticks(1)
-                if ap.landed_state is LandedState.IN_AIR and ap.guidance.done():
-                    break
+            # Blocks of ticks, as the lockstep runtime runs them: the same flight, in a fraction of the time
+            # (a flying state is flown up again after every case that changed it: hundreds of times).
+            ticks = 0
+            while ticks < 4000 and not (ap.landed_state is LandedState.IN_AIR and ap.guidance.done()):
+                ticks += self.sitl.step(max_ticks=ENTER_BLOCK_TICKS)
             must(ap.set_mode(Mode.HOLD))
             if state == "offboard":
                 must(ap.offboard_setpoint((0.0, 0.0, -2.5), None, 0.0))

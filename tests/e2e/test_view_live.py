@@ -91,10 +91,18 @@ def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path):
         ready, took_s, errors = screenshot_when(url + "&analytics=off", shot, scene_drawn, timeout_s=240)
         assert ready, f"after {took_s:.0f} s the page shows no scene (see {shot}); console errors: {errors[:5]}"
         assert view.poll() is None
-    finally:
         view.terminate()
-        view.wait(timeout=20)
-    assert view.returncode in (0, -15)
+        try:
+            view.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            view.kill()
+            _, stderr = view.communicate()
+            pytest.fail(f"the view did not exit within 60 s of SIGTERM; its stderr: {stderr[-2000:]}")
+    finally:
+        if view.poll() is None:
+            view.kill()
+            view.wait()
+    assert view.returncode == 0
 
 
 def test_the_live_view_over_mavlink_draws_every_truth_sample_a_flight_logged(compiled_kernels, tmp_path):
