@@ -14,7 +14,6 @@ from __future__ import annotations
 import base64
 import csv
 import json
-import signal
 import struct
 import threading
 import time
@@ -24,6 +23,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.contract.arguments import stop_on_signals
 from sitl.contract.faults import FaultLog
 from sitl.contract.wire import RESTART_JUMP_S, pack_frame
 from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT, WIND_FORMAT
@@ -268,9 +268,7 @@ class Recorder:
 def record(settings: LoggerSettings, say=print, stop: threading.Event | None = None) -> LogSummary:
     """Record until ``stop`` is set, SIGINT/SIGTERM arrive, or ``settings.duration_s`` has passed."""
     stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop_on_signals(stop, "bicopter-gcs log")
     recorder = Recorder(settings, say)
     where = settings.connect or f"zenoh {settings.zenoh}"
     say(f"recording {where} -> {settings.out if settings.connect else recorder.summary.zenoh_out}")

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import socket
 import sys
 import threading
@@ -38,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from sitl.contract import layout
+from sitl.contract.arguments import stop_on_signals
 from sitl.contract.mission_items import POSITIONAL, item_target
 
 from .flightlog import COLUMNS, load_flight, vehicle_row, vehicle_time
@@ -362,16 +362,7 @@ def run_view(settings: ViewSettings, say=print, stop: threading.Event | None = N
     """Run the view until its source is drawn (a replay to a file) or it is stopped (SIGINT/SIGTERM,
     ``stop``, ``settings.duration_s``)."""
     stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        def on_signal(signum, _frame):
-            if stop.is_set():  # a second signal: do not wait for the viewers' connections to close
-                print(f"bicopter-gcs view: {signal.Signals(signum).name} again: exiting now", file=sys.stderr,
-                      flush=True)
-                os._exit(128 + signum)
-            stop.set()
-
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, on_signal)
+    stop_on_signals(stop, "bicopter-gcs view")
     view = View(settings, say)
     try:
         if settings.log is not None:

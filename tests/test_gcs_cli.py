@@ -100,3 +100,27 @@ def test_every_subcommand_has_help_and_python_dash_m_works():
         assert proc.returncode == 0 and f"usage: bicopter-gcs {sub}" in proc.stdout
     proc = subprocess.run([sys.executable, "-m", "gcs_tools", "score"], capture_output=True, text=True)
     assert proc.returncode == 2 and "the following arguments are required: LOG" in proc.stderr
+
+
+def test_a_signal_that_lands_while_the_stop_events_lock_is_held_does_not_deadlock():
+    """The view's replay hung for good on a SIGTERM: its handler set the event whose lock the main thread held
+    inside stop.wait(). Here the signal lands with the lock held on purpose."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from sitl.contract.arguments import stop_on_signals
+
+    stop = threading.Event()
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        stop_on_signals(stop, "test")
+        with stop._cond:  # what Event.wait holds while it re-acquires
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.1)  # the handler has run, in this thread, with the lock held
+            assert not stop.is_set()
+        assert stop.wait(5.0)
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)

@@ -58,3 +58,27 @@ def port_number(text: str) -> int:
     if not 1 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"must be a port number 1..65535, got {text!r}")
     return value
+
+
+def stop_on_signals(stop, name: str) -> None:
+    """SIGINT and SIGTERM set the ``threading.Event`` ``stop``; a second one exits at once (``name`` says who).
+
+    The event is set from a thread of its own, never in the handler: ``Event.set()`` there deadlocks when
+    the signal lands while the main thread holds the event's lock inside its own ``stop.wait()`` (a
+    `bicopter-gcs view` replay hung for good on a SIGTERM that way). Does nothing off the main thread.
+    """
+    import os
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def on_signal(signum, _frame) -> None:
+        if stop.is_set():  # is_set takes no lock
+            print(f"{name}: {signal.Signals(signum).name} again: exiting now", file=sys.stderr, flush=True)
+            os._exit(128 + signum)
+        threading.Thread(target=stop.set, name="stop-on-signal", daemon=True).start()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
