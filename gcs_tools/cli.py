@@ -221,7 +221,7 @@ def _compare(args) -> int:
 def _view(args) -> int:
     from .view import ViewSettings, run_view
 
-    settings = ViewSettings(log=args.log, zenoh=args.zenoh or [], connect=args.connect or DEFAULT_CONNECT,
+    settings = ViewSettings(log=args.log, zenoh=args.zenoh or [], connect=args.connect,
                             web=args.web, port=args.port, grpc_port=args.grpc_port, save=args.save, spawn=args.spawn,
                             duration_s=args.duration, vehicle_file=args.vehicle, trail_s=args.trail,
                             window_s=args.window, allow_truncated=args.allow_truncated)

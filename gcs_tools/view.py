@@ -374,7 +374,9 @@ def run_view(settings: ViewSettings, say=print, stop: threading.Event | None = N
         elif settings.zenoh:
             view.live_zenoh(settings.zenoh, stop)
         else:
-            view.live_mavlink(settings.connect, stop)
+            from .cli import DEFAULT_CONNECT  # where a PX4-style vehicle sends its ground-station traffic
+
+            view.live_mavlink(settings.connect or DEFAULT_CONNECT, stop)
     finally:
         view.close()
     return view.summary
