@@ -52,6 +52,11 @@ def test_a_killed_pacer_leaves_the_vehicle_free_running_and_the_offboard_failsaf
     assert 0.9 <= lost_wall - killed_wall <= 5.0  # the grace, on wall time (slack for a loaded machine)
     failsafe_wall, failsafe_sim = when("Failsafe: offboard setpoints lost, holding")
     assert failsafe_sim - lost_sim <= 0.6  # the offboard loss: 0.5 s of sim time after the last setpoint
-    free = [(w, m.time_boot_ms / 1000) for w, m in heard if w > failsafe_wall + 0.5 and m.get_type() == "SYSTEM_TIME"]
-    (w0, t0), (w1, t1) = free[0], free[-1]
-    assert t1 > t0 and 2.0 < (t1 - t0) / (w1 - w0) < 6.0  # free running at about --speedup 4
+    # The pace from the vehicle's own two clocks in SYSTEM_TIME (wall, boot), not from when this process got
+    # round to reading them: on a loaded machine a reader that falls behind would measure its own pace.
+    free = [(m.time_unix_usec / 1e6, m.time_boot_ms / 1000, w) for w, m in heard
+            if w > failsafe_wall + 0.5 and m.get_type() == "SYSTEM_TIME"]
+    (u0, t0, w0), (u1, t1, w1) = free[0], free[-1]
+    assert t1 > t0 and 2.0 < (t1 - t0) / (u1 - u0) < 6.0, (  # free running at about --speedup 4
+        f"{t1 - t0:.1f} s of vehicle time in {u1 - u0:.3f} s of the vehicle's wall clock "
+        f"({w1 - w0:.3f} s as received here)")
