@@ -16,6 +16,11 @@ from sitl import __version__
 from sitl.contract.arguments import nonnegative_float, port_number, positive_float, progress_printer, whole_number
 
 DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
+VIEW_WEB_PORT = 9090
+VIEW_GRPC_PORT = 9876
+VIEW_TRAIL_S = 30.0
+VIEW_LIVE_WINDOW_S = 20.0
+"""`bicopter-gcs view`'s defaults, here so that the parser needs neither numpy nor Rerun to state them."""
 
 
 def gcs_parser() -> argparse.ArgumentParser:
@@ -110,8 +115,8 @@ def gcs_parser() -> argparse.ArgumentParser:
                         help=f"live from MAVLink: udpin:HOST:PORT or udpout:HOST:PORT (the default when no source "
                              f"is given: {DEFAULT_CONNECT}, the port a PX4-style vehicle sends its GCS traffic to)")
     view.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 (open the printed URL)")
-    view.add_argument("--port", type=port_number, default=9090, help="web viewer port (default: %(default)s)")
-    view.add_argument("--grpc-port", type=port_number, default=9876,
+    view.add_argument("--port", type=port_number, default=VIEW_WEB_PORT, help="web viewer port (default: %(default)s)")
+    view.add_argument("--grpc-port", type=port_number, default=VIEW_GRPC_PORT,
                       help="port the viewers take the data from (default: %(default)s)")
     view.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording")
     view.add_argument("--spawn", action="store_true",
@@ -122,10 +127,11 @@ def gcs_parser() -> argparse.ArgumentParser:
     view.add_argument("--vehicle", type=Path, metavar="FILE",
                       help="vehicle file whose arm length and rotor height the airframe is drawn with "
                            "(default: bicopter-sitl's defaults)")
-    view.add_argument("--trail", type=positive_float, default=30.0, metavar="S",
+    view.add_argument("--trail", type=positive_float, default=VIEW_TRAIL_S, metavar="S",
                       help="seconds of path drawn behind each vehicle (default: %(default)s)")
     view.add_argument("--window", type=positive_float, metavar="S",
-                      help="seconds of plot before the time cursor (default: 20 live, the whole flight for a log)")
+                      help=f"seconds of plot before the time cursor (default: {VIEW_LIVE_WINDOW_S:g} live, the whole "
+                           f"flight for a log)")
     view.add_argument("--allow-truncated", action="store_true", help="replay a log that was cut short")
     return parser
 

@@ -50,11 +50,11 @@ from sitl.contract.layout import rotor_thrust_vectors
 from sitl.contract.offboard import euler_to_quaternion
 from sitl.contract.wire import RESTART_JUMP_S
 
+from .cli import VIEW_TRAIL_S
 from .flightlog import COLUMNS, Series
 from .session import mode_name
 
 TIMELINE = "vehicle_time"
-TRAIL_S = 30.0
 AHEAD_S = 3.0
 FRAME_HZ = 10.0
 THRUST_M_PER_N = 0.05
@@ -149,7 +149,7 @@ class Scene:
         Called with the sorted sysids whenever a vehicle appears (the view re-sends its blueprint).
     """
 
-    def __init__(self, rec: rr.RecordingStream, airframe: Airframe = Airframe(), trail_s: float = TRAIL_S,
+    def __init__(self, rec: rr.RecordingStream, airframe: Airframe = Airframe(), trail_s: float = VIEW_TRAIL_S,
                  ahead_s: float = AHEAD_S, frame_hz: float = FRAME_HZ, on_new_vehicle=None) -> None:
         self.rec = rec
         self.airframe = airframe

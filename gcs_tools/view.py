@@ -40,16 +40,14 @@ from sitl.contract import layout
 from sitl.contract.arguments import stop_on_signals
 from sitl.contract.mission_items import POSITIONAL, item_target
 
+from .cli import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
 from .flightlog import COLUMNS, load_flight, vehicle_row, vehicle_time
 
 APPLICATION_ID = "bicopter-gcs-view"
-DEFAULT_WEB_PORT = 9090
-DEFAULT_GRPC_PORT = 9876
 BATCH_PERIOD_S = 0.5
 """A live view draws what arrived every this many wall seconds (MAVLink is read as it comes): fewer, larger
 chunks are what a viewer ingests fast (at 0.1 s the web viewer in a software-rendered browser fell a minute
 behind a real-time flight)."""
-LIVE_WINDOW_S = 20.0
 RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 FLUSH_TIMEOUT_S = 10.0
 """The longest the view waits on the way out for its sinks to take the last data."""
@@ -71,15 +69,15 @@ class ViewSettings:
     zenoh: list[str] = field(default_factory=list)
     connect: str | None = None
     web: bool = False
-    port: int = DEFAULT_WEB_PORT
-    grpc_port: int = DEFAULT_GRPC_PORT
+    port: int = VIEW_WEB_PORT
+    grpc_port: int = VIEW_GRPC_PORT
     save: Path | None = None
     spawn: bool = False
     duration_s: float | None = None
     vehicle_file: Path | None = None
-    trail_s: float = 30.0
+    trail_s: float = VIEW_TRAIL_S
     window_s: float | None = None
-    """Seconds of plot before the time cursor; None: LIVE_WINDOW_S live, the whole flight for a replay."""
+    """Seconds of plot before the time cursor; None: VIEW_LIVE_WINDOW_S live, the whole flight for a replay."""
     allow_truncated: bool = False
 
 
@@ -159,7 +157,7 @@ class View:
             rr.serve_web_viewer(web_port=settings.port, open_browser=False, connect_to=grpc_url)
             self.summary.url = web_url(settings.port, grpc_url)
             say(f"web viewer: {self.summary.url}")
-        self.window_s = settings.window_s if settings.window_s is not None or settings.log else LIVE_WINDOW_S
+        self.window_s = settings.window_s if settings.window_s is not None or settings.log else VIEW_LIVE_WINDOW_S
         self.scene = Scene(self.rec, airframe, trail_s=settings.trail_s, on_new_vehicle=self._new_vehicle)
         self.rec.send_blueprint(blueprint([], self.window_s))
 
@@ -374,8 +372,6 @@ def run_view(settings: ViewSettings, say=print, stop: threading.Event | None = N
         elif settings.zenoh:
             view.live_zenoh(settings.zenoh, stop)
         else:
-            from .cli import DEFAULT_CONNECT  # where a PX4-style vehicle sends its ground-station traffic
-
             view.live_mavlink(settings.connect or DEFAULT_CONNECT, stop)
     finally:
         view.close()
