@@ -146,15 +146,6 @@ class FlightLog:
         return spans
 
 
-def quaternion_to_euler(q: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (roll, pitch, yaw) [rad] of (n, 4) quaternions (w, x, y, z)."""
-    w, x, y, z = q.T
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.column_stack([roll, pitch, yaw])
-
-
 def flight_record_path(log: Path) -> Path:
     """The JSON record `bicopter-gcs fly` writes beside a flight's .tlog."""
     return log.with_name(log.name + ".json")
@@ -232,7 +223,7 @@ def vehicle_row(msg) -> tuple[str, tuple] | None:
     if kind == "ATTITUDE":
         return "attitude", (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
     if kind == "ODOMETRY" and msg.estimator_type == TRUTH_ESTIMATOR:
-        roll, pitch, yaw = quaternion_to_euler(np.array([msg.q]))[0]
+        roll, pitch, yaw = offboard.quaternion_to_euler(msg.q) or (math.nan,) * 3  # not a rotation: a gap
         return "truth", (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, roll, pitch, yaw, msg.rollspeed,
                          msg.pitchspeed, msg.yawspeed)
     if kind == "ACTUATOR_OUTPUT_STATUS":

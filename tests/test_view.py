@@ -10,12 +10,14 @@ import sys
 import numpy as np
 import pytest
 from gcs_logs import SYSID, offset_circle_log
+from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.flightlog import load_flight
+from gcs_tools.flightlog import TRUTH_ESTIMATOR, load_flight, vehicle_row
 from gcs_tools.logger import decode_zenoh
 from gcs_tools.scene import FRAME_HZ, THRUST_M_PER_N, Airframe
 from gcs_tools.view import ViewSettings, run_view
 from sitl.contract.layout import rotor_thrust_vectors
+from sitl.contract.offboard import euler_to_quaternion
 from sitl.contract.zenoh_keys import WIND_FORMAT
 
 rerun = pytest.importorskip("rerun")
@@ -233,3 +235,16 @@ def test_a_replayed_missions_waypoints_are_drawn_where_the_mission_puts_them(tmp
     # Take-off above home, the waypoint 10 m north and 5 m west at 4 m, the landing below it; no speed item.
     assert np.allclose(points, [[0, 0, -3.0], [10.0, -5.0, -4.0], [10.0, -5.0, 0.0]], atol=0.01)
     assert batch.column("Points3D:labels").to_pylist()[0] == ["0", "1", "3"]
+
+
+@pytest.mark.parametrize("q", [(0.0, 0.0, 0.0, 0.0), (math.nan, 0.0, 0.0, 1.0), (3.0, 0.0, 0.0, 0.0)])
+def test_a_truth_quaternion_that_is_no_rotation_is_a_gap_not_a_level_attitude(q):
+    def odometry(q):
+        return mavlink.MAVLink_odometry_message(1_000_000, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+                                                1.0, 2.0, -3.0, q, 0.1, 0.2, 0.3, 0.01, 0.02, 0.03, [math.nan] * 21,
+                                                [math.nan] * 21, 0, TRUTH_ESTIMATOR, 100)
+
+    series, row = vehicle_row(odometry(euler_to_quaternion(0.1, -0.2, 0.3)))
+    assert series == "truth" and row[:3] == (1.0, 2.0, -3.0) and np.allclose(row[6:9], (0.1, -0.2, 0.3))
+    series, row = vehicle_row(odometry(q))
+    assert series == "truth" and row[:3] == (1.0, 2.0, -3.0) and all(math.isnan(a) for a in row[6:9])
