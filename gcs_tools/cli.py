@@ -233,6 +233,11 @@ def _view(args) -> int:
                             window_s=args.window, allow_truncated=args.allow_truncated)
     summary = run_view(settings, progress_printer(sys.stdout))
     print(summary.describe(), flush=True)
+    if summary.viewer_lost is not None:
+        # The recording file, if one was asked for, is whole; a viewer's copy is not.
+        print(f"bicopter-gcs view: a viewer stopped taking the data before the end ({summary.viewer_lost}); "
+              f"it does not show all of it", file=sys.stderr)
+        return 0 if settings.save is not None else 1
     return 0
 
 

@@ -15,8 +15,10 @@ Sources (one of):
 
 Where it goes (any together): ``--web`` serves the web viewer (``--port``, and the data on ``--grpc-port``,
 loopback only); ``--save FILE.rrd`` writes a recording; ``--spawn`` (the default when neither of the other
-two is given) starts Rerun's desktop viewer. A replay with only ``--save`` writes and exits; otherwise the
-view runs until SIGINT/SIGTERM or ``--duration``.
+two is given) starts Rerun's desktop viewer. A replay without ``--web`` sends the log and exits (the desktop
+viewer, a process of its own, keeps what it got); otherwise the view runs until SIGINT/SIGTERM or
+``--duration``. A viewer that stops taking the data before the end (its window closed, or it could not
+start) is said on stderr, and the exit status is 1 unless a ``--save`` recording holds it all.
 
 The view is a client like any other: it talks to vehicles over MAVLink and Zenoh only, and reads logs.
 Rerun's viewers collect usage analytics unless ``rerun analytics disable`` was run once on the machine.
@@ -87,6 +89,8 @@ class ViewSummary:
     """Samples drawn per vehicle (sysid)."""
     url: str | None = None
     saved: Path | None = None
+    viewer_lost: str | None = None
+    """Why a viewer stopped taking the data before the end (None: every viewer took all of it)."""
 
     def describe(self) -> str:
         vehicles = ", ".join(f"vehicle {s}: {n} samples" for s, n in sorted(self.samples.items())) or "no vehicle"
@@ -144,7 +148,10 @@ class View:
             # The desktop viewer listens for data on a port of its own (beside the web viewer's, with --web).
             viewer_port = settings.grpc_port + 1 if settings.web else settings.grpc_port
             try:
-                rr.spawn(port=viewer_port, connect=False)
+                # Not rr.spawn: that one asks whether a global recording is enabled, and with none (there is
+                # no rr.init here) it logs "Rerun is disabled" and starts nothing; and it binds 0.0.0.0.
+                rr.Viewer.spawn(port=viewer_port, detach_process=True, executable_path=_viewer_executable(),
+                                extra_args=["--bind", "127.0.0.1"])
             except Exception as exc:  # noqa: BLE001 - rerun raises what the process start raised
                 raise ViewError(f"cannot start Rerun's desktop viewer: {exc}") from None
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{viewer_port}/proxy"))
@@ -169,7 +176,10 @@ class View:
 
     def close(self) -> None:
         self.summary.samples = {s: t.samples for s, t in self.scene.tracks.items()}
-        self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        try:
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        except RuntimeError as exc:  # a viewer that went away (its window closed, or it could not start)
+            self.summary.viewer_lost = str(exc).splitlines()[0]
         self.rec.disconnect()
 
     # -- sources -------------------------------------------------------------------------------------------
@@ -347,6 +357,12 @@ def _zenoh_rows(leaf: str, value: list[float]):
         yield "inputs", (t_s, *applied, *commanded, float(clipped))
     elif leaf == "wind" and len(rest) == 3:
         yield "wind", (t_s, *rest, math.nan, math.nan)
+
+
+def _viewer_executable() -> str | None:
+    """The ``rerun`` viewer installed beside this Python (a venv's, whether or not it is on PATH); None: PATH's."""
+    beside = Path(sys.executable).with_name("rerun.exe" if sys.platform == "win32" else "rerun")
+    return str(beside) if beside.is_file() else None
 
 
 def web_url(web_port: int, grpc_url: str) -> str:

@@ -248,3 +248,37 @@ def test_a_truth_quaternion_that_is_no_rotation_is_a_gap_not_a_level_attitude(q)
     assert series == "truth" and row[:3] == (1.0, 2.0, -3.0) and np.allclose(row[6:9], (0.1, -0.2, 0.3))
     series, row = vehicle_row(odometry(q))
     assert series == "truth" and row[:3] == (1.0, 2.0, -3.0) and all(math.isnan(a) for a in row[6:9])
+
+
+def test_a_viewer_that_goes_away_is_said_and_the_recording_file_is_whole(tmp_path, monkeypatch):
+    """The one real way a viewer's copy is lost: its gRPC connection fails (window closed, or it could not start).
+    Here the view's outputs are a file and a gRPC sink to a port nothing listens on."""
+    import gcs_tools.view as view_module
+    from gcs_tools import cli
+
+    with socket.socket() as probe:  # a port free now, nothing listening on it
+        probe.bind(("127.0.0.1", 0))
+        dead = probe.getsockname()[1]
+    log, out = offset_circle_log(tmp_path / "c.tlog", duration_s=2.0), tmp_path / "kept.rrd"
+    original_init = view_module.View.__init__
+
+    def with_a_dead_viewer(self, settings, say=print):
+        original_init(self, settings, say)
+        rerun.set_sinks(rerun.FileSink(str(settings.save)), rerun.GrpcSink(f"rerun+http://127.0.0.1:{dead}/proxy"),
+                        recording=self.rec)
+
+    monkeypatch.setattr(view_module.View, "__init__", with_a_dead_viewer)
+    monkeypatch.setattr(view_module, "FLUSH_TIMEOUT_S", 2.0)
+    summary = run_view(ViewSettings(log=log, save=out), say=lambda *_: None)
+    assert summary.viewer_lost is not None and str(dead) in summary.viewer_lost
+    assert sum(chunk.num_rows for chunk in RrdReader(out).stream().to_chunks()
+               if chunk.entity_path == f"/plots/vehicle_{SYSID}/position/x/truth" and not chunk.is_static) == len(
+        load_flight(log).truth.t_s)
+
+    # The command says so on stderr; the exit status is 0 when the recording file holds it all, else 1.
+    def lost(settings, say):
+        return view_module.ViewSummary(samples={SYSID: 10}, saved=settings.save, viewer_lost="gRPC gone")
+
+    monkeypatch.setattr(view_module, "run_view", lost)
+    assert cli.gcs_main(["view", str(log), "--save", str(out)]) == 0
+    assert cli.gcs_main(["view", str(log), "--web"]) == 1

@@ -1,8 +1,11 @@
-"""`bicopter-gcs view` against real processes: a three-vehicle swarm live over Zenoh, and the web viewer in a real
-browser (Debian's chromium, headless, software WebGL) rendering a replayed log."""
+"""`bicopter-gcs view` against real processes: a three-vehicle swarm live over Zenoh, the web viewer in a real
+browser (Debian's chromium, headless, software WebGL) and the desktop viewer on a virtual screen (Xvfb, Mesa's
+lavapipe Vulkan) rendering a replayed log."""
 
+import glob
 import os
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -143,3 +146,73 @@ def test_the_live_view_over_mavlink_draws_every_truth_sample_a_flight_logged(com
               for text in chunk.to_record_batch().column("TextLog:text").to_pylist()]
     assert any("OFFBOARD, armed" in str(t) for t in events), events
     assert f"vehicle {instance + 1}:" in stdout
+
+
+@pytest.fixture
+def virtual_screen(tmp_path):
+    """An X display of Xvfb's for the desktop viewer, which renders with Mesa's software Vulkan (lavapipe)."""
+    missing = [what for what, ok in (("xvfb", shutil.which("Xvfb")),
+                                      ("mesa-vulkan-drivers", glob.glob("/usr/share/vulkan/icd.d/lvp_icd*.json")))
+               if not ok]
+    if missing:
+        if os.environ.get("CI"):
+            pytest.fail(f"not on CI: {', '.join(missing)} (.ci/run installs Debian's xvfb and mesa-vulkan-drivers)")
+        pytest.skip(f"needs Debian's {' and '.join(missing)} (.ci/run installs them)")
+    read, write = os.pipe()
+    screen = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+                              pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as displayfd:
+        display = displayfd.readline().strip()  # Xvfb writes the display it took once it is ready
+    runtime = tmp_path / "xdg-runtime"
+    runtime.mkdir(mode=0o700)
+    try:
+        assert display, "Xvfb did not start"
+        yield {**os.environ, "DISPLAY": f":{display}", "XDG_RUNTIME_DIR": str(runtime)}
+    finally:
+        screen.terminate()
+        screen.wait(timeout=20)
+
+
+def test_the_desktop_viewer_spawned_for_a_replay_renders_it(virtual_screen, tmp_path):
+    from gcs_logs import offset_circle_log
+
+    port = 19578
+    log = offset_circle_log(tmp_path / "circle.tlog", offset=(0.3, -0.3, 0.1), duration_s=8.0)
+    printed = tmp_path / "view.out"  # a file, not a pipe: the viewer inherits it and outlives the command
+    with printed.open("w") as out:
+        view = subprocess.run([sys.executable, "-m", "gcs_tools", "view", str(log), "--spawn", "--grpc-port",
+                               str(port)], env=virtual_screen, stdout=out, stderr=subprocess.STDOUT, timeout=120)
+    # The replay is sent and the command ends; the viewer, a process of its own, keeps it.
+    assert view.returncode == 0 and "view: vehicle" in printed.read_text(), printed.read_text()[-3000:]
+    assert f"Listening for gRPC connections on 127.0.0.1:{port}" in printed.read_text()  # loopback only
+    # A client of the running viewer (it ends with the virtual screen: Viewer.quit() stops only viewers it spawned).
+    viewer = rerun.Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+    shot = tmp_path / "desktop.png"
+    entities = {e.entity_path for e in viewer.get_recording_schema(paths_only=True).entities}
+    assert {"/world/vehicle_1/body", "/plots/vehicle_1/position/x/reference"} <= entities, sorted(entities)[:20]
+    state = viewer.get_state()
+    assert state.recordings[0].current_timeline == "vehicle_time"
+    assert {v.view_class for v in state.views} >= {"3D", "TimeSeries"}
+    viewer.save_screenshot(str(shot))  # what its window shows, rendered by the viewer itself
+    # The flown path (orange) in the 3D view's left part, the reference (green) in the plots' part.
+    assert colour_fraction(shot, TRUTH_RGB, box=(0.0, 0.05, 0.4, 0.95), tolerance=30) > 0.0005, shot
+    assert colour_fraction(shot, REFERENCE_RGB, box=(0.4, 0.05, 1.0, 0.95), tolerance=30) > 0.0005, shot
+
+
+def test_with_the_web_viewer_too_the_desktop_viewer_takes_the_next_port(virtual_screen, tmp_path):
+    from gcs_logs import offset_circle_log
+
+    web, grpc = 19591, 19580
+    log = offset_circle_log(tmp_path / "circle.tlog", duration_s=2.0)
+    printed = tmp_path / "view.out"
+    with printed.open("w") as out:
+        view = subprocess.run([sys.executable, "-m", "gcs_tools", "view", str(log), "--spawn", "--web", "--port",
+                               str(web), "--grpc-port", str(grpc), "--duration", "2"], env=virtual_screen, stdout=out,
+                              stderr=subprocess.STDOUT, timeout=120)
+    assert view.returncode == 0, printed.read_text()[-3000:]
+    assert f"Listening for gRPC connections on 127.0.0.1:{grpc + 1}" in printed.read_text()
+    assert f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy" in printed.read_text()
+    viewer = rerun.Viewer.connect(f"rerun+http://127.0.0.1:{grpc + 1}/proxy")
+    entities = {e.entity_path for e in viewer.get_recording_schema(paths_only=True).entities}
+    assert "/world/vehicle_1/body" in entities, sorted(entities)[:20]
