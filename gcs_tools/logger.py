@@ -26,7 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.contract.arguments import stop_on_signals
 from sitl.contract.faults import FaultLog
 from sitl.contract.wire import RESTART_JUMP_S, pack_frame
-from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT, WIND_FORMAT
+from sitl.contract.zenoh_keys import BATTERY_FORMAT, INPUT_FORMAT, STATE_FORMAT, WIND_FORMAT
 
 from .link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink, log
 from .tlog import TlogWriter
@@ -108,7 +108,8 @@ class CsvTables:
 
 
 def decode_zenoh(key: str, payload: bytes):
-    """The value of a bicopter Zenoh sample: floats for the state, input and wind keys, JSON for the others."""
+    """The value of a bicopter Zenoh sample: floats for the state, input, wind and battery keys, JSON for the
+    others."""
     leaf = key.rsplit("/", 1)[-1]
     try:
         if leaf in ("truth", "estimate", "reference"):
@@ -117,6 +118,8 @@ def decode_zenoh(key: str, payload: bytes):
             return list(struct.unpack(INPUT_FORMAT, payload))
         if leaf == "wind":
             return list(struct.unpack(WIND_FORMAT, payload))
+        if leaf == "battery":
+            return list(struct.unpack(BATTERY_FORMAT, payload))
         return json.loads(payload)
     except (struct.error, ValueError, RecursionError):  # RecursionError: JSON nested beyond Python's limit
         return {"payload_b64": base64.b64encode(payload).decode()}

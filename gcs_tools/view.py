@@ -357,6 +357,8 @@ def _zenoh_rows(leaf: str, value: list[float]):
         yield "inputs", (t_s, *applied, *commanded, float(clipped))
     elif leaf == "wind" and len(rest) == 3:
         yield "wind", (t_s, *rest, math.nan, math.nan)
+    elif leaf == "battery" and len(rest) == len(COLUMNS["battery"]):
+        yield "battery", (t_s, *rest)
 
 
 def _viewer_executable() -> str | None:

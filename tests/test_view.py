@@ -18,7 +18,7 @@ from gcs_tools.scene import FRAME_HZ, THRUST_M_PER_N, Airframe
 from gcs_tools.view import ViewSettings, run_view
 from sitl.contract.layout import rotor_thrust_vectors
 from sitl.contract.offboard import euler_to_quaternion
-from sitl.contract.zenoh_keys import WIND_FORMAT
+from sitl.contract.zenoh_keys import BATTERY_FORMAT, WIND_FORMAT
 
 rerun = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402 - only with the view extra
@@ -148,8 +148,10 @@ def test_the_command_refuses_what_it_cannot_use_with_one_line(tmp_path):
     assert done.returncode == 1 and "bad.toml" in done.stderr and "Traceback" not in done.stderr
 
 
-def test_the_zenoh_wind_key_decodes_as_floats():
+def test_the_zenoh_wind_and_battery_keys_decode_as_floats():
     assert decode_zenoh("bicopter/1/wind", struct.pack(WIND_FORMAT, 2.5, 1.0, -2.0, 0.5)) == [2.5, 1.0, -2.0, 0.5]
+    battery = [2.5, 11.1, 6.25, 12.5, 0.9875]
+    assert decode_zenoh("bicopter/1/battery", struct.pack(BATTERY_FORMAT, *battery)) == battery
 
 
 def test_hostile_zenoh_samples_are_skipped_and_nan_stays_out_of_the_scene(tmp_path):
@@ -168,6 +170,8 @@ def test_hostile_zenoh_samples_are_skipped_and_nan_stays_out_of_the_scene(tmp_pa
         ("bicopter/x/truth", struct.pack(STATE_FORMAT, *state)),                   # no sysid
         ("bicopter/7/deep/truth", struct.pack(STATE_FORMAT, *state)),              # not our key space
         ("bicopter/7/input", struct.pack(INPUT_FORMAT, 0.5, 7, 0, 0, 0, 8, 0, 0, 0)),
+        ("bicopter/7/battery", struct.pack(BATTERY_FORMAT, 0.5, 11.1, 6.25, 12.5, 0.9875)),
+        ("bicopter/7/battery", struct.pack(WIND_FORMAT, 0.6, 11.0, 6.0, 13.0)),   # a column short
         ("bicopter/7/status", b"{not json"),
         ("bicopter/7/status", b'{"t_s": 0.5, "mode": "HOLD", "armed": false}'),
         ("bicopter/7/status", b'{"t_s": "soon", "mode": 3}'),
@@ -176,7 +180,9 @@ def test_hostile_zenoh_samples_are_skipped_and_nan_stays_out_of_the_scene(tmp_pa
 
     view._drain_zenoh(queue, decode_zenoh, {})
     view.close()
-    assert view.summary.samples == {7: 3}  # two truth samples and one input
+    assert view.summary.samples == {7: 4}  # two truth samples, one input, one battery
+    _, volts = got_battery = read_back(out)["/plots/vehicle_7/battery/voltage_v"]
+    assert [v[0] for v in volts["Scalars:scalars"]] == [11.1] and got_battery[0] == 1
     got = read_back(out)
     assert got["/plots/vehicle_7/position/x/truth"][0] == 2
     assert got["/world/vehicle_7/body"][0] == 1  # the NaN sample is a gap in the plots, not a pose

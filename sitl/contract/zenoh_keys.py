@@ -14,6 +14,9 @@ INPUT_FORMAT = "<9d"
 """input: t_s, u commanded (4), u applied (4) [N]."""
 WIND_FORMAT = "<4d"
 """wind: t_s, the air's velocity NED [m/s] (steady wind, gust and turbulence the vehicle flies through)."""
+BATTERY_FORMAT = "<5d"
+"""battery: t_s, the pack's voltage [V], current [A], charge drawn [mAh] and remaining (0..1), the order of
+the flight log's battery series (what BATTERY_STATUS carries, unrounded)."""
 DEFAULT_PORT = 7447
 
 

@@ -7,6 +7,7 @@ Key space (``<sysid>`` is the MAVLink system id)::
     bicopter/<sysid>/reference   float64 LE [t_s, x(12)]             the reference state being flown
     bicopter/<sysid>/input       float64 LE [t_s, u_cmd(4), u_app(4)] commanded and applied u1..u4 [N]
     bicopter/<sysid>/wind        float64 LE [t_s, w(3)]              the air's velocity NED [m/s] (simulated)
+    bicopter/<sysid>/battery     float64 LE [t_s, V, A, mAh, 0..1]   voltage, current, charge drawn, remaining
     bicopter/<sysid>/status      JSON: t_s, mode, armed, landed_state, crashed, mission_seq, mission_state,
                                  achieved_speedup, lateness_p99_ms, lateness_max_ms (pacing of the loop)
     bicopter/<sysid>/state       queryable: JSON of all of the above
@@ -31,7 +32,7 @@ import zenoh
 from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
 from sitl.contract.faults import FaultLog
-from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT, WIND_FORMAT
+from sitl.contract.zenoh_keys import BATTERY_FORMAT, INPUT_FORMAT, STATE_FORMAT, WIND_FORMAT
 from sitl.link.clock import ticks_until
 
 log = logging.getLogger("bicopter-sitl")
@@ -73,7 +74,7 @@ class ZenohTelemetry:
         except Exception as exc:  # noqa: BLE001 - e.g. the listen port is busy
             raise OSError(f"zenoh: cannot open the session: {exc}") from None
         self._publishers = {name: self.session.declare_publisher(f"{self.prefix}/{name}")
-                            for name in ("truth", "estimate", "reference", "input", "wind", "status")}
+                            for name in ("truth", "estimate", "reference", "input", "wind", "battery", "status")}
         self._snapshot = "{}"
         self.faults = FaultLog(log, "answering the zenoh query")
         """Queries whose handler raised, by queryable (answered with an error reply; see :meth:`_guarded`)."""
@@ -87,7 +88,8 @@ class ZenohTelemetry:
         self._next_s = 0.0
 
     def describe(self) -> str:
-        return f"zenoh: key space {self.prefix}/** (truth, estimate, reference, input, wind, status; state, params)"
+        return (f"zenoh: key space {self.prefix}/** (truth, estimate, reference, input, wind, battery, status; "
+                f"state, params)")
 
     def _status(self) -> dict:
         ap, v = self.autopilot, self.autopilot.vehicle
@@ -119,11 +121,13 @@ class ZenohTelemetry:
         pubs["input"].put(struct.pack(INPUT_FORMAT, t, *v.u_commanded, *v.u_applied))
         air = v.air_velocity_ned.tolist()
         pubs["wind"].put(struct.pack(WIND_FORMAT, t, *air))
+        battery = [v.battery_voltage_v, v.battery_current_a, v.battery_used_mah, v.battery_remaining]
+        pubs["battery"].put(struct.pack(BATTERY_FORMAT, t, *battery))
         status = self._status()
         pubs["status"].put(json.dumps(status))
         self._snapshot = json.dumps({**status, "truth": list(v.x), "estimate": list(v.estimate),
                                      "reference": list(v.reference), "u_commanded": list(v.u_commanded),
-                                     "u_applied": list(v.u_applied), "wind": air})
+                                     "u_applied": list(v.u_applied), "wind": air, "battery": battery})
 
     def _guarded(self, name: str, handler):
         """``handler`` with the same isolation as a MAVLink message (:meth:`VehicleServer.dispatch`):

@@ -161,7 +161,10 @@ def test_the_logger_records_the_zenoh_key_space(start_sitl, tmp_path):
     assert logger.returncode == 0, err
     lines = [json.loads(line) for line in (tmp_path / "all.zenoh.jsonl").read_text().splitlines()]
     keys = {line["key"].rsplit("/", 1)[-1] for line in lines}
-    assert {"truth", "estimate", "reference", "input", "status"} <= keys
+    assert {"truth", "estimate", "reference", "input", "wind", "battery", "status"} <= keys
+    battery = [line["value"] for line in lines if line["key"] == f"bicopter/{SYSID}/battery"]
+    # t, V, A, mAh, remaining: on the ground, disarmed, a charged pack that draws nothing.
+    assert battery and all(len(v) == 5 and v[1] > 10.0 and v[2] == 0.0 and v[4] == 1.0 for v in battery), battery[:2]
     truth = [line["value"] for line in lines if line["key"] == f"bicopter/{SYSID}/truth"]
     assert len(truth) > 20 and all(len(v) == 13 for v in truth)
     assert f"{len(lines)} samples" in out

@@ -54,7 +54,8 @@ def test_the_live_view_receives_every_vehicle_of_a_three_instance_swarm_over_zen
         # 20 Hz of vehicle time at 2x for 10 s of wall time is 400 samples of each key; a loaded machine that
         # starts the vehicles slowly still gives far more than 40.
         for entity in (f"/world/{v}/body", f"/world/{v}/estimate", f"/plots/{v}/position/z/reference",
-                       f"/plots/{v}/inputs/u1/applied", f"/plots/{v}/wind/n", f"/plots/{v}/estimator_error/norm"):
+                       f"/plots/{v}/inputs/u1/applied", f"/plots/{v}/wind/n", f"/plots/{v}/estimator_error/norm",
+                       f"/plots/{v}/battery/voltage_v"):
             assert rows.get(entity, 0) > 40, (entity, rows.get(entity))
         assert rows[f"/world/{v}/body"] == rows[f"/plots/{v}/position/x/truth"]
         assert rows.get(f"/world/{v}/path/truth", 0) > 10
