@@ -114,7 +114,8 @@ def gcs_parser() -> argparse.ArgumentParser:
     source.add_argument("--connect", metavar="URL",
                         help=f"live from MAVLink: udpin:HOST:PORT or udpout:HOST:PORT (the default when no source "
                              f"is given: {DEFAULT_CONNECT}, the port a PX4-style vehicle sends its GCS traffic to)")
-    view.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 (open the printed URL)")
+    view.add_argument("--web", action="store_true",
+                      help="serve the web viewer (open the printed URL; the data on 127.0.0.1 only)")
     view.add_argument("--port", type=port_number, default=VIEW_WEB_PORT, help="web viewer port (default: %(default)s)")
     view.add_argument("--grpc-port", type=port_number, default=VIEW_GRPC_PORT,
                       help="port the viewers take the data from (default: %(default)s)")

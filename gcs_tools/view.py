@@ -13,12 +13,14 @@ Sources (one of):
   the view sends a heartbeat a second so that the vehicle answers; a vehicle then counts it as a ground
   station (its link-loss failsafe included).
 
-Where it goes (any together): ``--web`` serves the web viewer (``--port``, and the data on ``--grpc-port``,
-loopback only); ``--save FILE.rrd`` writes a recording; ``--spawn`` (the default when neither of the other
-two is given) starts Rerun's desktop viewer. A replay without ``--web`` sends the log and exits (the desktop
-viewer, a process of its own, keeps what it got); otherwise the view runs until SIGINT/SIGTERM or
-``--duration``. A viewer that stops taking the data before the end (its window closed, or it could not
-start) is said on stderr, and the exit status is 1 unless a ``--save`` recording holds it all.
+Where it goes (any together): ``--web`` serves the web viewer (its page on ``--port``, the data on
+``--grpc-port`` on 127.0.0.1 only; Rerun's page server takes no bind address and listens on every interface,
+but it serves only the viewer's HTML, JavaScript and WebAssembly); ``--save FILE.rrd`` writes a recording;
+``--spawn`` (the default when neither of the other two is given) starts Rerun's desktop viewer, its data port
+on 127.0.0.1 only. A replay without ``--web`` sends the log and exits (the desktop viewer, a process of its
+own, keeps what it got); otherwise the view runs until SIGINT/SIGTERM or ``--duration``. A viewer that stops
+taking the data before the end (its window closed, or it could not start) is said on stderr, and the exit
+status is 1 unless a ``--save`` recording holds it all.
 
 The view is a client like any other: it talks to vehicles over MAVLink and Zenoh only, and reads logs.
 Rerun's viewers collect usage analytics unless ``rerun analytics disable`` was run once on the machine.

@@ -6,6 +6,7 @@ import glob
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import time
@@ -21,6 +22,30 @@ from rerun.chunk import RrdReader  # noqa: E402 - only with the view extra
 
 SWARM = (30, 31, 32)
 """Instances of the swarm: sysids 31..33, Zenoh on 7477..7479 (clear of the other tests' instances)."""
+
+
+def outside_address() -> str | None:
+    """This machine's address on its first non-loopback interface, or None (only loopback here)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(("192.0.2.1", 9))  # a route lookup only: UDP sends nothing on connect
+        except OSError:
+            return None
+        address = probe.getsockname()[0]
+    return None if address.startswith("127.") else address
+
+
+def only_on_loopback(port: int) -> bool:
+    """Does ``port`` accept connections on 127.0.0.1 and refuse them on this machine's outside address?"""
+    def accepts(host):
+        try:
+            socket.create_connection((host, port), timeout=2).close()
+            return True
+        except OSError:
+            return False
+
+    outside = outside_address()
+    return accepts("127.0.0.1") and (outside is None or not accepts(outside))
 
 
 def entity_rows(path: Path) -> dict[str, int]:
@@ -86,6 +111,7 @@ def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path):
             if "serving the replay" in line:
                 break
         assert url is not None, view.stderr.read()
+        assert only_on_loopback(19576)  # the data; the page itself is Rerun's server on every interface
 
         def scene_drawn(png: Path) -> bool:
             # The flown path (orange) in the 3D view's left part and the reference (green) in the plots' part:
@@ -186,7 +212,7 @@ def test_the_desktop_viewer_spawned_for_a_replay_renders_it(virtual_screen, tmp_
                                str(port)], env=virtual_screen, stdout=out, stderr=subprocess.STDOUT, timeout=120)
     # The replay is sent and the command ends; the viewer, a process of its own, keeps it.
     assert view.returncode == 0 and "view: vehicle" in printed.read_text(), printed.read_text()[-3000:]
-    assert f"Listening for gRPC connections on 127.0.0.1:{port}" in printed.read_text()  # loopback only
+    assert f"Listening for gRPC connections on 127.0.0.1:{port}" in printed.read_text() and only_on_loopback(port)
     # A client of the running viewer (it ends with the virtual screen: Viewer.quit() stops only viewers it spawned).
     viewer = rerun.Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
     shot = tmp_path / "desktop.png"
