@@ -131,3 +131,42 @@ def test_blocks_of_ticks_fly_and_report_exactly_as_tick_by_tick():
     assert len(blocks) < len(blocks_one) / 3 and max(blocks) > 10  # blocks were run
     assert np.array_equal(x_one, x_blocks)
     assert len(frames_one) == len(frames_blocks) > 2000 and frames_one == frames_blocks
+
+
+def test_set_rates_switches_streams_off_and_back_on_and_leaves_the_rest_on_schedule():
+    """The fuzz harness's restore sets every rate back at once: a stream switched off and on again must be
+    streamed again (a plain update of the rates table left it out of the schedule for good)."""
+    import sitl.link.udp as udp
+
+    counts: dict[str, int] = {}
+    pack = udp.pack_frame
+
+    def counting_pack(msg, encoder):
+        counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+        return pack(msg, encoder)
+
+    sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=15, zenoh=False))
+    udp.pack_frame = counting_pack
+    try:
+        server = sitl.server
+
+        def stream_for(seconds: float) -> dict[str, int]:
+            counts.clear()
+            for _ in range(round(seconds / sitl.clock.dt_s)):
+                sitl.step()
+            return dict(counts)
+
+        default = dict(server.rates_hz)
+        before = stream_for(2.0)
+        server.set_rates({"ATTITUDE": 0.0})
+        off = stream_for(2.0)
+        server.set_rates(default)
+        on = stream_for(2.0)
+    finally:
+        udp.pack_frame = pack
+        sitl.shutdown()
+    expected = 2.0 * default["ATTITUDE"]  # one frame per message, whatever the links (give or take the edge)
+    assert abs(before["ATTITUDE"] - expected) <= 1 and abs(on["ATTITUDE"] - expected) <= 1
+    assert "ATTITUDE" not in off
+    for counted in (before, off, on):  # unchanged: at its own rate throughout
+        assert abs(counted["SYS_STATUS"] - 2.0 * default["SYS_STATUS"]) <= 1

@@ -572,6 +572,15 @@ class VehicleServer:
         self._reschedule()
         return True
 
+    def set_rates(self, rates_hz: dict[str, float]) -> None:
+        """Stream rates [Hz] by message name (0: off), those that change due from now, as SET_MESSAGE_INTERVAL
+        sets one; the rest keep their schedule."""
+        for name, rate in rates_hz.items():
+            if self.rates_hz[name] != rate:
+                self.rates_hz[name] = rate
+                self._next_due_s[name] = self.autopilot.t_s
+        self._reschedule()
+
     def _reschedule(self) -> None:
         """The queue of streams by due time (rebuilt when a rate changes)."""
         self._due = [(self._next_due_s[name], self._order[name], name)

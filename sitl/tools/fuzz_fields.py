@@ -334,11 +334,16 @@ class StructuredHarness:
         if state != "disarmed":
             must(ap.arm())
             must(ap.takeoff(2.5))
-            # Blocks of ticks, as the lockstep runtime runs them: the same flight, in a fraction of the time
-            # (a flying state is flown up again after every case that changed it: hundreds of times).
+            # Blocks of ticks, as the lockstep runtime runs them, and no streams but the heartbeat while it
+            # climbs (nobody reads them): the same flight, in a fraction of the time (a flying state is flown
+            # up again after every case that changed it: hundreds of times).
+            server = self.sitl.server
+            rates = dict(server.rates_hz)
+            server.set_rates({name: 0.0 for name in rates if name != "HEARTBEAT"})
             ticks = 0
             while ticks < 4000 and not (ap.landed_state is LandedState.IN_AIR and ap.guidance.done()):
                 ticks += self.sitl.step(max_ticks=ENTER_BLOCK_TICKS)
+            server.set_rates(rates)
             must(ap.set_mode(Mode.HOLD))
             if state == "offboard":
                 must(ap.offboard_setpoint((0.0, 0.0, -2.5), None, 0.0))
@@ -384,7 +389,7 @@ class StructuredHarness:
         for param, value in zip(table.entries, self.baseline[PARAMS], strict=True):
             if param.get() != value:
                 table.set(param.name, value)
-        server.rates_hz.update(dict(self.baseline[RATES]))
+        server.set_rates(dict(self.baseline[RATES]))  # and rescheduled: a rate set to 0 and back streams again
         server.missions.cancel_upload()
         if now[MISSION] != self.baseline[MISSION]:
             mission, stores = self.baseline[MISSION]
