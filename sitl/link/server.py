@@ -563,13 +563,13 @@ class VehicleServer:
         if name is None or name == "AUTOPILOT_VERSION" or not math.isfinite(interval_us):
             return False
         if interval_us == 0:
-            self.rates_hz[name] = DEFAULT_RATES_HZ[name]
+            rate = DEFAULT_RATES_HZ[name]
         elif interval_us < 0:
-            self.rates_hz[name] = 0.0
+            rate = 0.0
         else:
-            self.rates_hz[name] = min(1e6 / interval_us, 250.0)
-        self._next_due_s[name] = self.autopilot.t_s
-        self._reschedule()
+            rate = min(1e6 / interval_us, 250.0)
+        self._next_due_s[name] = self.autopilot.t_s  # a request restarts its stream now, changed or not
+        self.set_rates({name: rate})
         return True
 
     def set_rates(self, rates_hz: dict[str, float]) -> None:

@@ -88,8 +88,7 @@ class ZenohTelemetry:
         self._next_s = 0.0
 
     def describe(self) -> str:
-        return (f"zenoh: key space {self.prefix}/** (truth, estimate, reference, input, wind, battery, status; "
-                f"state, params)")
+        return f"zenoh: key space {self.prefix}/** ({', '.join(self._publishers)}; state, params)"
 
     def _status(self) -> dict:
         ap, v = self.autopilot, self.autopilot.vehicle
