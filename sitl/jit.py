@@ -67,7 +67,14 @@ def _install_locator() -> None:
 _install_locator()
 
 
-def kernel(func=None, *, parallel: bool = False):
-    """``numba.njit`` with the project's caching and fast-math settings."""
-    decorate = njit(cache=True, fastmath=FASTMATH, parallel=parallel)
+def kernel(func=None, *, parallel: bool = False, allocates: bool = False):
+    """``numba.njit`` with the project's caching and fast-math settings.
+
+    The per-tick kernels allocate nothing, so they are compiled without numba's reference counting
+    (``_nrt=False``): with it, every array a call passes or a row it takes was counted up and down
+    atomically, which cost about 40 % of a closed-loop tick. A kernel that allocates (``np.zeros``, a
+    ``copy()``) says so with ``allocates=True`` (a parallel one always counts); one that does not and
+    allocates anyway fails to compile, loudly.
+    """
+    decorate = njit(cache=True, fastmath=FASTMATH, parallel=parallel, _nrt=allocates or parallel)
     return decorate if func is None else decorate(func)

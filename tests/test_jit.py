@@ -23,3 +23,15 @@ def test_kernels_of_the_package_use_the_package_locator_and_others_do_not():
     assert stamp[1] == sources_digest(PACKAGE_DIR)
     assert PackageSourceLocator.from_function(test_kernels_of_the_package_use_the_package_locator_and_others_do_not,
                                               __file__) is None
+
+
+def test_the_closed_loop_kernels_count_no_references_and_the_batch_kernel_does():
+    """The per-tick kernels allocate nothing and so are compiled without numba's reference counting (it
+    cost about 40 % of a tick); the parallel batch kernel allocates its vehicles' state and counts."""
+    from sitl.model import dynamics, failures, sensors
+    from sitl.sim import tick
+
+    for per_tick in (tick.closed_loop_step, tick.autopilot_step, dynamics.rk4_step, failures.sensor_monitor,
+                     sensors.fill_normal):
+        assert per_tick.targetoptions["_nrt"] is False, per_tick
+    assert tick.run_kernel.targetoptions["_nrt"] is True

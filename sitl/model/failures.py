@@ -56,7 +56,8 @@ SENSOR_TYPES = (TYPE_OFF, TYPE_STUCK, TYPE_GARBAGE, TYPE_WRONG)
 MOTOR_TYPES = (TYPE_OFF, TYPE_WRONG)
 SERVO_TYPES = (TYPE_STUCK, TYPE_SLOW)
 
-SENSOR_OF_STATE = np.array([U_GPS, U_GPS, U_GPS, U_GPS, U_BARO, U_GPS, U_ACCEL, U_GYRO, U_ACCEL, U_GYRO, U_MAG, U_GYRO])
+SENSOR_OF_STATE = np.array([U_GPS, U_GPS, U_GPS, U_GPS, U_BARO, U_GPS, U_ACCEL, U_GYRO, U_ACCEL, U_GYRO, U_MAG, U_GYRO],
+                           dtype=np.int64)
 GARBAGE_STD = np.array([50.0, 20.0, 50.0, 20.0, 50.0, 20.0, np.pi, 1000.0, np.pi, 1000.0, np.pi, 1000.0])
 WRONG_OFFSET = np.array([5.0, 0.0, 5.0, 0.0, 2.0, 0.0, 1.0, 200.0, 1.0, 200.0, 1.0, 200.0])
 GATE = np.array([1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 0.5, 100.0, 0.5, 100.0, 0.5, 100.0])
@@ -112,10 +113,17 @@ def sensor_faults(f, y, missing, rng, i, dt):
     channel delivered nothing (it then holds the last delivered value)."""
     tick = f[F_TICK]
     f[F_TICK] = tick + 1.0
+    for k in range(N_STATES):
+        missing[k] = 0.0
+    failed = False
+    for unit in range(N_SENSORS):
+        if f[F_TYPE + unit] != TYPE_OK:
+            failed = True
+    if not failed:  # the usual tick: nothing injected, every measurement delivered as it is
+        return
     off_half = (tick * dt) % INTERMITTENT_PERIOD_S >= 0.5 * INTERMITTENT_PERIOD_S
     pending = -1.0
     for k in range(N_STATES):
-        missing[k] = 0.0
         unit = SENSOR_OF_STATE[k]
         kind = f[F_TYPE + unit]
         if kind == TYPE_OK:
@@ -145,6 +153,14 @@ def sensor_faults(f, y, missing, rng, i, dt):
 
 
 @kernel
+def _wrapped(a):
+    """Angle ``a`` in [-pi, pi) (the yaw's innovation and step)."""
+    if -np.pi <= a < np.pi:
+        return a
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@kernel
 def sensor_monitor(f, y, reference, missing, std, dt, refuse):
     """Judge each sensor from what it delivered this tick (see the module docstring); update the health bits.
 
@@ -152,36 +168,45 @@ def sensor_monitor(f, y, reference, missing, std, dt, refuse):
     ``missing`` set; a sensor refused for :data:`RESET_S` while delivering data is believed again, the
     prediction reset onto it) or, without a filter, the last delivered value. Then the delivered values
     are kept.
+
+    One pass over the channels gathers, per sensor, bit ``unit`` of five masks: a channel without data, one
+    beyond the gate from ``reference``, one that jumped beyond it from the last value, one that moved at
+    all, and one whose sensor is noisy (a sensor is "the same" when it delivered all its channels and none
+    moved).
     """
+    no_data, beyond, jumped, moved, noisy = 0, 0, 0, 0, 0
+    for k in range(N_STATES):
+        bit = 1 << SENSOR_OF_STATE[k]
+        if missing[k] != 0.0:
+            no_data |= bit
+            continue
+        gate = max(GATE[k], GATE_SIGMAS * std[k])
+        d, step = y[k] - reference[k], y[k] - f[F_HELD + k]
+        if k == YAW:
+            d, step = _wrapped(d), _wrapped(step)
+        if abs(d) > gate:
+            beyond |= bit
+        if abs(step) > gate:
+            jumped |= bit
+        if step != 0.0:
+            moved |= bit
+        if std[k] > 0.0:
+            noisy |= bit
     limit = max(1.0, UNHEALTHY_S / dt)
     reset = max(1.0, RESET_S / dt)
+    recover = max(1.0, RECOVER_S / dt)
+    was = int(f[F_HEALTH])
+    health = 0
     for unit in range(N_SENSORS):
-        no_data, beyond, jumped, same, noisy = False, False, False, True, False
-        for k in range(N_STATES):
-            if SENSOR_OF_STATE[k] != unit:
-                continue
-            if missing[k] != 0.0:
-                no_data = True
-                same = False
-                continue
-            gate = max(GATE[k], GATE_SIGMAS * std[k])
-            d, step = y[k] - reference[k], y[k] - f[F_HELD + k]
-            if k == YAW:
-                d = (d + np.pi) % (2.0 * np.pi) - np.pi
-                step = (step + np.pi) % (2.0 * np.pi) - np.pi
-            if abs(d) > gate:
-                beyond = True
-            if abs(step) > gate:
-                jumped = True
-            if step != 0.0:
-                same = False
-            if std[k] > 0.0:
-                noisy = True
-        f[F_BAD + unit] = f[F_BAD + unit] + 1.0 if (no_data or beyond) else max(f[F_BAD + unit] - 1.0, 0.0)
-        f[F_SAME + unit] = f[F_SAME + unit] + 1.0 if (same and noisy) else 0.0
-        f[F_STEADY + unit] = f[F_STEADY + unit] + 1.0 if (beyond and not jumped and not no_data) else 0.0
-        f[F_CLEAN + unit] = 0.0 if (no_data or beyond or (same and noisy)) else f[F_CLEAN + unit] + 1.0
-        if refuse and beyond:
+        bit = 1 << unit
+        bad = (no_data | beyond) & bit != 0
+        same = (no_data | moved) & bit == 0 and noisy & bit != 0
+        steady = beyond & bit != 0 and (jumped | no_data) & bit == 0
+        f[F_BAD + unit] = f[F_BAD + unit] + 1.0 if bad else max(f[F_BAD + unit] - 1.0, 0.0)
+        f[F_SAME + unit] = f[F_SAME + unit] + 1.0 if same else 0.0
+        f[F_STEADY + unit] = f[F_STEADY + unit] + 1.0 if steady else 0.0
+        f[F_CLEAN + unit] = 0.0 if (bad or same) else f[F_CLEAN + unit] + 1.0
+        if refuse and beyond & bit:
             if f[F_STEADY + unit] >= reset:  # refused long enough, and consistent: believed again
                 for k in range(N_STATES):
                     if SENSOR_OF_STATE[k] == unit:
@@ -191,14 +216,10 @@ def sensor_monitor(f, y, reference, missing, std, dt, refuse):
                 for k in range(N_STATES):
                     if SENSOR_OF_STATE[k] == unit:
                         missing[k] = 1.0
-    health = 0
-    was = int(f[F_HEALTH])
-    recover = max(1.0, RECOVER_S / dt)
-    for unit in range(N_SENSORS):
         if f[F_BAD + unit] >= limit or f[F_SAME + unit] >= limit:
-            health |= 1 << unit
-        elif was & (1 << unit) and f[F_CLEAN + unit] < recover:
-            health |= 1 << unit  # still unhealthy until it has been clean for RECOVER_S
+            health |= bit
+        elif was & bit and f[F_CLEAN + unit] < recover:
+            health |= bit  # still unhealthy until it has been clean for RECOVER_S
     for unit in range(N_SENSORS, N_UNITS):
         if f[F_TYPE + unit] != TYPE_OK:
             health |= 1 << unit

@@ -358,7 +358,11 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, battery0, rng, rng_ai
                              np.zeros((BUFFER_ROWS, N_STATES)), np.zeros(PLANT_ROW_SIZE), np.zeros(AIR_STATE_SIZE),
                              battery0[v].copy(), faults0)
         out = TickOutputs(np.zeros(N_STATES), np.zeros(N_STATES), np.zeros(N_INPUTS), np.zeros(N_INPUTS))
-        noise = Noise(rng, v, rng_air)
+        # The vehicle's own generator states, in arrays of its own (written back after the flight): a
+        # generator state is written at every draw, and eight vehicles' states share a cache line of the
+        # batch's array, which the threads then pass back and forth (a batch took 1.2x as long).
+        my_rng, my_rng_air = rng[v:v + 1].copy(), rng_air[v:v + 1].copy()
+        noise = Noise(my_rng, 0, my_rng_air)
         x = state.x
         status = FLAG_LANDED if x[Z] >= 0.0 else 0
         crash_tick[v] = -1
@@ -398,3 +402,5 @@ def run_kernel(plants, substeps, dt_phys, gains, refs, x0, battery0, rng, rng_ai
                     rec_xr[r] = out.reference
         final_x[v] = x
         final_status[v] = status
+        rng[v] = my_rng[0]
+        rng_air[v] = my_rng_air[0]
