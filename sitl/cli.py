@@ -53,6 +53,8 @@ def bench_main(argv: list[str] | None = None) -> int:
                     "input_output_response, and batches of vehicles; print a table (or JSON).")
     parser.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     parser.add_argument("--quick", action="store_true", help="short runs and small batches (for CI)")
+    parser.add_argument("--instance", type=whole_number, default=15,
+                        help="the benchmark's two vehicle processes are instances N and N+1 (default: 15)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
 
@@ -64,12 +66,14 @@ def bench_main(argv: list[str] | None = None) -> int:
     settings = BenchSettings.quick() if args.quick else BenchSettings()
     progress = progress_printer()
 
-    results = run_benchmark(settings, progress)
+    results = run_benchmark(settings, progress, args.instance)
     if args.json:
         print(json.dumps(results, indent=2))
         return 0
     single, peers = results["single"], results["peers"]
-    print(f"\n{results['scenario']}")
+    machine = results["machine"]
+    print(f"\n{results['scenario']}\nmachine: {machine['cpu']}, {machine['cores']} cores, numba {machine['numba']} "
+          f"({machine['numba_threads']} threads)")
     rows = [["ours (compiled RK4)", single["sim_s"], single["wall_s"], single["rtf"], 1.0, single["rmse_m"]]]
     rows += [[name, peer["sim_s"], peer["wall_s"], peer["rtf"], peer["our_speedup"], peer["rmse_m"]]
              for name, peer in peers.items()]
@@ -78,8 +82,8 @@ def bench_main(argv: list[str] | None = None) -> int:
         same = next(iter(peers.values()))["ours_rmse_same_span_m"]
         print(f"(ours over the peers' {next(iter(peers.values()))['sim_s']:g} s: RMSE 3D {same:.4f} m)")
     print()
-    print(text_table(["vehicles", "wall [s]", "vehicle-s per s", "crashed", "peak RSS [MB]"],
-                     [[b["n"], b["wall_s"], b["vehicle_seconds_per_s"], b["crashed"], b["peak_rss_mb"]]
+    print(text_table(["vehicles", "flight [s]", "wall [s]", "vehicle-s per s", "crashed", "peak RSS [MB]"],
+                     [[b["n"], b["sim_s"], b["wall_s"], b["vehicle_seconds_per_s"], b["crashed"], b["peak_rss_mb"]]
                       for b in results["batch"]]))
     lock, rt, ack = results["sitl"]["lockstep"], results["sitl"]["realtime_400hz"], results["sitl"]["command_ack"]
     paced = results["sitl"]["paced_flight"]

@@ -1,8 +1,32 @@
-"""Shared fixtures: configurations built from the packaged defaults."""
+"""Shared fixtures: configurations built from the packaged defaults, this process's lane of instances and
+ports (``tests/lanes.py``), and the suite's tiers.
+
+Tiers (markers, registered in ``pyproject.toml``): ``e2e`` for every test under ``tests/e2e`` (real
+processes talking over loopback), ``browser`` for those that drive Chromium or a desktop viewer on Xvfb,
+``campaign`` for bounded samples of the long campaigns (fuzzing, the benchmark, the demo). The fast tier,
+``pytest -m "not e2e and not browser and not campaign"``, runs in a minute or two.
+"""
+
+from pathlib import Path
 
 import pytest
+from lanes import LANE
 
 from sitl.model.config import load_config
+
+E2E_DIR = Path(__file__).parent / "e2e"
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if E2E_DIR in Path(item.path).parents:
+            item.add_marker(pytest.mark.e2e)
+
+
+@pytest.fixture(scope="session")
+def lane():
+    """This test process's vehicle instances and loopback ports (one per pytest-xdist worker)."""
+    return LANE
 
 
 @pytest.fixture

@@ -1,13 +1,24 @@
 import json
 
 import numpy as np
+import pytest
 
 from sitl.cli import bench_main
+from sitl.tools.bench import BenchSettings
 
 
-def test_quick_benchmark_reports_every_field(capsys):
-    assert bench_main(["--quick", "--json"]) == 0
+def test_a_big_batch_flies_fewer_seconds_and_a_small_one_the_whole_scenario():
+    settings = BenchSettings()
+    assert [settings.batch_duration_s(n) for n in settings.batch_sizes] == [20.0, 20.0, 2.0]
+    assert BenchSettings.quick().batch_duration_s(100) == 2.0
+
+
+@pytest.mark.campaign
+def test_quick_benchmark_reports_every_field(capsys, lane):
+    assert bench_main(["--quick", "--json", "--instance", str(lane.instance(0))]) == 0
     results = json.loads(capsys.readouterr().out)
+    assert results["schema_version"] == 2
+    assert results["machine"]["cores"] >= 1 and results["machine"]["cpu"] and results["machine"]["numba"]
     single = results["single"]
     assert {"wall_s", "rtf", "rmse_m"} <= set(single)
     assert single["wall_s"] > 0 and single["rtf"] > 0
@@ -18,7 +29,7 @@ def test_quick_benchmark_reports_every_field(capsys):
         assert np.isclose(peer["rmse_m"], peer["ours_rmse_same_span_m"], rtol=1e-3)
     assert [b["n"] for b in results["batch"]] == [1, 10, 100]
     for b in results["batch"]:
-        assert b["wall_s"] > 0 and b["vehicle_seconds_per_s"] > 0 and b["crashed"] == 0
+        assert b["sim_s"] == 2.0 and b["wall_s"] > 0 and b["vehicle_seconds_per_s"] > 0 and b["crashed"] == 0
     sitl = results["sitl"]
     lockstep = sitl["lockstep"]
     assert lockstep["rtf"] > 0 and lockstep["sim_s"] == 20.0  # as the vehicle itself reported it
@@ -30,7 +41,8 @@ def test_quick_benchmark_reports_every_field(capsys):
     assert sitl["command_ack"]["round_trips"] == 10 and sitl["command_ack"]["median_ms"] > 0
 
 
-def test_benchmark_table_output(capsys):
-    assert bench_main(["--quick"]) == 0
+@pytest.mark.campaign
+def test_benchmark_table_output(capsys, lane):
+    assert bench_main(["--quick", "--instance", str(lane.instance(2))]) == 0
     out = capsys.readouterr().out
     assert "scipy_rk45" in out and "python_control" in out and "vehicle-s per s" in out

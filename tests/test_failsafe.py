@@ -187,9 +187,9 @@ def lost_link_tick(speedup: float, instance: int) -> tuple[int, int]:
     return ticks["hold"], ticks["land"]
 
 
-def test_failsafe_timings_are_the_same_at_any_speedup():
-    lockstep = lost_link_tick(0.0, instance=14)
-    paced = lost_link_tick(100.0, instance=15)
+def test_failsafe_timings_are_the_same_at_any_speedup(lane):
+    lockstep = lost_link_tick(0.0, instance=lane.instance(0))
+    paced = lost_link_tick(100.0, instance=lane.instance(1))
     assert lockstep == paced
     assert lockstep[0] * 0.004 == pytest.approx(5.0 + 10.0, abs=0.01)  # last heartbeat at 5 s
     assert (lockstep[1] - lockstep[0]) * 0.004 == pytest.approx(20.0, abs=0.01)

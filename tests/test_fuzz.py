@@ -10,8 +10,8 @@ from sitl.tools.fuzz_fields import COMMAND_BASES, STATES, bases, run_structured,
 
 
 @pytest.fixture(scope="module")
-def harness():
-    h = FuzzHarness(instance=42, seed=1)
+def harness(lane):
+    h = FuzzHarness(instance=lane.instance(0), seed=1)
     for _ in range(10):
         h.step()
     yield h
@@ -52,35 +52,38 @@ def test_the_generator_makes_what_it_says():
         assert all(m.get_type() == "BAD_DATA" for m in parsed)
 
 
-def test_a_short_campaign_finds_nothing():
-    report = run_campaign(7000, seed=5, instance=43)
+def test_a_short_campaign_finds_nothing(lane):
+    report = run_campaign(7000, seed=5, instance=lane.instance(1))
     assert report.ok and report.datagrams == 7000 and set(report.by_kind) == set(KINDS)
     assert report.heartbeats > 0
 
 
-def test_structured_fields_in_every_flight_state_find_nothing():
-    """A bounded sample of the structured campaign: every field alone, two pairs per message, four states."""
-    report = run_structured(STATES, pairs_limit=2, instance=46, seed=2)
+@pytest.mark.campaign
+@pytest.mark.parametrize("state", STATES)
+def test_structured_fields_in_every_flight_state_find_nothing(state, lane):
+    """A bounded sample of the structured campaign: every field alone and two pairs per message, in each of
+    the four states (one test each, so that xdist spreads them)."""
+    report = run_structured((state,), pairs_limit=2, instance=lane.instance(2), seed=2)
     assert report.ok, (report.faults + report.illegitimate_changes + report.unanswered)[:5]
     handled = {name for name, *_ in COMMAND_BASES} | {b.name for b in bases(1) if "/" not in b.name}
     assert set(report.by_command()) == handled
     assert report.heartbeats > 0 and report.max_heartbeat_gap_s <= 1.5
-    # Every state was visited, and the answers are not all one: takeoff is taken disarmed (it waits for the
-    # arming) and in the air, and denied for altitudes out of range.
+    # The answers are not all one: takeoff is taken disarmed (it waits for the arming) and in the air, and
+    # denied for altitudes out of range.
     takeoff = report.acks["takeoff/long"]
     assert takeoff["DENIED"] > 0 and takeoff["ACCEPTED"] > 0
     singles = sum(len(specials(kind)) for _, kind in bases(1)[0].fields())
-    assert report.cases["arm/long"] == len(STATES) * (1 + singles + 2)
+    assert report.cases["arm/long"] == 1 + singles + 2
 
 
-def test_the_structured_campaign_finds_a_planted_conversion_fault(monkeypatch):
+def test_the_structured_campaign_finds_a_planted_conversion_fault(monkeypatch, lane):
     """int() of the interval of SET_MESSAGE_INTERVAL: the class of fault MAVSDK's NaN disarm hit."""
     from sitl.link.server import VehicleServer
 
     original = VehicleServer._set_interval
     monkeypatch.setattr(VehicleServer, "_set_interval",
                         lambda self, message_id, interval_us: original(self, message_id, int(interval_us)))
-    report = run_structured(("disarmed",), pairs_limit=0, instance=47, only={"set_message_interval"})
+    report = run_structured(("disarmed",), pairs_limit=0, instance=lane.instance(3), only={"set_message_interval"})
     assert not report.ok and report.faults
     assert all("set_message_interval" in fault for fault in report.faults)
     assert report.acks["set_message_interval/long"]["FAILED"] > 0  # answered, not left to time out

@@ -53,9 +53,10 @@ def test_mission_items_with_infinite_times_radii_or_speeds_are_refused_and_nan_i
         assert validate(ok) == ACCEPTED
 
 
-def test_the_ground_station_counts_a_message_it_cannot_take_and_reads_on():
+def test_the_ground_station_counts_a_message_it_cannot_take_and_reads_on(lane):
     """A vehicle's HOME_POSITION at latitude INT32_MAX x 1e-7 (214 deg) makes no Home: counted, not fatal."""
-    link = GcsLink("udpin:127.0.0.1:14831")
+    port = lane.port()
+    link = GcsLink(f"udpin:127.0.0.1:{port}")
     vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     try:
@@ -64,7 +65,7 @@ def test_the_ground_station_counts_a_message_it_cannot_take_and_reads_on():
                   mavlink.MAVLink_home_position_message(INT32_MAX, 0, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0),
                   mavlink.MAVLink_local_position_ned_message(1000, 1.0, 2.0, -3.0, 0, 0, 0)]
         for msg in frames:
-            vehicle.sendto(msg.pack(enc), ("127.0.0.1", 14831))
+            vehicle.sendto(msg.pack(enc), ("127.0.0.1", port))
             enc.seq += 1
         received = []
         for _ in range(20):
@@ -79,7 +80,8 @@ def test_the_ground_station_counts_a_message_it_cannot_take_and_reads_on():
         link.close()
 
 
-def test_the_logger_counts_a_message_it_cannot_tabulate_and_keeps_it_in_the_tlog(tmp_path, monkeypatch):
+def test_the_logger_counts_a_message_it_cannot_tabulate_and_keeps_it_in_the_tlog(tmp_path, monkeypatch, lane):
+    port = lane.port()
     from gcs_tools import logger
     from gcs_tools.tlog import read_tlog
 
@@ -91,13 +93,14 @@ def test_the_logger_counts_a_message_it_cannot_tabulate_and_keeps_it_in_the_tlog
             raise RuntimeError("planted fault in a CSV row")
 
     monkeypatch.setattr(logger.CsvTables, "write", csv_write)
-    settings = logger.LoggerSettings(connect="udpin:127.0.0.1:14832", out=tmp_path / "x.tlog", csv_dir=tmp_path / "csv")
+    settings = logger.LoggerSettings(connect=f"udpin:127.0.0.1:{port}", out=tmp_path / "x.tlog",
+                                     csv_dir=tmp_path / "csv")
     recorder = logger.Recorder(settings, say=lambda _text: None)
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     try:
         for _ in range(2):
-            sender.sendto(mavlink.MAVLink_heartbeat_message(2, 12, 1, 0, 3, 3).pack(enc), ("127.0.0.1", 14832))
+            sender.sendto(mavlink.MAVLink_heartbeat_message(2, 12, 1, 0, 3, 3).pack(enc), ("127.0.0.1", port))
             enc.seq += 1
         for _ in range(10):
             recorder.link.receive(0.1)
@@ -110,7 +113,7 @@ def test_the_logger_counts_a_message_it_cannot_tabulate_and_keeps_it_in_the_tlog
     assert len(read_tlog(tmp_path / "x.tlog").records) == 2
 
 
-def test_a_faulty_zenoh_query_handler_answers_an_error_and_the_others_still_work(monkeypatch):
+def test_a_faulty_zenoh_query_handler_answers_an_error_and_the_others_still_work(monkeypatch, lane):
     from sitl.contract.zenoh_keys import DEFAULT_PORT, client_config
     from sitl.link.runtime import Sitl, SitlSettings
     from sitl.link.zenoh_telemetry import ZenohTelemetry
@@ -120,7 +123,7 @@ def test_a_faulty_zenoh_query_handler_answers_an_error_and_the_others_still_work
         raise RuntimeError("planted fault in a query handler")
 
     monkeypatch.setattr(ZenohTelemetry, "_answer_params", broken)
-    instance = 48
+    instance = lane.instance(0)
     sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=instance, seed=1))
     session = zenoh.open(client_config(f"tcp/127.0.0.1:{DEFAULT_PORT + instance}"))
     try:

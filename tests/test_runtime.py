@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from lanes import LANE
 
 from sitl.contract.modes import Mode
 from sitl.link.runtime import Sitl, SitlSettings
@@ -31,39 +32,42 @@ def fly(speedup: float, instance: int) -> np.ndarray:
     return np.array(trace)
 
 
-def test_same_timeline_same_flight_at_any_speedup():
-    lockstep = fly(0.0, instance=11)
-    paced = fly(40.0, instance=12)
+def test_same_timeline_same_flight_at_any_speedup(lane):
+    lockstep = fly(0.0, instance=lane.instance(0))
+    paced = fly(40.0, instance=lane.instance(1))
     assert lockstep.shape == paced.shape == (3000, 12)
     assert np.array_equal(lockstep, paced)
     assert lockstep[:, 4].min() < -1.9 and abs(lockstep[1990, 0] - 1.0) < 0.1
 
 
-def test_busy_port_is_a_clear_error():
-    first = Sitl(load_config(), SitlSettings(speedup=0.0, instance=13, duration_s=0.01, zenoh=False))
+def test_busy_port_is_a_clear_error(lane):
+    instance = lane.instance(2)
+    first = Sitl(load_config(), SitlSettings(speedup=0.0, instance=instance, duration_s=0.01, zenoh=False))
     try:
-        with pytest.raises(OSError, match="cannot bind udp:0.0.0.0:14593"):
-            Sitl(load_config(), SitlSettings(speedup=0.0, instance=13, zenoh=False))
+        with pytest.raises(OSError, match=f"cannot bind udp:0.0.0.0:{14580 + instance}"):
+            Sitl(load_config(), SitlSettings(speedup=0.0, instance=instance, zenoh=False))
     finally:
         first.shutdown()
 
 
-def test_the_vehicle_writes_its_run_summary_for_scripts(tmp_path):
+def test_the_vehicle_writes_its_run_summary_for_scripts(tmp_path, lane):
     import json
     import subprocess
     import sys
 
     out = tmp_path / "summary.json"
-    done = subprocess.run([sys.executable, "-m", "sitl", "--instance", "71", "--lockstep", "--no-zenoh", "--duration",
-                           "2", "--log-level", "error", "--summary", str(out)], capture_output=True, text=True,
-                          timeout=120)
+    instance = str(lane.instance(3))
+    done = subprocess.run([sys.executable, "-m", "sitl", "--instance", instance, "--lockstep", "--no-zenoh",
+                           "--duration", "2", "--log-level", "error", "--summary", str(out)],
+                          capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     summary = json.loads(out.read_text())
     assert summary["sim_s"] == 2.0 and summary["ticks"] == 500  # 250 Hz control (the packaged vehicle file)
     assert summary["wall_s"] > 0 and summary["speedup"] == summary["sim_s"] / summary["wall_s"]
     assert summary["message_faults"] == 0
-    bad = subprocess.run([sys.executable, "-m", "sitl", "--instance", "71", "--lockstep", "--no-zenoh", "--duration",
-                          "0.1", "--log-level", "error", "--summary", str(tmp_path / "missing" / "s.json")],
+    bad = subprocess.run([sys.executable, "-m", "sitl", "--instance", instance, "--lockstep", "--no-zenoh",
+                          "--duration", "0.1", "--log-level", "error", "--summary",
+                          str(tmp_path / "missing" / "s.json")],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 1 and "cannot write the summary" in bad.stderr
 
@@ -96,7 +100,7 @@ def fly_in_blocks(max_block_ticks: int) -> tuple[np.ndarray, list[str], list[int
     udp.pack_frame, Autopilot.advance = recording_pack, recording_advance
     try:
         config = load_config(overrides={"payload": {"attached": True}, "controller": {"estimator": "kalman"}})
-        sitl = Sitl(config, SitlSettings(speedup=0.0, instance=14, duration_s=20.0, zenoh=False, seed=3,
+        sitl = Sitl(config, SitlSettings(speedup=0.0, instance=LANE.instance(4), duration_s=20.0, zenoh=False, seed=3,
                                          max_block_ticks=max_block_ticks))
         ap = sitl.autopilot
         w = 2 * math.pi / 5
@@ -145,7 +149,7 @@ def test_set_rates_switches_streams_off_and_back_on_and_leaves_the_rest_on_sched
         counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
         return pack(msg, encoder)
 
-    sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=15, zenoh=False))
+    sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=LANE.instance(5), zenoh=False))
     udp.pack_frame = counting_pack
     try:
         server = sitl.server

@@ -2,7 +2,16 @@ import numpy as np
 import pytest
 
 from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL
-from sitl.control.trajectories import AltitudeStep, Approach, Approached, Circle, FigureEight, Hover, WaypointPath
+from sitl.control.trajectories import (
+    AltitudeStep,
+    Approach,
+    Approached,
+    Circle,
+    FigureEight,
+    Hover,
+    Orbit,
+    WaypointPath,
+)
 
 
 def test_paper_circle_and_figure8_equations():
@@ -88,3 +97,13 @@ def test_an_approached_plan_is_lead_in_then_leg_then_settle_then_plan_then_hold(
     end = circle.sample(np.array([10.0]))[0]
     assert np.allclose(out[4, :3], end[:3]) and np.allclose(out[4, 3:12], 0.0)  # holding the plan's end
     assert a.plan_time(a.plan_start_s - 1e-9) is None and a.plan_time(a.plan_end_s + 5.0) == pytest.approx(10.0)
+
+
+def test_one_instant_into_a_buffer_is_the_same_reference_and_allocates_nothing():
+    """The SITL's per-tick path: ``sample_one(t, out)`` overwrites and returns ``out``, whatever it held."""
+    buffer = np.full(14, 7.0)
+    for path, times in ((WaypointPath([[0, 0, 0], [1, 2, -3]], speed_m_s=1.0), (-1.0, 0.5, 1.7, 100.0)),
+                        (Orbit([0, 0, -2], 2.0, 1.0), (0.0, 0.5, 3.0))):
+        for t in times:
+            assert path.sample_one(t, buffer) is buffer
+            assert np.array_equal(buffer, path.sample_one(t)), (path, t)

@@ -371,6 +371,7 @@ class Orbit(FlightMode):
         self.turns = 0.0
         self.path: OrbitPath | None = None
         self._approach_angle = 0.0
+        self._ref = np.zeros(REF_SIZE)
 
     def enter(self, centre_ned=None, radius_m: float = 0.0, speed_m_s: float = 0.0,
               yaw_behaviour: int = ORBIT_FACE_CENTRE, turns: float = 0.0) -> Outcome:
@@ -409,7 +410,7 @@ class Orbit(FlightMode):
         ap = self.ap
         if self.path is None:
             return ap.guidance.reference()
-        ref = self.path.sample_one(ap.t_s)
+        ref = self.path.sample_one(ap.t_s, self._ref)
         theta, rate = self.path.phase(ap.t_s)[:2]
         if self.yaw_behaviour == ORBIT_FACE_CENTRE:
             ref[R_YAW], ref[R_YAW_RATE] = wrap_pi(theta + math.pi), rate

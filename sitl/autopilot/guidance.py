@@ -94,10 +94,12 @@ class Guidance:
         self.yaw_rad = 0.0
         self._legs: list = []
         self._descending = False
+        self._ref = np.zeros(REF_SIZE)
 
     def reference(self) -> np.ndarray:
-        """The flat reference (14,) of the path at the autopilot's time."""
-        ref = self.path.sample_one(self.ap.t_s)
+        """The flat reference (14,) of the path at the autopilot's time (a buffer of this guidance's, valid
+        until the next call: every caller copies it or uses it at once)."""
+        ref = self.path.sample_one(self.ap.t_s, self._ref)
         ref[R_YAW] = self.yaw_rad
         return ref
 

@@ -116,6 +116,11 @@ class FigureEight:
         return out
 
 
+def _cleared(out: np.ndarray) -> np.ndarray:
+    out[:] = 0.0
+    return out
+
+
 class WaypointPath:
     """Rest-to-rest minimum-jerk segments through NED waypoints, for missions.
 
@@ -171,12 +176,13 @@ class WaypointPath:
         """Is :meth:`sample_one` the same at every time from ``t`` on (the last point reached, or only one)?"""
         return not self._starts or t >= self._starts[-1] + self._durations[-1]
 
-    def sample_one(self, t: float) -> np.ndarray:
+    def sample_one(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
         """The reference (14,) at one time: the same values as ``sample``, without array overhead.
 
-        The SITL asks for one instant per control tick; this is its cheap path.
+        The SITL asks for one instant per control tick; this is its cheap path, and with ``out`` (a (14,)
+        array, overwritten and returned) it allocates nothing.
         """
-        out = np.zeros(REF_SIZE)
+        out = np.zeros(REF_SIZE) if out is None else _cleared(out)
         index = bisect.bisect_right(self._starts, t) - 1
         if index < 0:
             out[R_POS:R_POS + 3] = self.points[0]
@@ -280,10 +286,11 @@ class Orbit:
         """Full circles flown since the start (a fraction while under way)."""
         return abs(self.phase(t)[0] - self.start_angle_rad) / (2.0 * math.pi)
 
-    def sample_one(self, t: float) -> np.ndarray:
+    def sample_one(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """The reference (14,) at one time (into ``out`` if given, as :meth:`WaypointPath.sample_one`)."""
         th, w, dw, ddw = self.phase(t)
         r, c, s = self.radius_m, math.cos(th), math.sin(th)
-        out = np.zeros(REF_SIZE)
+        out = np.zeros(REF_SIZE) if out is None else _cleared(out)
         out[R_POS:R_POS + 3] = self.centre + (r * c, r * s, 0.0)
         out[R_VEL:R_VEL + 2] = r * w * -s, r * w * c
         out[R_ACC:R_ACC + 2] = r * (dw * -s - w * w * c), r * (dw * c - w * w * s)

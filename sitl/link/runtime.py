@@ -338,14 +338,16 @@ class Sitl:
         except Exception:  # noqa: BLE001 - the links and the Zenoh session are closed whatever state this is in
             log.exception("shutdown: could not disarm and announce it")
         if self.signing is not None:
+            log.warning("%s", self.signing.summary())
             try:
                 self.signing.save(force=True)
             except OSError:
                 log.exception("shutdown: could not save the signing timestamp")
         for link in self.links:
-            log.warning("%s: sent %d frames (sequence numbers), %d datagrams, received %d messages, %d bad",
+            by_type = ", ".join(f"{kind} {n}" for kind, n in sorted(link.counters.by_type.items()))
+            log.warning("%s: sent %d frames (sequence numbers), %d datagrams, received %d messages (%s), %d bad",
                         link.describe(), link.counters.frames, link.counters.sent, link.counters.messages,
-                        link.counters.bad_data)
+                        by_type or "none", link.counters.bad_data)
             link.close()
         if self.telemetry is not None:
             self.telemetry.close()

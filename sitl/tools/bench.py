@@ -7,7 +7,8 @@ Scenario: the paper's circle, flight-mode LQG with the payload, default noise, 2
   (RK45, MATLAB ode45's method and default tolerances) over each control period;
 * ``python_control``: the same closed loop with the plant as a python-control ``NonlinearIOSystem``
   integrated by ``input_output_response`` over each control period;
-* batches of N vehicles (metrics only) for vehicle-seconds per wall-second;
+* batches of N vehicles (metrics only) for vehicle-seconds per wall-second, each flying at most
+  ``batch_vehicle_s`` vehicle-seconds (a 10 000-vehicle batch flies 2 s: more would only repeat it);
 * the vehicle process (:func:`sitl_benchmark`): its lockstep speed flying with the default streams while
   a client parses every message, as a ratio to the bare loop's ("ours") measured in the same run;
   real-time tick lateness at 400 Hz control; COMMAND_LONG -> COMMAND_ACK latency;
@@ -47,6 +48,11 @@ from sitl.sim import offline as sim
 from sitl.sim.tick import Noise, autopilot_step, new_outputs, new_state
 from sitl.tools.processes import stop
 
+SCHEMA_VERSION = 2
+"""Of ``bicopter-bench --json``: 2 added ``schema_version``, ``machine`` and each batch's ``sim_s``."""
+DEFAULT_INSTANCE = 15
+"""The benchmark's vehicles are instances 15 and 16 (``--instance N``: N and N + 1)."""
+
 
 @dataclass(frozen=True)
 class BenchSettings:
@@ -55,6 +61,8 @@ class BenchSettings:
     repeats: int = 5
     peer_repeats: int = 3
     batch_sizes: tuple[int, ...] = (1, 100, 10_000)
+    batch_vehicle_s: float = 20_000.0
+    """Most vehicle-seconds one batch flies (its flight is shortened to fit, never below 1 s)."""
     sitl_sim_s: float = 300.0
     sitl_realtime_s: float = 10.0
     paced_flight_s: float = 10.0
@@ -64,6 +72,31 @@ class BenchSettings:
     def quick(cls) -> BenchSettings:
         return cls(duration_s=2.0, peer_duration_s=1.0, repeats=3, peer_repeats=1, batch_sizes=(1, 10, 100),
                    sitl_sim_s=20.0, sitl_realtime_s=1.0, sitl_acks=10, paced_flight_s=2.0)
+
+    def batch_duration_s(self, n: int) -> float:
+        """How long a batch of ``n`` vehicles flies [s]."""
+        return max(1.0, min(self.duration_s, self.batch_vehicle_s / n))
+
+
+def machine() -> dict:
+    """What the figures were measured on: CPU model, cores, and the versions that set the loop's speed."""
+    import os
+    import platform
+
+    import numba
+
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cpu": model, "cores": cores, "cpu_count": os.cpu_count(), "system": platform.platform(),
+            "python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__,
+            "numba_threads": numba.get_num_threads()}
 
 
 def scenario_config() -> SimConfig:
@@ -132,7 +165,8 @@ def python_control(p: np.ndarray) -> Callable:
     return integrate
 
 
-def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = print) -> dict:
+def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = print,
+                  instance: int = DEFAULT_INSTANCE) -> dict:
     """All measurements, in the layout of ``bicopter-bench --json``.
 
     The batches run before the peers: scipy's and python-control's BLAS threads keep spinning for a while
@@ -159,13 +193,15 @@ def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = pri
 
     batch = []
     for n in settings.batch_sizes:
-        progress(f"batch: {n} vehicles x {settings.duration_s:g} s")
+        flight_s = settings.batch_duration_s(n)
+        progress(f"batch: {n} vehicles x {flight_s:g} s")
         sim.run_batch(config, trajectory, 0.1, n, record_every=0, controller=ctrl)
         start = time.perf_counter()
-        out = sim.run_batch(config, trajectory, settings.duration_s, n, record_every=0, controller=ctrl)
+        out = sim.run_batch(config, trajectory, flight_s, n, record_every=0, controller=ctrl)
         batch_wall = time.perf_counter() - start
-        batch.append({"n": n, "wall_s": batch_wall, "vehicle_seconds_per_s": n * settings.duration_s / batch_wall,
-                      "crashed": int(out.crashed.sum()), "peak_rss_mb": peak_rss_mb()})
+        batch.append({"n": n, "sim_s": flight_s, "wall_s": batch_wall,
+                      "vehicle_seconds_per_s": n * flight_s / batch_wall, "crashed": int(out.crashed.sum()),
+                      "peak_rss_mb": peak_rss_mb()})
     peers = {}
     p = plant_row(config.plant, config.actuators, config.noise)
     for name, make in (("scipy_rk45", scipy_rk45), ("python_control", python_control)):
@@ -181,15 +217,17 @@ def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = pri
                        "ours_rmse_same_span_m": ours_peer_rmse, "our_speedup": single["rtf"] / peer_rtf,
                        "peak_rss_mb": peak_rss_mb()}
 
-    sitl = sitl_benchmark(settings.sitl_sim_s, settings.sitl_realtime_s, settings.sitl_acks, progress=progress)
+    sitl = sitl_benchmark(settings.sitl_sim_s, settings.sitl_realtime_s, settings.sitl_acks, instance, progress)
     sitl["lockstep"]["bare_loop_rtf"] = single["rtf"]
     sitl["lockstep"]["fraction_of_bare_loop"] = sitl["lockstep"]["rtf"] / single["rtf"]
-    sitl["paced_flight"] = paced_flight_benchmark(settings.paced_flight_s, progress=progress)
-    return {"scenario": "paper circle, flight-mode LQG, payload, default noise, 1 kHz RK4 / 250 Hz control",
+    sitl["paced_flight"] = paced_flight_benchmark(settings.paced_flight_s, instance + 1, progress)
+    return {"schema_version": SCHEMA_VERSION, "machine": machine(),
+            "scenario": "paper circle, flight-mode LQG, payload, default noise, 1 kHz RK4 / 250 Hz control",
             "single": single, "peers": peers, "batch": batch, "sitl": sitl, "peak_rss_mb": peak_rss_mb()}
 
 
-def paced_flight_benchmark(duration_s: float, instance: int = 16, progress: Callable[[str], None] = print) -> dict:
+def paced_flight_benchmark(duration_s: float, instance: int = DEFAULT_INSTANCE + 1,
+                           progress: Callable[[str], None] = print) -> dict:
     """``bicopter-gcs fly circle`` pacing ``bicopter-sitl --paced`` (Zenoh on, as in the demo): sim seconds
     of the flight (from the pacer's first grant to the disarm) per wall second, both processes together."""
     import re
@@ -234,7 +272,7 @@ def _take_off_and_release(client, sysid: int, proc) -> None:
     client.mav.hil_actuator_controls_send(0, [0.0] * 16, 0, 0)
 
 
-def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, instance: int = 15,
+def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, instance: int = DEFAULT_INSTANCE,
                    progress: Callable[[str], None] = print) -> dict:
     """The vehicle process: lockstep speed with a parsing client, real-time tick lateness, ACK latency.
 

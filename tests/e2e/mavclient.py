@@ -3,9 +3,11 @@
 import math
 import time
 
+from lanes import LANE
 from pymavlink import mavutil
 
-INSTANCE = 6
+INSTANCE = LANE.instance(0)
+"""The instance of the vehicle under test: this test process's first (``tests/lanes.py``)."""
 API_PORT = 14580 + INSTANCE
 SYSID = INSTANCE + 1
 NAN = math.nan

@@ -6,11 +6,12 @@ import subprocess
 import sys
 import time
 
+from lanes import LANE
 from mavclient import INSTANCE, SYSID
 from pymavlink import mavutil
 
 CONNECT = f"udpin:127.0.0.1:{14540 + INSTANCE}"
-WATCH_PORT = 24600 + INSTANCE
+WATCH_PORT = LANE.port()
 
 
 def test_a_killed_pacer_leaves_the_vehicle_free_running_and_the_offboard_failsafe_acts(start_sitl):

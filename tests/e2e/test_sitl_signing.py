@@ -1,9 +1,10 @@
 """Signing on: unsigned and wrong-key commands have no effect, signed ones do (pymavlink client)."""
 
 import hashlib
+import re
 import time
 
-from mavclient import SYSID, Client
+from mavclient import API_PORT, SYSID, Client
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as v2
 
@@ -56,7 +57,7 @@ def test_a_minutes_old_signed_packet_replayed_on_a_new_link_id_does_nothing(star
     """Issue 12's replay: 1 000 copies each of a validly signed ARM and DO_SET_MODE (Position), recorded
     five minutes ago, sent on link ids the vehicle has never seen. The signing spec refuses a new stream
     more than a minute behind; before, these armed the vehicle and changed its mode."""
-    start_sitl("--signing-passphrase", PASSPHRASE)
+    proc = start_sitl("--signing-passphrase", PASSPHRASE)
     key = hashlib.sha256(PASSPHRASE.encode()).digest()
     client = Client()
     try:
@@ -73,19 +74,30 @@ def test_a_minutes_old_signed_packet_replayed_on_a_new_link_id_does_nothing(star
                                                           0).pack(recorder))
         for i in range(1000):
             for frame in frames:
-                client.conn.port.sendto(frame, ("127.0.0.1", 14580 + 6))
+                client.conn.port.sendto(frame, ("127.0.0.1", API_PORT))
             if i % 50 == 0:
                 time.sleep(0.005)
         assert no_ack(client, 1.0)
         hb = client.wait("HEARTBEAT", lambda x: x.get_srcSystem() == SYSID)
         assert not hb.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == (4 << 16) | (3 << 24)
-        # Every one that reached the vehicle (a burst may overflow the socket) was dropped as stale.
+        # The ground station is told of the drops, and of no other reason.
         report = client.wait("STATUSTEXT", lambda x: x.text.startswith("Sign drops:"), timeout=30)
         words = report.text.split()
         counts = {word: int(n) for n, word in zip(words[2::2], words[3::2], strict=False)}
-        assert counts["old"] > 3000 and counts["key"] == counts["replay"] == 0, report.text
+        assert counts["key"] == counts["replay"] == 0, report.text
     finally:
         client.conn.close()
+    # Every one of them that reached the vehicle was dropped as stale: the vehicle's own counts, from its exit
+    # lines (a burst overflows the socket by as much as the machine is slow, so the number itself varies).
+    proc.terminate()
+    _, err = proc.communicate(timeout=30)
+    received = re.search(r"link api: .* received \d+ messages \(([^)]*)\)", err)
+    stale = re.search(r"Signing: \d+ ok, dropped \d+ unsigned (\d+) bad (\d+) replay (\d+) stale", err)
+    assert received and stale, err[-2000:]
+    by_type = {kind: int(n) for kind, n in (item.rsplit(" ", 1) for item in received.group(1).split(", "))}
+    assert 0 < by_type["COMMAND_LONG"] <= 4000, by_type
+    assert stale.group(1) == stale.group(2) == "0" and int(stale.group(3)) == by_type["COMMAND_LONG"], \
+        (stale.group(0), by_type)
 
 
 def test_the_vehicle_signing_timestamp_never_goes_back_across_a_restart(start_sitl, tmp_path):

@@ -2,7 +2,6 @@
 processes on loopback, as on two machines; the rows are those of the synchronous scheduler."""
 
 import shutil
-import socket
 import subprocess
 import time
 
@@ -22,16 +21,10 @@ controller = ["lqr", "lqg"]
 """
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def test_a_sweep_on_a_dask_scheduler_and_worker_processes_gives_the_synchronous_rows(tmp_path):
+def test_a_sweep_on_a_dask_scheduler_and_worker_processes_gives_the_synchronous_rows(tmp_path, lane):
     dask = shutil.which("dask")
     assert dask, "the dask command comes with the project's dependencies"
-    port = free_port()
+    port = lane.port()
     address = f"tcp://127.0.0.1:{port}"
     scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -66,10 +59,11 @@ def test_a_sweep_on_a_dask_scheduler_and_worker_processes_gives_the_synchronous_
                 process.wait()
 
 
-def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys, monkeypatch):
+def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys, monkeypatch, lane):
     monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT_S", 1.0)
     spec = tmp_path / "spec.toml"
     spec.write_text(SPEC)
-    assert sweep_main([str(spec), "--out", str(tmp_path / "out"), "--scheduler", f"tcp://127.0.0.1:{free_port()}"]) == 1
+    unreachable = f"tcp://127.0.0.1:{lane.port()}"
+    assert sweep_main([str(spec), "--out", str(tmp_path / "out"), "--scheduler", unreachable]) == 1
     last = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress lines
     assert last.startswith("bicopter-sweep: cannot reach the Dask scheduler at tcp://127.0.0.1:")

@@ -14,14 +14,15 @@ from pathlib import Path
 
 import pytest
 from browser import chromium_path, colour_fraction, screenshot_when
+from lanes import LANE
 
 from gcs_tools.scene import REFERENCE_RGB, TRUTH_RGB
 
 rerun = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402 - only with the view extra
 
-SWARM = (30, 31, 32)
-"""Instances of the swarm: sysids 31..33, Zenoh on 7477..7479 (clear of the other tests' instances)."""
+SWARM = (LANE.instance(1), LANE.instance(2), LANE.instance(3))
+"""Instances of the swarm: this test process's second to fourth (the first is the other tests' vehicle)."""
 
 
 def outside_address() -> str | None:
@@ -89,7 +90,8 @@ def test_the_live_view_receives_every_vehicle_of_a_three_instance_swarm_over_zen
     assert all(f"vehicle {i + 1}:" in summary for i in SWARM), summary
 
 
-def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path):
+@pytest.mark.browser
+def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path, lane):
     from gcs_logs import offset_circle_log
 
     if chromium_path() is None:
@@ -98,8 +100,9 @@ def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path):
         pytest.skip("needs Debian's chromium (apt-get install chromium; .ci/run installs it)")
 
     log = offset_circle_log(tmp_path / "circle.tlog", offset=(0.3, -0.3, 0.1), duration_s=8.0)
-    view = subprocess.Popen([sys.executable, "-m", "gcs_tools", "view", str(log), "--web", "--port", "19590",
-                             "--grpc-port", "19576", "--duration", "300"], stdout=subprocess.PIPE,
+    web, grpc = lane.port(), lane.port()
+    view = subprocess.Popen([sys.executable, "-m", "gcs_tools", "view", str(log), "--web", "--port", str(web),
+                             "--grpc-port", str(grpc), "--duration", "300"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     shot = tmp_path / "view.png"
     try:
@@ -111,7 +114,7 @@ def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path):
             if "serving the replay" in line:
                 break
         assert url is not None, view.stderr.read()
-        assert only_on_loopback(19576)  # the data; the page itself is Rerun's server on every interface
+        assert only_on_loopback(grpc)  # the data; the page itself is Rerun's server on every interface
 
         def scene_drawn(png: Path) -> bool:
             # The flown path (orange) in the 3D view's left part and the reference (green) in the plots' part:
@@ -136,8 +139,8 @@ def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path):
     assert view.returncode == 0
 
 
-def test_the_live_view_over_mavlink_draws_every_truth_sample_a_flight_logged(compiled_kernels, tmp_path):
-    instance, port = 33, 19650
+def test_the_live_view_over_mavlink_draws_every_truth_sample_a_flight_logged(compiled_kernels, tmp_path, lane):
+    instance, port = lane.instance(4), lane.port()
     vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--instance", str(instance), "--speedup", "4", "--seed",
                                 "3", "--no-zenoh", "--out", f"udp:127.0.0.1:{port}", "--log-level", "warning"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -201,10 +204,11 @@ def virtual_screen(tmp_path):
         screen.wait(timeout=20)
 
 
-def test_the_desktop_viewer_spawned_for_a_replay_renders_it(virtual_screen, tmp_path):
+@pytest.mark.browser
+def test_the_desktop_viewer_spawned_for_a_replay_renders_it(virtual_screen, tmp_path, lane):
     from gcs_logs import offset_circle_log
 
-    port = 19578
+    port = lane.port()
     log = offset_circle_log(tmp_path / "circle.tlog", offset=(0.3, -0.3, 0.1), duration_s=8.0)
     printed = tmp_path / "view.out"  # a file, not a pipe: the viewer inherits it and outlives the command
     with printed.open("w") as out:
@@ -227,10 +231,11 @@ def test_the_desktop_viewer_spawned_for_a_replay_renders_it(virtual_screen, tmp_
     assert colour_fraction(shot, REFERENCE_RGB, box=(0.4, 0.05, 1.0, 0.95), tolerance=30) > 0.0005, shot
 
 
-def test_with_the_web_viewer_too_the_desktop_viewer_takes_the_next_port(virtual_screen, tmp_path):
+@pytest.mark.browser
+def test_with_the_web_viewer_too_the_desktop_viewer_takes_the_next_port(virtual_screen, tmp_path, lane):
     from gcs_logs import offset_circle_log
 
-    web, grpc = 19591, 19580
+    web, grpc = lane.port(), lane.ports(2)
     log = offset_circle_log(tmp_path / "circle.tlog", duration_s=2.0)
     printed = tmp_path / "view.out"
     with printed.open("w") as out:
