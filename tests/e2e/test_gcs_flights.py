@@ -152,9 +152,8 @@ def test_a_full_disk_is_one_clear_line(start_sitl):
     assert len(lines) == 1 and "cannot write /dev/full: No space left on device" in lines[0]
 
 
-def test_the_logger_records_the_zenoh_key_space(start_sitl, tmp_path):
-    start_sitl()
-    time.sleep(2.0)
+def test_the_logger_records_the_zenoh_key_space(client, tmp_path):
+    # The vehicle is up (the client heard it): its Zenoh session is publishing before the logger starts.
     logger = start_logger(tmp_path, "--zenoh", f"tcp/127.0.0.1:{DEFAULT_PORT + INSTANCE}", "--zenoh-only",
                           "--duration", "3")
     out, err = logger.communicate(timeout=30)
@@ -193,6 +192,7 @@ def truth_series(log: Path) -> list[tuple]:
     return series
 
 
+@pytest.mark.campaign
 def test_the_demo_flies_scores_and_compares_the_same_on_every_run_and_under_load(compiled_kernels, tmp_path):
     proc = run_demo(tmp_path / "demo")
     out = tmp_path / "demo"

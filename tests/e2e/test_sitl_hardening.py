@@ -62,12 +62,13 @@ def test_fuzzing_a_running_vehicle(start_sitl):
         fuzzer = DatagramFuzzer(SYSID, seed=11)
         sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         stray = [k for k in KINDS if k != "addressed"]
-        sent = 0
-        while time.monotonic() - start < 4.0:
+        # 5000 stray datagrams spread over at least 4 s (longer where this machine is slower: a count and a
+        # span of this test's choosing, not a rate the machine must reach).
+        for sent in range(5000):
             sender.sendto(fuzzer.datagram(stray[sent % len(stray)]), ("127.0.0.1", API_PORT))
-            sent += 1
+            if sent % 250 == 249:
+                time.sleep(max(0.0, start + 4.0 * (sent + 1) / 5000 - time.monotonic()))
         time.sleep(1.2)
-        assert sent > 5000
         assert watch.max_gap(start) <= 1.5
         assert set(watch.modes[-3:]) == {(4 << 16) | (3 << 24)}  # still Hold, disarmed
         client = Client()
