@@ -274,8 +274,11 @@ def test_change_altitude_command_and_a_global_setpoint(qgc):
     lat, lon = to_global(3.0, 1.0)
     position_only = 0b110111111000  # velocity, acceleration, yaw and yaw rate ignored
     deadline = time.monotonic() + 30
-    sent = 0
-    while time.monotonic() < deadline:  # a 50 Hz stream; the mode is asked for once it flows
+    sent, reached, mode = 0, False, None
+    # A stream at the pace the vehicle's messages come; the mode is asked for once it flows. The mode is read
+    # from a heartbeat that comes while it still flows: once it stops, the offboard failsafe holds 0.5 s of
+    # sim time later (62 ms at --speedup 8), before a loaded machine reads the next heartbeat.
+    while time.monotonic() < deadline:
         qgc.conn.mav.set_position_target_global_int_send(0, SYSID, 1, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                                                          position_only, round(lat * 1e7), round(lon * 1e7), 4.0,
                                                          0, 0, 0, 0, 0, 0, 0, 0)
@@ -283,9 +286,15 @@ def test_change_altitude_command_and_a_global_setpoint(qgc):
         if sent % 25 == 5:
             qgc.conn.mav.set_mode_send(SYSID, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m.MAV_MODE_FLAG_SAFETY_ARMED,
                                        custom_mode("OFFBOARD"))
-        p = qgc.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.02)
-        if p is not None and math.dist((p.x, p.y, p.z), (3.0, 1.0, -4.0)) < 0.1:
-            break
+        msg = qgc.conn.recv_match(type=["LOCAL_POSITION_NED", "HEARTBEAT"], blocking=True, timeout=0.02)
+        if msg is None:
+            continue
+        if msg.get_type() == "HEARTBEAT":
+            if msg.get_srcSystem() == SYSID and reached:
+                mode = msg.custom_mode
+                break
+        elif math.dist((msg.x, msg.y, msg.z), (3.0, 1.0, -4.0)) < 0.1:
+            reached = True
     else:
-        raise AssertionError("the global setpoint was not reached")
-    assert qgc.heartbeat().custom_mode == custom_mode("OFFBOARD")
+        raise AssertionError("no heartbeat after reaching the setpoint" if reached else "the setpoint was not reached")
+    assert mode == custom_mode("OFFBOARD")
