@@ -61,7 +61,7 @@ from sitl.control.estimator import (
 from sitl.jit import kernel
 from sitl.model.config import NoiseParams, SimConfig
 from sitl.model.dynamics import P_DRAG, P_PITCH_GAIN, P_ROLL_GAIN, P_YAW_GAIN, PLANT_ROW_SIZE, plant_row
-from sitl.model.frames import paper_gain_to_ned
+from sitl.model.frames import paper_gain_to_ned, wrap_angle
 from sitl.model.linear import hover_jacobian, paper_matrices, paper_matrices_ned
 
 PAPER_Q_SCALES = {2: 0.1, 3: 10.0, 4: 300.0, 5: 700.0}
@@ -372,14 +372,6 @@ def reference_state(ref, flags, m, g, xr, uff, flat):
              ref[R_YAW], ref[R_YAW_RATE], g, flat)
     xr[ROLL], xr[PITCH], xr[ROLL + 1], xr[PITCH + 1] = flat[1], flat[2], flat[3], flat[4]
     uff[0] = m * flat[0]
-
-
-@kernel
-def wrap_angle(a):
-    """Angle in [-pi, pi)."""
-    if -np.pi <= a < np.pi:
-        return a
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 @kernel

@@ -44,6 +44,7 @@ import numpy as np
 
 from sitl.contract.layout import N_STATES, YAW
 from sitl.jit import kernel
+from sitl.model.frames import wrap_angle
 from sitl.model.sensors import normal_pair
 
 # FAILURE_TYPE values (MAVLink common.xml).
@@ -153,14 +154,6 @@ def sensor_faults(f, y, missing, rng, i, dt):
 
 
 @kernel
-def _wrapped(a):
-    """Angle ``a`` in [-pi, pi) (the yaw's innovation and step)."""
-    if -np.pi <= a < np.pi:
-        return a
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
-@kernel
 def sensor_monitor(f, y, reference, missing, std, dt, refuse):
     """Judge each sensor from what it delivered this tick (see the module docstring); update the health bits.
 
@@ -183,7 +176,7 @@ def sensor_monitor(f, y, reference, missing, std, dt, refuse):
         gate = max(GATE[k], GATE_SIGMAS * std[k])
         d, step = y[k] - reference[k], y[k] - f[F_HELD + k]
         if k == YAW:
-            d, step = _wrapped(d), _wrapped(step)
+            d, step = wrap_angle(d), wrap_angle(step)
         if abs(d) > gate:
             beyond |= bit
         if abs(step) > gate:

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.jit import kernel
+
 PAPER_TO_NED = np.diag([1.0, 1, 1, 1, -1, -1, 1, 1, 1, 1, 1, 1])
 """State map between the paper's linear-model coordinates (z up) and NED; it is its own inverse."""
 
@@ -40,3 +42,12 @@ def paper_observer_to_ned(F: np.ndarray, G_u: np.ndarray, G_y: np.ndarray) -> tu
     """Observer ``xh+ = F xh + G_u u + G_y y`` in paper coordinates, rewritten for NED states."""
     S = PAPER_TO_NED
     return S @ F @ S, S @ G_u, S @ G_y @ S
+
+
+@kernel
+def wrap_angle(a):
+    """Angle in [-pi, pi) (compiled: the controller's yaw error, the filter's and the sensor monitor's yaw
+    innovation)."""
+    if -np.pi <= a < np.pi:
+        return a
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
