@@ -1,7 +1,7 @@
 """Drive an Autopilot in sim time from the tests."""
 
 from sitl.autopilot.navigator import Autopilot
-from sitl.autopilot.vehicle import Vehicle
+from sitl.autopilot.vehicle import MAX_BLOCK_TICKS, Vehicle
 from sitl.contract.geodesy import Home
 from sitl.model.config import SimConfig, load_config
 
@@ -12,8 +12,11 @@ def new_autopilot(seed: int, config: SimConfig | None = None, home: Home | None 
 
 
 def run_for(ap: Autopilot, seconds: float) -> None:
-    for _ in range(round(seconds / ap.vehicle.dt_s)):
-        ap.tick()
+    """Fly ``seconds`` of sim time in blocks of ticks, as the vehicle process does (the same flight as
+    tick by tick: :meth:`Autopilot.advance`)."""
+    left = round(seconds / ap.vehicle.dt_s)
+    while left > 0:
+        left -= ap.advance(ap.block_ticks(min(left, MAX_BLOCK_TICKS)))
 
 
 def run_until(ap: Autopilot, condition, timeout_s: float) -> bool:
