@@ -286,7 +286,8 @@ def fuzz_main(argv: list[str] | None = None) -> int:
     print(text_table(["datagram kind", "count"], sorted(report.by_kind.items())))
     print(f"\n{report.datagrams} datagrams in {report.wall_s:.1f} s ({report.datagrams / report.wall_s:.0f}/s): "
           f"{len(report.faults)} faults, {len(report.state_changes)} state changes from stray datagrams, "
-          f"{report.heartbeats} heartbeats, longest gap {report.max_heartbeat_gap_s:.2f} s")
+          f"{report.heartbeats} heartbeats, longest gap {report.max_heartbeat_gap_s:.2f} s of CPU time "
+          f"({report.max_heartbeat_wall_gap_s:.2f} s of wall time)")
     for line in (report.faults + report.state_changes)[:20]:
         print(f"  {line[:300]}")
     return 0 if report.ok else 1
@@ -311,7 +312,8 @@ def _structured_fuzz(states: tuple[str, ...], args, progress) -> int:
     print(f"\nstates {','.join(states)}: {report.total} cases in {report.wall_s:.1f} s, {len(report.faults)} faults, "
           f"{len(report.illegitimate_changes)} illegitimate state changes, {len(report.unanswered)} commands not "
           f"answered as the protocol says, {report.heartbeats} heartbeats, longest gap "
-          f"{report.max_heartbeat_gap_s:.2f} s ({report.resets} re-flown states)")
+          f"{report.max_heartbeat_gap_s:.2f} s of CPU time ({report.max_heartbeat_wall_gap_s:.2f} s of wall time; "
+          f"{report.resets} re-flown states)")
     print("cases per command: " + json.dumps(report.by_command()))
     for line in (report.faults + report.illegitimate_changes + report.unanswered)[:20]:
         print(f"  {line[:300]}")

@@ -8,6 +8,10 @@ worker (``PYTEST_XDIST_WORKER`` gwK of ``PYTEST_XDIST_WORKER_COUNT``) takes an e
 a block of 1000 other ports from 20000 up (below Linux's ephemeral range, clear of every instance port).
 Without xdist the process is worker 0 of 1.
 
+Two suites on one machine (a developer's run beside a CI run) each take a slot of their own:
+``BICOPTER_TEST_SLOT`` 0 (the default), 1 or 2 moves the instances by 80 (91..130, 171..210: 14540+a of
+one slot is never 14580+b of another) and the ports by 10000.
+
 Tests take them from the ``lane`` fixture (``tests/conftest.py``); helpers that need them at import
 (``tests/e2e/mavclient.py``) use :data:`LANE`. Temporary paths are pytest's ``tmp_path``, which xdist
 already keeps per worker.
@@ -20,10 +24,21 @@ import os
 import socket
 from dataclasses import dataclass, field
 
-FIRST_INSTANCE = 11
+SLOTS = 3
 INSTANCE_SPAN = 40
-FIRST_PORT = 20000
 PORTS_PER_WORKER = 1000
+
+
+def _slot() -> int:
+    text = os.environ.get("BICOPTER_TEST_SLOT", "0")
+    if text not in {str(k) for k in range(SLOTS)}:
+        raise RuntimeError(f"BICOPTER_TEST_SLOT={text!r}: 0 to {SLOTS - 1}")
+    return int(text)
+
+
+SLOT = _slot()
+FIRST_INSTANCE = 11 + 80 * SLOT
+FIRST_PORT = 20000 + 10000 * SLOT
 
 
 def _worker() -> tuple[int, int]:

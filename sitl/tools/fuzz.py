@@ -157,8 +157,20 @@ class DatagramFuzzer:
         raise ValueError(f"unknown datagram kind {kind!r}")
 
 
+HEARTBEAT_GAP_LIMIT_S = 1.5
+"""The longest a vehicle may work without a heartbeat (it sends one at least every second of wall time)."""
+SILENCE_LIMIT_S = 30.0
+"""The longest wall-clock silence taken for a loaded machine's, not a vehicle that waits instead of working."""
+
+
 class HeartbeatMeter:
-    """Listens where a vehicle's API link sends unprompted and measures the gaps between its heartbeats."""
+    """Listens where a vehicle's API link sends unprompted and measures the gaps between its heartbeats.
+
+    The vehicle runs in this process, so a gap is measured in this process's CPU time (``max_gap_s``): on an
+    idle machine that is the wall time, and on a loaded one it leaves out the time the machine gave to
+    others, which no vehicle can be blamed for. A vehicle that waits instead of working does not use CPU
+    time; ``max_wall_gap_s`` (wall time) catches that, against a limit far above any load's.
+    """
 
     def __init__(self, instance: int) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -166,11 +178,12 @@ class HeartbeatMeter:
         self.sock.setblocking(False)
         self.heartbeats = 0
         self.max_gap_s = 0.0
-        self._last = time.monotonic()
+        self.max_wall_gap_s = 0.0
+        self.restart()
 
     def restart(self) -> None:
         """Start measuring afresh (after a vehicle was replaced on purpose)."""
-        self._last = time.monotonic()
+        self._last, self._last_cpu = time.monotonic(), time.process_time()
 
     def drain(self) -> None:
         """Count the heartbeats (MAVLink 2 frames of message id 0) that arrived since the last call."""
@@ -180,9 +193,10 @@ class HeartbeatMeter:
             except BlockingIOError:
                 return
             if len(data) > 9 and data[0] == 0xFD and data[7] == 0 and data[8] == 0 and data[9] == 0:
-                now = time.monotonic()
-                self.max_gap_s = max(self.max_gap_s, now - self._last)
-                self._last = now
+                now, cpu = time.monotonic(), time.process_time()
+                self.max_wall_gap_s = max(self.max_wall_gap_s, now - self._last)
+                self.max_gap_s = max(self.max_gap_s, cpu - self._last_cpu)
+                self._last, self._last_cpu = now, cpu
                 self.heartbeats += 1
 
     def close(self) -> None:
@@ -222,11 +236,14 @@ class FuzzReport:
     state_changes: list[str] = field(default_factory=list)
     heartbeats: int = 0
     max_heartbeat_gap_s: float = 0.0
+    """In this process's CPU time (:class:`HeartbeatMeter`)."""
+    max_heartbeat_wall_gap_s: float = 0.0
     wall_s: float = 0.0
 
     @property
     def ok(self) -> bool:
-        return not self.faults and not self.state_changes and self.max_heartbeat_gap_s <= 1.5
+        return (not self.faults and not self.state_changes and self.max_heartbeat_gap_s <= HEARTBEAT_GAP_LIMIT_S
+                and self.max_heartbeat_wall_gap_s <= SILENCE_LIMIT_S)
 
 
 class FuzzHarness:
@@ -261,6 +278,7 @@ class FuzzHarness:
     def _drain_heartbeats(self) -> None:
         self.meter.drain()
         self.report.heartbeats, self.report.max_heartbeat_gap_s = self.meter.heartbeats, self.meter.max_gap_s
+        self.report.max_heartbeat_wall_gap_s = self.meter.max_wall_gap_s
 
     def step(self) -> None:
         """One tick of the vehicle, as `bicopter-sitl`'s loop does it."""

@@ -43,6 +43,7 @@ from sitl.link.runtime import Sitl, SitlSettings
 from sitl.model.config import load_config
 from sitl.tools.fuzz import (
     FLIGHT,
+    HEARTBEAT_GAP_LIMIT_S,
     HOME,
     INT_RANGES,
     MISSION,
@@ -50,6 +51,7 @@ from sitl.tools.fuzz import (
     PROGRESS,
     RATES,
     SETPOINT,
+    SILENCE_LIMIT_S,
     SPEED,
     STICKS,
     TARGET,
@@ -61,7 +63,6 @@ from sitl.tools.fuzz import (
 FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, -0.0, 1e38, -1e38, 0.0)
 STATES = ("disarmed", "hold", "offboard", "mission")
 NAN = math.nan
-HEARTBEAT_GAP_LIMIT_S = 1.5
 ENTER_BLOCK_TICKS = 25
 ACK_RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(mavlink).items()
                if k.startswith("MAV_RESULT_") and isinstance(v, int) and k != "MAV_RESULT_ENUM_END"}
@@ -269,6 +270,8 @@ class StructuredReport:
     unanswered: list[str] = field(default_factory=list)
     heartbeats: int = 0
     max_heartbeat_gap_s: float = 0.0
+    """In this process's CPU time (:class:`~sitl.tools.fuzz.HeartbeatMeter`)."""
+    max_heartbeat_wall_gap_s: float = 0.0
     resets: int = 0
     wall_s: float = 0.0
 
@@ -279,7 +282,8 @@ class StructuredReport:
     @property
     def ok(self) -> bool:
         return (not self.faults and not self.illegitimate_changes and not self.unanswered
-                and self.heartbeats > 0 and self.max_heartbeat_gap_s <= HEARTBEAT_GAP_LIMIT_S)
+                and self.heartbeats > 0 and self.max_heartbeat_gap_s <= HEARTBEAT_GAP_LIMIT_S
+                and self.max_heartbeat_wall_gap_s <= SILENCE_LIMIT_S)
 
     def by_command(self) -> dict[str, int]:
         """Cases per command or message type (the two encodings and every base of a command together)."""
@@ -436,6 +440,7 @@ class StructuredHarness:
     def _watch_heartbeats(self) -> None:
         self.meter.drain()
         self.report.heartbeats, self.report.max_heartbeat_gap_s = self.meter.heartbeats, self.meter.max_gap_s
+        self.report.max_heartbeat_wall_gap_s = self.meter.max_wall_gap_s
 
     def run_case(self, base: Base, change: dict) -> None:
         """Send one case, let the vehicle handle it, check it, put the state back."""

@@ -126,8 +126,12 @@ def test_ten_thousand_intruder_commands_do_nothing_and_signed_ones_all_work(star
             data = pack_frame(v2.MAVLink_command_long_message(SYSID, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0,
                                                               0, 0, 0, 0), encoder)
         sender.sendto(data, ("127.0.0.1", API_PORT))
-        if i % 50 == 0:
-            time.sleep(0.005)  # let the vehicle keep up: drops must be its decision, not the socket's
+        if i % 100 == 99:
+            # Drops must be the vehicle's decision, not the socket's: after every 100 frames a signed PING
+            # on the same port, whose answer says the vehicle has read everything sent before it (a
+            # socket's queue is first in, first out), however fast this machine is.
+            good.conn.mav.ping_send(i, i // 100, 0, 0)
+            good.wait("PING", lambda msg, seq=i // 100: msg.seq == seq and msg.get_srcSystem() == SYSID, timeout=30)
 
     def counts(msg) -> dict:
         words = msg.text.split()  # "Sign drops: U unsig K key R replay S old"

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from browser import chromium_path, colour_fraction, screenshot_when
 from lanes import LANE
+from mavclient import Client
 
 from gcs_tools.scene import REFERENCE_RGB, TRUTH_RGB
 
@@ -63,7 +64,12 @@ def test_the_live_view_receives_every_vehicle_of_a_three_instance_swarm_over_zen
                                  text=True) for i in SWARM]
     out = tmp_path / "swarm.rrd"
     try:
-        time.sleep(3.0)  # the view may start first (Zenoh keeps trying); this keeps the sample window full
+        # Each vehicle up first (its heartbeat), so that the view's sample window is full of every one of
+        # them however slowly a loaded machine starts them.
+        for i in SWARM:
+            probe = Client(port=14580 + i)
+            probe.wait("HEARTBEAT", lambda msg, i=i: msg.get_srcSystem() == i + 1, timeout=120)
+            probe.conn.close()
         endpoints = [arg for i in SWARM for arg in ("--zenoh", f"tcp/127.0.0.1:{7447 + i}")]
         view = subprocess.run([sys.executable, "-m", "gcs_tools", "view", *endpoints, "--save", str(out),
                                "--duration", "10"], capture_output=True, text=True, timeout=120)
@@ -77,8 +83,8 @@ def test_the_live_view_receives_every_vehicle_of_a_three_instance_swarm_over_zen
     rows = entity_rows(out)
     for instance in SWARM:
         v = f"vehicle_{instance + 1}"
-        # 20 Hz of vehicle time at 2x for 10 s of wall time is 400 samples of each key; a loaded machine that
-        # starts the vehicles slowly still gives far more than 40.
+        # 20 Hz of vehicle time at 2x for 10 s of wall time is 400 samples of each key; a loaded machine
+        # that cannot keep the vehicles at 2x still gives far more than 40.
         for entity in (f"/world/{v}/body", f"/world/{v}/estimate", f"/plots/{v}/position/z/reference",
                        f"/plots/{v}/inputs/u1/applied", f"/plots/{v}/wind/n", f"/plots/{v}/estimator_error/norm",
                        f"/plots/{v}/battery/voltage_v"):
