@@ -197,7 +197,8 @@ def test_failsafe_timings_are_the_same_at_any_speedup(lane):
 
 def test_no_nan_reaches_a_telemetry_field_after_an_estimator_fault(autopilot):
     from sitl.contract.geodesy import Home
-    from sitl.link.server import DEFAULT_RATES_HZ, VehicleServer
+    from sitl.link.server import VehicleServer
+    from sitl.link.streams import DEFAULT_RATES_HZ
 
     ap = autopilot
     fly_up(ap)
@@ -206,7 +207,7 @@ def test_no_nan_reaches_a_telemetry_field_after_an_estimator_fault(autopilot):
     for _ in range(3):
         ap.tick()
         for name in [*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION"]:
-            msg = server._build(name)
+            msg = server.build(name)
             msg.pack(mavlink.MAVLink(None))  # packs: every integer field in range
             for field in msg.get_fieldnames():
                 if "covariance" in field:  # MAVLink's "unknown" is a NaN in the first element, by definition

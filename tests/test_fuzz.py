@@ -67,7 +67,7 @@ def test_structured_fields_in_every_flight_state_find_nothing(state, lane):
     assert report.ok, (report.faults + report.illegitimate_changes + report.unanswered)[:5]
     handled = {name for name, *_ in COMMAND_BASES} | {b.name for b in bases(1) if "/" not in b.name}
     assert set(report.by_command()) == handled
-    assert report.heartbeats > 0 and report.max_heartbeat_gap_s <= 1.5
+    assert report.heartbeats > 0 and report.max_heartbeat_gap_s <= 1.5  # of CPU time: the vehicle's own
     # The answers are not all one: takeoff is taken disarmed (it waits for the arming) and in the air, and
     # denied for altitudes out of range.
     takeoff = report.acks["takeoff/long"]
@@ -78,12 +78,43 @@ def test_structured_fields_in_every_flight_state_find_nothing(state, lane):
 
 def test_the_structured_campaign_finds_a_planted_conversion_fault(monkeypatch, lane):
     """int() of the interval of SET_MESSAGE_INTERVAL: the class of fault MAVSDK's NaN disarm hit."""
-    from sitl.link.server import VehicleServer
+    from sitl.link.scheduler import StreamScheduler
 
-    original = VehicleServer._set_interval
-    monkeypatch.setattr(VehicleServer, "_set_interval",
-                        lambda self, message_id, interval_us: original(self, message_id, int(interval_us)))
+    original = StreamScheduler.set_interval
+    monkeypatch.setattr(StreamScheduler, "set_interval",
+                        lambda self, message_id, interval_us, t_s: original(self, message_id, int(interval_us), t_s))
     report = run_structured(("disarmed",), pairs_limit=0, instance=lane.instance(3), only={"set_message_interval"})
     assert not report.ok and report.faults
     assert all("set_message_interval" in fault for fault in report.faults)
     assert report.acks["set_message_interval/long"]["FAILED"] > 0  # answered, not left to time out
+
+
+def test_the_heartbeat_meter_counts_a_gap_the_vehicle_worked_through_and_one_it_waited_through(lane):
+    """CPU time for the gaps a busy vehicle makes (a loaded machine's share of the wall is not counted),
+    wall time for the silences of one that waits."""
+    import socket
+    import time
+
+    from sitl.tools.fuzz import HeartbeatMeter
+
+    instance = lane.instance(3)
+    meter = HeartbeatMeter(instance)
+    heartbeat = bytes([0xFD, 9, 0, 0, 0, 1, 1, 0, 0, 0]) + bytes(11)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:
+        def beat():
+            vehicle.sendto(heartbeat, ("127.0.0.1", 14540 + instance))
+            time.sleep(0.05)  # delivered
+            meter.drain()
+
+        beat()
+        busy_until = time.process_time() + 0.3
+        while time.process_time() < busy_until:
+            pass
+        beat()
+        worked = meter.max_gap_s
+        time.sleep(0.5)
+        beat()
+    meter.close()
+    assert meter.heartbeats == 3
+    assert 0.3 <= worked < 0.5 and meter.max_gap_s == worked  # the sleep added no CPU time
+    assert meter.max_wall_gap_s >= 0.5

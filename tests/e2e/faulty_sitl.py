@@ -15,7 +15,8 @@ import time
 
 from sitl import cli
 from sitl.autopilot.navigator import Autopilot
-from sitl.link.server import VehicleServer
+from sitl.link.scheduler import StreamScheduler
+from sitl.link.setpoints import Setpoints
 
 
 def planted() -> None:
@@ -29,8 +30,8 @@ def main() -> None:
         def broken(self, *_args):
             planted()
             raise RuntimeError("planted fault in a message handler")
-        VehicleServer._setpoint = broken
-        VehicleServer._set_interval = broken
+        Setpoints.position_target = broken
+        StreamScheduler.set_interval = broken
     elif fault in ("loop-dies", "loop-stuck", "loop-busy"):
         def faulty_advance(self, n):
             if self.t_s > 1.0:

@@ -1,0 +1,136 @@
+"""What the vehicle reports of itself at one instant: the snapshot its MAVLink streams are built from.
+
+The link's stream builders (:mod:`sitl.link.streams`) are functions of a :class:`Telemetry` and the
+geodetic home, so that a message can be built and checked without a socket, and so that the link reads
+nothing of the plant's or the autopilot's internals: what a stream may say is what is here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+from sitl.contract.layout import PITCH, ROLL, YAW, Z
+from sitl.contract.status_bits import SATURATED
+from sitl.model.wind import dryden_scales
+
+
+class Telemetry:
+    """One instant of the vehicle, in plain Python numbers; read-only (a new one is taken for every
+    instant that is reported, :func:`snapshot`).
+
+    Vectors are lists in :mod:`sitl.contract.layout` order: ``estimate`` the estimator's belief (what the
+    vehicle says of itself), ``truth`` the simulated state (the ground-truth messages), ``measurement``
+    what the sensors gave the estimator this tick. What only some messages need (the reference, the
+    drag, the turbulence's scales, the pre-arm check) is computed on first read, from the same instant:
+    a snapshot lives for one report, during which nothing ticks.
+    """
+
+    def __init__(self, autopilot) -> None:
+        ap, v = autopilot, autopilot.vehicle
+        self._autopilot = ap
+        self.t_s: float = ap.t_s
+        self.custom_mode: int = ap.mode.custom_mode
+        self.armed: bool = ap.armed
+        self.landed_state: int = int(ap.landed_state)
+        self.estimate: list[float] = v.estimate.tolist()
+        self.truth: list[float] = v.x.tolist()
+        self.home_ned: list[float] = ap.home_ned.tolist()
+
+    @property
+    def boot_ms(self) -> int:
+        """Time since boot [ms], as a uint32 field carries it."""
+        return int(self.t_s * 1000) & 0xFFFFFFFF
+
+    @property
+    def t_us(self) -> int:
+        return int(self.t_s * 1e6)
+
+    @cached_property
+    def reference(self) -> list[float]:
+        """The flat reference (layout R_*) the loop flies now."""
+        return self._autopilot.reference().tolist()
+
+    @cached_property
+    def measurement(self) -> list[float]:
+        return self._autopilot.vehicle.measurement.tolist()
+
+    @cached_property
+    def actuators(self) -> tuple[list[float], list[float], int]:
+        """(applied, commanded) actuator values [N, rad] and the status's saturation bits
+        (:data:`sitl.contract.status_bits.SATURATED`)."""
+        v = self._autopilot.vehicle
+        return v.u_applied.tolist(), v.u_commanded.tolist(), int(v.status) & SATURATED
+
+    @cached_property
+    def thrust_max_n(self) -> float:
+        return self._autopilot.vehicle.thrust_max_n
+
+    @cached_property
+    def specific_force(self) -> tuple[float, float, float]:
+        """What an accelerometer measures [m/s^2, body frame]: the applied collective thrust per unit mass
+        along -z, plus the drag (the model's only forces besides gravity and the ground's); at rest,
+        motors off, gravity's reaction alone."""
+        v = self._autopilot.vehicle
+        if not v.armed:
+            return (0.0, 0.0, -9.80665)
+        x = v.x
+        drag = ned_to_body(v.drag_accel_ned, float(x[ROLL]), float(x[PITCH]), float(x[YAW]))
+        return (drag[0], drag[1], drag[2] - float(v.u_applied[0]) / v.mass_kg)
+
+    @cached_property
+    def air(self) -> tuple[list[float], float, float]:
+        """The air's velocity the last tick flew through, NED [m/s], and the Dryden turbulence's
+        horizontal and vertical standard deviations at the vehicle's altitude [m/s]."""
+        v = self._autopilot.vehicle
+        _, _, sigma_uv, sigma_w = dryden_scales(-float(v.x[Z]), v.config.wind.turbulence_w20_m_s)
+        return v.air_velocity_ned.tolist(), sigma_uv, sigma_w
+
+    @cached_property
+    def battery(self) -> Battery:
+        ap, v = self._autopilot, self._autopilot.vehicle
+        return Battery(v.battery_voltage_v, v.battery_current_a, v.battery_remaining, v.battery_used_mah,
+                       v.battery_energy_j, v.config.battery.cells, v.config.battery.capacity_mah,
+                       v.config.battery_flown.enabled, ap.failsafes.battery_level)
+
+    @cached_property
+    def unhealthy_units(self) -> int:
+        """Bit k set: unit k (:mod:`sitl.model.failures` U_*) judged unhealthy."""
+        return self._autopilot.vehicle.unhealthy_units
+
+    @cached_property
+    def prearm_failure(self) -> bool:
+        return bool(self._autopilot.prearm_failure())
+
+
+@dataclass(frozen=True)
+class Battery:
+    voltage_v: float
+    current_a: float
+    remaining: float
+    """0..1 (1 for an endless battery)."""
+    used_mah: float
+    energy_j: float
+    cells: int
+    capacity_mah: float
+    flown: bool
+    """False: the endless battery (nothing drains)."""
+    level: int
+    """The battery failsafe's level, 0 (ok) to 3 (emergency)."""
+
+
+def snapshot(autopilot) -> Telemetry:
+    """The :class:`Telemetry` of ``autopilot`` (a :class:`~sitl.autopilot.navigator.Autopilot`) now."""
+    return Telemetry(autopilot)
+
+
+def ned_to_body(vector, roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """A NED vector in the body frame of a ZYX attitude."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw),
+                              math.sin(yaw))
+    n, e, d = vector
+    x = cp * cy * n + cp * sy * e - sp * d
+    y = (sr * sp * cy - cr * sy) * n + (sr * sp * sy + cr * cy) * e + sr * cp * d
+    z = (cr * sp * cy + sr * sy) * n + (cr * sp * sy - sr * cy) * e + cr * cp * d
+    return x, y, z

@@ -1,0 +1,295 @@
+"""The telemetry streams: one small builder per message, each a function of a telemetry snapshot.
+
+A builder takes the vehicle's :class:`~sitl.autopilot.telemetry.Telemetry` of one instant and the
+geodetic :class:`~sitl.contract.geodesy.Home` and returns the pymavlink message; nothing here reads the
+autopilot or the plant, so every message can be built and checked without a socket. Adding a stream is
+one builder, one entry of :data:`BUILDERS` and its default rate in :data:`DEFAULT_RATES_HZ`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.autopilot.telemetry import Telemetry, ned_to_body
+from sitl.contract import offboard
+from sitl.contract.geodesy import Home
+from sitl.contract.layout import (
+    PITCH,
+    PITCH_RATE,
+    R_ACC,
+    R_POS,
+    R_VEL,
+    R_YAW,
+    ROLL,
+    ROLL_RATE,
+    VX,
+    VY,
+    VZ,
+    YAW,
+    YAW_RATE,
+    X,
+    Y,
+    Z,
+)
+
+MAV_TYPE_QUADROTOR = 2
+MAV_AUTOPILOT_PX4 = 12
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
+UINT16_MAX, INT16_MAX = 65535, 32767
+HEALTH_BITS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO, mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+               mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG, mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+               mavlink.MAV_SYS_STATUS_SENSOR_GPS, *(mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS,) * 4)
+"""SYS_STATUS health bit of each unit of :mod:`sitl.model.failures` (U_*); rotors and servos share one."""
+SENSORS_PRESENT = 0x1220FC2F
+SENSORS_HEALTH_OK = SENSORS_PRESENT | 0x100000  # plus GEOFENCE, health only
+PREARM_CHECK = 0x10000000
+CAPABILITIES = (0x8000 | 0x4000 | 0x2000 | 0x100 | 0x80 | 0x40 | 0x8 | 0x4)
+"""MAV_PROTOCOL_CAPABILITY: MISSION_RALLY, MISSION_FENCE, MAVLINK2, SET_POSITION_TARGET_GLOBAL_INT,
+SET_POSITION_TARGET_LOCAL_NED, SET_ATTITUDE_TARGET, COMMAND_INT, MISSION_INT (QGroundControl downloads
+fence and rally lists only from a vehicle that announces them)."""
+FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
+ACTUATOR_CHANNELS = 0x1FF  # ACTUATOR_OUTPUT_STATUS: u applied (4), u commanded (4) [N], saturation bits
+UNKNOWN_COVARIANCE = [math.nan] + [0.0] * 20
+MAGNETIC_FIELD_NED_GAUSS = (0.21, 0.0, 0.43)
+"""Earth's field [gauss] the magnetometer of HIGHRES_IMU measures (about that of PX4 SITL's default home)."""
+SEA_LEVEL_PA, SEA_LEVEL_K, LAPSE_K_M = 101_325.0, 288.15, 0.0065
+HIGHRES_FIELDS = 0x1BFF  # acc, gyro, mag (9 bits), abs pressure, pressure altitude, temperature
+G_M_S2 = 9.80665
+
+DEFAULT_RATES_HZ = {
+    "HEARTBEAT": 1.0, "SYS_STATUS": 2.0, "GPS_RAW_INT": 5.0, "GLOBAL_POSITION_INT": 20.0,
+    "LOCAL_POSITION_NED": 20.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0, "EXTENDED_SYS_STATE": 2.0,
+    "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
+    "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
+    "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
+    "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0, "BATTERY_STATUS": 1.0,
+}
+"""Default stream rates [Hz of sim time], in the order the messages of one instant go out. The IMU,
+pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL: MAVSDK's
+set_rate_imu, set_rate_scaled_imu, set_rate_raw_imu, set_rate_altitude, set_rate_ground_truth)."""
+MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
+MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
+
+
+def heartbeat(t: Telemetry, home: Home):
+    base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if t.armed else 0)
+    return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base, t.custom_mode,
+                                             MAV_STATE_ACTIVE if t.armed else MAV_STATE_STANDBY, 3)
+
+
+def battery_fields(t: Telemetry) -> tuple[int, int, int]:
+    """(voltage [mV], current [cA], remaining [%]) as SYS_STATUS and BATTERY_STATUS carry them."""
+    b = t.battery
+    return min(round(b.voltage_v * 1000), 65534), round(b.current_a * 100), round(100 * b.remaining)
+
+
+def sys_status(t: Telemetry, home: Home):
+    health = SENSORS_HEALTH_OK & ~PREARM_CHECK if t.prearm_failure else SENSORS_HEALTH_OK
+    unhealthy = t.unhealthy_units
+    for unit, bit in enumerate(HEALTH_BITS):
+        if unhealthy & (1 << unit):
+            health &= ~bit
+    millivolts, centiamps, percent = battery_fields(t)
+    return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, millivolts, centiamps,
+                                              percent, 0, 0, 0, 0, 0, 0)
+
+
+def battery_status(t: Telemetry, home: Home):
+    """BATTERY_STATUS of the one pack: per-cell voltages (the pack's share each; the rest unused), current,
+    charge and energy drawn, remaining and PX4's charge state (the failsafe's level)."""
+    b = t.battery
+    millivolts, centiamps, percent = battery_fields(t)
+    cells = min(b.cells, 10)
+    per_cell = [round(millivolts / b.cells)] * cells + [UINT16_MAX] * (10 - cells)
+    state = (mavlink.MAV_BATTERY_CHARGE_STATE_OK, mavlink.MAV_BATTERY_CHARGE_STATE_LOW,
+             mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL, mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY)[b.level]
+    remaining_s = 0
+    if b.flown and b.current_a > 0.1:
+        remaining_s = round(b.remaining * b.capacity_mah * 3.6 / b.current_a)
+    return mavlink.MAVLink_battery_status_message(
+        0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, INT16_MAX, per_cell, centiamps,
+        round(b.used_mah), round(b.energy_j / 100), percent, remaining_s, state, [0, 0, 0, 0],
+        mavlink.MAV_BATTERY_MODE_UNKNOWN, 0)
+
+
+def gps_raw_int(t: Telemetry, home: Home):
+    est = t.estimate
+    lat, lon, alt = home.to_global(est[X], est[Y], est[Z])
+    speed = math.hypot(est[VX], est[VY])
+    return mavlink.MAVLink_gps_raw_int_message(t.t_us, 3, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 80,
+                                               120, round(speed * 100), 65535, 12)
+
+
+def global_position_int(t: Telemetry, home: Home):
+    est = t.estimate
+    lat, lon, alt = home.to_global(est[X], est[Y], est[Z])
+    heading = round(math.degrees(est[YAW]) % 360 * 100)
+    return mavlink.MAVLink_global_position_int_message(
+        t.boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), round((t.home_ned[2] - est[Z]) * 1000),
+        round(est[VX] * 100), round(est[VY] * 100), round(est[VZ] * 100), heading)
+
+
+def local_position_ned(t: Telemetry, home: Home):
+    est = t.estimate
+    return mavlink.MAVLink_local_position_ned_message(t.boot_ms, est[X], est[Y], est[Z], est[VX], est[VY], est[VZ])
+
+
+def attitude(t: Telemetry, home: Home):
+    est = t.estimate
+    return mavlink.MAVLink_attitude_message(t.boot_ms, est[ROLL], est[PITCH], est[YAW], est[ROLL_RATE],
+                                            est[PITCH_RATE], est[YAW_RATE])
+
+
+def attitude_quaternion(t: Telemetry, home: Home):
+    est = t.estimate
+    q = offboard.euler_to_quaternion(est[ROLL], est[PITCH], est[YAW])
+    return mavlink.MAVLink_attitude_quaternion_message(t.boot_ms, *q, est[ROLL_RATE], est[PITCH_RATE], est[YAW_RATE])
+
+
+def extended_sys_state(t: Telemetry, home: Home):
+    return mavlink.MAVLink_extended_sys_state_message(0, t.landed_state)
+
+
+def home_position(t: Telemetry, home: Home):
+    h = t.home_ned
+    h_lat, h_lon, h_alt = home.to_global(h[0], h[1], h[2])
+    return mavlink.MAVLink_home_position_message(round(h_lat * 1e7), round(h_lon * 1e7), round(h_alt * 1000), h[0],
+                                                 h[1], h[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t.t_us)
+
+
+def altitude(t: Telemetry, home: Home):
+    est = t.estimate
+    amsl = home.altitude_amsl_m - est[Z]
+    return mavlink.MAVLink_altitude_message(t.t_us, amsl, amsl, -est[Z], t.home_ned[2] - est[Z], -est[Z], -est[Z])
+
+
+def hil_state_quaternion(t: Telemetry, home: Home):
+    x = t.truth
+    t_lat, t_lon, t_alt = home.to_global(x[X], x[Y], x[Z])
+    speed = math.sqrt(x[VX] ** 2 + x[VY] ** 2 + x[VZ] ** 2)
+    return mavlink.MAVLink_hil_state_quaternion_message(
+        t.t_us, offboard.euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[ROLL_RATE], x[PITCH_RATE], x[YAW_RATE],
+        round(t_lat * 1e7), round(t_lon * 1e7), round(t_alt * 1000), round(x[VX] * 100), round(x[VY] * 100),
+        round(x[VZ] * 100), round(speed * 100), round(speed * 100), *specific_force_mg(t))
+
+
+def vfr_hud(t: Telemetry, home: Home):
+    est = t.estimate
+    _, _, alt = home.to_global(est[X], est[Y], est[Z])
+    applied = t.actuators[0]
+    return mavlink.MAVLink_vfr_hud_message(math.hypot(est[VX], est[VY]), math.hypot(est[VX], est[VY]),
+                                           round(math.degrees(est[YAW]) % 360),
+                                           min(100, round(100 * applied[0] / t.thrust_max_n)), alt, -est[VZ])
+
+
+def system_time(t: Telemetry, home: Home):
+    return mavlink.MAVLink_system_time_message(int(time.time() * 1e6), t.boot_ms)
+
+
+def position_target_local_ned(t: Telemetry, home: Home):
+    flat = t.reference  # the reference for now, which the state of now is to be compared with
+    return mavlink.MAVLink_position_target_local_ned_message(
+        t.boot_ms, mavlink.MAV_FRAME_LOCAL_NED, 0x0800, *flat[R_POS:R_POS + 3], *flat[R_VEL:R_VEL + 3],
+        *flat[R_ACC:R_ACC + 3], flat[R_YAW], 0.0)
+
+
+def sim_state(t: Telemetry, home: Home):
+    x = t.truth
+    q = offboard.euler_to_quaternion(x[ROLL], x[PITCH], x[YAW])
+    t_lat, t_lon, t_alt = home.to_global(x[X], x[Y], x[Z])
+    return mavlink.MAVLink_sim_state_message(
+        *q, x[ROLL], x[PITCH], x[YAW], 0.0, 0.0, 9.81, x[ROLL_RATE], x[PITCH_RATE], x[YAW_RATE], t_lat, t_lon,
+        t_alt, 0.0, 0.0, x[VX], x[VY], x[VZ], round(t_lat * 1e7), round(t_lon * 1e7))
+
+
+def odometry(t: Telemetry, home: Home):
+    x = t.truth
+    return mavlink.MAVLink_odometry_message(
+        t.t_us, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, x[X], x[Y], x[Z],
+        offboard.euler_to_quaternion(x[ROLL], x[PITCH], x[YAW]), x[VX], x[VY], x[VZ], x[ROLL_RATE], x[PITCH_RATE],
+        x[YAW_RATE], UNKNOWN_COVARIANCE, UNKNOWN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+
+
+def actuator_output_status(t: Telemetry, home: Home):
+    applied, commanded, saturated = t.actuators
+    outputs = [*applied, *commanded, float(saturated)] + [0.0] * 23
+    return mavlink.MAVLink_actuator_output_status_message(t.t_us, ACTUATOR_CHANNELS, outputs)
+
+
+def wind_cov(t: Telemetry, home: Home):
+    """WIND_COV: the air the simulator blows (not an estimate: this vehicle has no wind estimator), NED,
+    with the Dryden turbulence's variances at the vehicle's altitude (0 without turbulence)."""
+    air, sigma_uv, sigma_w = t.air
+    altitude_amsl = home.altitude_amsl_m - t.truth[Z]
+    return mavlink.MAVLink_wind_cov_message(t.t_us, *air, sigma_uv**2, sigma_w**2, altitude_amsl, 0.0, 0.0)
+
+
+def specific_force_mg(t: Telemetry) -> tuple[int, int, int]:
+    return tuple(round(a / G_M_S2 * 1000) for a in t.specific_force)
+
+
+def _imu_readings(t: Telemetry, home: Home):
+    """What the IMU and barometer messages share: the sensor model the estimator reads. The gyro is its
+    measured rates; the accelerometer the specific force; the magnetometer Earth's field and the
+    barometer the standard atmosphere, both at the measured attitude and altitude."""
+    y = t.measurement
+    mag = ned_to_body(MAGNETIC_FIELD_NED_GAUSS, y[ROLL], y[PITCH], y[YAW])
+    altitude_amsl = home.altitude_amsl_m - y[Z]
+    temperature_k = SEA_LEVEL_K - LAPSE_K_M * altitude_amsl
+    pressure_hpa = SEA_LEVEL_PA * (temperature_k / SEA_LEVEL_K) ** 5.2559 / 100.0
+    gyro = (y[ROLL_RATE], y[PITCH_RATE], y[YAW_RATE])
+    return gyro, mag, altitude_amsl, temperature_k, pressure_hpa
+
+
+def highres_imu(t: Telemetry, home: Home):
+    gyro, mag, altitude_amsl, temperature_k, pressure_hpa = _imu_readings(t, home)
+    return mavlink.MAVLink_highres_imu_message(t.t_us, *t.specific_force, *gyro, *mag, pressure_hpa, 0.0,
+                                               altitude_amsl, temperature_k - 273.15, HIGHRES_FIELDS, 0)
+
+
+def scaled_pressure(t: Telemetry, home: Home):
+    _, _, _, temperature_k, pressure_hpa = _imu_readings(t, home)
+    return mavlink.MAVLink_scaled_pressure_message(t.boot_ms, pressure_hpa, 0.0, round((temperature_k - 273.15) * 100))
+
+
+def _scaled_imu_fields(t: Telemetry, home: Home) -> tuple[list[int], int]:
+    """The IMU in milli-g, mrad/s and mgauss (RAW_IMU carries these too: the model has no ADC counts), and
+    the temperature [cdegC]."""
+    gyro, mag, _, temperature_k, _ = _imu_readings(t, home)
+    scaled = [*specific_force_mg(t), *(round(g * 1000) for g in gyro), *(round(m * 1000) for m in mag)]
+    return scaled, round((temperature_k - 273.15) * 100)
+
+
+def scaled_imu(t: Telemetry, home: Home):
+    scaled, temperature_cdeg = _scaled_imu_fields(t, home)
+    return mavlink.MAVLink_scaled_imu_message(t.boot_ms, *scaled, temperature_cdeg)
+
+
+def raw_imu(t: Telemetry, home: Home):
+    scaled, temperature_cdeg = _scaled_imu_fields(t, home)
+    return mavlink.MAVLink_raw_imu_message(t.t_us, *scaled, 0, temperature_cdeg)
+
+
+def autopilot_version(sysid: int):
+    """AUTOPILOT_VERSION (on request only): capabilities, flight software version, and the system id as uid."""
+    return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
+                                                     [0] * 8, 0, 0, sysid)
+
+
+BUILDERS = {
+    "HEARTBEAT": heartbeat, "SYS_STATUS": sys_status, "GPS_RAW_INT": gps_raw_int,
+    "GLOBAL_POSITION_INT": global_position_int, "LOCAL_POSITION_NED": local_position_ned, "ATTITUDE": attitude,
+    "ATTITUDE_QUATERNION": attitude_quaternion, "EXTENDED_SYS_STATE": extended_sys_state,
+    "HOME_POSITION": home_position, "VFR_HUD": vfr_hud, "SYSTEM_TIME": system_time,
+    "POSITION_TARGET_LOCAL_NED": position_target_local_ned, "SIM_STATE": sim_state, "ODOMETRY": odometry,
+    "ACTUATOR_OUTPUT_STATUS": actuator_output_status, "HIGHRES_IMU": highres_imu, "SCALED_IMU": scaled_imu,
+    "RAW_IMU": raw_imu, "SCALED_PRESSURE": scaled_pressure, "ALTITUDE": altitude,
+    "HIL_STATE_QUATERNION": hil_state_quaternion, "WIND_COV": wind_cov, "BATTERY_STATUS": battery_status,
+}
+"""Every stream but MISSION_CURRENT (the mission protocol's own) by name: ``builder(telemetry, home)``."""

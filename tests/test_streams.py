@@ -1,0 +1,121 @@
+"""The vehicle's MAVLink parts without a socket: streams from a telemetry snapshot, the command table,
+the stream scheduler."""
+
+import math
+from types import SimpleNamespace
+
+import pytest
+from autopilot_helpers import new_autopilot, run_for
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.autopilot.telemetry import snapshot
+from sitl.contract.geodesy import Home
+from sitl.contract.layout import VX, X, Y, Z
+from sitl.link.scheduler import StreamScheduler
+from sitl.link.server import VehicleServer
+from sitl.link.streams import BUILDERS, DEFAULT_RATES_HZ
+
+
+class RecordingLink:
+    """What a UdpLink does for the server's parts, keeping what was sent instead of sending it."""
+
+    def __init__(self):
+        self.sent = []
+        self.encoder = SimpleNamespace(signing=SimpleNamespace(sign_outgoing=False))
+
+    def send(self, msg, to=None):
+        self.sent.append((msg, to))
+
+    def of_type(self, kind):
+        return [msg for msg, _ in self.sent if msg.get_type() == kind]
+
+
+@pytest.fixture(scope="module")
+def flying():
+    ap = new_autopilot(seed=4)
+    ap.arm()
+    ap.takeoff(3.0)
+    run_for(ap, 5.0)
+    return ap
+
+
+def test_every_stream_is_a_function_of_the_snapshot_and_the_home(flying):
+    home = Home()
+    t = snapshot(flying)
+    encoder = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    for build in BUILDERS.values():
+        build(t, home).pack(encoder)  # every field in range
+    local = BUILDERS["LOCAL_POSITION_NED"](t, home)
+    est = flying.vehicle.estimate
+    assert (local.x, local.vx) == pytest.approx((est[X], est[VX]), abs=1e-6)
+    sim = BUILDERS["SIM_STATE"](t, home)
+    truth_lat, truth_lon, _ = home.to_global(flying.vehicle.x[X], flying.vehicle.x[Y], flying.vehicle.x[Z])
+    assert (sim.lat, sim.lon) == pytest.approx((truth_lat, truth_lon), abs=1e-9)
+    assert BUILDERS["HEARTBEAT"](t, home).base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    # The snapshot is of one instant: the vehicle flying on does not change what it reports.
+    before = BUILDERS["LOCAL_POSITION_NED"](t, home).to_dict()
+    run_for(flying, 0.5)
+    assert BUILDERS["LOCAL_POSITION_NED"](t, home).to_dict() == before
+    assert set(BUILDERS) | {"MISSION_CURRENT"} == set(DEFAULT_RATES_HZ)
+
+
+def command(cmd, *params):
+    p = list(params) + [0.0] * (7 - len(params))
+    msg = mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p)
+    msg._header = SimpleNamespace(srcSystem=245, srcComponent=190)
+    return msg
+
+
+def test_the_command_table_answers_each_command_once_and_an_unknown_one_unsupported():
+    ap = new_autopilot(seed=5)
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=Home())
+    sender = ("127.0.0.1", 1)
+    server.dispatch(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), link, sender)
+    server.dispatch(command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 7), link, sender)  # no such AUTO sub mode
+    server.dispatch(command(31999), link, sender)
+    server.dispatch(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, math.nan), link, sender)  # no arm, no disarm
+    acks = [(a.command, a.result) for a in link.of_type("COMMAND_ACK")]
+    assert acks == [(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_ACCEPTED),
+                    (mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_DENIED),
+                    (31999, mavlink.MAV_RESULT_UNSUPPORTED),
+                    (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_DENIED)]
+    assert all(to == sender for msg, to in link.sent if msg.get_type() == "COMMAND_ACK")
+    assert ap.armed and server.counters.commands == 4 and server.counters.unsupported_commands == 1
+    assert any("Mode change denied" in s.text for s in link.of_type("STATUSTEXT"))
+    assert link.of_type("HEARTBEAT")  # the arming went out at once
+
+
+def test_a_handler_that_raises_is_answered_failed_and_counted(monkeypatch):
+    ap = new_autopilot(seed=6)
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=Home())
+
+    def broken(request):
+        raise RuntimeError("planted")
+
+    monkeypatch.setitem(server.commands.table, mavlink.MAV_CMD_NAV_LAND, broken)
+    server.dispatch(command(mavlink.MAV_CMD_NAV_LAND), link, ("127.0.0.1", 1))
+    assert [a.result for a in link.of_type("COMMAND_ACK")] == [mavlink.MAV_RESULT_FAILED]
+    assert server.faults.total == 1
+
+
+def test_the_scheduler_gives_each_stream_at_its_rate_in_the_tables_order():
+    scheduler = StreamScheduler()
+    counts = dict.fromkeys(DEFAULT_RATES_HZ, 0)
+    order = list(DEFAULT_RATES_HZ)
+    for k in range(1000):  # 10 s at 100 Hz
+        names = scheduler.take_due(k * 0.01)
+        assert names == sorted(names, key=order.index)
+        for name in names:
+            counts[name] += 1
+    assert counts == {name: round(10 * rate) for name, rate in DEFAULT_RATES_HZ.items()}
+    assert scheduler.set_interval(mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 1e4, 10.0)  # 100 Hz from now
+    assert scheduler.take_due(10.0) == ["HEARTBEAT", "SYS_STATUS", "GPS_RAW_INT", "GLOBAL_POSITION_INT",
+                                        "LOCAL_POSITION_NED", "ATTITUDE", "ATTITUDE_QUATERNION",
+                                        "EXTENDED_SYS_STATE", "HOME_POSITION", "VFR_HUD", "SYSTEM_TIME",
+                                        "POSITION_TARGET_LOCAL_NED", "SIM_STATE", "MISSION_CURRENT", "ODOMETRY",
+                                        "ACTUATOR_OUTPUT_STATUS", "HIGHRES_IMU", "WIND_COV", "BATTERY_STATUS"]
+    assert scheduler.take_due(10.01) == ["HIGHRES_IMU"]
+    assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 1e4, 10.0)  # on request only
+    assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, math.nan, 10.0)
