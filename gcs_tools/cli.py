@@ -15,12 +15,7 @@ from pathlib import Path
 from sitl import __version__
 from sitl.contract.arguments import nonnegative_float, port_number, positive_float, progress_printer, whole_number
 
-DEFAULT_CONNECT = "udpin:0.0.0.0:14550"
-VIEW_WEB_PORT = 9090
-VIEW_GRPC_PORT = 9876
-VIEW_TRAIL_S = 30.0
-VIEW_LIVE_WINDOW_S = 20.0
-"""`bicopter-gcs view`'s defaults, here so that the parser needs neither numpy nor Rerun to state them."""
+from .defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
 
 
 def gcs_parser() -> argparse.ArgumentParser:

@@ -35,9 +35,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.contract import offboard
 from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import MissionItem, item_from_message
+from sitl.contract.modes import mode_name
 from sitl.contract.wire import RESTART_JUMP_S
 
-from .session import mode_name
 from .tlog import TlogError, read_tlog
 
 AFTER_S = 1e-6

@@ -26,7 +26,17 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.contract.arguments import stop_on_signals
 from sitl.contract.faults import FaultLog
 from sitl.contract.wire import RESTART_JUMP_S, pack_frame
-from sitl.contract.zenoh_keys import BATTERY_FORMAT, INPUT_FORMAT, STATE_FORMAT, WIND_FORMAT
+from sitl.contract.zenoh_keys import (
+    BATTERY,
+    BATTERY_FORMAT,
+    EVERY_KEY,
+    INPUT,
+    INPUT_FORMAT,
+    STATE_FORMAT,
+    STATE_SERIES,
+    WIND,
+    WIND_FORMAT,
+)
 
 from .link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink, log
 from .tlog import TlogWriter
@@ -112,13 +122,13 @@ def decode_zenoh(key: str, payload: bytes):
     others."""
     leaf = key.rsplit("/", 1)[-1]
     try:
-        if leaf in ("truth", "estimate", "reference"):
+        if leaf in STATE_SERIES:
             return list(struct.unpack(STATE_FORMAT, payload))
-        if leaf == "input":
+        if leaf == INPUT:
             return list(struct.unpack(INPUT_FORMAT, payload))
-        if leaf == "wind":
+        if leaf == WIND:
             return list(struct.unpack(WIND_FORMAT, payload))
-        if leaf == "battery":
+        if leaf == BATTERY:
             return list(struct.unpack(BATTERY_FORMAT, payload))
         return json.loads(payload)
     except (struct.error, ValueError, RecursionError):  # RecursionError: JSON nested beyond Python's limit
@@ -142,7 +152,7 @@ class ZenohRecorder:
         except Exception as exc:  # noqa: BLE001 - zenoh reports every failure as its own ZError
             self._file.close()
             raise OSError(f"zenoh: cannot open a session to {endpoint}: {exc}") from None
-        self.subscriber = self.session.declare_subscriber("bicopter/**", self._on_sample)
+        self.subscriber = self.session.declare_subscriber(EVERY_KEY, self._on_sample)
 
     def _on_sample(self, sample) -> None:
         self._queue.append((time.time(), str(sample.key_expr), bytes(sample.payload.to_bytes())))

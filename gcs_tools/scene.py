@@ -47,12 +47,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from sitl.contract.layout import rotor_thrust_vectors
+from sitl.contract.modes import mode_name
 from sitl.contract.offboard import euler_to_quaternion
 from sitl.contract.wire import RESTART_JUMP_S
 
-from .cli import VIEW_TRAIL_S
+from .defaults import VIEW_TRAIL_S
 from .flightlog import COLUMNS, Series
-from .session import mode_name
 
 TIMELINE = "vehicle_time"
 AHEAD_S = 3.0

@@ -27,7 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.contract.faults import FaultLog
 from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import MissionItem, item_from_message
-from sitl.contract.modes import LandedState, Mode
+from sitl.contract.modes import LandedState, Mode, mode_name
 from sitl.contract.param_encoding import decode_value, encode_value, param_name
 from sitl.contract.retry import RetryTimer
 from sitl.contract.wire import RESTART_JUMP_S
@@ -58,13 +58,6 @@ ACK_RESULTS = {k: v.name.removeprefix("MAV_RESULT_") for k, v in mavlink.enums["
 
 class GcsError(Exception):
     """A refusal, a timeout or a lost vehicle: the one-line reason a script stops."""
-
-
-def mode_name(custom_mode: int) -> str:
-    """PX4 mode name of a heartbeat's ``custom_mode`` (e.g. ``OFFBOARD``), or ``main/sub``."""
-    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-    mode = Mode.from_px4(main, sub)
-    return mode.name if mode is not None else f"{main}/{sub}"
 
 
 @dataclass

@@ -41,10 +41,11 @@ from pathlib import Path
 import numpy as np
 
 from sitl.contract import layout
+from sitl.contract import zenoh_keys as zk
 from sitl.contract.arguments import stop_on_signals
 from sitl.contract.mission_items import POSITIONAL, item_target
 
-from .cli import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
+from .defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
 from .flightlog import COLUMNS, load_flight, vehicle_row, vehicle_time
 
 APPLICATION_ID = "bicopter-gcs-view"
@@ -224,8 +225,8 @@ class View:
         except Exception as exc:  # noqa: BLE001 - zenoh reports every failure as its own ZError
             raise ViewError(f"zenoh: cannot open a session to {', '.join(endpoints)}: {exc}") from None
         subscriber = session.declare_subscriber(
-            "bicopter/*/*", lambda sample: queue.append((str(sample.key_expr), bytes(sample.payload.to_bytes()))))
-        self.say(f"listening on zenoh {', '.join(endpoints)} (bicopter/*/*)")
+            zk.EVERY_SERIES, lambda sample: queue.append((str(sample.key_expr), bytes(sample.payload.to_bytes()))))
+        self.say(f"listening on zenoh {', '.join(endpoints)} ({zk.EVERY_SERIES})")
         modes: dict[int, tuple] = {}
         try:
             def collect(deadline: float) -> None:
@@ -246,7 +247,7 @@ class View:
                 continue
             sysid, leaf = int(parts[1]), parts[2]
             value = decode(key, payload)
-            if leaf == "status":
+            if leaf == zk.STATUS:
                 if isinstance(value, dict) and isinstance(value.get("t_s"), int | float):
                     state = (value.get("mode"), value.get("armed"))
                     if modes.get(sysid) != state:
@@ -345,21 +346,21 @@ class View:
 def _zenoh_rows(leaf: str, value: list[float]):
     """The flight-log series of one decoded Zenoh sample: (name, (t_s, columns...)) pairs."""
     t_s, rest = value[0], value[1:]
-    if leaf == "truth" and len(rest) == layout.N_STATES:
+    if leaf == zk.TRUTH and len(rest) == layout.N_STATES:
         yield "truth", (t_s, *(rest[i] for i in TRUTH_ORDER))
-    elif leaf == "estimate" and len(rest) == layout.N_STATES:
+    elif leaf == zk.ESTIMATE and len(rest) == layout.N_STATES:
         full = [rest[i] for i in TRUTH_ORDER]
         yield "estimate", (t_s, *full[:6])
         yield "attitude", (t_s, *full[6:])
-    elif leaf == "reference" and len(rest) == layout.N_STATES:
+    elif leaf == zk.REFERENCE and len(rest) == layout.N_STATES:
         yield "reference", (t_s, *(rest[i] for i in REFERENCE_ORDER))
-    elif leaf == "input" and len(rest) == 2 * layout.N_INPUTS:
+    elif leaf == zk.INPUT and len(rest) == 2 * layout.N_INPUTS:
         commanded, applied = rest[:4], rest[4:]
         clipped = any(abs(c - a) > 1e-9 for c, a in zip(commanded, applied, strict=True))
         yield "inputs", (t_s, *applied, *commanded, float(clipped))
-    elif leaf == "wind" and len(rest) == 3:
+    elif leaf == zk.WIND and len(rest) == 3:
         yield "wind", (t_s, *rest, math.nan, math.nan)
-    elif leaf == "battery" and len(rest) == len(COLUMNS["battery"]):
+    elif leaf == zk.BATTERY and len(rest) == len(COLUMNS["battery"]):
         yield "battery", (t_s, *rest)
 
 

@@ -57,3 +57,52 @@ def test_imports_go_one_way_between_the_layers():
 def test_no_two_modules_share_a_name():
     names = [p.stem for p in SITL.rglob("*.py") if p.stem != "__init__"]
     assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
+
+
+def module_imports(root: Path, modules: dict[str, Path], name: str) -> set[str]:
+    """The project modules ``name`` imports, at its top or in a function (a typing-only import under
+    ``if TYPE_CHECKING:`` is not an import at run time and is left out)."""
+    path = modules[name]
+    tree = ast.parse(path.read_text())
+    typing_only = {id(sub) for node in ast.walk(tree) if isinstance(node, ast.If)
+                   and "TYPE_CHECKING" in ast.unparse(node.test) for sub in ast.walk(node)}
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join(anchor + ([base] if base else []))
+            out |= {f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names}
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+    return {m for m in out if m in modules and m != name}
+
+
+def test_no_import_circle_between_files():
+    root = SITL.parent
+    modules = {}
+    for package in ("sitl", "gcs_tools"):
+        for path in (root / package).rglob("*.py"):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    graph = {name: module_imports(root, modules, name) for name in modules}
+    assert graph["gcs_tools.view"] >= {"gcs_tools.scene", "gcs_tools.flightlog"}  # the check sees imports
+    circles, done = [], set()
+
+    def visit(name: str, path: list[str]) -> None:
+        if name in path:
+            circles.append(path[path.index(name):] + [name])
+            return
+        if name in done:
+            return
+        for imported in sorted(graph[name]):
+            visit(imported, [*path, name])
+        done.add(name)
+
+    for name in sorted(graph):
+        visit(name, [])
+    assert not circles, circles[:5]

@@ -19,14 +19,12 @@ N_INPUTS = 4
 X, VX, Y, VY, Z, VZ, ROLL, ROLL_RATE, PITCH, PITCH_RATE, YAW, YAW_RATE = range(N_STATES)
 POSITION = (X, Y, Z)
 VELOCITY = (VX, VY, VZ)
-ANGLES = (ROLL, PITCH, YAW)
 RATES = (ROLL_RATE, PITCH_RATE, YAW_RATE)
 
 STATE_NAMES = (
     "x_m", "vx_m_s", "y_m", "vy_m_s", "z_m", "vz_m_s",
     "roll_rad", "roll_rate_rad_s", "pitch_rad", "pitch_rate_rad_s", "yaw_rad", "yaw_rate_rad_s",
 )
-INPUT_NAMES = ("u1_n", "u2_n", "u3_n", "u4_n")
 
 
 # The flat reference: position, velocity, acceleration, jerk (NED, 3 each), yaw, yaw rate.

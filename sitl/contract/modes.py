@@ -37,10 +37,25 @@ class Mode(Enum):
                 return mode
         return cls.POSITION if main == 3 else None
 
+    @staticmethod
+    def split_custom_mode(custom_mode: int) -> tuple[int, int]:
+        """PX4's (main, sub) mode of a HEARTBEAT / SET_MODE ``custom_mode``."""
+        return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
     @classmethod
     def from_custom_mode(cls, custom_mode: int) -> Mode | None:
         """The mode of a HEARTBEAT / SET_MODE ``custom_mode`` (PX4 encoding)."""
-        return cls.from_px4((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+        return cls.from_px4(*cls.split_custom_mode(custom_mode))
+
+
+def mode_name(custom_mode: int) -> str:
+    """The PX4 mode name of a heartbeat's ``custom_mode`` (e.g. ``OFFBOARD``), or ``main/sub`` for one this
+    vehicle does not have."""
+    mode = Mode.from_custom_mode(custom_mode)
+    if mode is not None:
+        return mode.name
+    main, sub = Mode.split_custom_mode(custom_mode)
+    return f"{main}/{sub}"
 
 
 class LandedState(IntEnum):

@@ -19,6 +19,24 @@ BATTERY_FORMAT = "<5d"
 the flight log's battery series (what BATTERY_STATUS carries, unrounded)."""
 DEFAULT_PORT = 7447
 
+ROOT = "bicopter"
+"""Every key is ``bicopter/<sysid>/<series>``."""
+TRUTH, ESTIMATE, REFERENCE, INPUT, WIND, BATTERY, STATUS = (
+    "truth", "estimate", "reference", "input", "wind", "battery", "status")
+SERIES = (TRUTH, ESTIMATE, REFERENCE, INPUT, WIND, BATTERY, STATUS)
+"""The series each vehicle publishes (binary, the formats above; ``status`` is JSON)."""
+STATE_SERIES = (TRUTH, ESTIMATE, REFERENCE)
+"""The series in :data:`STATE_FORMAT`."""
+EVERY_KEY = f"{ROOT}/**"
+"""Every key of every vehicle (the logger's subscription; queryables included)."""
+EVERY_SERIES = f"{ROOT}/*/*"
+"""Every series of every vehicle (the live view's subscription)."""
+
+
+def vehicle_prefix(sysid: int) -> str:
+    """The key prefix of vehicle ``sysid``: ``bicopter/<sysid>``."""
+    return f"{ROOT}/{sysid}"
+
 
 def default_config(instance: int = 0):
     """Peer, listening on loopback only, multicast scouting off."""

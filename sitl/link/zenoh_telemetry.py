@@ -32,7 +32,7 @@ import zenoh
 from sitl.autopilot.navigator import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
 from sitl.contract.faults import FaultLog
-from sitl.contract.zenoh_keys import BATTERY_FORMAT, INPUT_FORMAT, STATE_FORMAT, WIND_FORMAT
+from sitl.contract.zenoh_keys import BATTERY_FORMAT, INPUT_FORMAT, SERIES, STATE_FORMAT, WIND_FORMAT, vehicle_prefix
 from sitl.link.clock import ticks_until
 
 log = logging.getLogger("bicopter-sitl")
@@ -66,7 +66,7 @@ class ZenohTelemetry:
         self.autopilot = autopilot
         self.params = params
         self.clock = clock
-        self.prefix = f"bicopter/{sysid}"
+        self.prefix = vehicle_prefix(sysid)
         self.period_s = 1.0 / rate_hz
         self._next_s = 0.0
         try:
@@ -74,7 +74,7 @@ class ZenohTelemetry:
         except Exception as exc:  # noqa: BLE001 - e.g. the listen port is busy
             raise OSError(f"zenoh: cannot open the session: {exc}") from None
         self._publishers = {name: self.session.declare_publisher(f"{self.prefix}/{name}")
-                            for name in ("truth", "estimate", "reference", "input", "wind", "battery", "status")}
+                            for name in SERIES}
         self._snapshot = "{}"
         self.faults = FaultLog(log, "answering the zenoh query")
         """Queries whose handler raised, by queryable (answered with an error reply; see :meth:`_guarded`)."""

@@ -257,7 +257,3 @@ def actuator_faults(f, u, tilt_prev, dt, tilts):
     vl, hl, tilts[1] = _rotor_fault(f, 1, 0.5 * (u[0] - u[1]), 0.5 * (u[2] - u[3]), tilt_prev[1], dt)
     u[0], u[1] = vr + vl, vr - vl
     u[2], u[3] = hr + hl, hr - hl
-
-
-def any_actuator_failure(f: np.ndarray) -> bool:
-    return bool(np.any(f[F_TYPE + N_SENSORS:F_TYPE + N_UNITS] != TYPE_OK))

@@ -24,7 +24,6 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.contract.wire import pack_frame
 
 KINDS = ("random_bytes", "foreign", "addressed", "truncated", "oversized", "bad_crc", "corrupted")
-TARGET_FIELDS = ("target_system", "target_component")
 INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535), "int16_t": (-32768, 32767),
               "uint32_t": (0, 2**32 - 1), "int32_t": (-2**31, 2**31 - 1), "uint64_t": (0, 2**64 - 1),
               "int64_t": (-2**63, 2**63 - 1)}
