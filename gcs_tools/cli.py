@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from sitl import __version__
-from sitl.contract.arguments import nonnegative_float, port_number, positive_float, progress_printer, whole_number
+from sitl.util.arguments import nonnegative_float, port_number, positive_float, progress_printer, whole_number
 
 from .defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
 
@@ -291,7 +291,7 @@ def soak_main(argv: list[str] | None = None) -> int:
     except (GcsError, TlogError, OSError) as exc:
         print(f"bicopter-soak: {exc}", file=sys.stderr)
         return 1
-    from sitl.contract.tables import text_table
+    from sitl.util.tables import text_table
 
     print(text_table(["figure", "value"], [
         ["sim hours / wall hours", f"{report['sim_hours']:.2f} / {report['wall_hours']:.2f}"],

@@ -2,7 +2,7 @@
 
 Each log is scored against its target over the same kind of window; where a flight is one of the
 paper's tracking scenarios (the circle or the figure-8 with the payload, LQR or LQG), the paper's
-published x and y RMSE (:data:`sitl.contract.paper_values.PAPER_TRACKING`) stand beside ours. The paper's values come
+published x and y RMSE (:data:`sitl.reference.paper_values.PAPER_TRACKING`) stand beside ours. The paper's values come
 from its own controller as printed; ours from the flight-mode autopilot: the two are not the same
 controller (the README and ``bicopter-paper``'s report say why), and the table says which is which.
 """
@@ -12,8 +12,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from sitl.contract.paper_values import PAPER_TRACKING
-from sitl.contract.tables import text_table
+from sitl.reference.paper_values import PAPER_TRACKING
+from sitl.util.tables import text_table
 
 from .flightlog import FlightLog
 from .plot import plot_overlay

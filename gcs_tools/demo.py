@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from sitl.contract.paper_values import PAPER_PAYLOAD_KG
+from sitl.reference.paper_values import PAPER_PAYLOAD_KG
 
 FLIGHTS = (("circle", "lqr"), ("circle", "lqg"), ("figure8", "lqr"), ("figure8", "lqg"))
 DURATIONS_S = {"circle": 10.0, "figure8": 16.0}

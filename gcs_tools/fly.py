@@ -34,7 +34,7 @@ from sitl.contract import offboard
 from sitl.contract.layout import R_ACC, R_POS, R_VEL
 from sitl.contract.mission_items import item_target
 from sitl.contract.modes import LandedState, Mode
-from sitl.control.trajectories import Approach
+from sitl.reference.trajectories import Approach
 
 from .flightlog import flight_record_path
 from .link import GcsLink

@@ -23,8 +23,6 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.arguments import stop_on_signals
-from sitl.contract.faults import FaultLog
 from sitl.contract.wire import RESTART_JUMP_S, pack_frame
 from sitl.contract.zenoh_keys import (
     BATTERY,
@@ -37,6 +35,8 @@ from sitl.contract.zenoh_keys import (
     WIND,
     WIND_FORMAT,
 )
+from sitl.util.arguments import stop_on_signals
+from sitl.util.faults import FaultLog
 
 from .link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink, log
 from .tlog import TlogWriter

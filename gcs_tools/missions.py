@@ -5,7 +5,7 @@ Two kinds of plan:
 - :class:`MissionPlan`: MAVLink mission items, uploaded with the mission protocol and flown by the
   vehicle in Mission mode. From a QGroundControl ``QGC WPL 110`` text file or a ``.plan`` JSON file.
 - :class:`OffboardPlan`: a setpoint at every instant, streamed as SET_POSITION_TARGET_LOCAL_NED in
-  Offboard mode. ``circle`` and ``figure8`` are the paper's trajectories (:mod:`sitl.control.trajectories`,
+  Offboard mode. ``circle`` and ``figure8`` are the paper's trajectories (:mod:`sitl.reference.trajectories`,
   position, velocity and acceleration fed forward), a CSV file holds time-stamped NED targets (held
   from one row to the next). A timed trajectory cannot be a list of waypoints, which the vehicle flies
   stop and go.
@@ -25,7 +25,7 @@ import numpy as np
 
 from sitl.contract.layout import R_ACC, R_POS, R_VEL, R_YAW
 from sitl.contract.mission_items import ACCEPTED, MissionItem, validate
-from sitl.control.trajectories import Circle, FigureEight, HeldTargets, targets_from_csv
+from sitl.reference.trajectories import Circle, FigureEight, HeldTargets, targets_from_csv
 
 WPL_HEADER = "QGC WPL 110"
 FRAME_GLOBAL = 0
@@ -85,7 +85,7 @@ class OffboardPlan(ABC):
 
 
 class TrajectoryPlan(OffboardPlan):
-    """One of :mod:`sitl.control.trajectories` flown by offboard setpoints with velocity and acceleration."""
+    """One of :mod:`sitl.reference.trajectories` flown by offboard setpoints with velocity and acceleration."""
 
     def __init__(self, name: str, trajectory, duration_s: float) -> None:
         super().__init__(name, duration_s, min(trajectory.period_s, duration_s / 2))
@@ -103,7 +103,7 @@ class TrajectoryPlan(OffboardPlan):
 
 class TargetsPlan(OffboardPlan):
     """Time-stamped NED targets from a CSV file, each held until the next one's time
-    (:class:`sitl.control.trajectories.HeldTargets`)."""
+    (:class:`sitl.reference.trajectories.HeldTargets`)."""
 
     def __init__(self, name: str, targets: HeldTargets) -> None:
         super().__init__(name, targets.duration_s, 0.0)
@@ -234,7 +234,7 @@ def load_qgc_plan(text: str, name: str = "mission") -> MissionPlan:
 
 
 def load_targets_csv(text: str, name: str = "targets.csv") -> TargetsPlan:
-    """A CSV of time-stamped NED targets (:func:`sitl.control.trajectories.targets_from_csv`) as a plan."""
+    """A CSV of time-stamped NED targets (:func:`sitl.reference.trajectories.targets_from_csv`) as a plan."""
     try:
         return TargetsPlan(Path(name).stem, targets_from_csv(text, name))
     except ValueError as exc:

@@ -21,8 +21,8 @@ import math
 import numpy as np
 
 from sitl.contract.mission_items import NAV_RETURN_TO_LAUNCH, POSITIONAL, item_target
-from sitl.contract.tables import text_table
-from sitl.control import step_response
+from sitl.reference import step_response
+from sitl.util.tables import text_table
 
 from .flightlog import FlightLog, FlightLogError, Series
 

@@ -24,13 +24,13 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.contract.faults import FaultLog
 from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import MissionItem, item_from_message
 from sitl.contract.modes import LandedState, Mode, mode_name
 from sitl.contract.param_encoding import decode_value, encode_value, param_name
-from sitl.contract.retry import RetryTimer
 from sitl.contract.wire import RESTART_JUMP_S
+from sitl.util.faults import FaultLog
+from sitl.util.retry import RetryTimer
 
 from .link import GcsLink, log
 from .pacing import Pacer

@@ -42,8 +42,8 @@ import numpy as np
 
 from sitl.contract import layout
 from sitl.contract import zenoh_keys as zk
-from sitl.contract.arguments import stop_on_signals
 from sitl.contract.mission_items import POSITIONAL, item_target
+from sitl.util.arguments import stop_on_signals
 
 from .defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
 from .flightlog import COLUMNS, load_flight, vehicle_row, vehicle_time

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from sitl import __version__
-from sitl.contract.arguments import nonnegative_float, positive_float, progress_printer, whole_number
+from sitl.util.arguments import nonnegative_float, positive_float, progress_printer, whole_number
 
 
 def paper_main(argv: list[str] | None = None) -> int:
@@ -60,8 +60,8 @@ def bench_main(argv: list[str] | None = None) -> int:
 
     import json
 
-    from sitl.contract.tables import text_table
     from sitl.tools.bench import BenchSettings, run_benchmark
+    from sitl.util.tables import text_table
 
     settings = BenchSettings.quick() if args.quick else BenchSettings()
     progress = progress_printer()
@@ -184,11 +184,11 @@ def signing_key(args) -> bytes | None:
 
 
 def sitl_main(argv: list[str] | None = None) -> int:
-    """Run the MAVLink vehicle; once it runs, the process ends here (see :func:`sitl.link.runtime.end_process`)."""
+    """Run the MAVLink vehicle; once it runs, the process ends here (see :func:`sitl.process.runtime.end_process`)."""
     import logging
 
-    from sitl.link.runtime import Sitl, SitlSettings, end_process, exit_after_loop_death, install_signal_handlers
     from sitl.model.config import ConfigError, load_config
+    from sitl.process.runtime import Sitl, SitlSettings, end_process, exit_after_loop_death, install_signal_handlers
 
     parser = sitl_parser()
     args = parser.parse_args(argv)
@@ -272,7 +272,7 @@ def fuzz_main(argv: list[str] | None = None) -> int:
 
     progress = progress_printer()
 
-    from sitl.contract.tables import text_table
+    from sitl.util.tables import text_table
 
     if args.structured:
         return _structured_fuzz(states, args, progress)
@@ -296,8 +296,8 @@ def fuzz_main(argv: list[str] | None = None) -> int:
 def _structured_fuzz(states: tuple[str, ...], args, progress) -> int:
     import json
 
-    from sitl.contract.tables import text_table
     from sitl.tools.fuzz_fields import run_structured
+    from sitl.util.tables import text_table
 
     try:
         report = run_structured(states, args.pairs, args.instance, args.seed, progress=progress)
@@ -360,8 +360,8 @@ def sweep_main(argv: list[str] | None = None) -> int:
     if (args.spec is None) == (args.bench is None):
         parser.error("give a spec file, or --bench RUNS")
     if args.bench is not None:
-        from sitl.contract.tables import text_table
         from sitl.tools.sweep import bench
+        from sitl.util.tables import text_table
 
         r = bench(args.bench, args.workers, say=progress_printer())
         n = r["workers"]
@@ -374,9 +374,9 @@ def sweep_main(argv: list[str] | None = None) -> int:
               f"(target >= 80 %); {n} workers give {r['scaling']:.2f}x one (target >= 1.7x)")
         return 0
 
-    from sitl.contract.tables import text_table
     from sitl.tools.sweep import SweepError, run_sweep, summary_table, verify
     from sitl.tools.sweep_spec import SpecError, load_spec
+    from sitl.util.tables import text_table
 
     try:
         spec = load_spec(args.spec, force=args.force)

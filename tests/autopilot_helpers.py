@@ -1,9 +1,9 @@
 """Drive an Autopilot in sim time from the tests."""
 
-from sitl.autopilot.navigator import Autopilot
-from sitl.autopilot.vehicle import MAX_BLOCK_TICKS, Vehicle
+from sitl.autopilot.commander import Autopilot
 from sitl.contract.geodesy import Home
 from sitl.model.config import SimConfig, load_config
+from sitl.sim.vehicle import MAX_BLOCK_TICKS, Vehicle
 
 
 def new_autopilot(seed: int, config: SimConfig | None = None, home: Home | None = None) -> Autopilot:

@@ -10,9 +10,9 @@ from autopilot_helpers import new_autopilot, run_for, run_until
 from sitl.autopilot.parameter_table import ParameterTable
 from sitl.contract.layout import Z
 from sitl.contract.modes import Mode
-from sitl.control.trajectories import Hover
 from sitl.model.battery import B_CURRENT_A, B_ENERGY_J, B_USED_C, B_VOLTAGE_V, cell_ocv
 from sitl.model.config import BatteryParams, load_config
+from sitl.reference.trajectories import Hover
 from sitl.sim import offline as sim
 
 

@@ -1,6 +1,6 @@
 import pytest
 
-from sitl.link.clock import TickClock
+from sitl.process.clock import TickClock
 
 
 class FakeWall:

@@ -9,8 +9,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.failsafe import SEVERITY_CRITICAL
 from sitl.contract.modes import LandedState, Mode
-from sitl.link.runtime import Sitl, SitlSettings
 from sitl.model.config import load_config
+from sitl.process.runtime import Sitl, SitlSettings
 
 
 @pytest.fixture

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from autopilot_helpers import new_autopilot, run_for, run_until
 
+from sitl.autopilot.commander import Autopilot, AutopilotParams
 from sitl.autopilot.flight_modes import validate_setpoint
-from sitl.autopilot.navigator import Autopilot, AutopilotParams
-from sitl.autopilot.vehicle import Vehicle
 from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL
 from sitl.contract.modes import LandedState, Mode
-from sitl.control.trajectories import Circle
 from sitl.model.config import Payload, load_config
+from sitl.reference.trajectories import Circle
+from sitl.sim.vehicle import Vehicle
 
 
 @pytest.fixture

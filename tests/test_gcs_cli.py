@@ -110,7 +110,7 @@ def test_a_signal_that_lands_while_the_stop_events_lock_is_held_does_not_deadloc
     import threading
     import time
 
-    from sitl.contract.arguments import stop_on_signals
+    from sitl.util.arguments import stop_on_signals
 
     stop = threading.Event()
     saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}

@@ -115,9 +115,9 @@ def test_the_logger_counts_a_message_it_cannot_tabulate_and_keeps_it_in_the_tlog
 
 def test_a_faulty_zenoh_query_handler_answers_an_error_and_the_others_still_work(monkeypatch, lane):
     from sitl.contract.zenoh_keys import DEFAULT_PORT, client_config
-    from sitl.link.runtime import Sitl, SitlSettings
     from sitl.link.zenoh_telemetry import ZenohTelemetry
     from sitl.model.config import load_config
+    from sitl.process.runtime import Sitl, SitlSettings
 
     def broken(self, query):
         raise RuntimeError("planted fault in a query handler")

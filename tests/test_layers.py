@@ -6,25 +6,27 @@ import sys
 from pathlib import Path
 
 SITL = Path(__file__).resolve().parents[1] / "sitl"
-LAYERS = ["contract", "model", "control", "sim", "autopilot", "link", "tools"]
+LAYERS = ["contract", "util", "reference", "model", "control", "sim", "autopilot", "link", "process", "tools"]
 """Lowest first: a layer imports only from layers before it (and ``sitl.jit``, the kernels' decorator)."""
 
 
-def test_the_ground_station_loads_no_numba_and_only_the_contract_trajectories_and_step_response():
+def test_the_ground_station_loads_no_numba_and_of_sitl_only_the_contract_the_utilities_and_the_references():
     code = ("import sys, gcs_tools.cli, gcs_tools.demo, gcs_tools.fly, gcs_tools.logger, gcs_tools.score, "
             "gcs_tools.plot, gcs_tools.compare, gcs_tools.soak, gcs_tools.view, gcs_tools.scene; "
             "print('\\n'.join(sorted(m for m in sys.modules if m.split('.')[0] in ('sitl', 'numba'))))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert not [m for m in loaded if m.startswith("numba")]
-    allowed = ("sitl", "sitl.contract", "sitl.control", "sitl.control.trajectories", "sitl.control.step_response")
-    outside = [m for m in loaded if m not in allowed and not m.startswith("sitl.contract.")]
+    shared = ("sitl.contract", "sitl.util", "sitl.reference")
+    inside = shared + tuple(f"{package}." for package in shared)
+    outside = [m for m in loaded if m != "sitl" and not m.startswith(inside)]
     assert not outside, outside
     assert "sitl.contract.modes" in loaded  # the check sees what it should
 
 
-def test_the_contract_is_pure_python():
-    code = ("import sys, pkgutil, importlib, sitl.contract as c; "
-            "[importlib.import_module(f'sitl.contract.{m.name}') for m in pkgutil.iter_modules(c.__path__)]; "
+def test_the_contract_and_the_utilities_are_pure_python():
+    code = ("import sys, pkgutil, importlib, sitl.contract as c, sitl.util as u; "
+            "[importlib.import_module(f'{p.__name__}.{m.name}') for p in (c, u) "
+            "for m in pkgutil.iter_modules(p.__path__)]; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numpy', 'numba', 'scipy')))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"

@@ -3,9 +3,9 @@ import pytest
 from autopilot_helpers import new_autopilot
 
 from sitl.autopilot.parameter_table import ParameterError, ParameterTable
-from sitl.autopilot.vehicle import Vehicle
 from sitl.link.param_protocol import decode_value, encode_value
 from sitl.model.config import load_config
+from sitl.sim.vehicle import Vehicle
 
 
 @pytest.fixture

@@ -3,8 +3,8 @@ import pytest
 from lanes import LANE
 
 from sitl.contract.modes import Mode
-from sitl.link.runtime import Sitl, SitlSettings
 from sitl.model.config import load_config
+from sitl.process.runtime import Sitl, SitlSettings
 
 
 def fly(speedup: float, instance: int) -> np.ndarray:
@@ -81,7 +81,7 @@ def fly_in_blocks(max_block_ticks: int) -> tuple[np.ndarray, list[str], list[int
     from pymavlink.dialects.v20 import common as mavlink
 
     import sitl.link.udp as udp
-    from sitl.autopilot.navigator import Autopilot
+    from sitl.autopilot.commander import Autopilot
 
     frames, blocks = [], []
     pack = udp.pack_frame

@@ -5,10 +5,10 @@ import pytest
 from sitl.contract.status_bits import SATURATED
 from sitl.control import controller
 from sitl.control.controller import design
-from sitl.control.trajectories import AltitudeStep, Circle, FigureEight, Hover
 from sitl.model.config import Payload, load_config
 from sitl.model.dynamics import plant_row
 from sitl.model.linear import hover_jacobian
+from sitl.reference.trajectories import AltitudeStep, Circle, FigureEight, Hover
 from sitl.sim import offline as sim
 from sitl.tools import paper
 

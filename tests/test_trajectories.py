@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL
-from sitl.control.trajectories import (
+from sitl.reference.trajectories import (
     AltitudeStep,
     Approach,
     Approached,

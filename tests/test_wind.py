@@ -8,10 +8,10 @@ import pytest
 from scipy.signal import welch
 
 from sitl.contract.layout import PITCH, ROLL, VZ, X, Y, Z
-from sitl.control.trajectories import FigureEight, Hover
 from sitl.model.config import ConfigError, WindParams, load_config
 from sitl.model.dynamics import plant_row, rk4_step
 from sitl.model.wind import dryden_psd, dryden_scales, gust_factor, sample_air
+from sitl.reference.trajectories import FigureEight, Hover
 from sitl.sim import offline as sim
 
 

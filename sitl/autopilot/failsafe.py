@@ -14,7 +14,7 @@
   RTL; 1 hold, 3 land, 0 off). Other modes do not use the sticks, so their loss does not matter there
   (PX4's ``COM_RCL_EXCEPT`` for Mission, Hold and Offboard). The timeout is sim time.
 - **Battery** (PX4's ``BAT_LOW_THR``, ``BAT_CRIT_THR``, ``BAT_EMERGEN_THR``, ``COM_LOW_BAT_ACT``): the
-  remaining charge the power module counts (:attr:`~sitl.autopilot.vehicle.Vehicle.battery_remaining`)
+  remaining charge the power module counts (:attr:`~sitl.sim.vehicle.Vehicle.battery_remaining`)
   falling to the low threshold warns; to the critical one acts (0 warns, 2 lands, 3 returns); to the
   emergency one lands (0 warns). Each level is announced once, at the tick it is reached.
 - **Sensor and actuator health** (:mod:`sitl.model.failures`): a sensor the monitor judges unhealthy from
@@ -22,12 +22,12 @@
   telemetry reports it failed, is announced, and while flying the vehicle lands (PX4 lands or descends
   when it loses its position, height or attitude estimate). Its recovery is announced too; the vehicle
   keeps landing.
-- **Estimator health**: :class:`~sitl.autopilot.vehicle.Vehicle` replaces a non-finite or absurd estimate by dead
+- **Estimator health**: :class:`~sitl.sim.vehicle.Vehicle` replaces a non-finite or absurd estimate by dead
   reckoning from the last good one (no truth used); the vehicle then lands.
 - **Crash** (hard or tilted touchdown, divergence, from :mod:`sitl.model.dynamics`): announced, motors off.
 
 Offboard setpoint loss is part of Offboard mode itself (:mod:`sitl.autopilot.flight_modes`). The
-failsafes change the flight through :meth:`~sitl.autopilot.navigator.Autopilot.request_mode` (a mode and
+failsafes change the flight through :meth:`~sitl.autopilot.commander.Autopilot.request_mode` (a mode and
 the reason, announced) and, for a crash, a forced disarm; announcements without an action go out as
 they are.
 """
@@ -41,7 +41,7 @@ from sitl.contract.layout import PITCH, ROLL, X, Y, Z
 from sitl.contract.modes import Mode
 
 if TYPE_CHECKING:
-    from sitl.autopilot.navigator import Autopilot
+    from sitl.autopilot.commander import Autopilot
 
 DLL_OFF, DLL_HOLD_THEN_LAND, DLL_RTL, DLL_LAND = 0, 1, 2, 3
 RCL_OFF, RCL_HOLD, RCL_RTL, RCL_LAND = 0, 1, 2, 3
@@ -58,7 +58,7 @@ FENCE_CEILING_MARGIN_M = 1.0
 
 
 class Failsafes:
-    """The failsafe monitor of one :class:`~sitl.autopilot.navigator.Autopilot` (its ``params`` hold the settings)."""
+    """The failsafe monitor of one :class:`~sitl.autopilot.commander.Autopilot` (its ``params`` hold the settings)."""
 
     def __init__(self, autopilot: Autopilot) -> None:
         self.autopilot = autopilot

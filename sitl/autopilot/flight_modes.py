@@ -27,10 +27,10 @@ from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M, SteeredReference, wrap_
 from sitl.contract.layout import PITCH, R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE, ROLL, VELOCITY, YAW
 from sitl.contract.modes import LandedState, MissionState, Mode
 from sitl.contract.offboard import attitude_problem, setpoint_problem
-from sitl.control.trajectories import Orbit as OrbitPath
+from sitl.reference.trajectories import Orbit as OrbitPath
 
 if TYPE_CHECKING:
-    from sitl.autopilot.navigator import Autopilot
+    from sitl.autopilot.commander import Autopilot
 
 VELOCITY_INDEX = np.array(VELOCITY)
 ANGLE_INDEX = np.array([ROLL, PITCH, YAW])
@@ -355,7 +355,7 @@ ORBIT_FACE_CENTRE, ORBIT_HOLD_HEADING, ORBIT_UNCONTROLLED, ORBIT_FACE_TANGENT, O
 class Orbit(FlightMode):
     """DO_ORBIT: fly to the nearest point of the circle, then around it (PX4's Orbit, main 3 sub 3).
 
-    The approach is a minimum-jerk leg; the circle is :class:`sitl.control.trajectories.Orbit`, spun up
+    The approach is a minimum-jerk leg; the circle is :class:`sitl.reference.trajectories.Orbit`, spun up
     smoothly from rest, both flown through the closed loop like every other reference. After ``turns``
     circles (0: forever) the vehicle holds where it is.
     """

@@ -1,6 +1,6 @@
 """The path a mode flies: a minimum-jerk reference from where the vehicle is to where the mode wants it.
 
-Every mode's reference is a :class:`~sitl.control.trajectories.WaypointPath` (a single point to hold,
+Every mode's reference is a :class:`~sitl.reference.trajectories.WaypointPath` (a single point to hold,
 a target to fly to, or a sequence of legs such as RTL's climb, cruise and descent), so that the closed
 loop always flies a smooth, feasible reference. On the ground a held point aims below the ground, so
 that thrust stays below weight and the vehicle stays down. Positions here are NED 3-vectors
@@ -15,10 +15,10 @@ import numpy as np
 
 from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE
 from sitl.contract.modes import LandedState
-from sitl.control.trajectories import WaypointPath
+from sitl.reference.trajectories import WaypointPath
 
 if TYPE_CHECKING:
-    from sitl.autopilot.navigator import Autopilot
+    from sitl.autopilot.commander import Autopilot
 
 GROUND_HOLD_DEPTH_M = 0.5
 """Landing and holding on the ground aim this far below the ground, so that thrust stays below weight."""

@@ -30,7 +30,7 @@ from sitl.contract.mission_items import (
 from sitl.contract.modes import LandedState, MissionState
 
 if TYPE_CHECKING:
-    from sitl.autopilot.navigator import Autopilot
+    from sitl.autopilot.commander import Autopilot
 
 
 class MissionExecutor:

@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
-from sitl.autopilot.navigator import Autopilot
+from sitl.autopilot.commander import Autopilot
 
 
 class ParameterError(ValueError):

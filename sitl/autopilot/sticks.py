@@ -13,7 +13,7 @@ import math
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from sitl.autopilot.navigator import AutopilotParams
+    from sitl.autopilot.commander import AutopilotParams
 
 STICK_FULL = 1000.0
 

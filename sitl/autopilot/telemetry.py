@@ -121,7 +121,7 @@ class Battery:
 
 
 def snapshot(autopilot) -> Telemetry:
-    """The :class:`Telemetry` of ``autopilot`` (a :class:`~sitl.autopilot.navigator.Autopilot`) now."""
+    """The :class:`Telemetry` of ``autopilot`` (a :class:`~sitl.autopilot.commander.Autopilot`) now."""
     return Telemetry(autopilot)
 
 

@@ -162,7 +162,7 @@ class Commands:
 
     def reboot(self, r: Request) -> None:
         """PREFLIGHT_REBOOT_SHUTDOWN: param1 1 reboots the autopilot (only disarmed, as PX4), answered
-        first; the process then restarts the vehicle state (:meth:`sitl.link.runtime.Sitl.reboot`).
+        first; the process then restarts the vehicle state (:meth:`sitl.process.runtime.Sitl.reboot`).
         Shutdown (2) and the other components' requests have nothing to act on and are unsupported."""
         server, what = self.server, param_int(r.p[0], default=0)
         if what == 1:

@@ -35,7 +35,7 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.link.clock import DUE_TOLERANCE_S, ticks_until
+from sitl.link.scheduler import DUE_TOLERANCE_S, ticks_until
 
 DEFAULT_GRACE_S = 5.0
 """Wall seconds a vehicle waits at a grant, hearing nothing from its pacer, before it runs free."""

@@ -5,8 +5,25 @@ from __future__ import annotations
 import heapq
 import math
 
-from sitl.link.clock import DUE_TOLERANCE_S
 from sitl.link.streams import DEFAULT_RATES_HZ, NAMES_BY_ID
+
+DUE_TOLERANCE_S = 1e-9
+"""Sim-time schedules fire at the first tick ending at ``t`` with ``t + DUE_TOLERANCE_S >= due``."""
+
+
+def ticks_until(due_s: float, ticks: int, dt_s: float, limit: int) -> int:
+    """How many ticks to run from tick ``ticks`` until the first one after which a schedule due at
+    ``due_s`` fires (its end time ``t = (ticks + m) * dt_s`` reaching ``due_s`` within
+    :data:`DUE_TOLERANCE_S`, as the per-tick check reads it); at least 1, at most ``limit``."""
+    if due_s == math.inf:
+        return limit
+    m = max(1, min(limit, math.ceil((due_s - DUE_TOLERANCE_S) / dt_s) - ticks))
+    while m > 1 and (ticks + m - 1) * dt_s + DUE_TOLERANCE_S >= due_s:
+        m -= 1
+    while m < limit and (ticks + m) * dt_s + DUE_TOLERANCE_S < due_s:
+        m += 1
+    return m
+
 
 MAX_RATE_HZ = 250.0
 """The fastest a SET_MESSAGE_INTERVAL may make a stream (faster requests get this)."""

@@ -23,22 +23,21 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.autopilot.navigator import Autopilot
+from sitl.autopilot.commander import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
 from sitl.autopilot.telemetry import snapshot
-from sitl.contract.faults import FaultLog
 from sitl.contract.geodesy import Home
-from sitl.link.clock import ticks_until
 from sitl.link.commands import Commands
 from sitl.link.mission_protocol import MissionService
 from sitl.link.pacing import Pacing
 from sitl.link.param_protocol import ParamService
 from sitl.link.receiver import Receiver
-from sitl.link.scheduler import StreamScheduler
+from sitl.link.scheduler import StreamScheduler, ticks_until
 from sitl.link.setpoints import Setpoints
 from sitl.link.signing import SigningPolicy
 from sitl.link.streams import BUILDERS, autopilot_version
 from sitl.link.udp import UdpLink
+from sitl.util.faults import FaultLog
 
 log = logging.getLogger("bicopter-sitl")
 WALL_HEARTBEAT_S = 1.0
@@ -55,7 +54,7 @@ class ServerCounters:
 
 
 class VehicleServer:
-    """MAVLink face of one :class:`~sitl.autopilot.navigator.Autopilot`.
+    """MAVLink face of one :class:`~sitl.autopilot.commander.Autopilot`.
 
     Parameters
     ----------

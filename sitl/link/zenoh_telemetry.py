@@ -29,11 +29,11 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from sitl.autopilot.navigator import Autopilot
+from sitl.autopilot.commander import Autopilot
 from sitl.autopilot.parameter_table import ParameterTable
-from sitl.contract.faults import FaultLog
 from sitl.contract.zenoh_keys import BATTERY_FORMAT, INPUT_FORMAT, SERIES, STATE_FORMAT, WIND_FORMAT, vehicle_prefix
-from sitl.link.clock import ticks_until
+from sitl.link.scheduler import ticks_until
+from sitl.util.faults import FaultLog
 
 log = logging.getLogger("bicopter-sitl")
 

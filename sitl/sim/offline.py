@@ -121,7 +121,7 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     ----------
     config : SimConfig
         Vehicle, limits, noise levels, timing and controller settings shared by all vehicles.
-    trajectory : object with ``sample(t)`` and ``period_s`` (:mod:`sitl.control.trajectories`)
+    trajectory : object with ``sample(t)`` and ``period_s`` (:mod:`sitl.reference.trajectories`)
     duration_s : float
         Simulated time.
     n : int, optional

@@ -40,10 +40,10 @@ from scipy.integrate import solve_ivp
 from sitl.contract.layout import N_INPUTS, N_STATES, POSITION
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.control.controller import design
-from sitl.control.trajectories import Circle
 from sitl.model.config import SimConfig, load_config
 from sitl.model.dynamics import P_PROCESS_STD, ground_contact, plant_row, state_derivative
 from sitl.model.sensors import AIR_STREAM, fill_normal, rng_states
+from sitl.reference.trajectories import Circle
 from sitl.sim import offline as sim
 from sitl.sim.tick import Noise, autopilot_step, new_outputs, new_state
 from sitl.tools.processes import stop
@@ -286,8 +286,8 @@ def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, insta
 
     from pymavlink import mavutil
 
-    from sitl.link.runtime import Sitl, SitlSettings
     from sitl.model.config import load_config
+    from sitl.process.runtime import Sitl, SitlSettings
 
     progress(f"sitl: lockstep, {sim_seconds:g} s flying, default streams, a pymavlink client parsing them")
     port, sysid = 14580 + instance, instance + 1

@@ -4,7 +4,7 @@
 message of the common dialect with random fields, addressed to another system; the same addressed to us
 (target 0 or our id); frames cut short; frames with bytes appended or a length byte that lies; frames
 whose CRC is wrong; frames with a corrupted payload. :class:`FuzzHarness` runs a real vehicle
-(:class:`~sitl.link.runtime.Sitl`, lockstep, its real UDP links on loopback), sends it datagrams, keeps it
+(:class:`~sitl.process.runtime.Sitl`, lockstep, its real UDP links on loopback), sends it datagrams, keeps it
 ticking, and checks after every datagram that nothing raised and, for every kind but "addressed", that
 the vehicle's state (mode, arming, missions, parameters, stream rates, offboard setpoint) did not
 change; it also listens to the vehicle's heartbeats and reports the longest gap in wall time.
@@ -255,8 +255,8 @@ class FuzzHarness:
     """
 
     def __init__(self, instance: int = 40, seed: int = 0) -> None:
-        from sitl.link.runtime import Sitl, SitlSettings
         from sitl.model.config import load_config
+        from sitl.process.runtime import Sitl, SitlSettings
 
         self.sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=instance, zenoh=False, seed=seed))
         self.sysid = self.sitl.settings.system_id

@@ -39,8 +39,8 @@ from sitl.contract.mission_items import INT32_MAX, MissionItem
 from sitl.contract.modes import LandedState, Mode
 from sitl.contract.param_encoding import encode_value
 from sitl.contract.wire import pack_frame
-from sitl.link.runtime import Sitl, SitlSettings
 from sitl.model.config import load_config
+from sitl.process.runtime import Sitl, SitlSettings
 from sitl.tools.fuzz import (
     FLIGHT,
     HEARTBEAT_GAP_LIMIT_S,

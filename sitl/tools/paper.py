@@ -21,14 +21,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from sitl.autopilot.navigator import AutopilotParams
+from sitl.autopilot.commander import AutopilotParams
 from sitl.contract.layout import PITCH, R_POS, ROLL, X, Y, Z
-from sitl.contract.paper_values import PAPER_ALTITUDE, PAPER_TRACKING
-from sitl.control import step_response
 from sitl.control.controller import ControllerDesign, design
-from sitl.control.trajectories import AltitudeStep, Approached, Circle, FigureEight, WaypointPath
 from sitl.model.config import SimConfig, load_config
 from sitl.model.linear import paper_matrices, ranks
+from sitl.reference import step_response
+from sitl.reference.paper_values import PAPER_ALTITUDE, PAPER_TRACKING
+from sitl.reference.trajectories import AltitudeStep, Approached, Circle, FigureEight, WaypointPath
 from sitl.sim import offline as sim
 
 PAPER_RATE_HZ = 10_000.0
@@ -243,10 +243,10 @@ def flight_duration_s(trajectory: str, duration_s: float) -> float:
 def flight_reference(trajectory, duration_s: float) -> Approached:
     """The reference of a flight-mode row, as ``bicopter-gcs fly`` flies it over MAVLink: take off from the
     ground at home to the plan's altitude (the Takeoff mode's climb at the autopilot's default speed and
-    acceleration), then :class:`~sitl.control.trajectories.Approach` into the plan.
+    acceleration), then :class:`~sitl.reference.trajectories.Approach` into the plan.
 
     ``trajectory`` is a name of :data:`TRAJECTORIES` (flown for :func:`flight_duration_s`) or a trajectory
-    with its own ``duration_s`` (e.g. :class:`~sitl.control.trajectories.HeldTargets` from a CSV).
+    with its own ``duration_s`` (e.g. :class:`~sitl.reference.trajectories.HeldTargets` from a CSV).
     """
     if isinstance(trajectory, str):
         plan, length_s = TRAJECTORIES[trajectory](), flight_duration_s(trajectory, duration_s)

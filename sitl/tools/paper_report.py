@@ -15,14 +15,14 @@ import control
 import numpy as np
 
 from sitl import __version__
-from sitl.contract.tables import markdown_table, text_table
 from sitl.control.controller import PAPER_Q_SCALES, paper_q
-from sitl.control.trajectories import Circle, FigureEight
 from sitl.model.config import load_config
 from sitl.model.linear import paper_matrices
+from sitl.reference.trajectories import Circle, FigureEight
 from sitl.sim import offline as sim
 from sitl.tools import paper
 from sitl.tools.paper_plots import altitude_figure, tracking_figures
+from sitl.util.tables import markdown_table, text_table
 
 STEP_LABELS = ("rise time [s]", "settling time [s]", "settling min [m]", "settling max [m]", "overshoot [%]",
                "RMSE [m]")

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl.control.trajectories import AltitudeStep
 from sitl.model.config import SimConfig, WindParams
+from sitl.reference.trajectories import AltitudeStep
 from sitl.tools.sweep_spec import NOISE_AXES, PLANT_AXES, TOLERANCE_AXES, WIND_AXES, SweepSpec
 
 RUN_COLUMNS = ("point", "seed_index", "seed", "rmse_x_m", "rmse_y_m", "rmse_z_m", "rmse_3d_m", "steady_rmse_x_m",

@@ -37,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl.control.trajectories import HeldTargets, targets_from_csv
 from sitl.model.config import ConfigError, SimConfig, load_config, read_toml
+from sitl.reference.trajectories import HeldTargets, targets_from_csv
 
 TRAJECTORY_NAMES = ("circle", "figure8", "step")
 NOISE_AXES = ("position_std_m", "velocity_std_m_s", "angle_std_rad", "rate_std_rad_s")

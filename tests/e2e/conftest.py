@@ -10,8 +10,8 @@ from mavclient import INSTANCE, Client
 @pytest.fixture(scope="session")
 def compiled_kernels():
     """Compile the loop once in this process, so that vehicle processes load it from numba's cache."""
-    from sitl.autopilot.vehicle import Vehicle
     from sitl.model.config import load_config
+    from sitl.sim.vehicle import Vehicle
 
     Vehicle(load_config()).warm_up()
 

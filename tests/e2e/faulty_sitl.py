@@ -14,7 +14,7 @@ import threading
 import time
 
 from sitl import cli
-from sitl.autopilot.navigator import Autopilot
+from sitl.autopilot.commander import Autopilot
 from sitl.link.scheduler import StreamScheduler
 from sitl.link.setpoints import Setpoints
 

@@ -34,12 +34,12 @@ from sitl.autopilot.geofence import Geofence, rally_points
 from sitl.autopilot.guidance import Guidance
 from sitl.autopilot.mission_executor import MissionExecutor
 from sitl.autopilot.sticks import StickInput
-from sitl.autopilot.vehicle import Vehicle
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import POSITION
 from sitl.contract.mission_items import MissionItem
 from sitl.contract.modes import LandedState, MissionState, Mode
 from sitl.contract.offboard import position_problem
+from sitl.sim.vehicle import Vehicle
 
 POSITION_INDEX = np.array(POSITION)
 """Where north, east and down sit in the state (indexing with an array, not a new list every tick)."""

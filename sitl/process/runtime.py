@@ -24,19 +24,19 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.autopilot.navigator import Autopilot
-from sitl.autopilot.vehicle import MAX_BLOCK_TICKS, Vehicle
+from sitl.autopilot.commander import Autopilot
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import X, Y
 from sitl.contract.wire import parse_address
 from sitl.contract.zenoh_keys import default_config
-from sitl.link.clock import TickClock
 from sitl.link.pacing import DEFAULT_GRACE_S, Pacing, PacingState
 from sitl.link.server import VehicleServer
 from sitl.link.signing import SigningPolicy, default_timestamp_file
 from sitl.link.udp import UdpLink
 from sitl.link.zenoh_telemetry import ZenohTelemetry, load_config_file
 from sitl.model.config import SimConfig
+from sitl.process.clock import TickClock
+from sitl.sim.vehicle import MAX_BLOCK_TICKS, Vehicle
 
 log = logging.getLogger("bicopter-sitl")
 STATUS_PERIOD_S = 5.0

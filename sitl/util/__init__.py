@@ -1,0 +1,2 @@
+"""Shared utilities of the vehicle and the ground station (pure Python): console arguments and tables,
+retry timers, fault logs."""
