@@ -41,6 +41,9 @@ HEARTBEAT_VEHICLE_PERIOD_S = 0.5
 ACK_TIMEOUT_S = 1.0
 RETRIES = 5
 MISSION_RETRIES = 25
+PROTOCOL_TIMEOUT_S = 5.0
+"""An upload is given up only after :data:`MISSION_RETRIES` and this long without an answer (PX4's mission
+protocol timeout), however short the measured round trip made the retries."""
 PARAM_BURST = 10
 SILENCE_S = 10.0
 MODE_REPORT_S = 3.0
@@ -434,6 +437,7 @@ class VehicleSession:
         last = mavlink.MAVLink_mission_count_message(sysid, 1, len(items), mission_type)
         self.link.send(last)
         sent_at, resent = time.monotonic(), False
+        heard_at = sent_at
         sent_any = False
         misses = 0
         while True:
@@ -441,13 +445,15 @@ class VehicleSession:
                                 and m.mission_type == mission_type, 2 * self.retry.timeout_s)
             if reply is None:
                 misses += 1
-                if misses > MISSION_RETRIES:
+                # A slow vehicle is waited for: given up only after the retries and the protocol's timeout.
+                if misses > MISSION_RETRIES and time.monotonic() - heard_at >= PROTOCOL_TIMEOUT_S:
                     raise GcsError(f"mission upload: the vehicle stopped answering ({len(items)} items)")
                 self.link.send(last)
                 resent = True
                 continue
+            heard_at = time.monotonic()
             if not resent:
-                self.retry.sample(time.monotonic() - sent_at)
+                self.retry.sample(heard_at - sent_at)
             misses = 0
             if reply.get_type() == "MISSION_ACK":
                 if reply.type == mavlink.MAV_MISSION_ACCEPTED:

@@ -119,3 +119,30 @@ def test_the_scheduler_gives_each_stream_at_its_rate_in_the_tables_order():
     assert scheduler.take_due(10.01) == ["HIGHRES_IMU"]
     assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 1e4, 10.0)  # on request only
     assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, math.nan, 10.0)
+
+
+def test_an_upload_waits_for_a_slow_sender_and_gives_up_on_a_gone_one():
+    """The vehicle re-asks at the measured round trip, but cancels only after its retries and the
+    protocol's timeout of silence (PX4's 5 s): a ground station busy for a few seconds is waited for."""
+    from sitl.link.mission_protocol import MAX_TRIES, PROTOCOL_TIMEOUT_S, MissionService
+
+    clock = [0.0]
+    link = RecordingLink()
+    service = MissionService(new_autopilot(seed=7), lambda msg: None, now=lambda: clock[0])
+    service.retry.timeout_s = service.retry.minimum_s  # as after a fast round trip: MAX_TRIES in half a second
+    count = mavlink.MAVLink_mission_count_message(1, 1, 2, 0)
+    count._header = SimpleNamespace(srcSystem=245, srcComponent=190)
+    service.handle(count, link, ("127.0.0.1", 1))
+    for _ in range(4 * MAX_TRIES):  # far more re-asks than MAX_TRIES, within the timeout
+        clock[0] += 0.5 * PROTOCOL_TIMEOUT_S / (4 * MAX_TRIES)
+        service.service()
+    assert service.upload_in_progress and not link.of_type("MISSION_ACK")
+    item = mavlink.MAVLink_mission_item_int_message(1, 1, 0, 6, 16, 0, 1, 0, 0.5, 0, 0, 473977420, 85455940, 2.0, 0)
+    item._header = count._header
+    service.handle(item, link, ("127.0.0.1", 1))  # the slow sender answers: the transfer goes on
+    assert service.upload_in_progress and link.of_type("MISSION_REQUEST_INT")[-1].seq == 1
+    while service.upload_in_progress and clock[0] < 60:
+        clock[0] += 0.05
+        service.service()
+    assert [a.type for a in link.of_type("MISSION_ACK")] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
+    assert 0.5 * PROTOCOL_TIMEOUT_S + PROTOCOL_TIMEOUT_S <= clock[0] < 0.5 * PROTOCOL_TIMEOUT_S + PROTOCOL_TIMEOUT_S + 0.5

@@ -2,7 +2,7 @@
 
 Upload: MISSION_COUNT starts a transfer with its sender; the vehicle asks for each item with
 MISSION_REQUEST_INT (never the deprecated MISSION_REQUEST), re-asks when an answer is later than the
-measured round trip allows (:class:`~sitl.contract.retry.RetryTimer`: 20 ms on loopback, up to 1.5 s),
+measured round trip allows (:class:`~sitl.util.retry.RetryTimer`: 20 ms on loopback, up to 1.5 s),
 gives up after 25 tries (enough for 30 % loss each way), and replaces the stored mission only when the
 last item arrived and validated, all or nothing. A repeated last item after completion gets the same
 ACK again. Download: MISSION_COUNT, then items on request, bit-identical to the upload. Fence and
@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.autopilot.commander import Autopilot
 from sitl.autopilot.geofence import check_fence, check_rally
-from sitl.autopilot.navigator import Autopilot
 from sitl.contract.mission_items import (
     ACCEPTED,
     CAPACITY,
@@ -34,10 +34,14 @@ from sitl.contract.mission_items import (
     validate,
 )
 from sitl.contract.modes import Mode
-from sitl.contract.retry import RetryTimer
 from sitl.link.udp import UdpLink
+from sitl.util.retry import RetryTimer
 
 MAX_TRIES = 25
+PROTOCOL_TIMEOUT_S = 5.0
+"""A transfer is given up only after :data:`MAX_TRIES` re-requests and this long without a word from its
+sender (PX4's mission protocol timeout): a sender that is slow, not gone, is waited for however short the
+measured round trip made the retries."""
 MISSION, FENCE, RALLY = 0, 1, 2
 
 
@@ -52,6 +56,8 @@ class _Upload:
     items: list[MissionItem] = field(default_factory=list)
     asked_at: float = 0.0
     tries: int = 0
+    heard_at: float = 0.0
+    """When the sender last sent anything of this transfer (wall clock)."""
 
 
 class MissionService:
@@ -113,7 +119,8 @@ class MissionService:
         if msg.count > CAPACITY:
             self._ack(msg, NO_SPACE, link, addr, msg.mission_type)
             return
-        self._upload = _Upload(link, addr, msg.get_srcSystem(), msg.get_srcComponent(), msg.mission_type, msg.count)
+        self._upload = _Upload(link, addr, msg.get_srcSystem(), msg.get_srcComponent(), msg.mission_type, msg.count,
+                               heard_at=self._now())
         self._request_next()
 
     def _request_next(self) -> None:
@@ -133,6 +140,7 @@ class MissionService:
         up = self._upload
         if sender != (up.sysid, up.compid):
             return  # items from another sender during a transfer are ignored
+        up.heard_at = self._now()
         if msg.seq != len(up.items):
             self._request_next()
             return
@@ -187,11 +195,13 @@ class MissionService:
 
     # ---------------------------------------------------------------- time
     def service(self) -> None:
-        """Re-request an item when its answer is overdue; give up after :data:`MAX_TRIES` (wall clock)."""
+        """Re-request an item when its answer is overdue; give up after :data:`MAX_TRIES` and
+        :data:`PROTOCOL_TIMEOUT_S` of silence (wall clock)."""
         up = self._upload
-        if up is None or self._now() - up.asked_at < self.retry.timeout_s:
+        now = self._now()
+        if up is None or now - up.asked_at < self.retry.timeout_s:
             return
-        if up.tries >= MAX_TRIES:
+        if up.tries >= MAX_TRIES and now - up.heard_at >= PROTOCOL_TIMEOUT_S:
             self._upload = None
             up.link.send(mavlink.MAVLink_mission_ack_message(up.sysid, up.compid, OPERATION_CANCELLED,
                                                              up.mission_type), up.addr)
