@@ -145,4 +145,5 @@ def test_an_upload_waits_for_a_slow_sender_and_gives_up_on_a_gone_one():
         clock[0] += 0.05
         service.service()
     assert [a.type for a in link.of_type("MISSION_ACK")] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
-    assert 0.5 * PROTOCOL_TIMEOUT_S + PROTOCOL_TIMEOUT_S <= clock[0] < 0.5 * PROTOCOL_TIMEOUT_S + PROTOCOL_TIMEOUT_S + 0.5
+    cancel_due_s = 0.5 * PROTOCOL_TIMEOUT_S + PROTOCOL_TIMEOUT_S  # the timeout after the item's arrival
+    assert cancel_due_s <= clock[0] < cancel_due_s + 0.5
