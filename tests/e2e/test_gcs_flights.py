@@ -13,7 +13,7 @@ import pytest
 from mavclient import INSTANCE, SYSID
 from pymavlink import mavutil
 
-from gcs_tools.tlog import TlogError, read_tlog
+from gcs_tools.logs.tlog import TlogError, read_tlog
 from sitl.contract.zenoh_keys import DEFAULT_PORT
 
 CONNECT = f"udpin:127.0.0.1:{14540 + INSTANCE}"
@@ -53,7 +53,7 @@ def test_fly_a_waypoint_file_and_score_it_against_the_path(start_sitl, tmp_path)
 
 
 def test_fly_timed_targets_with_an_altitude_step(start_sitl, tmp_path):
-    start_sitl()
+    start_sitl("--paced")  # the offboard targets pace the vehicle: the same flight however loaded the machine
     (tmp_path / "step.csv").write_text("t,x,y,z\n0,0,0,-2\n3,0,0,-3\n9,0,0,-3\n")
     log = tmp_path / "step.tlog"
     proc = gcs("fly", str(tmp_path / "step.csv"), "--connect", CONNECT, "--log", str(log), "--controller", "lqr")

@@ -17,7 +17,7 @@ from browser import chromium_path, colour_fraction, screenshot_when
 from lanes import LANE
 from mavclient import Client
 
-from gcs_tools.scene import REFERENCE_RGB, TRUTH_RGB
+from gcs_tools.view.scene import REFERENCE_RGB, TRUTH_RGB
 
 rerun = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402 - only with the view extra
@@ -147,8 +147,11 @@ def test_the_web_viewer_renders_a_replayed_flight_in_a_real_browser(tmp_path, la
 
 def test_the_live_view_over_mavlink_draws_every_truth_sample_a_flight_logged(compiled_kernels, tmp_path, lane):
     instance, port = lane.instance(4), lane.port()
-    vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--instance", str(instance), "--speedup", "4", "--seed",
-                                "3", "--no-zenoh", "--out", f"udp:127.0.0.1:{port}", "--log-level", "warning"],
+    # Paced by the flight (client-paced lockstep): what is tested is the drawing, not the machine's speed (a
+    # free-running vehicle on a loaded machine outruns the flight's setpoints and holds).
+    vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--instance", str(instance), "--paced", "--speedup", "4",
+                                "--seed", "3", "--no-zenoh", "--out", f"udp:127.0.0.1:{port}", "--log-level",
+                                "warning"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     out, log = tmp_path / "live.rrd", tmp_path / "circle.tlog"
     view = subprocess.Popen([sys.executable, "-m", "gcs_tools", "view", "--connect", f"udpin:127.0.0.1:{port}",
@@ -168,7 +171,7 @@ def test_the_live_view_over_mavlink_draws_every_truth_sample_a_flight_logged(com
             if proc.poll() is None:
                 proc.terminate()
                 proc.wait(timeout=20)
-    from gcs_tools.flightlog import load_flight
+    from gcs_tools.logs.flightlog import load_flight
 
     flight = load_flight(log)
     drawn = set()

@@ -1,0 +1,1 @@
+"""What a flight record says: tracking scores, plots, comparisons."""

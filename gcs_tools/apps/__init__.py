@@ -1,0 +1,1 @@
+"""The console programs: bicopter-gcs, bicopter-demo, bicopter-soak."""

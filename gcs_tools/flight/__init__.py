@@ -1,0 +1,1 @@
+"""Scripted flights: plans from files and trajectories, and flying them."""
