@@ -2,6 +2,6 @@
 
 import sys
 
-from .cli import gcs_main
+from gcs_tools.apps.cli import gcs_main
 
 sys.exit(gcs_main())

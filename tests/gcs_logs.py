@@ -6,7 +6,7 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.tlog import TlogWriter
+from gcs_tools.logs.tlog import TlogWriter
 from sitl.contract.modes import Mode
 from sitl.contract.offboard import euler_to_quaternion
 

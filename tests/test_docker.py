@@ -3,8 +3,8 @@ from pathlib import Path
 
 import yaml
 
-from gcs_tools.cli import gcs_parser
-from gcs_tools.link import Endpoint, parse_url
+from gcs_tools.apps.cli import gcs_parser
+from gcs_tools.client.link import Endpoint, parse_url
 from sitl.cli import sitl_parser
 from sitl.link.zenoh_telemetry import load_config_file
 

@@ -9,7 +9,7 @@ import matplotlib.image
 import pytest
 from gcs_logs import offset_circle_log
 
-from gcs_tools.cli import gcs_main
+from gcs_tools.apps.cli import gcs_main
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

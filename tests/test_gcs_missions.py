@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from gcs_tools.missions import PlanError, TrajectoryPlan, load_plan, load_qgc_plan, load_targets_csv, load_wpl
+from gcs_tools.flight.missions import PlanError, TrajectoryPlan, load_plan, load_qgc_plan, load_targets_csv, load_wpl
 
 WPL = """QGC WPL 110
 0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1

@@ -7,8 +7,8 @@ import pytest
 from gcs_logs import SyntheticLog, offset_circle_log
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.flightlog import FlightLogError, load_flight
-from gcs_tools.score import altitude_steps, nearest_on_polyline, score, tracking_window
+from gcs_tools.analysis.score import altitude_steps, nearest_on_polyline, score, tracking_window
+from gcs_tools.logs.flightlog import FlightLogError, load_flight
 from sitl.contract.modes import Mode
 
 

@@ -9,7 +9,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.tlog import TlogError, TlogWriter, read_tlog
+from gcs_tools.logs.tlog import TlogError, TlogWriter, read_tlog
 
 T0 = 1_800_000_000_000_000
 

@@ -9,8 +9,8 @@ import pytest
 import zenoh
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.link import GcsLink
-from gcs_tools.session import VehicleSession
+from gcs_tools.client.link import GcsLink
+from gcs_tools.client.session import VehicleSession
 from sitl.contract.fields import INT32_MAX, param_int
 from sitl.contract.mission_items import (
     ACCEPTED,
@@ -82,8 +82,8 @@ def test_the_ground_station_counts_a_message_it_cannot_take_and_reads_on(lane):
 
 def test_the_logger_counts_a_message_it_cannot_tabulate_and_keeps_it_in_the_tlog(tmp_path, monkeypatch, lane):
     port = lane.port()
-    from gcs_tools import logger
-    from gcs_tools.tlog import read_tlog
+    from gcs_tools.logs import logger
+    from gcs_tools.logs.tlog import read_tlog
 
     calls = []
 

@@ -11,8 +11,9 @@ LAYERS = ["contract", "util", "reference", "model", "control", "sim", "autopilot
 
 
 def test_the_ground_station_loads_no_numba_and_of_sitl_only_the_contract_the_utilities_and_the_references():
-    code = ("import sys, gcs_tools.cli, gcs_tools.demo, gcs_tools.fly, gcs_tools.logger, gcs_tools.score, "
-            "gcs_tools.plot, gcs_tools.compare, gcs_tools.soak, gcs_tools.view, gcs_tools.scene; "
+    code = ("import sys, gcs_tools.apps.cli, gcs_tools.apps.demo, gcs_tools.flight.fly, gcs_tools.logs.logger, "
+            "gcs_tools.analysis.score, gcs_tools.analysis.plot, gcs_tools.analysis.compare, gcs_tools.apps.soak, "
+            "gcs_tools.view.viewer, gcs_tools.view.scene; "
             "print('\\n'.join(sorted(m for m in sys.modules if m.split('.')[0] in ('sitl', 'numba'))))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert not [m for m in loaded if m.startswith("numba")]
@@ -92,7 +93,7 @@ def test_no_import_circle_between_files():
             parts = list(path.relative_to(root).with_suffix("").parts)
             modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
     graph = {name: module_imports(root, modules, name) for name in modules}
-    assert graph["gcs_tools.view"] >= {"gcs_tools.scene", "gcs_tools.flightlog"}  # the check sees imports
+    assert graph["gcs_tools.view.viewer"] >= {"gcs_tools.view.scene", "gcs_tools.logs.flightlog"}  # sees imports
     circles, done = [], set()
 
     def visit(name: str, path: list[str]) -> None:

@@ -12,10 +12,10 @@ import pytest
 from gcs_logs import SYSID, offset_circle_log
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.flightlog import TRUTH_ESTIMATOR, load_flight, vehicle_row
-from gcs_tools.logger import decode_zenoh
-from gcs_tools.scene import FRAME_HZ, THRUST_M_PER_N, Airframe
-from gcs_tools.view import ViewSettings, run_view
+from gcs_tools.logs.flightlog import TRUTH_ESTIMATOR, load_flight, vehicle_row
+from gcs_tools.logs.logger import decode_zenoh
+from gcs_tools.view.scene import FRAME_HZ, THRUST_M_PER_N, Airframe
+from gcs_tools.view.viewer import ViewSettings, run_view
 from sitl.contract.layout import rotor_thrust_vectors
 from sitl.contract.offboard import euler_to_quaternion
 from sitl.contract.zenoh_keys import BATTERY_FORMAT, WIND_FORMAT
@@ -157,7 +157,7 @@ def test_the_zenoh_wind_and_battery_keys_decode_as_floats():
 def test_hostile_zenoh_samples_are_skipped_and_nan_stays_out_of_the_scene(tmp_path):
     from collections import deque
 
-    from gcs_tools.view import View
+    from gcs_tools.view.viewer import View
     from sitl.contract.zenoh_keys import INPUT_FORMAT, STATE_FORMAT
 
     out = tmp_path / "z.rrd"
@@ -176,7 +176,7 @@ def test_hostile_zenoh_samples_are_skipped_and_nan_stays_out_of_the_scene(tmp_pa
         ("bicopter/7/status", b'{"t_s": 0.5, "mode": "HOLD", "armed": false}'),
         ("bicopter/7/status", b'{"t_s": "soon", "mode": 3}'),
     ])
-    from gcs_tools.logger import decode_zenoh
+    from gcs_tools.logs.logger import decode_zenoh
 
     view._drain_zenoh(queue, decode_zenoh, {})
     view.close()
@@ -193,7 +193,7 @@ def test_hostile_zenoh_samples_are_skipped_and_nan_stays_out_of_the_scene(tmp_pa
 
 
 def test_a_vehicle_clock_that_goes_back_starts_its_paths_afresh(tmp_path):
-    from gcs_tools.scene import Scene
+    from gcs_tools.view.scene import Scene
 
     rec = rerun.RecordingStream("test", recording_id="restart")
     rec.save(str(tmp_path / "r.rrd"))
@@ -259,8 +259,8 @@ def test_a_truth_quaternion_that_is_no_rotation_is_a_gap_not_a_level_attitude(q)
 def test_a_viewer_that_goes_away_is_said_and_the_recording_file_is_whole(tmp_path, monkeypatch):
     """The one real way a viewer's copy is lost: its gRPC connection fails (window closed, or it could not start).
     Here the view's outputs are a file and a gRPC sink to a port nothing listens on."""
-    import gcs_tools.view as view_module
-    from gcs_tools import cli
+    import gcs_tools.view.viewer as view_module
+    from gcs_tools.apps import cli
 
     with socket.socket() as probe:  # a port free now, nothing listening on it
         probe.bind(("127.0.0.1", 0))

@@ -12,12 +12,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from gcs_tools.analysis.plot import plot_overlay
+from gcs_tools.analysis.score import score
+from gcs_tools.logs.flightlog import FlightLog
 from sitl.reference.paper_values import PAPER_TRACKING
 from sitl.util.tables import text_table
-
-from .flightlog import FlightLog
-from .plot import plot_overlay
-from .score import score
 
 
 def paper_values(result: dict) -> tuple[float, float] | None:

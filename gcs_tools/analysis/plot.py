@@ -14,8 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .flightlog import FlightLog  # noqa: E402
-from .score import tracking_window  # noqa: E402
+from gcs_tools.analysis.score import tracking_window  # noqa: E402
+from gcs_tools.logs.flightlog import FlightLog  # noqa: E402
 
 STYLE = {"reference": dict(color="black", linestyle="--", linewidth=1.0),
          "truth": dict(color="tab:blue", linewidth=1.4),

@@ -20,11 +20,10 @@ import math
 
 import numpy as np
 
+from gcs_tools.logs.flightlog import FlightLog, FlightLogError, Series
 from sitl.contract.mission_items import NAV_RETURN_TO_LAUNCH, POSITIONAL, item_target
 from sitl.reference import step_response
 from sitl.util.tables import text_table
-
-from .flightlog import FlightLog, FlightLogError, Series
 
 STEP_JUMP_M = 0.2
 DEFAULT_SETTLE_S = 2.0

@@ -12,10 +12,9 @@ import signal
 import sys
 from pathlib import Path
 
+from gcs_tools.defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
 from sitl import __version__
 from sitl.util.arguments import nonnegative_float, port_number, positive_float, progress_printer, whole_number
-
-from .defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
 
 
 def gcs_parser() -> argparse.ArgumentParser:
@@ -138,12 +137,12 @@ def gcs_main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "log" and args.zenoh_only and not args.zenoh:
         parser.error("--zenoh-only needs --zenoh ENDPOINT")
-    from .flightlog import FlightLogError
-    from .link import LinkError
-    from .missions import PlanError
-    from .session import GcsError
-    from .tlog import TlogError
-    from .view import ViewError
+    from gcs_tools.client.link import LinkError
+    from gcs_tools.client.session import GcsError
+    from gcs_tools.flight.missions import PlanError
+    from gcs_tools.logs.flightlog import FlightLogError
+    from gcs_tools.logs.tlog import TlogError
+    from gcs_tools.view.viewer import ViewError
 
     try:
         return {"fly": _fly, "log": _log, "score": _score, "plot": _plot, "compare": _compare,
@@ -160,8 +159,8 @@ def gcs_main(argv: list[str] | None = None) -> int:
 
 
 def _fly(args) -> int:
-    from .fly import FlightSettings, fly
-    from .missions import load_plan
+    from gcs_tools.flight.fly import FlightSettings, fly
+    from gcs_tools.flight.missions import load_plan
 
     plan = load_plan(args.mission, args.duration, args.scale, args.altitude)
     settings = FlightSettings(connect=args.connect, controller=args.controller, payload_kg=args.payload,
@@ -174,7 +173,7 @@ def _fly(args) -> int:
 
 
 def _log(args) -> int:
-    from .logger import LoggerSettings, record
+    from gcs_tools.logs.logger import LoggerSettings, record
 
     settings = LoggerSettings(connect=None if args.zenoh_only else args.connect, out=args.out, csv_dir=args.csv,
                               zenoh=args.zenoh, duration_s=args.duration)
@@ -184,8 +183,8 @@ def _log(args) -> int:
 
 
 def _score(args) -> int:
-    from .flightlog import load_flight
-    from .score import score, score_table
+    from gcs_tools.analysis.score import score, score_table
+    from gcs_tools.logs.flightlog import load_flight
 
     flight = load_flight(args.log, allow_truncated=args.allow_truncated)
     result = score(flight, reference=args.reference, window=args.window)
@@ -197,8 +196,8 @@ def _score(args) -> int:
 
 
 def _plot(args) -> int:
-    from .flightlog import load_flight
-    from .plot import plot_flight
+    from gcs_tools.analysis.plot import plot_flight
+    from gcs_tools.logs.flightlog import load_flight
 
     flight = load_flight(args.log, allow_truncated=args.allow_truncated)
     files = plot_flight(flight, args.out)
@@ -208,8 +207,8 @@ def _plot(args) -> int:
 
 
 def _compare(args) -> int:
-    from .compare import compare, comparison_table
-    from .flightlog import load_flight
+    from gcs_tools.analysis.compare import compare, comparison_table
+    from gcs_tools.logs.flightlog import load_flight
 
     flights = [load_flight(path) for path in args.logs]
     result = compare(flights, window=args.window, out=args.out)
@@ -221,7 +220,7 @@ def _compare(args) -> int:
 
 
 def _view(args) -> int:
-    from .view import ViewSettings, run_view
+    from gcs_tools.view.viewer import ViewSettings, run_view
 
     settings = ViewSettings(log=args.log, zenoh=args.zenoh or [], connect=args.connect,
                             web=args.web, port=args.port, grpc_port=args.grpc_port, save=args.save, spawn=args.spawn,
@@ -251,7 +250,7 @@ def demo_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--instance", type=whole_number, default=0, help="vehicle instance (ports offset; default 0)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
-    from .demo import DemoError, run_demo
+    from gcs_tools.apps.demo import DemoError, run_demo
 
     def interrupted(*_):
         raise KeyboardInterrupt
@@ -282,9 +281,9 @@ def soak_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("soak-output"), metavar="DIR", help="(default: %(default)s)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
-    from .session import GcsError
-    from .soak import run_soak
-    from .tlog import TlogError
+    from gcs_tools.apps.soak import run_soak
+    from gcs_tools.client.session import GcsError
+    from gcs_tools.logs.tlog import TlogError
 
     try:
         report = run_soak(args.out, args.sim_hours, args.speedup, args.instance, progress_printer(sys.stdout))

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .fly import FlightSettings, fly
-from .missions import load_wpl
-from .tlog import TlogReader
+from gcs_tools.flight.fly import FlightSettings, fly
+from gcs_tools.flight.missions import load_wpl
+from gcs_tools.logs.tlog import TlogReader
 
 SQUARE = """QGC WPL 110
 0\t1\t3\t22\t0\t0\t0\t0\t0\t0\t3.0\t1

@@ -1,1 +1,2 @@
-"""The ground station's side of a vehicle: the UDP link, the session (state, commands, parameters, missions), the pacer."""
+"""The ground station's side of a vehicle: the UDP link, the session (state, commands, parameters,
+missions), the pacer."""

@@ -5,14 +5,14 @@ A :class:`Pacer` grants the vehicle one period of sim time at a time and learns,
 TIMESYNC answer, when that period has been run and everything it produced has been sent. Decisions are
 taken only then, on a complete picture of the vehicle's time so far, and everything they send reaches
 the vehicle before the next grant: so the flight is the same whatever the machine's load. The session
-(:class:`gcs_tools.session.VehicleSession`) drives it.
+(:class:`gcs_tools.client.session.VehicleSession`) drives it.
 """
 
 from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from .link import GcsLink
+from gcs_tools.client.link import GcsLink
 
 NO_CONTROLS = [0.0] * 16
 

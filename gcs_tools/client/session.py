@@ -9,7 +9,7 @@ Protocol timeouts are wall time (the link's latency is); flight-phase timeouts a
 so a script behaves the same at any speed-up.
 
 Against a vehicle in client-paced lockstep (``bicopter-sitl --paced``), :meth:`VehicleSession.start_pacing`
-makes the session its pacer (:mod:`gcs_tools.pacing`): every wait then grants the vehicle one period at
+makes the session its pacer (:mod:`gcs_tools.client.pacing`): every wait then grants the vehicle one period at
 a time and looks at the state only when the vehicle has answered that it ran the period, and the
 ``background`` work (a setpoint stream) runs once per period, before the grant.
 """
@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs_tools.client.link import GcsLink, log
+from gcs_tools.client.pacing import Pacer
 from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import MissionItem, item_from_message
 from sitl.contract.modes import LandedState, Mode, mode_name
@@ -31,9 +33,6 @@ from sitl.contract.param_encoding import decode_value, encode_value, param_name
 from sitl.contract.wire import RESTART_JUMP_S
 from sitl.util.faults import FaultLog
 from sitl.util.retry import RetryTimer
-
-from .link import GcsLink, log
-from .pacing import Pacer
 
 HEARTBEAT_PERIOD_S = 1.0
 HEARTBEAT_VEHICLE_PERIOD_S = 0.5
@@ -96,7 +95,7 @@ class VehicleState:
 
 
 class VehicleSession:
-    """The ground station's side of one vehicle on a :class:`~gcs_tools.link.GcsLink`.
+    """The ground station's side of one vehicle on a :class:`~gcs_tools.client.link.GcsLink`.
 
     Parameters
     ----------

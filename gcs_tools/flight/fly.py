@@ -30,17 +30,16 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs_tools.client.link import GcsLink
+from gcs_tools.client.session import GcsError, VehicleSession
+from gcs_tools.flight.missions import MissionPlan, OffboardPlan, Setpoint
+from gcs_tools.logs.flightlog import flight_record_path
+from gcs_tools.logs.tlog import TlogWriter
 from sitl.contract import offboard
 from sitl.contract.layout import R_ACC, R_POS, R_VEL
 from sitl.contract.mission_items import item_target
 from sitl.contract.modes import LandedState, Mode
 from sitl.reference.trajectories import Approach
-
-from .flightlog import flight_record_path
-from .link import GcsLink
-from .missions import MissionPlan, OffboardPlan, Setpoint
-from .session import GcsError, VehicleSession
-from .tlog import TlogWriter
 
 SCORED_STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "POSITION_TARGET_LOCAL_NED", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS")
 OPTIONAL_STREAMS = {"ODOMETRY", "ACTUATOR_OUTPUT_STATUS"}  # a real PX4 may not stream these on request
@@ -304,7 +303,8 @@ class Flight:
 
 
 def fly(plan, settings: FlightSettings, say: Callable[[str], None] = print) -> FlightResult:
-    """Fly ``plan`` (a :class:`~gcs_tools.missions.MissionPlan` or :class:`~gcs_tools.missions.OffboardPlan`)."""
+    """Fly ``plan`` (a :class:`~gcs_tools.flight.missions.MissionPlan` or
+    :class:`~gcs_tools.flight.missions.OffboardPlan`)."""
     flight = Flight(plan, settings, say)
     try:
         result = flight.run()

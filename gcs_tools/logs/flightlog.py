@@ -32,13 +32,12 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs_tools.logs.tlog import TlogError, read_tlog
 from sitl.contract import offboard
 from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import MissionItem, item_from_message
 from sitl.contract.modes import mode_name
 from sitl.contract.wire import RESTART_JUMP_S
-
-from .tlog import TlogError, read_tlog
 
 AFTER_S = 1e-6
 TRUTH_ESTIMATOR = mavlink.MAV_ESTIMATOR_TYPE_MOCAP
@@ -214,7 +213,7 @@ def load_flight(path: Path, allow_truncated: bool = False) -> FlightLog:
 def vehicle_row(msg) -> tuple[str, tuple] | None:
     """The series (of :data:`COLUMNS`) that one of the vehicle's messages feeds, and its values (its time is
     :func:`vehicle_time`'s); None for a message that feeds none. Shared by :func:`load_flight` and the live
-    view (:mod:`gcs_tools.view`), so that both read a message the same way."""
+    view (:mod:`gcs_tools.view.viewer`), so that both read a message the same way."""
     kind = msg.get_type()
     if kind == "POSITION_TARGET_LOCAL_NED":
         return "reference", (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.yaw)

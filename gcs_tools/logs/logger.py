@@ -1,6 +1,6 @@
 """`bicopter-gcs log`: record a vehicle's telemetry, losing nothing the link delivered.
 
-MAVLink: every frame received is written to a standard .tlog (:class:`~gcs_tools.tlog.TlogWriter`,
+MAVLink: every frame received is written to a standard .tlog (:class:`~gcs_tools.logs.tlog.TlogWriter`,
 flushed every 0.5 s, so a SIGKILL loses at most that much), and optionally to one tidy CSV per message
 type. Sequence numbers are followed per (system, component): a gap is counted as lost frames. A vehicle
 restart (its clock jumping back) is not a loss: the log carries on, and a STATUSTEXT from the logger's own
@@ -23,6 +23,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs_tools.client.link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink, log
+from gcs_tools.logs.tlog import TlogWriter
 from sitl.contract.wire import RESTART_JUMP_S, pack_frame
 from sitl.contract.zenoh_keys import (
     BATTERY,
@@ -37,9 +39,6 @@ from sitl.contract.zenoh_keys import (
 )
 from sitl.util.arguments import stop_on_signals
 from sitl.util.faults import FaultLog
-
-from .link import GCS_COMPONENT_ID, GCS_SYSTEM_ID, GcsLink, log
-from .tlog import TlogWriter
 
 HEARTBEAT_PERIOD_S = 1.0
 

@@ -46,13 +46,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from gcs_tools.defaults import VIEW_TRAIL_S
+from gcs_tools.logs.flightlog import COLUMNS, Series
 from sitl.contract.layout import rotor_thrust_vectors
 from sitl.contract.modes import mode_name
 from sitl.contract.offboard import euler_to_quaternion
 from sitl.contract.wire import RESTART_JUMP_S
-
-from .defaults import VIEW_TRAIL_S
-from .flightlog import COLUMNS, Series
 
 TIMELINE = "vehicle_time"
 AHEAD_S = 3.0
@@ -204,7 +203,7 @@ class Scene:
     # -- series --------------------------------------------------------------------------------------------
 
     def send(self, sysid: int, name: str, t_s: np.ndarray, values: np.ndarray) -> None:
-        """Draw samples of one series (a name and the columns of :data:`gcs_tools.flightlog.COLUMNS`).
+        """Draw samples of one series (a name and the columns of :data:`gcs_tools.logs.flightlog.COLUMNS`).
 
         Samples must come in time order per series. A vehicle clock that jumps back (a restart) starts the
         vehicle's paths afresh.

@@ -40,13 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs_tools.defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
+from gcs_tools.logs.flightlog import COLUMNS, load_flight, vehicle_row, vehicle_time
 from sitl.contract import layout
 from sitl.contract import zenoh_keys as zk
 from sitl.contract.mission_items import POSITIONAL, item_target
 from sitl.util.arguments import stop_on_signals
-
-from .defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
-from .flightlog import COLUMNS, load_flight, vehicle_row, vehicle_time
 
 APPLICATION_ID = "bicopter-gcs-view"
 BATCH_PERIOD_S = 0.5
@@ -60,7 +59,7 @@ PROGRESS_PERIOD_S = 5.0
 HEARTBEAT_PERIOD_S = 1.0
 TRUTH_ORDER = [layout.X, layout.Y, layout.Z, layout.VX, layout.VY, layout.VZ, layout.ROLL, layout.PITCH, layout.YAW,
                layout.ROLL_RATE, layout.PITCH_RATE, layout.YAW_RATE]
-"""A Zenoh state sample (the paper's state order) as the truth columns of :data:`gcs_tools.flightlog.COLUMNS`."""
+"""A Zenoh state sample (the paper's state order) as the truth columns of :data:`gcs_tools.logs.flightlog.COLUMNS`."""
 REFERENCE_ORDER = [layout.X, layout.Y, layout.Z, layout.VX, layout.VY, layout.VZ, layout.YAW]
 
 
@@ -121,7 +120,7 @@ class View:
 
     def __init__(self, settings: ViewSettings, say=print) -> None:
         rr = _import_rerun()
-        from .scene import Airframe, Scene, blueprint
+        from gcs_tools.view.scene import Airframe, Scene, blueprint
 
         self.rr, self.settings, self.say = rr, settings, say
         self._blueprint = blueprint
@@ -188,7 +187,7 @@ class View:
     # -- sources -------------------------------------------------------------------------------------------
 
     def replay(self, path: Path) -> None:
-        """Send a whole .tlog (see :func:`gcs_tools.flightlog.load_flight`)."""
+        """Send a whole .tlog (see :func:`gcs_tools.logs.flightlog.load_flight`)."""
         flight = load_flight(path, allow_truncated=self.settings.allow_truncated)
         sysid = flight.sysid
         self.scene.track(sysid)
@@ -215,9 +214,8 @@ class View:
         """Draw the ``bicopter/<sysid>/**`` samples of every vehicle reachable at ``endpoints`` until stopped."""
         import zenoh
 
+        from gcs_tools.logs.logger import decode_zenoh
         from sitl.contract.zenoh_keys import client_config
-
-        from .logger import decode_zenoh
 
         queue: deque = deque()
         try:
@@ -263,7 +261,7 @@ class View:
 
     def live_mavlink(self, url: str, stop: threading.Event) -> None:
         """Draw the MAVLink streams of every vehicle heard on ``url`` until stopped."""
-        from .link import GcsLink
+        from gcs_tools.client.link import GcsLink
 
         link = GcsLink(url)
         # Bursts while a batch is drawn wait in the socket: a few MB of it (the default, about 200 kB, holds

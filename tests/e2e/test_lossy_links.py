@@ -13,8 +13,8 @@ from lossy_proxy import Impairment, LossyProxy
 from mavclient import API_PORT, SYSID, Client
 from pymavlink import mavutil
 
-from gcs_tools.link import GcsLink
-from gcs_tools.session import GcsError, VehicleSession
+from gcs_tools.client.link import GcsLink
+from gcs_tools.client.session import GcsError, VehicleSession
 from sitl.contract.mission_items import MissionItem
 
 m = mavutil.mavlink
