@@ -3,7 +3,7 @@
 :class:`VehicleSession` keeps the vehicle's state from what it streams (heartbeat mode and arming,
 landed state, local position, home, mission progress, its clock from ``time_boot_ms``) and runs the
 client side of the command, parameter and mission protocols with timeouts and retries, as QGroundControl
-and MAVSDK do. PX4 conventions throughout (``shared/mavlink/CONTRACT.md``). Every refusal raises
+and MAVSDK do. PX4 conventions throughout (the vehicle's side: :mod:`sitl.link.server`). Every refusal raises
 :class:`GcsError` with a one-line reason that includes the vehicle's own STATUSTEXT when it sent one.
 Protocol timeouts are wall time (the link's latency is); flight-phase timeouts are the vehicle's sim time,
 so a script behaves the same at any speed-up.

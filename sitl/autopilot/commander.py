@@ -187,7 +187,7 @@ class Autopilot:
     def switch(self, mode: Mode) -> None:
         """Make ``mode`` the mode in charge (the modes' own bookkeeping; requests go through :meth:`set_mode`).
 
-        Leaving an active mission pauses it (contract section 10.5).
+        Leaving an active mission pauses it (as PX4 does).
         """
         if self.mode is Mode.MISSION and mode is not Mode.MISSION:
             self.missions.pause()

@@ -1,7 +1,7 @@
 """One class per flight mode, as PX4's navigator has them: ``enter`` when the mode is asked for (its
 own checks, its path), ``tick`` every control period while it is the mode, ``reference`` for the loop.
 
-PX4 conventions (contract sections 5, 12 and 13): Hold holds where the vehicle is, or flies to where a
+PX4 conventions: Hold holds where the vehicle is, or flies to where a
 DO_REPOSITION sends it and holds there; Position and Altitude hold too until MANUAL_CONTROL sticks
 arrive, then fly them as PX4 does (Position: sticks are velocities, centred sticks brake and hold;
 Altitude: roll/pitch sticks tilt the vehicle, which then drifts, the throttle stick is a climb rate);

@@ -1,6 +1,6 @@
 """The mission executor: the stored mission, where it is, and what each item asks of the vehicle.
 
-PX4 conventions (contract section 10.5): a mission started on the ground climbs over the current x/y to
+PX4 conventions: a mission started on the ground climbs over the current x/y to
 its first item's altitude first; waypoints are reached within their acceptance radius (NAV_ACC_RAD when
 the item has none) and held for their hold time; LOITER_UNLIM holds for ever; LAND and RTL items fly
 legs and end at touchdown; DO_CHANGE_SPEED changes the horizontal speed of the legs that follow, until

@@ -1,6 +1,5 @@
 """Offboard setpoints as both sides read them: the type masks of SET_POSITION_TARGET_LOCAL_NED /
-GLOBAL_INT and SET_ATTITUDE_TARGET, the frames, and the ranges a setpoint must keep to (contract
-section 12).
+GLOBAL_INT and SET_ATTITUDE_TARGET, the frames, and the ranges a setpoint must keep to.
 
 Frames (MAVLink's definitions; rotations by the heading only, as PX4 applies them):
 

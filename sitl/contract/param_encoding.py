@@ -1,4 +1,4 @@
-"""How parameters travel in PARAM_VALUE / PARAM_SET, PX4 style (contract section 11).
+"""How parameters travel in PARAM_VALUE / PARAM_SET, PX4 style.
 
 INT32 parameters travel byte-wise (the integer's four bytes read as the float field), as MAVSDK and
 MAVProxy decode them for a PX4 autopilot.

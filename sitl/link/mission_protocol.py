@@ -1,4 +1,4 @@
-"""The MAVLink mission protocol (MISSION_INT), vehicle side (contract section 10).
+"""The MAVLink mission protocol (MISSION_INT), vehicle side.
 
 Upload: MISSION_COUNT starts a transfer with its sender; the vehicle asks for each item with
 MISSION_REQUEST_INT (never the deprecated MISSION_REQUEST), re-asks when an answer is later than the

@@ -1,4 +1,4 @@
-"""The MAVLink parameter protocol, PX4 style (contract section 11), over a :class:`ParameterTable`.
+"""The MAVLink parameter protocol, PX4 style, over a :class:`ParameterTable`.
 
 INT32 parameters travel byte-wise (the integer's four bytes read as the float field), as MAVSDK and
 MAVProxy decode them for a PX4 autopilot. A list request is answered in bursts, so that heartbeat and

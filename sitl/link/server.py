@@ -180,7 +180,7 @@ class VehicleServer:
         self._messages_sent = len(ap.messages)
 
     def heartbeat_if_changed(self) -> None:
-        """A mode or arming change goes out in a heartbeat at once (contract section 4)."""
+        """A mode or arming change goes out in a heartbeat at once (as PX4 does)."""
         state = (self.autopilot.mode, self.autopilot.armed)
         if state != self._reported:
             self.send_heartbeat()

@@ -1,4 +1,4 @@
-"""MAVLink 2 message signing, vehicle side (contract section 14), to the letter of the signing spec.
+"""MAVLink 2 message signing, vehicle side, to the letter of the signing spec.
 
 Off by default (MAVSDK 4.1 cannot sign). The 32-byte key comes from a file (32 raw bytes or 64 hex
 characters, readable by its owner only), an environment variable (64 hex characters) or a passphrase

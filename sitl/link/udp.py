@@ -1,7 +1,7 @@
 """MAVLink 2 over UDP, PX4 SITL style: one socket per link, a fixed remote, and every peer answered.
 
 Each link binds a fixed local port and sends to a fixed remote (``udp:HOST:PORT``) unprompted, and also
-to every peer that has written to it in the last :data:`PEER_TIMEOUT_S` (contract section 3.1), so that
+to every peer that has written to it in the last :data:`PEER_TIMEOUT_S` (as PX4 SITL answers its peers), so that
 clients that listen (``udpin``) and clients that speak first (``udpout``) both work, several at once.
 Each datagram is parsed on its own by a fresh parser: garbage in one can never swallow the next. Parse
 failures are counted, never raised. Send errors (nobody listening) are counted and ignored.

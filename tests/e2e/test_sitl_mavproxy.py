@@ -1,4 +1,4 @@
-"""The vehicle against an unchanged MAVProxy 1.8.75, headless, its stdin held open as a pipe (contract 16.2)."""
+"""The vehicle against an unchanged MAVProxy 1.8.75, headless, its stdin held open as a pipe."""
 
 import contextlib
 import queue
