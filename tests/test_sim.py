@@ -28,7 +28,8 @@ def test_batch_equals_single_runs(default_config):
     x0 = np.zeros((3, 12))
     x0[1, 4] = -1.0
     x0[2, 0] = 0.5
-    batch = sim.run_batch(default_config, FigureEight(), 4.0, seeds=seeds, payloads=payloads, initial_states=x0)
+    batch = sim.run_batch(default_config, FigureEight(), 4.0,
+                          vary=sim.Variations(seeds=seeds, payloads=payloads, initial_states=x0))
     for i in range(3):
         cfg = load_config(overrides={"payload": {"attached": False}}) if payloads[i] is None else load_config(
             overrides={"payload": {"attached": True, "mass_kg": payloads[i].mass_kg,
@@ -174,7 +175,7 @@ def test_bad_arguments_are_refused(default_config):
     with pytest.raises(ValueError, match="initial_states"):
         sim.run(default_config, Hover(), 1.0, initial_state=np.full(12, np.nan))
     with pytest.raises(ValueError, match="seeds"):
-        sim.run_batch(default_config, Hover(), 1.0, 2, seeds=[1])
+        sim.run_batch(default_config, Hover(), 1.0, 2, vary=sim.Variations(seeds=[1]))
 
 
 def test_every_output_of_the_batch_kernel_is_written(default_config):

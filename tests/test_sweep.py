@@ -71,8 +71,9 @@ def test_a_row_is_the_batch_kernels_own_result_for_that_vehicle(tmp_path):
     point, k, kg = chunk.vehicles[0]
     config = sweep.chunk_config(spec.base, chunk.design)
     flight = flight_reference("circle", 4.0)
-    single = sim.run_batch(config, flight, flight.window_s[1], 1, seeds=[spec.noise_seed(point, k)],
-                           payloads=[replace(spec.base.payload, attached=True, mass_kg=kg) if kg else None],
+    payload = replace(spec.base.payload, attached=True, mass_kg=kg) if kg else None
+    single = sim.run_batch(config, flight, flight.window_s[1], 1,
+                           vary=sim.Variations(seeds=[spec.noise_seed(point, k)], payloads=[payload]),
                            record_every=0, steady_from_s=flight.steady_from_s, window_from_s=flight.window_s[0])
     assert row["steady_rmse_x_m"] == float(single.steady_rmse_m[0, 0])
     assert row["max_deviation_m"] == float(single.max_deviation_m[0])
@@ -101,8 +102,9 @@ controller = ["lqg"]
     for row, (point, k, _) in zip(rows_, chunk.vehicles, strict=True):
         wind = replace(spec.base.wind, speed_m_s=3.0, from_deg=45.0, turbulence_w20_m_s=row["turbulence_w20_m_s"])
         assert sweep.point_wind(spec.base, spec.points[point]) == wind
-        single = sim.run_batch(config, flight, flight.window_s[1], 1, seeds=[spec.noise_seed(point, k)],
-                               winds=[wind], record_every=0, steady_from_s=flight.steady_from_s,
+        single = sim.run_batch(config, flight, flight.window_s[1], 1,
+                               vary=sim.Variations(seeds=[spec.noise_seed(point, k)], winds=[wind]),
+                               record_every=0, steady_from_s=flight.steady_from_s,
                                window_from_s=flight.window_s[0])
         assert row["steady_rmse_3d_m"] == pytest.approx(float(sum(single.steady_rmse_m[0] ** 2) ** 0.5), rel=1e-12)
     assert "[wind]" in sweep.vehicle_file(spec, 1) and "turbulence_w20_m_s = 15.4" in sweep.vehicle_file(spec, 1)

@@ -109,7 +109,7 @@ def test_a_batch_in_turbulence_equals_n_single_runs_and_leaves_the_sensor_noise_
     winds = [WindParams(turbulence_w20_m_s=7.7), WindParams(speed_m_s=4.0, from_deg=45.0, turbulence_w20_m_s=15.4),
              WindParams(gust_m_s=2.0, gust_start_s=1.0)]
     seeds = [5, 6, 7]
-    batch = sim.run_batch(config, FigureEight(), 3.0, seeds=seeds, winds=winds)
+    batch = sim.run_batch(config, FigureEight(), 3.0, vary=sim.Variations(seeds=seeds, winds=winds))
     for i, wind in enumerate(winds):
         single = sim.run(replace(config, wind=wind), FigureEight(), 3.0, seed=seeds[i])
         one = batch.vehicle(i)

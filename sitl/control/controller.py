@@ -386,8 +386,13 @@ def _row_sum(K, r, err, zi, first, last, with_integrals):
 
 
 @kernel
-def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u, dh, model):
+def control_law(gains, ref, xr, uff, xh, dh, zi, err, flat, u):
     """The control input for estimate ``xh`` and reference ``xr`` / ``uff``; writes ``u`` (4,).
+
+    ``gains`` (:class:`Gains`) gives the gain ``K``, the flags, the nominal mass and gravity and the law's
+    limits, and the nominal plant row (``model``); ``ref`` is the flat reference row, ``xr`` and ``uff`` its
+    state and input (:func:`reference_state`), ``dh`` the filter's disturbance estimates and ``zi`` the
+    position integrals.
 
     Linear (paper) mode: ``u = uff - K [xh - xr, zi]``.
 
@@ -406,10 +411,12 @@ def control_law(K, flags, m, g, limits, ref, xh, xr, uff, zi, err, flat, u, dh, 
     With ``CF_CANCEL`` the law also asks for the lateral acceleration and the torque that the filter's
     disturbance estimates ``dh`` (forces along x, y, z, torques about roll, pitch, yaw, as accelerations)
     will not give, the torque through the nominal plant row ``model``; otherwise both are unused.
-    ``limits`` (14,): bound on each state error (0: none), then the
+    ``limits`` (``gains.scalars[3:]``): bound on each state error (0: none), then the
     tangent of the largest tilt and the largest downward acceleration [m/s^2] the law may ask for. ``err`` (12,)
     and ``flat`` (5,) are scratch.
     """
+    K, flags, model = gains.K, gains.flags, gains.model
+    m, g, limits = gains.scalars[0], gains.scalars[1], gains.scalars[3:]
     for i in range(N_STATES):
         err[i] = xh[i] - xr[i]
         bound = limits[i]

@@ -98,12 +98,9 @@ def plant_row(vehicle: VehicleParams, limits: ActuatorLimits, noise: NoiseParams
 @kernel
 def derivative(x, u, disturbance, p, out):
     """Write ``dx/dt`` of eq. (3w44) plus a state-derivative ``disturbance`` into ``out``."""
-    _derivative(x, u, disturbance, p, np.sin(x[6]), np.cos(x[6]), np.sin(x[8]), np.cos(x[8]),
-                np.sin(x[10]), np.cos(x[10]), out)
-
-
-@kernel
-def _derivative(x, u, disturbance, p, sphi, cphi, sth, cth, spsi, cpsi, out):
+    sphi, cphi = np.sin(x[6]), np.cos(x[6])
+    sth, cth = np.sin(x[8]), np.cos(x[8])
+    spsi, cpsi = np.sin(x[10]), np.cos(x[10])
     thrust = u[0] * p[P_INV_MASS]
     tilt_force = u[2] * p[P_INV_MASS]
     out[0] = x[1]

@@ -19,7 +19,7 @@ from sitl.model.battery import BATTERY_STATE_SIZE, new_battery_state
 from sitl.model.config import Payload, SimConfig, WindParams
 from sitl.model.dynamics import PLANT_ROW_SIZE, plant_row
 from sitl.model.sensors import AIR_STREAM, rng_states
-from sitl.sim.tick import BatchTotals, Recording, run_kernel
+from sitl.sim.tick import BatchTotals, Fleet, Recording, run_kernel
 
 
 @dataclass(frozen=True)
@@ -110,11 +110,29 @@ def _broadcast(values, n: int, name: str) -> list:
     return values
 
 
+@dataclass(frozen=True)
+class Variations:
+    """What differs between a batch's vehicles: one entry per vehicle in each field given, None for the
+    configuration's own for all."""
+
+    seeds: Sequence[int] | None = None
+    """Noise seed per vehicle (default ``config.noise.seed + i``)."""
+    payloads: Sequence[Payload | None] | None = None
+    """Payload per vehicle (default ``config.payload``); None in it means no payload."""
+    initial_states: np.ndarray | None = None
+    """(n, 12) initial NED states (default: at rest at the origin, on the ground)."""
+    winds: Sequence[WindParams] | None = None
+    """The air per vehicle (default ``config.wind``); its turbulence draws from each vehicle's seed."""
+
+    def count(self) -> int | None:
+        """The number of vehicles the first field given has (None if none is)."""
+        return next((len(v) for v in (self.seeds, self.payloads, self.initial_states, self.winds)
+                     if v is not None), None)
+
+
 def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = None, *,
-              seeds: Sequence[int] | None = None, payloads: Sequence[Payload | None] | None = None,
-              initial_states: np.ndarray | None = None, record_every: int = 1,
-              steady_from_s: float | None = None, controller: ControllerDesign | None = None,
-              window_from_s: float = 0.0, winds: Sequence[WindParams] | None = None) -> BatchResult:
+              vary: Variations | None = None, record_every: int = 1, steady_from_s: float | None = None,
+              controller: ControllerDesign | None = None, window_from_s: float = 0.0) -> BatchResult:
     """Fly ``n`` vehicles along ``trajectory`` for ``duration_s`` seconds.
 
     Parameters
@@ -125,13 +143,10 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     duration_s : float
         Simulated time.
     n : int, optional
-        Number of vehicles; defaults to the length of ``seeds``, ``payloads`` or ``initial_states``.
-    seeds : sequence of int, optional
-        Noise seed per vehicle (default ``config.noise.seed + i``).
-    payloads : sequence of Payload or None, optional
-        Payload per vehicle (default ``config.payload``); None means no payload.
-    initial_states : (n, 12) array, optional
-        Initial NED states (default: at rest at the origin, on the ground).
+        Number of vehicles; defaults to the length of the fields of ``vary``, else 1.
+    vary : Variations, optional
+        Seeds, payloads, initial states and winds per vehicle (default: the configuration's for all, with
+        seeds ``config.noise.seed + i``).
     record_every : int
         Keep every k-th control tick in the time series; 0 keeps none (metrics only).
     steady_from_s : float, optional
@@ -141,13 +156,13 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     window_from_s : float
         Start of the tracking window (a flight's plan, after its take-off and approach): its RMSE and
         largest deviation are kept too.
-    winds : sequence of WindParams, optional
-        The air per vehicle (default ``config.wind``); its turbulence draws from each vehicle's seed.
     """
     if not np.isfinite(duration_s) or duration_s <= 0:
         raise ValueError(f"duration_s must be a positive number, got {duration_s!r}")
+    vary = vary or Variations()
+    seeds, payloads, initial_states, winds = vary.seeds, vary.payloads, vary.initial_states, vary.winds
     if n is None:
-        n = next((len(v) for v in (seeds, payloads, initial_states) if v is not None), 1)
+        n = vary.count() or 1
     if n < 1:
         raise ValueError("a batch needs at least one vehicle")
     record_every = int(record_every)
@@ -187,8 +202,9 @@ def run_batch(config: SimConfig, trajectory, duration_s: float, n: int | None = 
     totals = BatchTotals(steady_tick, window_tick, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n),
                          np.zeros((n, N_STATES)), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
                          np.zeros(n, dtype=np.int64))
-    run_kernel(plants, config.timing.substeps, config.timing.physics_dt_s, ctrl.gains(), refs, x0, battery0,
-               rng_states(seed_list), rng_states(seed_list, AIR_STREAM), record, totals)
+    fleet = Fleet(plants, config.timing.substeps, config.timing.physics_dt_s)
+    run_kernel(fleet, ctrl.gains(), refs, x0, battery0, rng_states(seed_list), rng_states(seed_list, AIR_STREAM),
+               record, totals)
     crashed = (totals.final_status & FLAG_CRASHED) != 0
     return BatchResult(
         t_s=t[::record_every] if record_every else np.zeros(0),
@@ -211,8 +227,8 @@ def run(config: SimConfig, trajectory, duration_s: float, *, seed: int | None = 
 
     See :func:`run_batch` for the parameters; ``seed`` defaults to ``config.noise.seed``.
     """
+    start = None if initial_state is None else np.asarray(initial_state)[None, :]
     batch = run_batch(config, trajectory, duration_s, 1,
-                      seeds=[config.noise.seed if seed is None else seed],
-                      initial_states=None if initial_state is None else np.asarray(initial_state)[None, :],
+                      vary=Variations(seeds=[config.noise.seed if seed is None else seed], initial_states=start),
                       record_every=record_every, steady_from_s=steady_from_s, controller=controller)
     return batch.vehicle(0)

@@ -15,7 +15,7 @@ The kernels take a few named structures (NamedTuples, which numba passes as tupl
 arrays in them are updated in place): :class:`Plant` (the physics of one vehicle),
 :class:`~sitl.control.controller.Gains` (the controller), :class:`VehicleState` (what carries over from
 tick to tick), :class:`Noise` (its random stream) and :class:`TickOutputs` (what a tick reports);
-:func:`run_kernel` adds :class:`Recording` and :class:`BatchTotals`.
+:func:`run_kernel` takes a :class:`Fleet` and adds :class:`Recording` and :class:`BatchTotals`.
 """
 
 from __future__ import annotations
@@ -61,6 +61,17 @@ class Plant(NamedTuple):
 
     row: np.ndarray
     """Packed parameters, limits and noise levels (:func:`sitl.model.dynamics.plant_row`)."""
+    substeps: int
+    """RK4 steps per control period."""
+    dt_s: float
+    """Length of one RK4 step [s]."""
+
+
+class Fleet(NamedTuple):
+    """The physics of N vehicles for one control period: a :class:`Plant` per row of ``rows``."""
+
+    rows: np.ndarray
+    """(N, PLANT_ROW_SIZE) packed parameters of each vehicle."""
     substeps: int
     """RK4 steps per control period."""
     dt_s: float
@@ -267,8 +278,7 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
         for i in range(N_STATES):
             xh_abs[i] = y[i]
 
-    control_law(gains.K, cflags, m, g, cscal[3:], ref, xh_abs, xr, uff, zi, err, flat, u_cmd, xh[N_STATES:],
-                gains.model)
+    control_law(gains, ref, xr, uff, xh_abs, xh[N_STATES:], zi, err, flat, u_cmd)
     flags = 0
     for i in range(N_INPUTS):
         if not np.isfinite(u_cmd[i]):
@@ -320,13 +330,14 @@ def predict_with_model(nominal, mass, xh, u, dt, model, dist, work, xp):
 
 
 @kernel(parallel=True)
-def run_kernel(plants, substeps, dt_phys, gains, refs, x0, battery0, rng, rng_air, record, totals):
-    """Fly N vehicles (``plants`` (N, P) rows) along ``refs`` (T, 14) from ``x0`` (N, 12) with batteries ``battery0``
+def run_kernel(fleet, gains, refs, x0, battery0, rng, rng_air, record, totals):
+    """Fly N vehicles (:class:`Fleet`) along ``refs`` (T, 14) from ``x0`` (N, 12) with batteries ``battery0``
     (N, BATTERY_STATE_SIZE).
 
     ``gains`` is shared, ``rng`` and ``rng_air`` hold one stream per vehicle; ``record`` (:class:`Recording`) receives
     every ``record.every``-th tick and ``totals`` (:class:`BatchTotals`) the sums and final values.
     """
+    plants, substeps, dt_phys = fleet.rows, fleet.substeps, fleet.dt_s
     n_vehicles = plants.shape[0]
     n_ticks = refs.shape[0]
     # Taken out by attribute before the parallel loop. With numba 0.68, inside prange a write into an

@@ -44,13 +44,20 @@ from sitl.sim.tick import (
 
 
 @kernel
-def motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air, battery):
-    """One control period of physics (air, and a battery at rest) with the motors off; returns the contact flags."""
-    battery_step(p, battery, zero_u, dt_phys * substeps)
-    air_step(p, air, rng_air, 0, dt_phys * substeps, x)
+def motors_off_step(plant, state, noise, zeros):
+    """One control period of physics (air, and a battery at rest) with the motors off; returns the contact flags.
+
+    ``plant`` (:class:`~sitl.sim.tick.Plant`), ``state`` (:class:`~sitl.sim.tick.VehicleState`: its truth, air,
+    battery and scratch are used) and ``noise`` (:class:`~sitl.sim.tick.Noise`: the air's stream) as the
+    closed-loop tick takes them; ``zeros`` (12,) stays zero: the inputs and the disturbance.
+    """
+    p, x, work, dt_phys = plant.row, state.x, state.buf[B_RK4:], plant.dt_s
+    zero_u = zeros[:N_INPUTS]
+    battery_step(p, state.battery, zero_u, dt_phys * plant.substeps)
+    air_step(p, state.air, noise.air, noise.index, dt_phys * plant.substeps, x)
     contact = 0
-    for _ in range(substeps):
-        contact = rk4_step(x, zero_u, zero_disturbance, p, dt_phys, work)
+    for _ in range(plant.substeps):
+        contact = rk4_step(x, zero_u, zeros, p, dt_phys, work)
         if contact & FLAG_CRASHED:
             break
     return contact
@@ -85,11 +92,11 @@ def armed_block(plant, gains, refs, n, state, noise, status, out, limits, last_g
 
 
 @kernel
-def motors_off_block(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air, battery, n, status):
-    """Up to ``n`` control periods with the motors off; ends early after a tick that changed the contact
-    flags. Returns (ticks run, status)."""
+def motors_off_block(plant, state, noise, zeros, n, status):
+    """Up to ``n`` control periods with the motors off (:func:`motors_off_step`); ends early after a tick that
+    changed the contact flags. Returns (ticks run, status)."""
     for i in range(n):
-        contact = motors_off_step(x, p, substeps, dt_phys, zero_u, zero_disturbance, work, air, rng_air, battery)
+        contact = motors_off_step(plant, state, noise, zeros)
         if contact != status:
             return i + 1, contact
     return n, status
@@ -137,8 +144,8 @@ class Vehicle:
         self.u_commanded = np.zeros(N_INPUTS)
         self.u_applied = np.zeros(N_INPUTS)
         self._bind()
-        self._zero_u = np.zeros(N_INPUTS)
-        self._zero_disturbance = np.zeros(N_STATES)
+        self._zeros = np.zeros(N_STATES)
+        """Stays zero: the inputs and the disturbance of a tick with the motors off."""
         self.status = FLAG_LANDED
         self.armed = False
         self.ticks = 0
@@ -356,16 +363,14 @@ class Vehicle:
         """Advance up to ``n`` control periods along ``refs[:n]`` (n, 14) in one compiled call; returns the
         ticks run, fewer than ``n`` when a tick landed, took off, crashed or broke the estimate (the
         autopilot acts on that at the tick it happened). The same ticks as ``n`` calls of :meth:`step`."""
-        timing = self.config.timing
         if self.armed and not self.crashed:
             ran, self.status, sane = armed_block(self._plant_t, self._gains, refs, n, self._state_t, self._noise,
                                                  self.status, self._out_t, ESTIMATE_LIMITS, self._last_good)
             if not sane:
                 self._dead_reckon()
         elif not self.crashed:
-            ran, self.status = motors_off_block(self.x, self._plant, timing.substeps, timing.physics_dt_s,
-                                                self._zero_u, self._zero_disturbance, self._buf[B_RK4:],
-                                                self._air, self._rng_air, self._battery, n, self.status)
+            ran, self.status = motors_off_block(self._plant_t, self._state_t, self._noise, self._zeros, n,
+                                                self.status)
             self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
         else:
             ran = n

@@ -124,8 +124,9 @@ def fly_chunk(spec: SweepSpec, chunk: Chunk, threads: int | None = None) -> list
                 for _, _, kg in chunk.vehicles]
     seeds = [spec.noise_seed(point, k) for point, k, _ in chunk.vehicles]
     winds = [point_wind(spec.base, spec.points[point]) for point, _, _ in chunk.vehicles]
-    batch = sim.run_batch(config, reference, length_s, len(chunk.vehicles), seeds=seeds, payloads=payloads,
-                          record_every=0, steady_from_s=steady_s, window_from_s=window_s, winds=winds)
+    batch = sim.run_batch(config, reference, length_s, len(chunk.vehicles),
+                          vary=sim.Variations(seeds=seeds, payloads=payloads, winds=winds),
+                          record_every=0, steady_from_s=steady_s, window_from_s=window_s)
     points = spec.points
     rows = []
     for j, (point, k, kg) in enumerate(chunk.vehicles):
@@ -366,10 +367,11 @@ def bench(runs: int, workers: int | None = None, duration_s: float = 4.0,
     payloads = [replace(base.payload, attached=True, mass_kg=0.2)] * runs
     seeds = [spec.noise_seed(0, k) for k in range(runs)]
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    sim.run_batch(config, reference, length_s, 2, seeds=seeds[:2], payloads=payloads[:2], record_every=0)
+    sim.run_batch(config, reference, length_s, 2, vary=sim.Variations(seeds=seeds[:2], payloads=payloads[:2]),
+                  record_every=0)
     start = time.perf_counter()
-    sim.run_batch(config, reference, length_s, runs, seeds=seeds, payloads=payloads, record_every=0,
-                  steady_from_s=steady_s, window_from_s=window_s)
+    sim.run_batch(config, reference, length_s, runs, vary=sim.Variations(seeds=seeds, payloads=payloads),
+                  record_every=0, steady_from_s=steady_s, window_from_s=window_s)
     results = {"runs": runs, "vehicle_s": vehicle_s, "chunks": len(tasks), "chunk_vehicles": per_chunk,
                "numba_threads": numba.get_num_threads(), "batch": vehicle_s / (time.perf_counter() - start)}
     say(f"batch kernel, {results['numba_threads']} numba threads: {results['batch']:.0f} vehicle-s/s")
