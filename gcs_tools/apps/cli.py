@@ -138,7 +138,7 @@ def gcs_main(argv: list[str] | None = None) -> int:
     if args.command == "log" and args.zenoh_only and not args.zenoh:
         parser.error("--zenoh-only needs --zenoh ENDPOINT")
     from gcs_tools.client.link import LinkError
-    from gcs_tools.client.session import GcsError
+    from gcs_tools.client.protocol import GcsError
     from gcs_tools.flight.missions import PlanError
     from gcs_tools.logs.flightlog import FlightLogError
     from gcs_tools.logs.tlog import TlogError
@@ -282,7 +282,7 @@ def soak_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
     from gcs_tools.apps.soak import run_soak
-    from gcs_tools.client.session import GcsError
+    from gcs_tools.client.protocol import GcsError
     from gcs_tools.logs.tlog import TlogError
 
     try:

@@ -2,11 +2,13 @@
 
 :class:`VehicleSession` keeps the vehicle's state from what it streams (heartbeat mode and arming,
 landed state, local position, home, mission progress, its clock from ``time_boot_ms``) and runs the
-client side of the command, parameter and mission protocols with timeouts and retries, as QGroundControl
-and MAVSDK do. PX4 conventions throughout (the vehicle's side: :mod:`sitl.link.server`). Every refusal raises
-:class:`GcsError` with a one-line reason that includes the vehicle's own STATUSTEXT when it sent one.
-Protocol timeouts are wall time (the link's latency is); flight-phase timeouts are the vehicle's sim time,
-so a script behaves the same at any speed-up.
+client side of the command protocol with timeouts and retries, as QGroundControl and MAVSDK do; the
+parameter and mission protocols are its plugins, as in MAVSDK (``session.params``:
+:mod:`gcs_tools.client.parameters`; ``session.missions``: :mod:`gcs_tools.client.mission_transfer`). PX4
+conventions throughout (the vehicle's side: :mod:`sitl.link.server`). Every refusal raises
+:class:`~gcs_tools.client.protocol.GcsError` with a one-line reason that includes the vehicle's own
+STATUSTEXT when it sent one. Protocol timeouts are wall time (the link's latency is); flight-phase timeouts
+are the vehicle's sim time, so a script behaves the same at any speed-up.
 
 Against a vehicle in client-paced lockstep (``bicopter-sitl --paced``), :meth:`VehicleSession.start_pacing`
 makes the session its pacer (:mod:`gcs_tools.client.pacing`): every wait then grants the vehicle one period at
@@ -25,11 +27,12 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.client.link import GcsLink, log
+from gcs_tools.client.mission_transfer import MissionClient
 from gcs_tools.client.pacing import Pacer
+from gcs_tools.client.parameters import ParameterClient
+from gcs_tools.client.protocol import ACK_TIMEOUT_S, PROTOCOL_REPLIES, RETRIES, GcsError, result_names
 from sitl.contract.geodesy import Home
-from sitl.contract.mission_items import MissionItem, item_from_message
 from sitl.contract.modes import LandedState, Mode, mode_name
-from sitl.contract.param_encoding import decode_value, encode_value, param_name
 from sitl.contract.wire import RESTART_JUMP_S
 from sitl.util.faults import FaultLog
 from sitl.util.retry import RetryTimer
@@ -37,29 +40,13 @@ from sitl.util.retry import RetryTimer
 HEARTBEAT_PERIOD_S = 1.0
 HEARTBEAT_VEHICLE_PERIOD_S = 0.5
 """Also heartbeat every half second of the vehicle's time: its link-loss failsafe counts sim time."""
-ACK_TIMEOUT_S = 1.0
-RETRIES = 5
-MISSION_RETRIES = 25
-PROTOCOL_TIMEOUT_S = 5.0
-"""An upload is given up only after :data:`MISSION_RETRIES` and this long without an answer (PX4's mission
-protocol timeout), however short the measured round trip made the retries."""
-PARAM_BURST = 10
 SILENCE_S = 10.0
 MODE_REPORT_S = 3.0
 INBOX_SIZE = 512
 PROBE_S = 0.5
 """Wall time to wait for a vehicle's answer to the pacing probe before asking again (or, when its telemetry
 is flowing meanwhile, concluding that it is not paced)."""
-PROTOCOL_REPLIES = {"COMMAND_ACK", "PARAM_VALUE", "PARAM_ERROR", "MISSION_REQUEST_INT", "MISSION_REQUEST",
-                    "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT"}
-INTEGER_TYPES = {mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
-                 mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8}
-MISSION_RESULTS = {k: v.name.removeprefix("MAV_MISSION_") for k, v in mavlink.enums["MAV_MISSION_RESULT"].items()}
-ACK_RESULTS = {k: v.name.removeprefix("MAV_RESULT_") for k, v in mavlink.enums["MAV_RESULT"].items()}
-
-
-class GcsError(Exception):
-    """A refusal, a timeout or a lost vehicle: the one-line reason a script stops."""
+ACK_RESULTS = result_names("MAV_RESULT", "MAV_RESULT_")
 
 
 @dataclass
@@ -119,6 +106,10 @@ class VehicleSession:
         """Received messages whose state update raised, by type."""
         self.pacer: Pacer | None = None
         """Set by :meth:`start_pacing` when the vehicle is paced by us."""
+        self.params = ParameterClient(self)
+        """The parameter protocol: ``params.get``, ``params.set``, ``params.list``."""
+        self.missions = MissionClient(self)
+        """The mission protocol: ``missions.upload``, ``missions.download`` (mission, fence or rally)."""
 
     # ---------------------------------------------------------------- receiving
     def pump(self, timeout_s: float = 0.0) -> list[mavlink.MAVLink_message]:
@@ -183,7 +174,12 @@ class VehicleSession:
                 return msg
         return None
 
-    def _await(self, match: Callable, timeout_s: float):
+    def forget_replies(self) -> None:
+        """Drop the protocol replies received so far: a request's late or duplicated answers must not answer the
+        next one."""
+        self._inbox.clear()
+
+    def await_reply(self, match: Callable, timeout_s: float):
         """The first message (already received or arriving within ``timeout_s``) that ``match`` accepts."""
         deadline = time.monotonic() + timeout_s
         if self.pacer is not None:
@@ -317,13 +313,13 @@ class VehicleSession:
     # ---------------------------------------------------------------- commands
     def command(self, command: int, *params: float, what: str = "") -> None:
         """COMMAND_LONG with retries (confirmation counter incremented, as MAVSDK); raise unless ACCEPTED."""
-        self._inbox.clear()  # late or duplicated replies to an earlier request must not answer this one
+        self.forget_replies()
         p = (list(params) + [0.0] * 7)[:7]
         name = what or (mavlink.enums["MAV_CMD"][command].name if command in mavlink.enums["MAV_CMD"] else str(command))
         texts_before = len(self.state.statustexts)
         for attempt in range(RETRIES):
             self.link.send(mavlink.MAVLink_command_long_message(self.state.sysid, 1, command, attempt, *p))
-            ack = self._await(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, ACK_TIMEOUT_S)
+            ack = self.await_reply(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, ACK_TIMEOUT_S)
             if ack is None:
                 continue
             if ack.result == mavlink.MAV_RESULT_ACCEPTED:
@@ -357,147 +353,3 @@ class VehicleSession:
         interval = 0 if rate_hz == 0 else 1e6 / rate_hz
         self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, getattr(mavlink, f"MAVLINK_MSG_ID_{message_name}"),
                      interval, what=f"rate of {message_name}")
-
-    # ---------------------------------------------------------------- parameters
-    def get_param(self, name: str) -> tuple[float, int]:
-        """PARAM_REQUEST_READ by name with retries; returns (value, MAV_PARAM_TYPE), INT32 decoded byte-wise."""
-        self._inbox.clear()  # late or duplicated replies to an earlier request must not answer this one
-        for _ in range(RETRIES):
-            self.link.send(mavlink.MAVLink_param_request_read_message(self.state.sysid, 1, name.encode(), -1))
-            reply = self._await(lambda m: m.get_type() in ("PARAM_VALUE", "PARAM_ERROR")
-                                and param_name(m.param_id) == name, ACK_TIMEOUT_S)
-            if reply is None:
-                continue
-            if reply.get_type() == "PARAM_ERROR":
-                raise GcsError(f"parameter {name}: the vehicle has no such parameter (error {reply.error})")
-            return decode_value(reply.param_value, reply.param_type in INTEGER_TYPES), reply.param_type
-        raise GcsError(f"parameter {name}: no answer after {RETRIES} tries")
-
-    def set_param(self, name: str, value: float) -> float:
-        """Read the parameter's type, PARAM_SET it, retry until echoed; returns the value the vehicle holds."""
-        _, kind = self.get_param(name)
-        integer = kind in INTEGER_TYPES
-        texts_before = len(self.state.statustexts)
-        for _ in range(RETRIES):
-            self.link.send(mavlink.MAVLink_param_set_message(self.state.sysid, 1, name.encode(),
-                                                             encode_value(value, integer), kind))
-            echo = self._await(lambda m: m.get_type() in ("PARAM_VALUE", "PARAM_ERROR")
-                               and param_name(m.param_id) == name, ACK_TIMEOUT_S)
-            if echo is None:
-                continue
-            said = self.state.statustexts[texts_before:]
-            because = f": {said[-1]}" if said else ""
-            if echo.get_type() == "PARAM_ERROR":
-                raise GcsError(f"parameter {name} = {value:g} refused (error {echo.error}){because}")
-            held = decode_value(echo.param_value, integer)
-            if not math.isclose(held, value, rel_tol=1e-6, abs_tol=1e-9):
-                raise GcsError(f"parameter {name} = {value:g} refused: the vehicle kept {held:g}{because}")
-            return held
-        raise GcsError(f"parameter {name}: no answer after {RETRIES} tries")
-
-    def list_params(self) -> dict[str, float]:
-        """PARAM_REQUEST_LIST, then PARAM_REQUEST_READ by index for whatever the stream missed (retries).
-
-        Returns every parameter by name (INT32 decoded byte-wise), as QGroundControl collects them.
-        """
-        self._inbox.clear()
-        values: dict[int, tuple[str, float]] = {}
-        count = None
-        self.link.send(mavlink.MAVLink_param_request_list_message(self.state.sysid, 1))
-        quiet_since = time.monotonic()
-        while count is None or len(values) < count:
-            reply = self._await(lambda m: m.get_type() == "PARAM_VALUE", self.retry.timeout_s)
-            if reply is not None:
-                count = reply.param_count
-                if 0 <= reply.param_index < count and reply.param_index not in values:
-                    values[reply.param_index] = (param_name(reply.param_id), decode_value(reply.param_value,
-                                                                                reply.param_type in INTEGER_TYPES))
-                    quiet_since = time.monotonic()
-                continue
-            if time.monotonic() - quiet_since > self.retry.timeout_s * MISSION_RETRIES:
-                raise GcsError(f"parameter list: {len(values)} of {count or '?'} after {MISSION_RETRIES} tries")
-            if count is None:
-                self.link.send(mavlink.MAVLink_param_request_list_message(self.state.sysid, 1))
-                continue
-            for index in [i for i in range(count) if i not in values][:PARAM_BURST]:
-                self.link.send(mavlink.MAVLink_param_request_read_message(self.state.sysid, 1, b"", index))
-        return dict(values.values())
-
-    # ---------------------------------------------------------------- missions
-    def upload_mission(self, items: list[MissionItem], mission_type: int = 0) -> None:
-        """MISSION_COUNT, then each item as the vehicle asks, until MISSION_ACK.
-
-        The vehicle drives the transfer and re-asks for what it lost; on a silence longer than the
-        measured round trip allows, we re-send our last message (the count, or the last item, whose
-        ACK may be what was lost).
-        """
-        self._inbox.clear()
-        sysid = self.state.sysid
-        last = mavlink.MAVLink_mission_count_message(sysid, 1, len(items), mission_type)
-        self.link.send(last)
-        sent_at, resent = time.monotonic(), False
-        heard_at = sent_at
-        sent_any = False
-        misses = 0
-        while True:
-            reply = self._await(lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
-                                and m.mission_type == mission_type, 2 * self.retry.timeout_s)
-            if reply is None:
-                misses += 1
-                # A slow vehicle is waited for: given up only after the retries and the protocol's timeout.
-                if misses > MISSION_RETRIES and time.monotonic() - heard_at >= PROTOCOL_TIMEOUT_S:
-                    raise GcsError(f"mission upload: the vehicle stopped answering ({len(items)} items)")
-                self.link.send(last)
-                resent = True
-                continue
-            heard_at = time.monotonic()
-            if not resent:
-                self.retry.sample(heard_at - sent_at)
-            misses = 0
-            if reply.get_type() == "MISSION_ACK":
-                if reply.type == mavlink.MAV_MISSION_ACCEPTED:
-                    if len(items) == 0 or sent_any:
-                        return
-                    continue  # an ACK left over from an earlier transfer
-                raise GcsError(f"mission upload refused: {MISSION_RESULTS.get(reply.type, reply.type)}"
-                               f"{self.last_text()}")
-            if not 0 <= reply.seq < len(items):
-                raise GcsError(f"mission upload: the vehicle asked for item {reply.seq} of {len(items)}")
-            sent_any = True
-            last = _item_message(items[reply.seq], sysid)
-            self.link.send(last)
-            sent_at, resent = time.monotonic(), False
-
-    def _exchange(self, request, match: Callable, what: str):
-        """Send ``request`` until a reply ``match`` accepts arrives (timeouts from the measured round trip)."""
-        for attempt in range(MISSION_RETRIES):
-            self.link.send(request)
-            sent_at = time.monotonic()
-            reply = self._await(match, self.retry.timeout_s)
-            if reply is not None:
-                if attempt == 0:
-                    self.retry.sample(time.monotonic() - sent_at)
-                return reply
-        raise GcsError(f"{what}: no answer after {MISSION_RETRIES} tries")
-
-    def download_mission(self, mission_type: int = 0) -> list[MissionItem]:
-        """MISSION_REQUEST_LIST, then every item by MISSION_REQUEST_INT, with retries; ACKs at the end."""
-        self._inbox.clear()
-        sysid = self.state.sysid
-        count = self._exchange(mavlink.MAVLink_mission_request_list_message(sysid, 1, mission_type),
-                               lambda m: m.get_type() == "MISSION_COUNT" and m.mission_type == mission_type,
-                               "mission download")
-        items: list[MissionItem] = []
-        for seq in range(count.count):
-            msg = self._exchange(mavlink.MAVLink_mission_request_int_message(sysid, 1, seq, mission_type),
-                                 lambda m, seq=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == seq
-                                 and m.mission_type == mission_type, f"mission download: item {seq} of {count.count}")
-            items.append(item_from_message(msg))
-        self.link.send(mavlink.MAVLink_mission_ack_message(sysid, 1, mavlink.MAV_MISSION_ACCEPTED, mission_type))
-        return items
-
-
-def _item_message(item: MissionItem, sysid: int) -> mavlink.MAVLink_mission_item_int_message:
-    return mavlink.MAVLink_mission_item_int_message(
-        sysid, 1, item.seq, item.frame, item.command, item.current, item.autocontinue, item.param1, item.param2,
-        item.param3, item.param4, item.x, item.y, item.z, item.mission_type)

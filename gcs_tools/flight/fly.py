@@ -31,7 +31,8 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.client.link import GcsLink
-from gcs_tools.client.session import GcsError, VehicleSession
+from gcs_tools.client.protocol import GcsError
+from gcs_tools.client.session import VehicleSession
 from gcs_tools.flight.missions import MissionPlan, OffboardPlan, Setpoint
 from gcs_tools.logs.flightlog import flight_record_path
 from gcs_tools.logs.tlog import TlogWriter
@@ -146,12 +147,12 @@ class Flight:
     def _configure(self) -> None:
         s = self.session
         if self.settings.controller is not None:
-            s.set_param("BIC_LQG", 1.0 if self.settings.controller == "lqg" else 0.0)
+            s.params.set("BIC_LQG", 1.0 if self.settings.controller == "lqg" else 0.0)
             self.say(f"controller {self.settings.controller.upper()}")
         if self.settings.payload_kg is not None:
             if self.settings.payload_kg > 0:
-                s.set_param("BIC_PAYLOAD_KG", self.settings.payload_kg)
-            s.set_param("BIC_PAYLOAD", 1.0 if self.settings.payload_kg > 0 else 0.0)
+                s.params.set("BIC_PAYLOAD_KG", self.settings.payload_kg)
+            s.params.set("BIC_PAYLOAD", 1.0 if self.settings.payload_kg > 0 else 0.0)
             self.say(f"payload {self.settings.payload_kg:g} kg")
         for name in SCORED_STREAMS:
             try:
@@ -171,7 +172,7 @@ class Flight:
     def _fly_mission(self) -> None:
         s = self.session
         items = self.plan.items
-        s.upload_mission(items)
+        s.missions.upload(items)
         self.say(f"uploaded {len(items)} mission items")
         s.arm()
         s.set_mode(Mode.MISSION)

@@ -14,7 +14,8 @@ from mavclient import API_PORT, SYSID, Client
 from pymavlink import mavutil
 
 from gcs_tools.client.link import GcsLink
-from gcs_tools.client.session import GcsError, VehicleSession
+from gcs_tools.client.protocol import GcsError
+from gcs_tools.client.session import VehicleSession
 from sitl.contract.mission_items import MissionItem
 
 m = mavutil.mavlink
@@ -52,8 +53,8 @@ def test_100_item_missions_round_trip_at_30_percent_loss_each_way(lossy_session)
     for trial in range(TRIALS):
         items = hundred_items(trial)
         start = time.monotonic()
-        session.upload_mission(items)
-        assert session.download_mission() == items
+        session.missions.upload(items)
+        assert session.missions.download() == items
         durations.append(time.monotonic() - start)
     up, down = proxy.stats["up"], proxy.stats["down"]
     assert up.dropped > 0.25 * up.received and down.dropped > 0.25 * down.received
@@ -67,18 +68,18 @@ def test_missions_survive_duplicates_reordering_and_delay(lossy_session):
     session, proxy = lossy_session
     for trial in range(3):
         items = hundred_items(trial)
-        session.upload_mission(items)
-        assert session.download_mission() == items
+        session.missions.upload(items)
+        assert session.missions.download() == items
     assert all(proxy.stats[d].duplicated and proxy.stats[d].reordered for d in ("up", "down"))
 
 
 @pytest.mark.parametrize("lossy_session", [THIRTY_PERCENT], indirect=True)
 def test_parameter_list_completes_at_30_percent_loss(lossy_session):
     session, _ = lossy_session
-    lossy = session.list_params()
+    lossy = session.params.list()
     direct = VehicleSession(GcsLink(f"udpout:127.0.0.1:{API_PORT}"))
     direct.wait_for_vehicle(30)
-    assert lossy == direct.list_params() and len(lossy) > 30
+    assert lossy == direct.params.list() and len(lossy) > 30
     direct.link.close()
 
 
@@ -130,7 +131,7 @@ def test_retried_commands_take_effect_once(lossy_session):
     # retry arriving after that would arm it again, legitimately: give the retries all the time they need.
     direct = VehicleSession(GcsLink(f"udpout:127.0.0.1:{API_PORT}", system_id=251))
     direct.wait_for_vehicle(30)
-    assert direct.set_param("COM_DISARM_PRFLT", 600.0) == 600.0
+    assert direct.params.set("COM_DISARM_PRFLT", 600.0) == 600.0
     direct.link.close()
     watch = ArmingWatch()
     try:
