@@ -144,7 +144,7 @@ def test_offboard_setpoint_with_feed_forward_is_flown_as_a_trajectory_sample(aut
     assert autopilot.set_mode(Mode.OFFBOARD).accepted
     run_for(autopilot, 0.1)
     ref = autopilot.reference()
-    dt = autopilot.t_s - autopilot.setpoint.received_s
+    dt = autopilot.t_s - autopilot.offboard.setpoint.received_s
     assert ref[R_POS:R_POS + 3] == pytest.approx([dt, dt**2, -2.0])
     assert ref[R_VEL:R_VEL + 3] == pytest.approx([1.0, 2 * dt, 0.0])
     assert ref[R_ACC:R_ACC + 3] == pytest.approx([0.0, 2.0, 0.0])

@@ -61,23 +61,23 @@ def test_mission_from_the_ground_to_landing():
     ap = new_autopilot(4, home=HOME)
     assert not ap.set_mode(Mode.MISSION).accepted  # nothing stored
     ap.set_mission(square_mission())
-    assert ap.mission_state is MissionState.NOT_STARTED
+    assert ap.missions.state is MissionState.NOT_STARTED
     assert ap.arm().accepted
-    assert ap.set_mode(Mode.MISSION).accepted and ap.mission_state is MissionState.ACTIVE
+    assert ap.set_mode(Mode.MISSION).accepted and ap.missions.state is MissionState.ACTIVE
     visited, speeds = [], set()
     for _ in range(round(60.0 / ap.vehicle.dt_s)):
         ap.tick()
         speeds.add(ap.cruise_speed_m_s)
-        if ap.mission_seq in (1, 3, 4) and ap.mission_seq not in visited:
-            visited.append(ap.mission_seq)
+        if ap.missions.seq in (1, 3, 4) and ap.missions.seq not in visited:
+            visited.append(ap.missions.seq)
         if not ap.armed:
             break
-    assert ap.reached == [0, 1, 2, 3, 4, 5]
-    assert ap.mission_state is MissionState.COMPLETE and ap.mode is Mode.MISSION
+    assert ap.missions.reached == [0, 1, 2, 3, 4, 5]
+    assert ap.missions.state is MissionState.COMPLETE and ap.mode is Mode.MISSION
     assert not ap.armed and ap.landed_state is LandedState.ON_GROUND
     assert np.linalg.norm(ap.vehicle.x[[0, 2]] - [0.0, 2.0]) < 0.2
     # The mission's DO_CHANGE_SPEED was flown and ended with it; MPC_XY_CRUISE was never rewritten.
-    assert speeds == {2.0, 1.5} and ap.speed_override_m_s is None and ap.params.cruise_speed_m_s == 2.0
+    assert speeds == {2.0, 1.5} and ap.missions.speed_override_m_s is None and ap.params.cruise_speed_m_s == 2.0
 
 
 def test_mission_pauses_and_resumes():
@@ -85,12 +85,12 @@ def test_mission_pauses_and_resumes():
     ap.set_mission(square_mission())
     ap.arm()
     ap.set_mode(Mode.MISSION)
-    assert run_until(ap, lambda: ap.mission_seq == 3, 40.0)
+    assert run_until(ap, lambda: ap.missions.seq == 3, 40.0)
     assert ap.set_mode(Mode.HOLD).accepted
-    assert ap.mission_state is MissionState.PAUSED
+    assert ap.missions.state is MissionState.PAUSED
     assert ap.set_mode(Mode.MISSION).accepted
-    assert ap.mission_state is MissionState.ACTIVE and ap.mission_seq == 3
-    assert run_until(ap, lambda: ap.mission_state is MissionState.COMPLETE, 60.0)
+    assert ap.missions.state is MissionState.ACTIVE and ap.missions.seq == 3
+    assert run_until(ap, lambda: ap.missions.state is MissionState.COMPLETE, 60.0)
 
 
 def test_waypoint_mission_started_on_the_ground_climbs_first_and_holds_at_the_end():
@@ -98,8 +98,8 @@ def test_waypoint_mission_started_on_the_ground_climbs_first_and_holds_at_the_en
     ap.set_mission([item(0, NAV_WAYPOINT, 1.0, 1.0, altitude=1.5), item(1, NAV_WAYPOINT, 0.0, 1.0, altitude=1.5)])
     ap.set_mode(Mode.MISSION)
     ap.arm()  # arming in MISSION mode starts it
-    assert ap.mission_state is MissionState.ACTIVE
-    assert run_until(ap, lambda: ap.mission_state is MissionState.COMPLETE, 40.0)
+    assert ap.missions.state is MissionState.ACTIVE
+    assert run_until(ap, lambda: ap.missions.state is MissionState.COMPLETE, 40.0)
     for _ in range(250):
         ap.tick()
     assert ap.mode is Mode.MISSION and ap.armed
@@ -111,9 +111,9 @@ def test_clearing_the_mission_while_flying_it_holds():
     ap.set_mission(square_mission())
     ap.arm()
     ap.set_mode(Mode.MISSION)
-    assert run_until(ap, lambda: ap.mission_seq == 1, 20.0)
+    assert run_until(ap, lambda: ap.missions.seq == 1, 20.0)
     ap.set_mission([])
-    assert ap.mode is Mode.HOLD and ap.mission_state is MissionState.NO_MISSION
+    assert ap.mode is Mode.HOLD and ap.missions.state is MissionState.NO_MISSION
 
 
 def test_a_float_mission_item_with_an_infinite_latitude_is_refused_not_raised():

@@ -1,8 +1,14 @@
+from dataclasses import fields
+from pathlib import Path
+
 import numpy as np
 import pytest
 from autopilot_helpers import new_autopilot
 
-from sitl.autopilot.parameter_table import ParameterError, ParameterTable
+from sitl.autopilot.commander import AutopilotParams
+from sitl.autopilot.parameter_table import ParameterError, ParameterTable, vehicle_file_defaults
+from sitl.contract.mission_items import MAX_SPEED_M_S
+from sitl.contract.parameters import PARAMETERS, markdown_table, spec
 from sitl.link.param_protocol import decode_value, encode_value
 from sitl.model.config import load_config
 from sitl.sim.vehicle import Vehicle
@@ -176,3 +182,48 @@ def test_hash_check_first_and_a_matching_cache_stops_the_list(table):
     before = parameter_hash(table)
     table.set("MIS_TAKEOFF_ALT", 3.25)
     assert parameter_hash(table) != before
+
+
+def test_the_table_serves_every_declared_parameter_in_the_declared_order(table):
+    assert [p.name for p in table.entries] == [s.name for s in PARAMETERS]
+    for declared, param in zip(PARAMETERS, table.entries, strict=True):
+        assert param.is_integer == declared.integer and param.description == declared.description
+        if not declared.read_only:
+            assert (param.minimum, param.maximum) == (declared.minimum, declared.maximum)
+
+
+def test_every_default_is_declared_once_and_lies_in_its_range(table):
+    """The autopilot's fields take their defaults from the declarations (a field no parameter names is not
+    one), the vehicle file's from the vehicle file; each default, as the table serves it, is in range."""
+    bound = {s.binding.split(".", 1)[1]: s for s in PARAMETERS if s.binding.startswith("autopilot.")}
+    held = AutopilotParams()
+    assert set(bound) == {f.name for f in fields(AutopilotParams)} - {"max_altitude_m"}
+    for key, declared in bound.items():
+        assert getattr(held, key) == pytest.approx(declared.from_wire(declared.default), rel=1e-12), declared.name
+    file_values = vehicle_file_defaults(load_config())
+    for declared in PARAMETERS:
+        value = table.value(declared.name)
+        assert (declared.default is not None) + (declared.name in file_values) <= 1, declared.name  # stated once
+        if declared.name in file_values:
+            assert value == pytest.approx(file_values[declared.name]), declared.name
+        if not declared.read_only:
+            assert declared.minimum <= value <= declared.maximum, declared.name
+
+
+def test_limits_other_rules_share_are_the_parameters_own():
+    assert spec("MPC_XY_CRUISE").maximum == MAX_SPEED_M_S
+    assert spec("MIS_TAKEOFF_ALT").maximum == AutopilotParams().max_altitude_m == spec("RTL_RETURN_ALT").maximum
+
+
+def test_a_degree_parameter_is_degrees_on_the_wire_and_radians_inside(table):
+    assert table.value("MPC_TILTMAX_AIR") == pytest.approx(35.0)
+    assert table.set("MPC_TILTMAX_AIR", 30.0) == pytest.approx(30.0)
+    assert table.autopilot.params.tilt_max_rad == pytest.approx(np.radians(30.0))
+    assert table.set("SIM_BAT_MIN_PCT", 25.0) == pytest.approx(25.0)
+    assert table.autopilot.vehicle.config.battery.min_charge == pytest.approx(0.25)
+
+
+def test_the_readme_parameter_table_is_the_generated_one():
+    text = (Path(__file__).parents[1] / "README.md").read_text()
+    block = text.split("<!-- parameters:begin -->\n", 1)[1].split("<!-- parameters:end -->", 1)[0]
+    assert block == markdown_table(vehicle_file_defaults(load_config()))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl.autopilot.arming_checks import prearm_failure
 from sitl.autopilot.failsafe import Failsafes
 from sitl.autopilot.flight_modes import (
     Altitude,
@@ -27,63 +28,63 @@ from sitl.autopilot.flight_modes import (
     Outcome,
     Position,
     ReturnToLaunch,
-    Setpoint,
     Takeoff,
 )
 from sitl.autopilot.geofence import Geofence, rally_points
 from sitl.autopilot.guidance import Guidance
+from sitl.autopilot.land_detector import LandDetector
 from sitl.autopilot.mission_executor import MissionExecutor
 from sitl.autopilot.sticks import StickInput
 from sitl.contract.geodesy import Home
-from sitl.contract.layout import POSITION
+from sitl.contract.layout import POSITION, Z
 from sitl.contract.mission_items import MissionItem
 from sitl.contract.modes import LandedState, MissionState, Mode
 from sitl.contract.offboard import position_problem
+from sitl.contract.parameters import MAX_ALTITUDE_M, default
 from sitl.sim.vehicle import Vehicle
 
 POSITION_INDEX = np.array(POSITION)
 """Where north, east and down sit in the state (indexing with an array, not a new list every tick)."""
-AIRBORNE_ALTITUDE_M = 0.3
-"""Above this altitude (estimated) a vehicle that left the ground counts as in the air."""
 SEVERITY_INFO = 6
 
 
 @dataclass
 class AutopilotParams:
-    """Parameters of the mode logic (PX4 names in the comments). Units SI."""
+    """Parameters of the mode logic, SI units. Each field but ``max_altitude_m`` is a parameter: its PX4 name,
+    range, unit and default are declared in :mod:`sitl.contract.parameters` (``autopilot.<field>``)."""
 
-    takeoff_altitude_m: float = 2.5         # MIS_TAKEOFF_ALT
-    cruise_speed_m_s: float = 2.0           # MPC_XY_CRUISE
-    climb_speed_m_s: float = 1.0            # MPC_Z_VEL_MAX_UP
-    land_speed_m_s: float = 0.7             # MPC_LAND_SPEED
-    accel_m_s2: float = 2.0                 # MPC_ACC_HOR
-    rtl_return_altitude_m: float = 5.0      # RTL_RETURN_ALT
-    acceptance_radius_m: float = 0.3        # NAV_ACC_RAD
-    disarm_land_s: float = 2.0              # COM_DISARM_LAND
-    disarm_preflight_s: float = 10.0        # COM_DISARM_PRFLT
-    offboard_loss_s: float = 0.5            # COM_OF_LOSS_T
-    gcs_loss_action: int = 1                # NAV_DLL_ACT: 0 off, 1 hold then land, 2 RTL, 3 land
-    gcs_loss_s: float = 10.0                # COM_DL_LOSS_T
-    gcs_loss_land_s: float = 20.0           # BIC_DLL_LAND_T: time held after a link loss before landing
-    fence_action: int = 3                   # GF_ACTION: 0 none, 1 warn, 2 hold, 3 RTL, 5 land
-    fence_max_radius_m: float = 0.0         # GF_MAX_HOR_DIST (0: off)
-    fence_max_altitude_m: float = 0.0       # GF_MAX_VER_DIST (0: off)
-    max_altitude_m: float = 120.0           # takeoff altitudes above this are refused
-    descent_speed_m_s: float = 1.0          # MPC_Z_VEL_MAX_DN
-    manual_speed_m_s: float = 5.0           # MPC_VEL_MANUAL (PX4: 10; a 1 kg bicopter tilts too far for that)
-    manual_tilt_max_rad: float = 0.349      # MPC_MAN_TILT_MAX, 20 deg (PX4: 35)
-    manual_yaw_rate_rad_s: float = 1.571    # MPC_MAN_Y_MAX, 90 deg/s (PX4: 150)
-    stick_dead_zone: float = 0.1            # MPC_HOLD_DZ
-    tilt_max_rad: float = 0.611             # MPC_TILTMAX_AIR, 35 deg: offboard attitude setpoints are clipped to it
-    rc_loss_s: float = 0.5                  # COM_RC_LOSS_T: sticks older than this are lost
-    rc_loss_action: int = 2                 # NAV_RCL_ACT: 0 off, 1 hold, 2 RTL, 3 land
-    max_speed_m_s: float = 10.0             # MPC_XY_VEL_MAX: DO_REPOSITION / DO_ORBIT speeds above are refused
-    battery_low: float = 0.15               # BAT_LOW_THR: remaining charge that warns
-    battery_critical: float = 0.07          # BAT_CRIT_THR: ... that acts (COM_LOW_BAT_ACT)
-    battery_emergency: float = 0.05         # BAT_EMERGEN_THR: ... that lands
-    failure_injection: int = 0              # SYS_FAILURE_EN: MAV_CMD_INJECT_FAILURE is denied unless 1
-    low_battery_action: int = 3             # COM_LOW_BAT_ACT: 0 warn, 2 land at critical, 3 RTL at critical
-                                            # and land at emergency (1, not a PX4 value, warns)
+    takeoff_altitude_m: float = default("MIS_TAKEOFF_ALT")
+    cruise_speed_m_s: float = default("MPC_XY_CRUISE")
+    climb_speed_m_s: float = default("MPC_Z_VEL_MAX_UP")
+    land_speed_m_s: float = default("MPC_LAND_SPEED")
+    accel_m_s2: float = default("MPC_ACC_HOR")
+    rtl_return_altitude_m: float = default("RTL_RETURN_ALT")
+    acceptance_radius_m: float = default("NAV_ACC_RAD")
+    disarm_land_s: float = default("COM_DISARM_LAND")
+    disarm_preflight_s: float = default("COM_DISARM_PRFLT")
+    offboard_loss_s: float = default("COM_OF_LOSS_T")
+    gcs_loss_action: int = default("NAV_DLL_ACT")
+    gcs_loss_s: float = default("COM_DL_LOSS_T")
+    gcs_loss_land_s: float = default("BIC_DLL_LAND_T")
+    fence_action: int = default("GF_ACTION")
+    fence_max_radius_m: float = default("GF_MAX_HOR_DIST")
+    fence_max_altitude_m: float = default("GF_MAX_VER_DIST")
+    max_altitude_m: float = MAX_ALTITUDE_M
+    """Takeoff, RTL and reposition altitudes above this are refused [m]."""
+    descent_speed_m_s: float = default("MPC_Z_VEL_MAX_DN")
+    manual_speed_m_s: float = default("MPC_VEL_MANUAL")
+    manual_tilt_max_rad: float = default("MPC_MAN_TILT_MAX")
+    manual_yaw_rate_rad_s: float = default("MPC_MAN_Y_MAX")
+    stick_dead_zone: float = default("MPC_HOLD_DZ")
+    tilt_max_rad: float = default("MPC_TILTMAX_AIR")
+    rc_loss_s: float = default("COM_RC_LOSS_T")
+    rc_loss_action: int = default("NAV_RCL_ACT")
+    max_speed_m_s: float = default("MPC_XY_VEL_MAX")
+    battery_low: float = default("BAT_LOW_THR")
+    battery_critical: float = default("BAT_CRIT_THR")
+    battery_emergency: float = default("BAT_EMERGEN_THR")
+    failure_injection: int = default("SYS_FAILURE_EN")
+    low_battery_action: int = default("COM_LOW_BAT_ACT")
 
 
 class Autopilot:
@@ -102,12 +103,10 @@ class Autopilot:
         self.params = params or AutopilotParams()
         self.home = home or Home()
         self.mode = Mode.HOLD
-        self.landed_state = LandedState.ON_GROUND
+        self.land_detector = LandDetector(self.params)
         self.messages: list[str] = []
         self.severities: list[int] = []
         """MAV_SEVERITY of each message (6, INFO, unless a failsafe says otherwise)."""
-        self._armed_at_s: float | None = None
-        self._touchdown_s: float | None = None
         self.guidance = Guidance(self)
         self.missions = MissionExecutor(self)
         self.offboard = Offboard(self)
@@ -144,28 +143,15 @@ class Autopilot:
         override = self.missions.speed_override_m_s
         return self.params.cruise_speed_m_s if override is None else override
 
-    # The mission, as the MAVLink services and the telemetry read it.
-    mission = property(lambda self: self.missions.items)
-    mission_seq = property(lambda self: self.missions.seq)
-    mission_state = property(lambda self: self.missions.state)
-    reached = property(lambda self: self.missions.reached)
-
     @property
-    def speed_override_m_s(self) -> float | None:
-        return self.missions.speed_override_m_s
+    def landed_state(self) -> LandedState:
+        """MAVLink's landed state (:class:`~sitl.autopilot.land_detector.LandDetector`; the modes set the
+        takeoff and landing states)."""
+        return self.land_detector.state
 
-    @speed_override_m_s.setter
-    def speed_override_m_s(self, value: float | None) -> None:
-        self.missions.speed_override_m_s = value
-
-    @property
-    def setpoint(self) -> Setpoint | None:
-        """The latest valid offboard setpoint (None before any)."""
-        return self.offboard.setpoint
-
-    @setpoint.setter
-    def setpoint(self, value: Setpoint | None) -> None:
-        self.offboard.setpoint = value
+    @landed_state.setter
+    def landed_state(self, value: LandedState) -> None:
+        self.land_detector.state = value
 
     def announce(self, message: str, severity: int = SEVERITY_INFO) -> None:
         """Queue a STATUSTEXT (MAV_SEVERITY ``severity``)."""
@@ -194,33 +180,16 @@ class Autopilot:
         self.mode = mode
 
     # ---------------------------------------------------------------- requests
-    ARMABLE_MODES = (Mode.HOLD, Mode.POSITION, Mode.ALTITUDE, Mode.MISSION, Mode.OFFBOARD, Mode.TAKEOFF)
-    """Modes an ARM command is taken in (PX4 arms in Takeoff and Mission, and then flies them)."""
-
-    def prearm_failure(self, mode: Mode | None = None) -> str:
-        """Why an ARM command would fail now, or in ``mode`` ("" when it would succeed, as it does when
-        already armed)."""
-        if self.armed:
-            return ""
-        if self.vehicle.crashed:
-            return "vehicle crashed"
-        if not self.vehicle.landed:
-            return "not on the ground"
-        mode = self.mode if mode is None else mode
-        if mode not in self.ARMABLE_MODES:
-            return f"not in mode {mode.name}"
-        return ""
-
     def arm(self) -> Outcome:
         """Arm if the pre-arm checks pass (idempotent when already armed)."""
         if self.armed:
             return Outcome(True, "already armed")
-        failure = self.prearm_failure()
+        failure = prearm_failure(self)
         if failure:
             return self.refuse(f"Arming denied: {failure}")
         self.guidance.hold_here()
         self.vehicle.arm(self.reference())
-        self._armed_at_s = self.t_s
+        self.land_detector.armed(self.t_s)
         outcome = self.say("Armed")
         self.modes[self.mode].on_armed()
         return outcome
@@ -233,8 +202,7 @@ class Autopilot:
             return self.refuse("Disarming denied: not landed")
         self.vehicle.disarm()
         self.missions.speed_override_m_s = None
-        self._armed_at_s = None
-        self._touchdown_s = None
+        self.land_detector.disarmed()
         if self.mode is not Mode.MISSION:  # a finished mission stays reported as MISSION, COMPLETE
             self.switch(Mode.HOLD)
         else:
@@ -270,18 +238,6 @@ class Autopilot:
     def return_to_launch(self, ceiling_m: float | None = None) -> Outcome:
         """Climb to the return altitude if lower (never above ``ceiling_m``), fly home, land."""
         return self.modes[Mode.RTL].enter(ceiling_m)
-
-    def return_point(self) -> tuple[tuple[float, float], str]:
-        """Where RTL goes (north, east) and its name: the nearest rally point if closer than home."""
-        here = self.position()
-        home = (float(self.home_ned[0]), float(self.home_ned[1]))
-        best, where = home, "launch"
-        best_m = float(np.hypot(here[0] - home[0], here[1] - home[1]))
-        for i, (north, east) in enumerate(self.rally_points):
-            distance = float(np.hypot(here[0] - north, here[1] - east))
-            if distance < best_m:
-                best, best_m, where = (north, east), distance, f"rally point {i}"
-        return best, where
 
     def flying(self) -> bool:
         return self.armed and self.landed_state in (LandedState.IN_AIR, LandedState.TAKEOFF)
@@ -333,10 +289,6 @@ class Autopilot:
     def offboard_attitude(self, attitude=None, body_rates=None, thrust: float = 0.0) -> Outcome:
         """Take an attitude (roll, pitch, yaw) or body-rate setpoint with a collective thrust in [0, 1]."""
         return self.offboard.take_attitude(attitude, body_rates, thrust)
-
-    def offboard_stream_live(self) -> bool:
-        """A valid setpoint arrived less than ``offboard_loss_s`` ago."""
-        return self.offboard.stream_live()
 
     def change_speed(self, speed_m_s: float) -> None:
         """DO_CHANGE_SPEED (validated by the caller: 0 < speed <= MAX_SPEED_M_S)."""
@@ -413,37 +365,14 @@ class Autopilot:
     def _quiet_until(self, n: int) -> bool:
         """Nothing to do at the end of each of the next ``n - 1`` ticks (the checks before a block's last)."""
         t = (self.vehicle.ticks + n - 1) * self.vehicle.dt_s  # the end of the n-1st tick, as t_s will read then
-        return (self.modes[self.mode].quiet_until(t) and self._landed_state_quiet()
-                and not self._auto_disarm_due(t) and self.failsafes.quiet_until(t))
-
-    def _landed_state_quiet(self) -> bool:
-        """The landed state changes only with the vehicle's landed flag (which ends a block), unless it may
-        take off: then the altitude decides, tick by tick."""
-        return self.vehicle.landed or self.landed_state not in (LandedState.ON_GROUND, LandedState.TAKEOFF)
+        return (self.modes[self.mode].quiet_until(t) and self.land_detector.quiet(self.vehicle.landed)
+                and not self.land_detector.disarm_due(self.armed, t) and self.failsafes.quiet_until(t))
 
     def _update_landed_state(self) -> None:
-        on_ground = self.vehicle.landed
-        if on_ground and self.landed_state in (LandedState.IN_AIR, LandedState.LANDING):
-            self.landed_state = LandedState.ON_GROUND
-            self._touchdown_s = self.t_s
+        if self.land_detector.update(self.vehicle.landed, -self.vehicle.estimate[Z], self.t_s):
             self.say("Landed")
-        elif not on_ground and self.landed_state in (LandedState.ON_GROUND, LandedState.TAKEOFF) \
-                and -self.position()[2] > AIRBORNE_ALTITUDE_M:
-            self.landed_state = LandedState.IN_AIR
-            self._touchdown_s = None
-
-    def _auto_disarm_due(self, now: float) -> str:
-        """Why the vehicle disarms itself at ``now`` ("landed", "no takeoff"), or "" if it does not."""
-        if not self.armed:
-            return ""
-        if self._touchdown_s is not None and now - self._touchdown_s >= self.params.disarm_land_s:
-            return "landed"
-        if self.landed_state is LandedState.ON_GROUND and self._touchdown_s is None \
-                and self._armed_at_s is not None and now - self._armed_at_s >= self.params.disarm_preflight_s:
-            return "no takeoff"
-        return ""
 
     def _auto_disarm(self) -> None:
-        why = self._auto_disarm_due(self.t_s)
+        why = self.land_detector.disarm_due(self.armed, self.t_s)
         if why:
             self.disarm(reason=why)

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sitl.autopilot.arming_checks import prearm_failure
+from sitl.autopilot.geofence import return_point
 from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M, SteeredReference, wrap_pi
 from sitl.contract.layout import PITCH, R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE, ROLL, VELOCITY, YAW
 from sitl.contract.modes import LandedState, MissionState, Mode
@@ -268,7 +270,7 @@ class Takeoff(FlightMode):
         if not math.isfinite(altitude) or not 0.5 <= altitude <= ap.params.max_altitude_m:
             return ap.refuse(f"Takeoff denied: altitude {altitude:g} m out of range")
         if not ap.armed:
-            failure = "not on the ground" if not ap.vehicle.landed else ap.prearm_failure(Mode.TAKEOFF)
+            failure = "not on the ground" if not ap.vehicle.landed else prearm_failure(ap, Mode.TAKEOFF)
             if failure:
                 return ap.refuse(f"Takeoff denied: {failure}")
             self.altitude_m, self._climbing = altitude, False
@@ -340,7 +342,7 @@ class ReturnToLaunch(FlightMode):
         if ap.mode is Mode.RTL:
             return Outcome(True, "returning")
         ap.switch(self.mode)
-        (north, east), where = ap.return_point()
+        (north, east), where = return_point(ap.position(), ap.home_ned, ap.rally_points)
         ap.guidance.fly_legs(ap.guidance.return_legs(north, east, ceiling_m))
         return ap.say(f"Returning to {where}")
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import ACCEPTED, INVALID_PARAM1, UNSUPPORTED, MissionItem
 
@@ -125,3 +127,16 @@ class Geofence:
 def rally_points(items: list[MissionItem], home: Home) -> list[tuple[float, float]]:
     """The rally points (north, east) of a rally list."""
     return [_local(item, home) for item in items if item.command == RALLY_POINT]
+
+
+def return_point(here_ne, home_ne, rally: list[tuple[float, float]]) -> tuple[tuple[float, float], str]:
+    """Where RTL goes from ``here_ne`` (north, east) [m] and its name: the nearest of the ``rally`` points when it
+    is closer than home (``home_ne``), else home ("launch")."""
+    home = (float(home_ne[0]), float(home_ne[1]))
+    best, where = home, "launch"
+    best_m = float(np.hypot(here_ne[0] - home[0], here_ne[1] - home[1]))
+    for i, (north, east) in enumerate(rally):
+        distance = float(np.hypot(here_ne[0] - north, here_ne[1] - east))
+        if distance < best_m:
+            best, best_m, where = (north, east), distance, f"rally point {i}"
+    return best, where

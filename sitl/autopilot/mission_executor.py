@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sitl.autopilot.geofence import return_point
 from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M
 from sitl.contract.mission_items import (
     DO_CHANGE_SPEED,
@@ -148,7 +149,7 @@ class MissionExecutor:
             guidance.fly_legs([(np.array([north, east, here[2]]), ap.cruise_speed_m_s, False),
                                (np.array([north, east, GROUND_HOLD_DEPTH_M]), ap.params.land_speed_m_s, True)])
         elif item.command == NAV_RETURN_TO_LAUNCH:  # as RTL mode: home, or the nearest rally point
-            (north, east), where = ap.return_point()
+            (north, east), where = return_point(ap.position(), ap.home_ned, ap.rally_points)
             guidance.fly_legs(guidance.return_legs(north, east))
             ap.say(f"Mission: returning to {where}")
         else:

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from functools import cached_property
 
+from sitl.autopilot.arming_checks import prearm_failure
 from sitl.contract.layout import PITCH, ROLL, YAW, Z
 from sitl.contract.status_bits import SATURATED
 from sitl.model.wind import dryden_scales
@@ -101,7 +102,7 @@ class Telemetry:
 
     @cached_property
     def prearm_failure(self) -> bool:
-        return bool(self._autopilot.prearm_failure())
+        return bool(prearm_failure(self._autopilot))
 
 
 @dataclass(frozen=True)

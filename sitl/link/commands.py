@@ -136,7 +136,7 @@ class Commands:
 
     def mission_start(self, r: Request) -> None:
         ap = self.server.autopilot
-        self.outcome(r, ap.set_mode(Mode.MISSION) if ap.mission else None)
+        self.outcome(r, ap.set_mode(Mode.MISSION) if ap.missions.items else None)
 
     def set_mission_current(self, r: Request) -> None:
         seq = param_int(r.p[0])

@@ -83,7 +83,7 @@ class MissionService:
         self._upload = None
 
     def items(self, mission_type: int) -> list[MissionItem]:
-        return self.autopilot.mission if mission_type == MISSION else self.stores[mission_type]
+        return self.autopilot.missions.items if mission_type == MISSION else self.stores[mission_type]
 
     # ---------------------------------------------------------------- input
     def handle(self, msg, link: UdpLink, addr) -> None:
@@ -184,7 +184,7 @@ class MissionService:
             self._ack(msg, INVALID_SEQUENCE, link, addr, msg.mission_type)
             return
         it = items[msg.seq]
-        current = int(msg.mission_type == MISSION and it.seq == self.autopilot.mission_seq)
+        current = int(msg.mission_type == MISSION and it.seq == self.autopilot.missions.seq)
         common = (msg.get_srcSystem(), msg.get_srcComponent(), it.seq, it.frame, it.command, current,
                   it.autocontinue, it.param1, it.param2, it.param3, it.param4)
         if as_int:
@@ -210,24 +210,24 @@ class MissionService:
 
     def current_message(self) -> mavlink.MAVLink_mission_current_message:
         ap = self.autopilot
-        total = len(ap.mission) if ap.mission else 65535
+        total = len(ap.missions.items) if ap.missions.items else 65535
         mode = 1 if ap.mode is Mode.MISSION else 2
-        return mavlink.MAVLink_mission_current_message(ap.mission_seq, total, int(ap.mission_state), mode)
+        return mavlink.MAVLink_mission_current_message(ap.missions.seq, total, int(ap.missions.state), mode)
 
     def _state(self) -> tuple:
         ap = self.autopilot
-        return ap.mission_seq, len(ap.mission), ap.mission_state, ap.mode is Mode.MISSION
+        return ap.missions.seq, len(ap.missions.items), ap.missions.state, ap.mode is Mode.MISSION
 
     def report_pending(self) -> bool:
         """Would :meth:`report` send anything now?"""
-        return len(self.autopilot.reached) > self._reached_sent or self._state() != self._reported
+        return len(self.autopilot.missions.reached) > self._reached_sent or self._state() != self._reported
 
     def report(self, force: bool = False) -> None:
         """MISSION_ITEM_REACHED for newly finished items, MISSION_CURRENT at once when anything changed."""
         ap = self.autopilot
-        for seq in ap.reached[self._reached_sent:]:
+        for seq in ap.missions.reached[self._reached_sent:]:
             self._broadcast(mavlink.MAVLink_mission_item_reached_message(seq))
-        self._reached_sent = len(ap.reached)
+        self._reached_sent = len(ap.missions.reached)
         state = self._state()
         if force or state != self._reported:
             self._reported = state

@@ -93,7 +93,7 @@ class ZenohTelemetry:
     def _status(self) -> dict:
         ap, v = self.autopilot, self.autopilot.vehicle
         status = {"t_s": ap.t_s, "mode": ap.mode.name, "armed": ap.armed, "landed_state": ap.landed_state.name,
-                  "crashed": v.crashed, "mission_seq": ap.mission_seq, "mission_state": ap.mission_state.name}
+                  "crashed": v.crashed, "mission_seq": ap.missions.seq, "mission_state": ap.missions.state.name}
         if self.clock is not None:
             r = self.clock.report()
             status.update(achieved_speedup=r.achieved_speedup, lateness_p99_ms=r.lateness_p99_ms,

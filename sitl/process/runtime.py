@@ -295,7 +295,7 @@ class Sitl:
         vehicle.set_payload(old_ap.vehicle.payload)
         self.vehicle = vehicle
         self.autopilot = Autopilot(vehicle, old_ap.params, self.settings.home)
-        self.autopilot.set_mission(list(old_ap.mission))
+        self.autopilot.set_mission(list(old_ap.missions.items))
         for link in self.links:
             link.encoder.seq = 0
         self.server = VehicleServer(self.autopilot, self.links, old_server.sysid, self.settings.home, self.signing,

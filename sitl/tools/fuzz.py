@@ -210,17 +210,17 @@ FLIGHT, MISSION, PROGRESS, PARAMS, RATES, SETPOINT, UPLOAD, SPEED, TARGET, HOME,
 def state_aspects(sitl) -> dict[str, object]:
     """A vehicle's state in the parts a message may change: what the fuzzers compare before and after."""
     ap, server = sitl.autopilot, sitl.server
-    sp = ap.setpoint
+    sp = ap.offboard.setpoint
     return {
         FLIGHT: (ap.mode, ap.armed, ap.landed_state),
-        MISSION: (tuple(ap.mission), tuple(tuple(v) for v in server.missions.stores.values())),
-        PROGRESS: (ap.mission_seq, ap.mission_state),
+        MISSION: (tuple(ap.missions.items), tuple(tuple(v) for v in server.missions.stores.values())),
+        PROGRESS: (ap.missions.seq, ap.missions.state),
         PARAMS: tuple(p.get() for p in server.params.table.entries),
         RATES: tuple(server.rates_hz.items()),
         SETPOINT: None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad,
                                            sp.yaw_rate_rad_s, sp.attitude_rad, sp.body_rates_rad_s, sp.thrust),
         UPLOAD: server.missions.upload_in_progress,
-        SPEED: ap.speed_override_m_s,
+        SPEED: ap.missions.speed_override_m_s,
         TARGET: (tuple(ap.guidance.target()), ap.guidance.yaw_rad),
         HOME: tuple(ap.home_ned),
         STICKS: (ap.sticks.received_s, ap.sticks.pitch, ap.sticks.roll, ap.sticks.throttle, ap.sticks.yaw),

@@ -402,13 +402,13 @@ class StructuredHarness:
                                                                                strict=True)}
         if self.aspects()[PROGRESS] != self.baseline[PROGRESS]:
             ap.set_current_item(self.baseline[PROGRESS][0])
-        ap.speed_override_m_s = self.baseline[SPEED]  # after set_mission, which clears it
+        ap.missions.speed_override_m_s = self.baseline[SPEED]  # after set_mission, which clears it
         ap.home_ned[:] = self.baseline[HOME]
         if now[STICKS] != self.baseline[STICKS]:
             ap.sticks = StickInput(ap.params)  # a harness's liberty: no request forgets the sticks
         if now[SETPOINT] != self.baseline[SETPOINT]:
             if self.baseline[SETPOINT] is None:
-                ap.setpoint = None  # a harness's liberty: no request forgets a setpoint
+                ap.offboard.setpoint = None  # a harness's liberty: no request forgets a setpoint
             else:
                 ap.offboard_setpoint(*self.baseline[SETPOINT][:2], self.baseline[SETPOINT][3],
                                      self.baseline[SETPOINT][2])
