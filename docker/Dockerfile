@@ -5,7 +5,7 @@ WORKDIR /opt/bicopter-sitl
 COPY pyproject.toml README.md ./
 COPY sitl ./sitl
 COPY gcs_tools ./gcs_tools
-RUN pip install --no-cache-dir . \
+RUN pip install --no-cache-dir ".[sweep]" \
     && python -c "from sitl.model.config import load_config; from sitl.sim.vehicle import Vehicle; Vehicle(load_config()).warm_up()"
 # API link (MAVSDK), GCS link (QGroundControl, MAVProxy), Zenoh.
 EXPOSE 14580/udp 18570/udp 7447/tcp

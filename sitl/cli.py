@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from pathlib import Path
 
 from sitl import __version__
 from sitl.util.arguments import nonnegative_float, positive_float, progress_printer, whole_number
+
+SWEEP_MODULES = ("dask", "distributed", "pyarrow")
+"""What bicopter-sweep needs beyond the core install: the ``sweep`` extra."""
 
 
 def paper_main(argv: list[str] | None = None) -> int:
@@ -355,6 +359,12 @@ def sweep_main(argv: list[str] | None = None) -> int:
                              "and as a sweep on LocalClusters of one worker per core and of one worker")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
+    missing = [name for name in SWEEP_MODULES if importlib.util.find_spec(name) is None]
+    if missing:
+        names = ", ".join(missing[:-1]) + (" and " if len(missing) > 1 else "") + missing[-1]
+        print(f"bicopter-sweep: needs {names} (the sweep extra): pip install 'bicopter-sitl[sweep]', "
+              f"or pip install -e '.[sweep]' in a checkout", file=sys.stderr)
+        return 2
     if args.workers is not None and args.scheduler is not None:
         parser.error("--workers sizes the embedded LocalCluster; it cannot be given with --scheduler")
     if (args.spec is None) == (args.bench is None):

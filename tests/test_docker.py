@@ -54,7 +54,8 @@ def test_compose_dask_scheduler_and_workers_run_the_project_image_for_bicopter_s
     assert worker["command"][:2] == ["worker", f"tcp://dask-scheduler:{port}"]
     assert worker["command"][worker["command"].index("--nthreads") + 1] == "1"  # one thread per worker
     assert worker["depends_on"] == ["dask-scheduler"] and worker["deploy"]["replicas"] >= 2
-    # The image installs the project, whose dependencies give the `dask` command.
-    deps = tomllib.loads((DOCKER.parent / "pyproject.toml").read_text())["project"]["dependencies"]
-    assert any(d.startswith("dask[distributed]") for d in deps)
+    # The image installs the project with its sweep extra, which gives the `dask` command.
+    extras = tomllib.loads((DOCKER.parent / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    assert any(d.startswith("dask[distributed]") for d in extras["sweep"])
+    assert ".[sweep]" in (DOCKER / "Dockerfile").read_text()
     assert shutil.which("dask") is not None

@@ -160,7 +160,7 @@ def test_set_rates_switches_streams_off_and_back_on_and_leaves_the_rest_on_sched
                 sitl.step()
             return dict(counts)
 
-        default = dict(server.rates_hz)
+        default = dict(server.scheduler.rates_hz)
         before = stream_for(2.0)
         server.set_rates({"ATTITUDE": 0.0})
         off = stream_for(2.0)

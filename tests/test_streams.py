@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.autopilot.telemetry import snapshot
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import VX, X, Y, Z
+from sitl.link import streams
 from sitl.link.scheduler import StreamScheduler
 from sitl.link.server import VehicleServer
 from sitl.link.streams import BUILDERS, DEFAULT_RATES_HZ
@@ -59,6 +60,17 @@ def test_every_stream_is_a_function_of_the_snapshot_and_the_home(flying):
     assert set(BUILDERS) | {"MISSION_CURRENT"} == set(DEFAULT_RATES_HZ)
 
 
+def test_the_imu_and_barometer_messages_of_one_instant_share_one_sensor_reading(flying, monkeypatch):
+    home, names = Home(), ("HIGHRES_IMU", "SCALED_IMU", "RAW_IMU", "SCALED_PRESSURE")
+    alone = {name: BUILDERS[name](snapshot(flying), home).to_dict() for name in names}
+    calls = []
+    model = streams._imu_model
+    monkeypatch.setattr(streams, "_imu_model", lambda *a: calls.append(a) or model(*a))
+    t = snapshot(flying)
+    assert {name: BUILDERS[name](t, home).to_dict() for name in names} == alone
+    assert len(calls) == 1
+
+
 def command(cmd, *params):
     p = list(params) + [0.0] * (7 - len(params))
     msg = mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p)
@@ -71,10 +83,10 @@ def test_the_command_table_answers_each_command_once_and_an_unknown_one_unsuppor
     link = RecordingLink()
     server = VehicleServer(ap, [link], sysid=1, home=Home())
     sender = ("127.0.0.1", 1)
-    server.dispatch(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), link, sender)
-    server.dispatch(command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 7), link, sender)  # no such AUTO sub mode
-    server.dispatch(command(31999), link, sender)
-    server.dispatch(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, math.nan), link, sender)  # no arm, no disarm
+    server.receiver.dispatch(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), link, sender)
+    server.receiver.dispatch(command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 7), link, sender)  # no such AUTO sub mode
+    server.receiver.dispatch(command(31999), link, sender)
+    server.receiver.dispatch(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, math.nan), link, sender)  # no arm, no disarm
     acks = [(a.command, a.result) for a in link.of_type("COMMAND_ACK")]
     assert acks == [(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_ACCEPTED),
                     (mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_DENIED),
@@ -95,7 +107,7 @@ def test_a_handler_that_raises_is_answered_failed_and_counted(monkeypatch):
         raise RuntimeError("planted")
 
     monkeypatch.setitem(server.commands.table, mavlink.MAV_CMD_NAV_LAND, broken)
-    server.dispatch(command(mavlink.MAV_CMD_NAV_LAND), link, ("127.0.0.1", 1))
+    server.receiver.dispatch(command(mavlink.MAV_CMD_NAV_LAND), link, ("127.0.0.1", 1))
     assert [a.result for a in link.of_type("COMMAND_ACK")] == [mavlink.MAV_RESULT_FAILED]
     assert server.faults.total == 1
 

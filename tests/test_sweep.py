@@ -216,3 +216,14 @@ def test_a_bad_csv_of_targets_is_refused_naming_its_line(tmp_path, capsys):
     assert sweep_main([str(spec_path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "bad.csv:3: z is not a number" in err
+
+
+def test_without_the_sweep_extra_bicopter_sweep_says_in_one_line_how_to_get_it(tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pyarrow" else real(name, *a))
+    assert sweep_main([str(write(tmp_path, SMALL)), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pyarrow" in err and "[sweep]" in err
+    assert not (tmp_path / "out").exists()

@@ -38,6 +38,14 @@ class Telemetry:
         self.estimate: list[float] = v.estimate.tolist()
         self.truth: list[float] = v.x.tolist()
         self.home_ned: list[float] = ap.home_ned.tolist()
+        self._derived: dict = {}
+
+    def derived(self, key: str, compute):
+        """What several messages derive from this instant (the IMU and barometer readings, say): ``compute()``
+        runs at the first read of ``key`` and its value is kept for the snapshot's life."""
+        if key not in self._derived:
+            self._derived[key] = compute()
+        return self._derived[key]
 
     @property
     def boot_ms(self) -> int:

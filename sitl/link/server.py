@@ -99,10 +99,6 @@ class VehicleServer:
         """Read and handle everything waiting on every link; returns the number of messages handled."""
         return self.receiver.poll()
 
-    def dispatch(self, msg, link: UdpLink, addr: tuple[str, int]) -> None:
-        """Handle one received message inside the fault boundary (:meth:`Receiver.dispatch`)."""
-        self.receiver.dispatch(msg, link, addr)
-
     def announce_pacing(self) -> None:
         """STATUSTEXT for each change of the lockstep's pacer (attached, released, lost)."""
         for text in self.pacing.announcements:
@@ -110,11 +106,6 @@ class VehicleServer:
         self.pacing.announcements.clear()
 
     # ---------------------------------------------------------------- streams
-    @property
-    def rates_hz(self) -> dict[str, float]:
-        """Every stream's rate [Hz of sim time] by message name (0: off)."""
-        return self.scheduler.rates_hz
-
     def set_rates(self, rates_hz: dict[str, float]) -> None:
         """Stream rates [Hz] by message name (0: off), those that change due from now, as SET_MESSAGE_INTERVAL
         sets one; the rest keep their schedule."""

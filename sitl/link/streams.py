@@ -235,10 +235,14 @@ def specific_force_mg(t: Telemetry) -> tuple[int, int, int]:
 
 
 def _imu_readings(t: Telemetry, home: Home):
-    """What the IMU and barometer messages share: the sensor model the estimator reads. The gyro is its
-    measured rates; the accelerometer the specific force; the magnetometer Earth's field and the
-    barometer the standard atmosphere, both at the measured attitude and altitude."""
-    y = t.measurement
+    """What the IMU and barometer messages share (computed once per snapshot, however many of them are sent):
+    the sensor model the estimator reads. The gyro is its measured rates; the accelerometer the specific
+    force; the magnetometer Earth's field and the barometer the standard atmosphere, both at the measured
+    attitude and altitude."""
+    return t.derived("imu", lambda: _imu_model(t.measurement, home))
+
+
+def _imu_model(y: list[float], home: Home):
     mag = ned_to_body(MAGNETIC_FIELD_NED_GAUSS, y[ROLL], y[PITCH], y[YAW])
     altitude_amsl = home.altitude_amsl_m - y[Z]
     temperature_k = SEA_LEVEL_K - LAPSE_K_M * altitude_amsl

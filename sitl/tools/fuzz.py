@@ -216,7 +216,7 @@ def state_aspects(sitl) -> dict[str, object]:
         MISSION: (tuple(ap.missions.items), tuple(tuple(v) for v in server.missions.stores.values())),
         PROGRESS: (ap.missions.seq, ap.missions.state),
         PARAMS: tuple(p.get() for p in server.params.table.entries),
-        RATES: tuple(server.rates_hz.items()),
+        RATES: tuple(server.scheduler.rates_hz.items()),
         SETPOINT: None if sp is None else (sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, sp.yaw_rad,
                                            sp.yaw_rate_rad_s, sp.attitude_rad, sp.body_rates_rad_s, sp.thrust),
         UPLOAD: server.missions.upload_in_progress,

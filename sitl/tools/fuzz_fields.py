@@ -342,7 +342,7 @@ class StructuredHarness:
             # climbs (nobody reads them): the same flight, in a fraction of the time (a flying state is flown
             # up again after every case that changed it: hundreds of times).
             server = self.sitl.server
-            rates = dict(server.rates_hz)
+            rates = dict(server.scheduler.rates_hz)
             server.set_rates({name: 0.0 for name in rates if name != "HEARTBEAT"})
             ticks = 0
             while ticks < 4000 and not (ap.landed_state is LandedState.IN_AIR and ap.guidance.done()):
