@@ -23,7 +23,24 @@ from sitl.sim.tick import BatchTotals, Fleet, Recording, run_kernel
 
 
 @dataclass(frozen=True)
-class RunResult:
+class _Recorded:
+    """What a single run and a batch both report (a batch with a leading vehicle axis): the time series and the
+    position RMSE over the run and from ``steady_from_s``."""
+
+    t_s: np.ndarray
+    truth: np.ndarray
+    estimate: np.ndarray
+    reference: np.ndarray
+    u_commanded: np.ndarray
+    u_applied: np.ndarray
+    flags: np.ndarray
+    rmse_m: np.ndarray
+    steady_rmse_m: np.ndarray
+    steady_from_s: float
+
+
+@dataclass(frozen=True)
+class RunResult(_Recorded):
     """Time series of one vehicle, sampled every ``record_every`` control ticks.
 
     Attributes
@@ -39,16 +56,6 @@ class RunResult:
         (:mod:`sitl.model.battery`)
     """
 
-    t_s: np.ndarray
-    truth: np.ndarray
-    estimate: np.ndarray
-    reference: np.ndarray
-    u_commanded: np.ndarray
-    u_applied: np.ndarray
-    flags: np.ndarray
-    rmse_m: np.ndarray
-    steady_rmse_m: np.ndarray
-    steady_from_s: float
     crashed: bool
     crash_time_s: float | None
     saturated_fraction: float
@@ -63,19 +70,9 @@ class RunResult:
 
 
 @dataclass(frozen=True)
-class BatchResult:
+class BatchResult(_Recorded):
     """Per-vehicle outcomes of a batch; time series (leading axis N) only when recorded."""
 
-    t_s: np.ndarray
-    truth: np.ndarray
-    estimate: np.ndarray
-    reference: np.ndarray
-    u_commanded: np.ndarray
-    u_applied: np.ndarray
-    flags: np.ndarray
-    rmse_m: np.ndarray
-    steady_rmse_m: np.ndarray
-    steady_from_s: float
     window_rmse_m: np.ndarray
     """(N, 3) position RMSE from ``window_from_s`` on."""
     window_from_s: float
