@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from sitl.contract.failure_units import UNIT_NAMES
 from sitl.contract.layout import PITCH, ROLL, X, Y, Z
 from sitl.contract.modes import Mode
 
@@ -47,9 +48,6 @@ DLL_OFF, DLL_HOLD_THEN_LAND, DLL_RTL, DLL_LAND = 0, 1, 2, 3
 RCL_OFF, RCL_HOLD, RCL_RTL, RCL_LAND = 0, 1, 2, 3
 GF_NONE, GF_HOLD, GF_RTL, GF_TERMINATE, GF_LAND = 0, 2, 3, 4, 5  # 1 (and anything else): warn only
 BAT_WARN, BAT_LAND, BAT_RTL = 0, 2, 3  # COM_LOW_BAT_ACT (1: warn)
-UNIT_NAMES = ("gyro", "accelerometer", "magnetometer", "barometer", "GPS", "right rotor", "left rotor",
-              "right tilt servo", "left tilt servo")
-"""The units of :mod:`sitl.model.failures` (U_*), as the announcements name them."""
 BATTERY_OK, BATTERY_LOW, BATTERY_CRITICAL, BATTERY_EMERGENCY = range(4)
 BATTERY_DRAIN_MARGIN = 3.0
 """How much faster than now the charge may drain within a block of ticks (so that a level is met at its tick)."""

@@ -1,6 +1,6 @@
 """MAV_CMD_INJECT_FAILURE as PX4 SITL takes it: MAVLink's failure units and types onto the vehicle's own.
 
-The vehicle's units and what each can suffer are :mod:`sitl.model.failures`'; this module only maps
+The vehicle's units and what each can suffer are :mod:`sitl.contract.failure_units`'; this module only maps
 MAVLink's numbering onto them and says what was done.
 """
 
@@ -10,9 +10,9 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.autopilot.failsafe import UNIT_NAMES
+from sitl.contract import failure_units as failures
+from sitl.contract.failure_units import UNIT_NAMES
 from sitl.contract.fields import param_int
-from sitl.model import failures
 
 if TYPE_CHECKING:
     from sitl.link.server import VehicleServer

@@ -42,20 +42,34 @@ from __future__ import annotations
 
 import numpy as np
 
+from sitl.contract.failure_units import (  # noqa: F401 - the units and types are this module's vocabulary too
+    MOTOR_TYPES,
+    N_SENSORS,
+    N_UNITS,
+    SENSOR_TYPES,
+    SERVO_TYPES,
+    TYPE_DELAYED,
+    TYPE_GARBAGE,
+    TYPE_INTERMITTENT,
+    TYPE_OFF,
+    TYPE_OK,
+    TYPE_SLOW,
+    TYPE_STUCK,
+    TYPE_WRONG,
+    U_ACCEL,
+    U_BARO,
+    U_GPS,
+    U_GYRO,
+    U_MAG,
+    U_MOTOR_LEFT,
+    U_MOTOR_RIGHT,
+    U_SERVO_LEFT,
+    U_SERVO_RIGHT,
+)
 from sitl.contract.layout import N_STATES, YAW
 from sitl.jit import kernel
 from sitl.model.frames import wrap_angle
 from sitl.model.sensors import normal_pair
-
-# FAILURE_TYPE values (MAVLink common.xml).
-TYPE_OK, TYPE_OFF, TYPE_STUCK, TYPE_GARBAGE, TYPE_WRONG, TYPE_SLOW, TYPE_DELAYED, TYPE_INTERMITTENT = range(8)
-# The units this vehicle has: five sensors, two rotors, two tilt servos.
-U_GYRO, U_ACCEL, U_MAG, U_BARO, U_GPS, U_MOTOR_RIGHT, U_MOTOR_LEFT, U_SERVO_RIGHT, U_SERVO_LEFT = range(9)
-N_SENSORS, N_UNITS = 5, 9
-SENSOR_TYPES = (TYPE_OFF, TYPE_STUCK, TYPE_GARBAGE, TYPE_WRONG)
-"""What every sensor can be made to do; the GPS can also be INTERMITTENT."""
-MOTOR_TYPES = (TYPE_OFF, TYPE_WRONG)
-SERVO_TYPES = (TYPE_STUCK, TYPE_SLOW)
 
 SENSOR_OF_STATE = np.array([U_GPS, U_GPS, U_GPS, U_GPS, U_BARO, U_GPS, U_ACCEL, U_GYRO, U_ACCEL, U_GYRO, U_MAG, U_GYRO],
                            dtype=np.int64)
