@@ -1,8 +1,9 @@
 """The autopilot on sim time: arming, the mode in charge, landed state and auto-disarm.
 
-Like PX4's commander and navigator: :class:`Autopilot` owns what every mode shares (arming and its
-checks, the landed state, announcements, auto-disarm) and hands the reference to the mode in charge,
-one small class per mode (:mod:`sitl.autopilot.flight_modes`); missions have an executor of their own
+Like PX4's commander and navigator: :class:`Autopilot` owns what every mode shares (arming, the landed
+state, announcements, auto-disarm) and hands the reference to the mode in charge, one small class per
+mode (:mod:`sitl.autopilot.flight_modes`); the pre-arm checks are :mod:`sitl.autopilot.arming_checks`', the
+landed state and the auto-disarm timers :mod:`sitl.autopilot.land_detector`'s; missions have an executor of their own
 (:mod:`sitl.autopilot.mission_executor`), paths a guidance (:mod:`sitl.autopilot.guidance`), and the
 failsafes (:mod:`sitl.autopilot.failsafe`) act through one narrow call, :meth:`Autopilot.request_mode`.
 Boot in Hold, disarmed. All timers run on the vehicle's sim time: the same command timeline gives the
