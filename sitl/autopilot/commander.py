@@ -2,10 +2,11 @@
 
 Like PX4's commander and navigator: :class:`Autopilot` owns what every mode shares (arming, the landed
 state, announcements, auto-disarm) and hands the reference to the mode in charge, one small class per
-mode (:mod:`sitl.autopilot.flight_modes`); the pre-arm checks are :mod:`sitl.autopilot.arming_checks`', the
-landed state and the auto-disarm timers :mod:`sitl.autopilot.land_detector`'s; missions have an executor of their own
-(:mod:`sitl.autopilot.mission_executor`), paths a guidance (:mod:`sitl.autopilot.guidance`), and the
-failsafes (:mod:`sitl.autopilot.failsafe`) act through one narrow call, :meth:`Autopilot.request_mode`.
+mode (:mod:`sitl.autopilot.flight_modes`). The pre-arm checks live in :mod:`sitl.autopilot.arming_checks`,
+the landed state and the auto-disarm timers in :mod:`sitl.autopilot.land_detector`; missions have an
+executor of their own (:mod:`sitl.autopilot.mission_executor`), paths a guidance
+(:mod:`sitl.autopilot.guidance`), and the failsafes (:mod:`sitl.autopilot.failsafe`) act through one narrow
+call, :meth:`Autopilot.request_mode`.
 Boot in Hold, disarmed. All timers run on the vehicle's sim time: the same command timeline gives the
 same flight at any speed-up.
 """
