@@ -36,6 +36,8 @@ def test_px4_mode_encoding():
     assert Mode.OFFBOARD.custom_mode == 0x00060000
     assert Mode.from_px4(4, 4) is Mode.MISSION and Mode.from_px4(3, 7) is Mode.POSITION
     assert Mode.from_px4(4, 9) is None and Mode.from_px4(9, 0) is None
+    # PX4's px4_custom_mode.h: POSCTL's sub mode 1 is the orbit (QGroundControl shows it as Orbit).
+    assert Mode.ORBIT.custom_mode == (3 << 16) | (1 << 24) and Mode.from_px4(3, 1) is Mode.ORBIT
 
 
 def test_armed_in_hold_on_the_ground_stays_down(autopilot):

@@ -355,7 +355,7 @@ ORBIT_FACE_CENTRE, ORBIT_HOLD_HEADING, ORBIT_UNCONTROLLED, ORBIT_FACE_TANGENT, O
 
 
 class Orbit(FlightMode):
-    """DO_ORBIT: fly to the nearest point of the circle, then around it (PX4's Orbit, main 3 sub 3).
+    """DO_ORBIT: fly to the nearest point of the circle, then around it (PX4's Orbit, main 3 sub 1).
 
     The approach is a minimum-jerk leg; the circle is :class:`sitl.reference.trajectories.Orbit`, spun up
     smoothly from rest, both flown through the closed loop like every other reference. After ``turns``

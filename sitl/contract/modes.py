@@ -10,7 +10,8 @@ class Mode(Enum):
 
     ALTITUDE = (2, 0)
     POSITION = (3, 0)
-    ORBIT = (3, 3)
+    ORBIT = (3, 1)
+    """PX4's PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT: the sub mode QGroundControl's mode table decodes as Orbit."""
     TAKEOFF = (4, 2)
     HOLD = (4, 3)
     MISSION = (4, 4)
@@ -28,7 +29,7 @@ class Mode(Enum):
     def from_px4(cls, main: int, sub: int) -> Mode | None:
         """The mode for a DO_SET_MODE / SET_MODE (main, sub) pair.
 
-        The sub mode matters for main mode 4 (AUTO) and for Position's Orbit (3, 3); any other sub mode of
+        The sub mode matters for main mode 4 (AUTO) and for Position's Orbit (3, 1); any other sub mode of
         Position (PX4's "simple" and slow variants) is Position.
         """
         for mode in cls:

@@ -18,8 +18,10 @@ from pymavlink import mavutil
 
 m = mavutil.mavlink
 NAN = math.nan
-PX4 = {"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ORBIT": (3, 3), "ACRO": (5, 0), "OFFBOARD": (6, 0),
+PX4 = {"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ORBIT": (3, 1), "ACRO": (5, 0), "OFFBOARD": (6, 0),
        "STABILIZED": (7, 0), "TAKEOFF": (4, 2), "LOITER": (4, 3), "MISSION": (4, 4), "RTL": (4, 5), "LAND": (4, 6)}
+"""QGroundControl's PX4 mode table (``src/FirmwarePlugin/PX4/PX4FirmwarePlugin.cc``, numbers from its
+``px4_custom_mode.h``: PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT is 1)."""
 
 
 def custom_mode(name: str) -> int:
