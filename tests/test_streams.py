@@ -112,6 +112,24 @@ def test_a_handler_that_raises_is_answered_failed_and_counted(monkeypatch):
     assert server.faults.total == 1
 
 
+def test_a_timesync_request_is_answered_with_the_vehicles_clock_and_a_reply_is_not():
+    """What MAVROS's ``sys_time`` plugin and MAVSDK's ``timesync.cpp`` send: TIMESYNC with ``tc1`` 0 and their
+    own clock in ``ts1``; PX4 (``mavlink_timesync.cpp``) answers ``tc1`` = its boot time [ns], ``ts1`` echoed."""
+    ap = new_autopilot(seed=7)
+    run_for(ap, 1.5)
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=Home())
+    sender = ("127.0.0.1", 1)
+    request = mavlink.MAVLink_timesync_message(0, 1_700_000_000_123_456_789)
+    request._header = SimpleNamespace(srcSystem=1, srcComponent=240)
+    server.receiver.dispatch(request, link, sender)
+    [(reply, to)] = [(m, to) for m, to in link.sent if m.get_type() == "TIMESYNC"]
+    assert (reply.tc1, reply.ts1, to) == (round(ap.t_s * 1e9), 1_700_000_000_123_456_789, sender)
+    assert reply.tc1 == 1_500_000_000
+    server.receiver.dispatch(mavlink.MAVLink_timesync_message(5, 6), link, sender)  # someone's reply: not ours
+    assert len(link.of_type("TIMESYNC")) == 1
+
+
 def test_the_scheduler_gives_each_stream_at_its_rate_in_the_tables_order():
     scheduler = StreamScheduler()
     counts = dict.fromkeys(DEFAULT_RATES_HZ, 0)

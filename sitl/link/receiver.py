@@ -47,6 +47,7 @@ class Receiver:
             **{kind: (lambda msg, link, addr: s.missions.handle(msg, link, addr), True) for kind in MISSION_MESSAGES},
             **{kind: (lambda msg, link, addr: s.params.handle(msg, link, addr), True) for kind in PARAM_MESSAGES},
             "PING": (self._ping, False),
+            "TIMESYNC": (self._timesync, False),
             "FILE_TRANSFER_PROTOCOL": (self._ftp_nak, True),
         }
         self._last_fault_text_wall = -float("inf")
@@ -146,6 +147,15 @@ class Receiver:
         if msg.target_system == 0 and msg.target_component == 0:
             link.send(mavlink.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                                    msg.get_srcComponent()), addr)
+
+    def _timesync(self, msg, link: UdpLink, addr) -> None:
+        """TIMESYNC as PX4's ``mavlink_timesync.cpp`` answers it: a request (``tc1`` 0) gets ``tc1`` = the
+        vehicle's clock [ns since boot: sim time, in lockstep too] and the request's ``ts1``, at once, so
+        that MAVROS and MAVSDK can estimate the offset and the round trip. A TIMESYNC with ``tc1`` set answers
+        someone's request; the vehicle makes none, so it is ignored."""
+        if msg.tc1 == 0:
+            now_ns = round(self.server.autopilot.t_s * 1e9)
+            link.send(mavlink.MAVLink_timesync_message(now_ns, msg.ts1), addr)
 
     @staticmethod
     def _ftp_nak(msg, link: UdpLink, addr) -> None:

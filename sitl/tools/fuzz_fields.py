@@ -215,6 +215,7 @@ def bases(sysid: int) -> list[Base]:
              dict(addressed, param_id=b"NAV_DLL_ACT", param_value=_int_as_float(2),
                   param_type=mavlink.MAV_PARAM_TYPE_INT32)),
         Base("ping", mavlink.MAVLink_ping_message, dict(time_usec=1, seq=1, target_system=0, target_component=0)),
+        Base("timesync", mavlink.MAVLink_timesync_message, dict(tc1=0, ts1=1_700_000_000_000_000_000)),
         Base("heartbeat", mavlink.MAVLink_heartbeat_message, dict(
             type=mavlink.MAV_TYPE_GCS, autopilot=mavlink.MAV_AUTOPILOT_INVALID, base_mode=0, custom_mode=0,
             system_status=mavlink.MAV_STATE_ACTIVE, mavlink_version=3)),
