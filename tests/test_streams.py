@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.autopilot.telemetry import snapshot
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import VX, X, Y, Z
+from sitl.contract.mission_items import MissionItem
 from sitl.link import streams
 from sitl.link.scheduler import StreamScheduler
 from sitl.link.server import VehicleServer
@@ -128,6 +129,28 @@ def test_a_timesync_request_is_answered_with_the_vehicles_clock_and_a_reply_is_n
     assert reply.tc1 == 1_500_000_000
     server.receiver.dispatch(mavlink.MAVLink_timesync_message(5, 6), link, sender)  # someone's reply: not ours
     assert len(link.of_type("TIMESYNC")) == 1
+
+
+def test_mission_set_current_moves_the_current_item_and_refuses_one_outside_the_mission():
+    """pymavlink's ``waypoint_set_current_send`` (MAVProxy's ``wp set``): MISSION_SET_CURRENT, which PX4's
+    ``mavlink_mission.cpp`` takes as DO_SET_MISSION_CURRENT and answers with MISSION_CURRENT, or with a
+    critical STATUSTEXT for an item outside the mission."""
+    ap = new_autopilot(seed=8)
+    home = Home()
+    lat, lon, _ = home.to_global(3.0, 0.0, 0.0)
+    ap.set_mission([MissionItem(seq, 3, 16, int(seq == 0), 1, 0.0, 0.0, 0.0, math.nan, round(lat * 1e7),
+                                round(lon * 1e7), 2.0 + seq) for seq in range(3)])
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=home)
+    set_current = mavlink.MAVLink_mission_set_current_message(1, 1, 2)
+    set_current._header = SimpleNamespace(srcSystem=245, srcComponent=190)
+    server.receiver.dispatch(set_current, link, ("127.0.0.1", 1))
+    assert ap.missions.seq == 2 and [m.seq for m in link.of_type("MISSION_CURRENT")] == [2]
+    server.receiver.dispatch(mavlink.MAVLink_mission_set_current_message(1, 1, 3), link, ("127.0.0.1", 1))
+    server.flush_messages()
+    assert ap.missions.seq == 2 and len(link.of_type("MISSION_CURRENT")) == 1
+    [text] = [s for s in link.of_type("STATUSTEXT") if "set current" in s.text]
+    assert text.severity == mavlink.MAV_SEVERITY_CRITICAL and "no item 3" in text.text
 
 
 def test_the_scheduler_gives_each_stream_at_its_rate_in_the_tables_order():

@@ -104,6 +104,22 @@ class MissionService:
         elif kind == "MISSION_CLEAR_ALL":
             self._store(mission_type, [])
             self._ack(msg, ACCEPTED, link, addr, mission_type)
+        elif kind == "MISSION_SET_CURRENT":
+            self._set_current(msg.seq)
+
+    def _set_current(self, seq: int) -> None:
+        """MISSION_SET_CURRENT (pymavlink's ``waypoint_set_current_send``, MAVProxy's ``wp set``, DroneKit, older
+        QGroundControl) as PX4's ``mavlink_mission.cpp`` takes it: the item becomes the current one and
+        MISSION_CURRENT says so at once; an item outside the mission, or a request during an upload, is refused
+        with a critical STATUSTEXT (the message has no acknowledgement)."""
+        ap = self.autopilot
+        if self._upload is not None:
+            ap.announce("Mission set current ignored: an upload is in progress", mavlink.MAV_SEVERITY_CRITICAL)
+        elif ap.set_current_item(seq):
+            self.report(force=True)
+        else:
+            ap.announce(f"Mission set current denied: no item {seq} in a mission of {len(ap.missions.items)}",
+                        mavlink.MAV_SEVERITY_CRITICAL)
 
     def _ack(self, msg, result: int, link: UdpLink, addr, mission_type: int) -> None:
         link.send(mavlink.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), result,

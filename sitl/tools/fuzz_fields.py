@@ -119,6 +119,7 @@ MAY_CHANGE: dict[str, set[str]] = {
     "MISSION_ITEM_INT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
     "MISSION_ITEM": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
     "MISSION_CLEAR_ALL": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
+    "MISSION_SET_CURRENT": {PROGRESS, TARGET},
 }
 """Aspects of the state each message may change; a message not named here must change nothing."""
 FIXED_FIELDS = {"target_system", "target_component", "command", "target"}
@@ -206,6 +207,7 @@ def bases(sysid: int) -> list[Base]:
                                                                                       mission_type=0)),
         Base("mission_request", mavlink.MAVLink_mission_request_message, dict(addressed, seq=0, mission_type=0)),
         Base("mission_clear_all", mavlink.MAVLink_mission_clear_all_message, dict(addressed, mission_type=1)),
+        Base("mission_set_current", mavlink.MAVLink_mission_set_current_message, dict(addressed, seq=0)),
         Base("param_request_list", mavlink.MAVLink_param_request_list_message, dict(addressed)),
         Base("param_request_read", mavlink.MAVLink_param_request_read_message,
              dict(addressed, param_id=b"MPC_XY_CRUISE", param_index=-1)),
