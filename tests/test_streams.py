@@ -99,6 +99,24 @@ def test_the_command_table_answers_each_command_once_and_an_unknown_one_unsuppor
     assert link.of_type("HEARTBEAT")  # the arming went out at once
 
 
+def test_the_origin_and_home_requests_are_answered_to_the_requester():
+    """MAVSDK's ``telemetry.get_gps_global_origin()`` (REQUEST_MESSAGE 49) and the legacy GET_HOME_POSITION
+    (410) of older MAVSDK and DroneKit: ACCEPTED, then the message; PX4 answers both."""
+    ap = new_autopilot(seed=9)
+    link = RecordingLink()
+    home = Home(latitude_deg=47.5, longitude_deg=8.25, altitude_amsl_m=500.0)
+    server = VehicleServer(ap, [link], sysid=1, home=home)
+    sender = ("127.0.0.1", 1)
+    server.receiver.dispatch(command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN),
+                             link, sender)
+    server.receiver.dispatch(command(mavlink.MAV_CMD_GET_HOME_POSITION), link, sender)
+    assert [a.result for a in link.of_type("COMMAND_ACK")] == [mavlink.MAV_RESULT_ACCEPTED] * 2
+    [(origin, to)] = [(m, to) for m, to in link.sent if m.get_type() == "GPS_GLOBAL_ORIGIN"]
+    assert (origin.latitude, origin.longitude, origin.altitude, to) == (475_000_000, 82_500_000, 500_000, sender)
+    [(position, to)] = [(m, to) for m, to in link.sent if m.get_type() == "HOME_POSITION"]
+    assert (position.latitude, position.longitude, to) == (475_000_000, 82_500_000, sender)
+
+
 def test_a_handler_that_raises_is_answered_failed_and_counted(monkeypatch):
     ap = new_autopilot(seed=6)
     link = RecordingLink()

@@ -30,6 +30,9 @@ if TYPE_CHECKING:
     from sitl.link.server import VehicleServer
 
 FORCE_DISARM_MAGIC = 21196
+LEGACY_REQUESTS = {mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                   mavlink.MAV_CMD_GET_HOME_POSITION: mavlink.MAVLINK_MSG_ID_HOME_POSITION}
+"""The commands that ask for one message each, from before REQUEST_MESSAGE (older MAVSDK, MAVROS, DroneKit)."""
 REPOSITION_CHANGE_MODE = 1  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 ACCEPTED, DENIED, UNSUPPORTED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED
 
@@ -57,6 +60,7 @@ class Commands:
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda r: self.outcome(r, self.server.autopilot.return_to_launch()),
             mavlink.MAV_CMD_REQUEST_MESSAGE: self.request_message,
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self.request_message,
+            mavlink.MAV_CMD_GET_HOME_POSITION: self.request_message,
             mavlink.MAV_CMD_MISSION_START: self.mission_start,
             mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
             mavlink.MAV_CMD_DO_CHANGE_SPEED: self.change_speed,
@@ -124,10 +128,12 @@ class Commands:
         self.outcome(r, self.server.autopilot.takeoff(altitude))
 
     def request_message(self, r: Request) -> None:
-        """REQUEST_MESSAGE (and the older REQUEST_AUTOPILOT_CAPABILITIES): acknowledged, then the message
-        to the requester alone. A message this vehicle never sends is UNSUPPORTED (QGroundControl then
-        falls back, e.g. from AVAILABLE_MODES to its PX4 plugin's mode list); an id that is no id is DENIED."""
-        wanted = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION if r.msg.command != mavlink.MAV_CMD_REQUEST_MESSAGE
+        """REQUEST_MESSAGE (and the older REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION): acknowledged,
+        then the message to the requester alone. A message this vehicle never sends is UNSUPPORTED
+        (QGroundControl then falls back, e.g. from AVAILABLE_MODES to its PX4 plugin's mode list); an id that is
+        no id is DENIED."""
+        command = r.msg.command
+        wanted = (LEGACY_REQUESTS[command] if command in LEGACY_REQUESTS
                   else param_int(r.p[0], low=0, high=0xFFFFFF))
         name = NAMES_BY_ID.get(wanted)
         self.ack(r, ACCEPTED if name else DENIED if wanted is None else UNSUPPORTED)

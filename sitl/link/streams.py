@@ -67,11 +67,12 @@ DEFAULT_RATES_HZ = {
     "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0, "POSITION_TARGET_LOCAL_NED": 20.0,
     "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
     "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
-    "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0, "BATTERY_STATUS": 1.0,
+    "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0, "BATTERY_STATUS": 1.0, "GPS_GLOBAL_ORIGIN": 0.0,
 }
 """Default stream rates [Hz of sim time], in the order the messages of one instant go out. The IMU,
 pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL: MAVSDK's
-set_rate_imu, set_rate_scaled_imu, set_rate_raw_imu, set_rate_altitude, set_rate_ground_truth)."""
+set_rate_imu, set_rate_scaled_imu, set_rate_raw_imu, set_rate_altitude, set_rate_ground_truth), and
+GPS_GLOBAL_ORIGIN is sent when requested (MAVSDK's ``telemetry.get_gps_global_origin()``)."""
 MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
 MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
@@ -161,6 +162,13 @@ def home_position(t: Telemetry, home: Home):
     h_lat, h_lon, h_alt = home.to_global(h[0], h[1], h[2])
     return mavlink.MAVLink_home_position_message(round(h_lat * 1e7), round(h_lon * 1e7), round(h_alt * 1000), h[0],
                                                  h[1], h[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t.t_us)
+
+
+def gps_global_origin(t: Telemetry, home: Home):
+    """The geodetic origin of the local frame (PX4: the estimator's reference point), which DO_SET_HOME does not
+    move; AMSL altitude [mm]."""
+    return mavlink.MAVLink_gps_global_origin_message(round(home.latitude_deg * 1e7), round(home.longitude_deg * 1e7),
+                                                     round(home.altitude_amsl_m * 1000), t.t_us)
 
 
 def altitude(t: Telemetry, home: Home):
@@ -295,5 +303,6 @@ BUILDERS = {
     "ACTUATOR_OUTPUT_STATUS": actuator_output_status, "HIGHRES_IMU": highres_imu, "SCALED_IMU": scaled_imu,
     "RAW_IMU": raw_imu, "SCALED_PRESSURE": scaled_pressure, "ALTITUDE": altitude,
     "HIL_STATE_QUATERNION": hil_state_quaternion, "WIND_COV": wind_cov, "BATTERY_STATUS": battery_status,
+    "GPS_GLOBAL_ORIGIN": gps_global_origin,
 }
 """Every stream but MISSION_CURRENT (the mission protocol's own) by name: ``builder(telemetry, home)``."""
