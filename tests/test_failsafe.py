@@ -36,6 +36,7 @@ def said(ap, text):
 
 def test_gcs_link_loss_holds_then_lands_on_sim_time(autopilot):
     ap = autopilot
+    ap.params.gcs_loss_action = 1  # hold, then land (PX4's default is 0: off)
     fly_up(ap)
     ap.failsafes.gcs_heartbeat()
     last = ap.t_s
@@ -53,6 +54,7 @@ def test_gcs_link_loss_holds_then_lands_on_sim_time(autopilot):
 
 def test_a_returning_link_hands_control_back(autopilot):
     ap = autopilot
+    ap.params.gcs_loss_action = 1
     fly_up(ap)
     ap.failsafes.gcs_heartbeat()
     assert run_until(ap, lambda: bool(said(ap, "GCS link lost")), 12.0)
@@ -69,6 +71,7 @@ def test_a_returning_link_hands_control_back(autopilot):
 
 def test_no_ground_station_no_link_failsafe(autopilot):
     ap = autopilot
+    ap.params.gcs_loss_action = 1
     fly_up(ap, heartbeats=False)
     run_for(ap, 15.0)
     assert ap.mode is Mode.HOLD and not said(ap, "GCS link")
@@ -77,6 +80,7 @@ def test_no_ground_station_no_link_failsafe(autopilot):
 def test_link_loss_does_not_interrupt_a_return(autopilot):
     ap = autopilot
     ap.params.rtl_return_altitude_m = 30.0  # a long climb: the link is lost on the way
+    ap.params.gcs_loss_action = 1
     fly_up(ap)
     ap.failsafes.gcs_heartbeat()
     assert ap.return_to_launch().accepted
@@ -93,8 +97,8 @@ def test_link_loss_action_off_and_rtl(autopilot):
     ap.failsafes.gcs_heartbeat()
     assert run_until(ap, lambda: ap.mode is Mode.RTL, 12.0)
     assert said(ap, "GCS link lost, returning")
-    other = new_autopilot(2)
-    other.params.gcs_loss_action = 0
+    other = new_autopilot(2)  # NAV_DLL_ACT's default, PX4's: off
+    assert other.params.gcs_loss_action == 0
     fly_up(other)
     run_for(other, 12.0)
     assert other.mode is Mode.HOLD and not said(other, "GCS link lost")
@@ -169,6 +173,7 @@ def lost_link_tick(speedup: float, instance: int) -> tuple[int, int]:
     """Ticks of the link-loss hold and of the landing, with heartbeats until 6 s of sim time."""
     sitl = Sitl(load_config(), SitlSettings(speedup=speedup, instance=instance, duration_s=40.0, seed=5, zenoh=False))
     ap = sitl.autopilot
+    ap.params.gcs_loss_action = 1  # hold, then land
     ticks = {}
 
     def timeline(tick: int) -> None:

@@ -1,9 +1,9 @@
 """Failsafes, checked once per control tick on sim time (so they act the same at any speed-up).
 
 - **GCS link loss** (PX4's ``NAV_DLL_ACT`` / ``COM_DL_LOSS_T``): once a ground station (a heartbeat of
-  MAV_TYPE_GCS) has been heard, ``COM_DL_LOSS_T`` s without one while flying triggers the action; the
-  default (1) holds, then lands after ``BIC_DLL_LAND_T`` more seconds; a vehicle already returning or
-  landing carries on. A heartbeat coming back is announced and hands control back: the vehicle stays
+  MAV_TYPE_GCS) has been heard, ``COM_DL_LOSS_T`` s without one while flying triggers the action (off by
+  default, as in PX4); 1 holds, then lands after ``BIC_DLL_LAND_T`` more seconds; a vehicle already
+  returning or landing carries on. A heartbeat coming back is announced and hands control back: the vehicle stays
   where the failsafe put it and takes commands. The timeout is sim time: a client heartbeating at 1 Hz
   of wall time looks lost above a speed-up of ``COM_DL_LOSS_T`` (10x by default).
 - **Geofence**: leaving the uploaded fence (:mod:`sitl.autopilot.geofence`: inclusion and exclusion

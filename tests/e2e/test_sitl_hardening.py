@@ -10,6 +10,7 @@ from mavclient import API_PORT, INSTANCE, SYSID, Client
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as v2
 
+from sitl.contract.param_encoding import decode_value, encode_value, param_name
 from sitl.contract.wire import pack_frame
 from sitl.tools.fuzz import KINDS, DatagramFuzzer
 
@@ -158,6 +159,10 @@ def test_gcs_link_loss_over_mavlink_holds_then_lands(start_sitl):
     start_sitl()
     client = Client()
     client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID, timeout=30)
+    # NAV_DLL_ACT 1 (hold, then land); PX4's default, and ours, is 0 (off). INT32 travels byte-wise.
+    client.conn.mav.param_set_send(SYSID, 1, b"NAV_DLL_ACT", encode_value(1, True), m.MAV_PARAM_TYPE_INT32)
+    echo = client.wait("PARAM_VALUE", lambda msg: param_name(msg.param_id) == "NAV_DLL_ACT")
+    assert decode_value(echo.param_value, True) == 1
     client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM)
     client.command(m.MAV_CMD_NAV_TAKEOFF, *[float("nan")] * 7)
