@@ -10,6 +10,7 @@ import argparse
 import json
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from gcs_tools.defaults import DEFAULT_CONNECT, VIEW_GRPC_PORT, VIEW_LIVE_WINDOW_S, VIEW_TRAIL_S, VIEW_WEB_PORT
@@ -187,12 +188,7 @@ def _score(args) -> int:
     from gcs_tools.logs.flightlog import load_flight
 
     flight = load_flight(args.log, allow_truncated=args.allow_truncated)
-    result = score(flight, reference=args.reference, window=args.window)
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        print(score_table(result))
-    return 0
+    return _report(score(flight, reference=args.reference, window=args.window), args.json, score_table)
 
 
 def _plot(args) -> int:
@@ -211,11 +207,12 @@ def _compare(args) -> int:
     from gcs_tools.logs.flightlog import load_flight
 
     flights = [load_flight(path) for path in args.logs]
-    result = compare(flights, window=args.window, out=args.out)
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        print(comparison_table(result))
+    return _report(compare(flights, window=args.window, out=args.out), args.json, comparison_table)
+
+
+def _report(result: dict, as_json: bool, table: Callable[[dict], str]) -> int:
+    """A command's result on the terminal: JSON when asked for (``--json``), else its table."""
+    print(json.dumps(result, indent=2) if as_json else table(result))
     return 0
 
 

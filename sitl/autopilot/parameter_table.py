@@ -94,10 +94,11 @@ class ParameterTable:
     # ------------------------------------------------------------------ the list
     def _build(self) -> list[Parameter]:
         """One :class:`Parameter` per declaration (:data:`sitl.contract.parameters.PARAMETERS`), in its order."""
-        return [self._bind(spec) for spec in PARAMETERS]
+        rules = self._rules()
+        return [self._bind(spec, rules) for spec in PARAMETERS]
 
-    def _bind(self, spec: ParameterSpec) -> Parameter:
-        get, apply = self._accessors(spec)
+    def _bind(self, spec: ParameterSpec, rules: dict) -> Parameter:
+        get, apply = self._accessors(spec, rules)
         if spec.convert:
             held_get, held_apply = get, apply
             get = lambda: spec.to_wire(held_get())  # noqa: E731 - the wire's unit around the binding's
@@ -108,7 +109,7 @@ class ParameterTable:
             apply = _read_only
         return Parameter(spec.name, spec.integer, lo, hi, get, apply, spec.description)
 
-    def _accessors(self, spec: ParameterSpec) -> tuple[Callable[[], float], Callable[[float], None]]:
+    def _accessors(self, spec: ParameterSpec, rules: dict) -> tuple[Callable[[], float], Callable[[float], None]]:
         """How to read and write what ``spec.binding`` names (see :mod:`sitl.contract.parameters`)."""
         section, _, key = spec.binding.partition(".")
         kind = int if spec.integer else float
@@ -125,7 +126,7 @@ class ParameterTable:
             kind = bool if spec.integer else float
             return (lambda: float(getattr(self.autopilot.vehicle.payload, key)),
                     lambda v: self._set_payload(**{key: kind(v)}))
-        return self._rules()[spec.binding]
+        return rules[spec.binding]
 
     def _rules(self) -> dict[str, tuple[Callable[[], float], Callable[[float], None]]]:
         """The parameters with a rule of their own."""

@@ -19,37 +19,30 @@ def progress_printer(stream=None) -> Callable[[str], None]:
     return progress
 
 
+def _checked(text: str, convert: type, noun: str, ok: Callable[[float], bool], rule: str):
+    """``convert(text)`` if it parses (else "not <noun>") and ``ok`` holds (else "must be <rule>")."""
+    try:
+        value = convert(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
+    if not ok(value):
+        raise argparse.ArgumentTypeError(f"must be {rule}, got {text!r}")
+    return value
+
+
 def positive_float(text: str) -> float:
     """argparse type: a positive finite number (shared by every console script)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return value
+    return _checked(text, float, "a number", lambda v: v > 0 and v != float("inf"), "a positive finite number")
 
 
 def whole_number(text: str) -> int:
     """argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return value
+    return _checked(text, int, "an integer", lambda v: v >= 0, ">= 0")
 
 
 def nonnegative_float(text: str) -> float:
     """argparse type: a finite number >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
+    return _checked(text, float, "a number", lambda v: v >= 0 and v != float("inf"), "a finite number >= 0")
 
 
 def port_number(text: str) -> int:
