@@ -48,9 +48,10 @@ def test_the_pack_sags_by_its_resistance_and_limits_the_thrust_by_its_voltage():
     assert voltage == pytest.approx(3 * cell_ocv(soc) - current * config.battery.internal_resistance_ohm, rel=1e-6)
     # The thrust limit follows (V / 3.7 V per cell)^2: a nearly empty pack cannot hold a payload's climb.
     ap = new_autopilot(1, replace(config, battery=replace(config.battery, charge_start=0.03)))
+    ap.params.battery_low = ap.params.battery_critical = ap.params.battery_emergency = 0.0  # or it may not arm
     full = new_autopilot(1, config)
     for a in (ap, full):
-        a.arm()
+        assert a.arm().accepted
         a.takeoff(2.0)
         run_for(a, 1.0)
     for a in (ap, full):
@@ -116,3 +117,14 @@ def test_battery_parameters_change_the_pack_and_the_thresholds_live():
     table.set("SIM_BAT_MIN_PCT", 50.0)
     assert ap.vehicle.config.battery == BatteryParams(enabled=False, capacity_mah=200.0, min_charge=0.5)
     assert table.value("BAT1_N_CELLS") == 3.0 and table.value("COM_LOW_BAT_ACT") == 3.0
+
+
+def test_a_battery_at_its_low_threshold_refuses_arming_saying_so():
+    """PX4's battery check: at or below BAT_LOW_THR the vehicle does not arm."""
+    config = load_config(overrides={"battery": {"charge_start": 0.1}})
+    ap = new_autopilot(1, config)
+    assert ap.params.battery_low > 0.1
+    outcome = ap.arm()
+    assert not outcome.accepted and outcome.message == "Arming denied: battery low (10 %)" and not ap.armed
+    ap.params.battery_low = 0.05
+    assert ap.arm().accepted

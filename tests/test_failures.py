@@ -136,3 +136,65 @@ def test_a_stuck_tilt_servo_holds_its_angle_and_a_slow_one_turns_at_its_rate():
     v.inject_failure(failures.U_SERVO_RIGHT, failures.TYPE_OK)
     run_for(ap, 0.01)
     assert not unhealthy(ap, failures.U_SERVO_RIGHT)
+
+
+def test_a_gps_failed_on_the_ground_is_reported_and_refuses_arming_until_it_is_ok():
+    """PX4's health and arming checks run whatever the arming state: a GPS switched off before take-off is
+    unhealthy in SYS_STATUS, GPS_RAW_INT loses its fix, and ARM is refused saying why; OK brings it back."""
+    from sitl.autopilot.telemetry import snapshot
+    from sitl.contract.geodesy import Home
+    from sitl.link.streams import HEALTH_BITS, gps_raw_int, sys_status
+
+    ap = new_autopilot(3)
+    run_for(ap, 1.0)
+    home = Home()
+    assert gps_raw_int(snapshot(ap), home).fix_type == 3 and gps_raw_int(snapshot(ap), home).satellites_visible == 12
+    ap.vehicle.inject_failure(failures.U_GPS, failures.TYPE_OFF)
+    run_for(ap, 1.0)
+    assert unhealthy(ap, failures.U_GPS) and not ap.armed
+    t = snapshot(ap)
+    assert not sys_status(t, home).onboard_control_sensors_health & HEALTH_BITS[failures.U_GPS]
+    fix = gps_raw_int(t, home)
+    assert (fix.fix_type, fix.satellites_visible) == (1, 0)
+    outcome = ap.arm()
+    assert not outcome.accepted and outcome.message == "Arming denied: GPS unhealthy" and not ap.armed
+    ap.vehicle.inject_failure(failures.U_GPS, failures.TYPE_OK)
+    run_for(ap, 2.0)
+    assert not unhealthy(ap, failures.U_GPS)
+    assert gps_raw_int(snapshot(ap), home).fix_type == 3
+    assert ap.arm().accepted and ap.armed
+
+
+def test_the_sensors_are_noisy_on_the_ground_as_a_real_imu_at_rest():
+    """Disarmed, the IMU is not a constant: the gyro reads its noise around zero, the accelerometer
+    gravity's reaction at the measured attitude (MAVSDK's highres_imu example read exactly 0 and -g)."""
+    from sitl.autopilot.telemetry import snapshot
+    from sitl.contract.geodesy import Home
+    from sitl.link.streams import highres_imu
+
+    ap = new_autopilot(5)
+    samples = []
+    for _ in range(200):
+        run_for(ap, 0.02)
+        m = highres_imu(snapshot(ap), Home())
+        samples.append((m.xgyro, m.ygyro, m.zgyro, m.xacc, m.yacc, m.zacc))
+    s = np.array(samples)
+    assert not ap.armed
+    assert np.all(s.std(axis=0) > 0) and len(np.unique(s[:, 0])) == len(s)
+    assert np.all(np.abs(s[:, :3].mean(axis=0)) < 3 * s[:, :3].std(axis=0))
+    assert s[:, 5].mean() == pytest.approx(-9.80665, abs=0.05)
+
+
+def test_arming_is_refused_outside_the_geofence():
+    from sitl.autopilot.geofence import FENCE_CIRCLE_INCLUSION
+    from sitl.contract.geodesy import Home
+    from sitl.contract.mission_items import MissionItem
+
+    ap = new_autopilot(6)
+    lat, lon, _ = Home().to_global(100.0, 0.0, 0.0)  # a 10 m circle 100 m north: home is outside it
+    ap.set_fence([MissionItem(0, 0, FENCE_CIRCLE_INCLUSION, 0, 1, 10.0, 0, 0, 0, round(lat * 1e7),
+                              round(lon * 1e7), 0.0, 1)])
+    outcome = ap.arm()
+    assert not outcome.accepted and outcome.message == "Arming denied: outside the fence"
+    ap.set_fence([])
+    assert ap.arm().accepted

@@ -1,13 +1,20 @@
 """The checks an ARM command must pass, as PX4's commander runs them before it arms.
 
 One place for every reason to refuse arming, so that the ARM command, the Takeoff mode (which arms
-later, when asked) and SYS_STATUS's pre-arm health bit give the same answer.
+later, when asked) and SYS_STATUS's pre-arm health bit give the same answer. As PX4's health and arming
+checks, they read what the vehicle reports whatever its arming state: the sensors run on the ground too
+(:func:`sitl.sim.vehicle.motors_off_step`), so a sensor failed before take-off is unhealthy and refuses
+the arming; so do a battery at or below its low threshold (``BAT_LOW_THR``) and a position the geofence
+does not allow.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from sitl.autopilot.failsafe import BATTERY_OK
+from sitl.contract.failure_units import UNIT_NAMES
+from sitl.contract.layout import X, Y
 from sitl.contract.modes import Mode
 
 if TYPE_CHECKING:
@@ -29,4 +36,13 @@ def prearm_failure(ap: Autopilot, mode: Mode | None = None) -> str:
     mode = ap.mode if mode is None else mode
     if mode not in ARMABLE_MODES:
         return f"not in mode {mode.name}"
+    v = ap.vehicle
+    unhealthy = [name for unit, name in enumerate(UNIT_NAMES) if v.unhealthy_units & (1 << unit)]
+    if unhealthy:
+        return f"{', '.join(unhealthy)} unhealthy"
+    if v.config.battery_flown.enabled and ap.failsafes.battery_level_at(v.battery_remaining) > BATTERY_OK:
+        return f"battery low ({round(100 * v.battery_remaining)} %)"
+    breach = ap.geofence.breach(float(v.x[X]), float(v.x[Y]))
+    if breach:
+        return breach
     return ""

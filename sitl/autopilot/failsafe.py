@@ -125,7 +125,8 @@ class Failsafes:
         p = self.autopilot.params
         return p.battery_low, p.battery_critical, p.battery_emergency
 
-    def _battery_level(self, remaining: float) -> int:
+    def battery_level_at(self, remaining: float) -> int:
+        """The battery level (BATTERY_OK .. BATTERY_EMERGENCY) at ``remaining`` (0..1) of charge, by BAT_*_THR."""
         low, critical, emergency = self._battery_thresholds()
         return (BATTERY_EMERGENCY if remaining <= emergency else BATTERY_CRITICAL if remaining <= critical
                 else BATTERY_LOW if remaining <= low else BATTERY_OK)
@@ -136,7 +137,7 @@ class Failsafes:
         if self.battery_level == BATTERY_EMERGENCY or not v.config.battery_flown.enabled:
             return False
         remaining = v.battery_remaining
-        if self._battery_level(remaining) > self.battery_level:
+        if self.battery_level_at(remaining) > self.battery_level:
             return True
         rate = BATTERY_DRAIN_MARGIN * v.battery_current_a / 3.6 / v.config.battery.capacity_mah  # per second
         nxt = self._battery_thresholds()[self.battery_level]  # the threshold of the next level down
@@ -144,7 +145,7 @@ class Failsafes:
 
     def _battery(self) -> None:
         ap, p = self.autopilot, self.autopilot.params
-        level = self._battery_level(ap.vehicle.battery_remaining)
+        level = self.battery_level_at(ap.vehicle.battery_remaining)
         if level <= self.battery_level:
             return
         self.battery_level = level

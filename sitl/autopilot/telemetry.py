@@ -79,11 +79,12 @@ class Telemetry:
     @cached_property
     def specific_force(self) -> tuple[float, float, float]:
         """What an accelerometer measures [m/s^2, body frame]: the applied collective thrust per unit mass
-        along -z, plus the drag (the model's only forces besides gravity and the ground's); at rest,
-        motors off, gravity's reaction alone."""
+        along -z, plus the drag (the model's only forces besides gravity and the ground's); motors off,
+        gravity's reaction alone."""
         v = self._autopilot.vehicle
-        if not v.armed:
-            return (0.0, 0.0, -9.80665)
+        if not v.armed:  # gravity's reaction, at the attitude the sensors measure (with their noise)
+            y = v.measurement
+            return tuple(ned_to_body((0.0, 0.0, -9.80665), float(y[ROLL]), float(y[PITCH]), float(y[YAW])))
         x = v.x
         drag = ned_to_body(v.drag_accel_ned, float(x[ROLL]), float(x[PITCH]), float(x[YAW]))
         return (drag[0], drag[1], drag[2] - float(v.u_applied[0]) / v.mass_kg)

@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.telemetry import Telemetry, ned_to_body
 from sitl.contract import offboard
+from sitl.contract.failure_units import U_GPS
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import (
     PITCH,
@@ -120,11 +121,17 @@ def battery_status(t: Telemetry, home: Home):
 
 
 def gps_raw_int(t: Telemetry, home: Home):
+    """The receiver's fix: 3D with 12 satellites while the monitor finds the GPS healthy; no fix and no
+    satellites once it does not (a GPS failed off, garbage or intermittent, in flight or on the ground)."""
     est = t.estimate
     lat, lon, alt = home.to_global(est[X], est[Y], est[Z])
     speed = math.hypot(est[VX], est[VY])
-    return mavlink.MAVLink_gps_raw_int_message(t.t_us, 3, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 80,
-                                               120, round(speed * 100), 65535, 12)
+    if t.unhealthy_units & (1 << U_GPS):
+        fix, eph, epv, satellites = mavlink.GPS_FIX_TYPE_NO_FIX, UINT16_MAX, UINT16_MAX, 0
+    else:
+        fix, eph, epv, satellites = mavlink.GPS_FIX_TYPE_3D_FIX, 80, 120, 12
+    return mavlink.MAVLink_gps_raw_int_message(t.t_us, fix, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                                               eph, epv, round(speed * 100), 65535, satellites)
 
 
 def global_position_int(t: Telemetry, home: Home):

@@ -19,9 +19,10 @@ _MIX2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
 
 
-SENSOR_STREAM, AIR_STREAM = 0, 1
-"""A vehicle's independent streams of one seed: its sensors and process noise, and its air's turbulence
-(so that turning turbulence on or up leaves every other draw as it was: common random numbers)."""
+SENSOR_STREAM, AIR_STREAM, GROUND_STREAM = 0, 1, 2
+"""A vehicle's independent streams of one seed: its sensors and process noise in flight, its air's
+turbulence, and its sensors while the motors are off (so that turning turbulence on or up, or standing
+longer before arming, leaves every other draw as it was: common random numbers)."""
 
 
 def rng_states(seeds, stream: int = SENSOR_STREAM) -> np.ndarray:

@@ -21,6 +21,7 @@ from sitl.model.battery import B_CURRENT_A, B_ENERGY_J, B_USED_C, B_VOLTAGE_V, b
 from sitl.model.config import BatteryParams, Payload, SimConfig, WindParams
 from sitl.model.dynamics import (
     P_AIR,
+    P_SENSOR_STD,
     P_THRUST_MAX,
     P_THRUST_MAX_NOMINAL,
     PLANT_ROW_SIZE,
@@ -28,10 +29,11 @@ from sitl.model.dynamics import (
     plant_row,
     rk4_step,
 )
-from sitl.model.failures import F_HEALTH, F_HELD, F_TYPE, new_fault_state, set_failure
-from sitl.model.sensors import AIR_STREAM, rng_states
+from sitl.model.failures import F_HEALTH, F_HELD, F_TYPE, new_fault_state, sensor_faults, sensor_monitor, set_failure
+from sitl.model.sensors import AIR_STREAM, GROUND_STREAM, fill_normal, rng_states
 from sitl.model.wind import air_step, new_air_state
 from sitl.sim.tick import (
+    B_MISSING,
     B_RK4,
     B_Y,
     BUFFER_ROWS,
@@ -45,16 +47,31 @@ from sitl.sim.tick import (
 
 @kernel
 def motors_off_step(plant, state, noise, zeros):
-    """One control period of physics (air, and a battery at rest) with the motors off; returns the contact flags.
+    """One control period with the motors off: the sensors, then physics (air, and a battery at rest);
+    returns the contact flags.
 
-    ``plant`` (:class:`~sitl.sim.tick.Plant`), ``state`` (:class:`~sitl.sim.tick.VehicleState`: its truth, air,
-    battery and scratch are used) and ``noise`` (:class:`~sitl.sim.tick.Noise`: the air's stream) as the
-    closed-loop tick takes them; ``zeros`` (12,) stays zero: the inputs and the disturbance.
+    ``plant`` (:class:`~sitl.sim.tick.Plant`), ``state`` (:class:`~sitl.sim.tick.VehicleState`: its truth,
+    air, battery, failures and scratch are used) and ``noise`` (:class:`~sitl.sim.tick.Noise`: the air's
+    stream, and the ground sensors' in ``states``) as the closed-loop tick takes them; ``zeros`` (12,) stays
+    zero: the inputs and the disturbance.
+
+    The sensors deliver whatever the arming state, as on a real vehicle: the measurement (with its noise
+    and any injected failure) goes to ``state.buf[B_Y]`` and the sensor monitor judges it, so that a sensor
+    failed on the ground is unhealthy before anyone tries to arm. The estimator is not running (it aligns
+    at arming), so the monitor compares each value with the last one delivered, as it does for the LQR.
     """
     p, x, work, dt_phys = plant.row, state.x, state.buf[B_RK4:], plant.dt_s
+    dt = dt_phys * plant.substeps
+    std = p[P_SENSOR_STD:P_SENSOR_STD + N_STATES]
+    y, missing = state.buf[B_Y], state.buf[B_MISSING]
+    fill_normal(noise.states, noise.index, std, y)
+    for i in range(N_STATES):
+        y[i] += x[i]
+    sensor_faults(state.faults, y, missing, noise.states, noise.index, dt)
+    sensor_monitor(state.faults, y, state.faults[F_HELD:F_HELD + N_STATES], missing, std, dt, False)
     zero_u = zeros[:N_INPUTS]
-    battery_step(p, state.battery, zero_u, dt_phys * plant.substeps)
-    air_step(p, state.air, noise.air, noise.index, dt_phys * plant.substeps, x)
+    battery_step(p, state.battery, zero_u, dt)
+    air_step(p, state.air, noise.air, noise.index, dt, x)
     contact = 0
     for _ in range(plant.substeps):
         contact = rk4_step(x, zero_u, zeros, p, dt_phys, work)
@@ -94,10 +111,11 @@ def armed_block(plant, gains, refs, n, state, noise, status, out, limits, last_g
 @kernel
 def motors_off_block(plant, state, noise, zeros, n, status):
     """Up to ``n`` control periods with the motors off (:func:`motors_off_step`); ends early after a tick that
-    changed the contact flags. Returns (ticks run, status)."""
+    changed the contact flags or a health bit. Returns (ticks run, status)."""
     for i in range(n):
+        health = state.faults[F_HEALTH]
         contact = motors_off_step(plant, state, noise, zeros)
-        if contact != status:
+        if contact != status or state.faults[F_HEALTH] != health:
             return i + 1, contact
     return n, status
 
@@ -128,6 +146,7 @@ class Vehicle:
         seed = config.noise.seed if seed is None else seed
         self._rng = rng_states([seed])
         self._rng_air = rng_states([seed], AIR_STREAM)
+        self._rng_ground = rng_states([seed], GROUND_STREAM)
         self._air = new_air_state()
         self._battery = new_battery_state(self._plant, config.battery.charge_start)
         self._faults = new_fault_state()
@@ -177,6 +196,9 @@ class Vehicle:
                                      self._air, self._battery, self._faults)
         self._out_t = TickOutputs(self.estimate, self.reference, self.u_commanded, self.u_applied)
         self._noise = Noise(self._rng, 0, self._rng_air)
+        self._ground_noise = Noise(self._rng_ground, 0, self._rng_air)
+        """The sensors' stream while the motors are off is a stream of its own, so that a flight's draws do not
+        depend on how long the vehicle stood before it armed."""
 
     @property
     def dt_s(self) -> float:
@@ -227,9 +249,9 @@ class Vehicle:
 
     @property
     def measurement(self) -> np.ndarray:
-        """What the sensors gave the estimator this tick (the state with its noise), while armed; with
-        the motors off the estimator is not running and this is the state itself."""
-        return self._buf[B_Y] if self.armed and not self.crashed else self.x
+        """What the sensors delivered this tick (the state with its noise and any injected failure), armed or
+        not; after a crash, the state itself."""
+        return self.x if self.crashed else self._buf[B_Y]
 
     @property
     def air_velocity_ned(self) -> np.ndarray:
@@ -369,7 +391,7 @@ class Vehicle:
             if not sane:
                 self._dead_reckon()
         elif not self.crashed:
-            ran, self.status = motors_off_block(self._plant_t, self._state_t, self._noise, self._zeros, n,
+            ran, self.status = motors_off_block(self._plant_t, self._state_t, self._ground_noise, self._zeros, n,
                                                 self.status)
             self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
         else:

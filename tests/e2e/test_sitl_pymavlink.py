@@ -9,6 +9,7 @@ import pytest
 from mavclient import API_PORT, NAN, SYSID, Client
 from pymavlink import mavutil
 
+from sitl.link import streams
 from sitl.link.param_protocol import encode_value
 
 m = mavutil.mavlink
@@ -203,3 +204,28 @@ def test_inject_failure_is_denied_until_sys_failure_en_and_turns_the_gps_health_
     client.command(m.MAV_CMD_INJECT_FAILURE, m.FAILURE_UNIT_SENSOR_GPS, m.FAILURE_TYPE_OK, 0)
     assert client.ack(m.MAV_CMD_INJECT_FAILURE).result == m.MAV_RESULT_ACCEPTED
     client.wait("SYS_STATUS", lambda msg: msg.onboard_control_sensors_health & gps_bit, timeout=10)
+
+
+def test_a_gps_failed_on_the_ground_is_reported_and_the_arm_command_is_refused_until_ok(client):
+    """The health and arming checks of PX4 (``HealthAndArmingChecks``) on the ground: QGC's failure injection
+    or MAVSDK's ``failure.inject(GPS, OFF)`` before take-off clears SYS_STATUS's GPS health bit and the
+    pre-arm bit, GPS_RAW_INT reports no fix, and MAV_CMD_COMPONENT_ARM_DISARM is refused with the reason in
+    a STATUSTEXT; after OK the fix returns and the same command arms."""
+    gps_bit = m.MAV_SYS_STATUS_SENSOR_GPS
+    client.conn.mav.param_set_send(SYSID, 1, b"SYS_FAILURE_EN", encode_value(1, True), m.MAV_PARAM_TYPE_INT32)
+    client.wait("PARAM_VALUE", lambda msg: msg.param_id == "SYS_FAILURE_EN")
+    client.command(m.MAV_CMD_INJECT_FAILURE, m.FAILURE_UNIT_SENSOR_GPS, m.FAILURE_TYPE_OFF, 0, NAN, NAN, NAN, NAN)
+    assert client.ack(m.MAV_CMD_INJECT_FAILURE).result == m.MAV_RESULT_ACCEPTED
+    status = client.wait("SYS_STATUS", lambda msg: not msg.onboard_control_sensors_health & gps_bit, timeout=5)
+    assert not status.onboard_control_sensors_health & streams.PREARM_CHECK
+    assert client.wait("GPS_RAW_INT", lambda msg: msg.fix_type < 2).satellites_visible == 0
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result != m.MAV_RESULT_ACCEPTED
+    client.wait("STATUSTEXT", lambda msg: msg.text == "Arming denied: GPS unhealthy")
+    assert not client.wait("HEARTBEAT").base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED
+    client.command(m.MAV_CMD_INJECT_FAILURE, m.FAILURE_UNIT_SENSOR_GPS, m.FAILURE_TYPE_OK, 0)
+    assert client.ack(m.MAV_CMD_INJECT_FAILURE).result == m.MAV_RESULT_ACCEPTED
+    client.wait("SYS_STATUS", lambda msg: msg.onboard_control_sensors_health & streams.PREARM_CHECK, timeout=10)
+    assert client.wait("GPS_RAW_INT").fix_type == 3
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
