@@ -125,6 +125,38 @@ def test_sticks_lost_in_position_mode_trigger_the_rc_loss_failsafe():
     assert any("manual control lost" in m for m in ap.messages)
 
 
+def _override(*pulses):
+    """RC_CHANNELS_OVERRIDE as MAVProxy's ``rc`` module sends it: channels 1-8, UINT16_MAX leaves one as it is."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    chans = list(pulses) + [65535] * (8 - len(pulses))
+    return mavlink.MAVLink_rc_channels_override_message(1, 1, *chans)
+
+
+def test_rc_override_flies_position_mode_by_rc_map_and_its_loss_returns():
+    """RC_CHANNELS_OVERRIDE is the transmitter: refused under PX4 SITL's default COM_RC_IN_MODE 1 (joystick
+    only) and before the sticks are mapped; mapped (MAVProxy's usual 1 roll, 2 pitch, 3 throttle, 4 yaw),
+    forward pitch flies north at MPC_VEL_MANUAL; silence for COM_RC_LOSS_T is the manual-control loss."""
+    ap = flying()
+    assert ap.set_mode(Mode.POSITION).accepted
+    refused = ap.rc_override(_override(1500, 2000, 1500, 1500))
+    assert not refused.accepted and "COM_RC_IN_MODE 1" in refused.message
+    ap.params.rc_in_mode = 0
+    assert "RC_MAP_PITCH not set" in ap.rc_override(_override(1500, 2000, 1500, 1500)).message
+    ap.params.rc_map_roll, ap.params.rc_map_pitch, ap.params.rc_map_throttle, ap.params.rc_map_yaw = 1, 2, 3, 4
+    assert not ap.manual_control(0, 0, 500, 0).accepted  # RC only: the joystick is ignored
+    for _ in range(round(3.0 / ap.vehicle.dt_s)):  # pitch channel at 2000 µs: full forward
+        assert ap.rc_override(_override(1500, 2000, 1500, 1500)).accepted
+        ap.tick()
+    assert ap.vehicle.x[1] == pytest.approx(ap.params.manual_speed_m_s, abs=0.3)
+    for _ in range(50):  # only the pitch channel changes: the others keep their pulses
+        assert ap.rc_override(_override(65535, 1500)).accepted
+        ap.tick()
+    assert ap.sticks.pitch == 0.0 and ap.sticks.throttle == 0.5
+    run_for(ap, ap.params.rc_loss_s + 0.1)
+    assert ap.mode is Mode.RTL and any("manual control lost" in m for m in ap.messages)
+
+
 def test_sticks_out_of_range_are_refused_whole():
     ap = new_autopilot(1)
     for bad in ((2000, 0, 500, 0), (0, math.nan, 500, 0), (0, 0, 500, math.inf)):

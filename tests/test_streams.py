@@ -186,7 +186,8 @@ def test_the_scheduler_gives_each_stream_at_its_rate_in_the_tables_order():
                                         "LOCAL_POSITION_NED", "ATTITUDE", "ATTITUDE_QUATERNION",
                                         "EXTENDED_SYS_STATE", "HOME_POSITION", "VFR_HUD", "SYSTEM_TIME",
                                         "POSITION_TARGET_LOCAL_NED", "SIM_STATE", "MISSION_CURRENT", "ODOMETRY",
-                                        "ACTUATOR_OUTPUT_STATUS", "HIGHRES_IMU", "WIND_COV", "BATTERY_STATUS"]
+                                        "ACTUATOR_OUTPUT_STATUS", "HIGHRES_IMU", "WIND_COV", "BATTERY_STATUS",
+                                        "RC_CHANNELS"]
     assert scheduler.take_due(10.01) == ["HIGHRES_IMU"]
     assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 1e4, 10.0)  # on request only
     assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, math.nan, 10.0)

@@ -36,7 +36,7 @@ from sitl.autopilot.geofence import Geofence, rally_points
 from sitl.autopilot.guidance import Guidance
 from sitl.autopilot.land_detector import LandDetector
 from sitl.autopilot.mission_executor import MissionExecutor
-from sitl.autopilot.sticks import StickInput
+from sitl.autopilot.sticks import JOYSTICK, RC, StickInput, source_refused
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import POSITION, Z
 from sitl.contract.mission_items import MissionItem
@@ -87,6 +87,11 @@ class AutopilotParams:
     battery_emergency: float = default("BAT_EMERGEN_THR")
     failure_injection: int = default("SYS_FAILURE_EN")
     low_battery_action: int = default("COM_LOW_BAT_ACT")
+    rc_in_mode: int = default("COM_RC_IN_MODE")
+    rc_map_roll: int = default("RC_MAP_ROLL")
+    rc_map_pitch: int = default("RC_MAP_PITCH")
+    rc_map_yaw: int = default("RC_MAP_YAW")
+    rc_map_throttle: int = default("RC_MAP_THROTTLE")
 
 
 class Autopilot:
@@ -273,8 +278,12 @@ class Autopilot:
             return self.refuse("Orbit denied: centre too far from home")
         return self.modes[Mode.ORBIT].enter(centre_ned, radius_m, speed_m_s, yaw_behaviour, turns)
 
-    def manual_control(self, x: float, y: float, z: float, r: float) -> Outcome:
-        """MANUAL_CONTROL sticks (flown in Position and Altitude modes)."""
+    def manual_control(self, x: float, y: float, z: float, r: float, source: str = JOYSTICK) -> Outcome:
+        """Sticks as MANUAL_CONTROL's axes (flown in Position and Altitude modes), from the joystick or the RC
+        transmitter (:mod:`sitl.autopilot.sticks`), if ``COM_RC_IN_MODE`` takes that source."""
+        refused = source_refused(source, self.params.rc_in_mode)
+        if refused:
+            return Outcome(False, f"Manual control ignored: {refused}")
         first = not self.sticks.seen
         why = self.sticks.take(x, y, z, r, self.t_s)
         if why:
@@ -283,6 +292,16 @@ class Autopilot:
             self.announce("Manual control input received")
         self.failsafes.sticks_received()
         return Outcome(True, "")
+
+    def rc_override(self, msg) -> Outcome:
+        """RC_CHANNELS_OVERRIDE: the transmitter's channels, flown as sticks by ``RC_MAP_*``."""
+        refused = source_refused(RC, self.params.rc_in_mode)
+        if refused:
+            return Outcome(False, f"RC input ignored: {refused}")
+        axes = self.sticks.take_rc(msg, self.t_s)
+        if isinstance(axes, str):
+            return Outcome(False, f"RC input ignored: {axes}")
+        return self.manual_control(*axes, source=RC)
 
     def offboard_setpoint(self, position=None, velocity=None, yaw=None, acceleration=None, yaw_rate=None) -> Outcome:
         """Take an offboard setpoint (NED); invalid ones are ignored and do not refresh the stream."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 
 from sitl.autopilot.commander import Autopilot
 from sitl.contract.parameters import PARAMETERS, VEHICLE_FILE_SECTIONS, ParameterSpec
+from sitl.model.battery import cell_ocv
 from sitl.model.config import SimConfig
 
 
@@ -122,6 +123,8 @@ class ParameterTable:
             return lambda: getattr(self.autopilot.vehicle.config.noise, key), self._noise_setter(key)
         if section in ("wind", "battery", "timing"):
             return self._world_getter(section, key), self._world_setter(section, key, bool if spec.integer else float)
+        if spec.binding == "fixed":
+            return lambda: float(spec.default), _read_only
         if section == "payload":
             kind = bool if spec.integer else float
             return (lambda: float(getattr(self.autopilot.vehicle.payload, key)),
@@ -139,6 +142,8 @@ class ParameterTable:
                            lambda v: self._redesign(mode="paper" if v else "flight")),
             "payload_size": (lambda: ap.vehicle.payload.length_m, self._set_payload_size),
             "hover_thrust": (self._hover_thrust, _read_only),
+            "cell_full_v": (lambda: cell_ocv(1.0), _read_only),
+            "cell_empty_v": (lambda: cell_ocv(0.0), _read_only),
         }
 
     def _controller_accessors(self, section: str, key: str):

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 from sitl.autopilot.arming_checks import prearm_failure
+from sitl.autopilot.sticks import RC, SOURCES
 from sitl.contract.layout import PITCH, ROLL, YAW, Z
 from sitl.contract.status_bits import SATURATED
 from sitl.model.wind import dryden_scales
@@ -103,6 +104,19 @@ class Telemetry:
         return Battery(v.battery_voltage_v, v.battery_current_a, v.battery_remaining, v.battery_used_mah,
                        v.battery_energy_j, v.config.battery.cells, v.config.battery.capacity_mah,
                        v.config.battery_flown.enabled, ap.failsafes.battery_level)
+
+    @cached_property
+    def rc(self) -> tuple[list[int], bool]:
+        """The RC transmitter's channel pulses [µs] (0: never set) and whether its input is live."""
+        sticks = self._autopilot.sticks
+        return list(sticks.rc_pulses), sticks.rc_live(self.t_s)
+
+    @cached_property
+    def rc_receiver(self) -> tuple[bool, bool]:
+        """(present, receiving) of the RC receiver SYS_STATUS reports: present when ``COM_RC_IN_MODE``
+        takes RC input (0, 2, 3), receiving while that input is live."""
+        present = RC in SOURCES.get(self._autopilot.params.rc_in_mode, ())
+        return present, present and self.rc[1]
 
     @cached_property
     def unhealthy_units(self) -> int:

@@ -15,8 +15,10 @@ Where a parameter lives (``binding``):
   controller), ``paper.<key>`` (the paper's controller), ``timing.<key>``: the vehicle file's key of that
   section (``[controller.flight]`` and ``[controller.paper]`` for the last two); the default is the
   vehicle file's (``sitl/model/defaults/vehicle.toml``), stated there once;
+- ``fixed``: a read-only fact about the simulated vehicle that a ground station's setup pages read (the
+  airframe, the sensors' device ids, the battery's source), its value the declared default;
 - a bare word: a rule of its own in the parameter table (``sysid``, ``estimator``, ``paper_mode``,
-  ``payload_size``, ``hover_thrust``).
+  ``payload_size``, ``hover_thrust``, ``cell_full_v``, ``cell_empty_v``).
 
 Values travel in the parameter's ``unit``; ``convert`` names the conversion to what the binding holds:
 ``"degrees"`` (radians inside), ``"percent"`` (a fraction inside), or none. A read-only parameter has no range
@@ -79,6 +81,19 @@ def _i(name, binding, lo, hi, text, default=None, **kw) -> ParameterSpec:
 
 def _ro(name, binding, unit, text, integer=False) -> ParameterSpec:
     return ParameterSpec(name, binding, math.nan, math.nan, unit, text, integer=integer, read_only=True)
+
+
+def _fixed(name, value, text) -> ParameterSpec:
+    return ParameterSpec(name, "fixed", math.nan, math.nan, "", text, value, integer=True, read_only=True)
+
+
+SIM_IMU_DEVICE_ID, SIM_MAG_DEVICE_ID = 1310988, 197388
+"""PX4 SITL's device ids of its simulated IMU and magnetometer (bus type SIMULATION, device types SIM and
+MAGSIM): QGroundControl's Sensors page counts a sensor with a non-zero ``CAL_*_ID`` as calibrated."""
+SIH_QUADX_AIRFRAME = 10040
+"""``SYS_AUTOSTART`` of PX4's simulation-in-hardware quadcopter X (``10040_sihsim_quadx``): the PX4 airframe
+nearest ours, a vehicle whose simulator runs inside the autopilot (PX4 has no bicopter airframe; the
+heartbeat's MAV_TYPE is QUADROTOR for the same reason)."""
 
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -169,6 +184,23 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     _p("BAT1_CAPACITY", "battery.capacity_mah", 10.0, 1e5, "mAh", "simulated battery capacity"),
     _p("BAT1_R_INTERNAL", "battery.internal_resistance_ohm", 0.0, 1.0, "ohm", "simulated pack's internal resistance"),
     _ro("BAT1_N_CELLS", "battery.cells", "", "cells in series, set in the vehicle file", integer=True),
+    _fixed("SYS_AUTOSTART", SIH_QUADX_AIRFRAME, "airframe: PX4's SIH quadcopter X, the nearest PX4 has"),
+    _fixed("SYS_HAS_MAG", 1, "magnetometers fitted (the simulated one)"),
+    _fixed("CAL_GYRO0_ID", SIM_IMU_DEVICE_ID, "device id of the calibrated gyro (PX4 SITL's simulated IMU)"),
+    _fixed("CAL_ACC0_ID", SIM_IMU_DEVICE_ID, "device id of the calibrated accelerometer (the simulated IMU)"),
+    _fixed("CAL_MAG0_ID", SIM_MAG_DEVICE_ID, "device id of the calibrated magnetometer (the simulated one)"),
+    _fixed("CAL_MAG1_ID", 0, "second magnetometer: none"),
+    _fixed("CAL_MAG2_ID", 0, "third magnetometer: none"),
+    _i("COM_RC_IN_MODE", "autopilot.rc_in_mode", 0, 4,
+       "stick input: 0 RC (RC_CHANNELS_OVERRIDE) only, 1 joystick (MANUAL_CONTROL) only, 2 and 3 both, "
+       "4 none (PX4 SITL's default: 1)", 1),
+    _i("RC_MAP_ROLL", "autopilot.rc_map_roll", 0, 18, "RC channel of the roll stick (0: none)", 0),
+    _i("RC_MAP_PITCH", "autopilot.rc_map_pitch", 0, 18, "RC channel of the pitch stick (0: none)", 0),
+    _i("RC_MAP_YAW", "autopilot.rc_map_yaw", 0, 18, "RC channel of the yaw stick (0: none)", 0),
+    _i("RC_MAP_THROTTLE", "autopilot.rc_map_throttle", 0, 18, "RC channel of the throttle stick (0: none)", 0),
+    _fixed("BAT1_SOURCE", 0, "battery estimate's source: 0, the pack's voltage and current (as a power module)"),
+    _ro("BAT1_V_CHARGED", "cell_full_v", "V", "a full cell's open-circuit voltage (the pack model's curve at 100 %)"),
+    _ro("BAT1_V_EMPTY", "cell_empty_v", "V", "an empty cell's open-circuit voltage (the pack model's curve at 0 %)"),
 )
 """Every parameter, in the order the parameter protocol indexes them."""
 
@@ -213,7 +245,7 @@ def markdown_table(file_defaults: dict[str, float] | None = None) -> str:
         kind = "INT32" if p.integer else "REAL32"
         span = "read-only" if p.read_only else f"{p.minimum:g} .. {p.maximum:g}"
         if p.default is not None:
-            value = f"{p.default:g}"
+            value = f"{p.default:.10g}"
         elif p.name in file_defaults:
             value = f"{file_defaults[p.name]:g} (`[{VEHICLE_FILE_SECTIONS[p.binding.split('.')[0]]}]`)"
         else:

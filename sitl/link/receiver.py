@@ -44,6 +44,7 @@ class Receiver:
             "SET_ATTITUDE_TARGET": (lambda msg, link, addr: s.setpoints.attitude_target(msg), True),
             "SET_MODE": (lambda msg, link, addr: s.setpoints.set_mode(msg), True),
             "MANUAL_CONTROL": (self._manual_control, False),
+            "RC_CHANNELS_OVERRIDE": (self._manual_control, False),
             **{kind: (lambda msg, link, addr: s.missions.handle(msg, link, addr), True) for kind in MISSION_MESSAGES},
             **{kind: (lambda msg, link, addr: s.params.handle(msg, link, addr), True) for kind in PARAM_MESSAGES},
             "PING": (self._ping, False),
@@ -137,7 +138,8 @@ class Receiver:
             self.server.autopilot.failsafes.gcs_heartbeat()
 
     def _manual_control(self, msg, link: UdpLink, addr) -> None:
-        if msg.target in (0, self.server.sysid):
+        target = msg.target if msg.get_type() == "MANUAL_CONTROL" else msg.target_system
+        if target in (0, self.server.sysid):
             self.server.setpoints.manual_control(msg)
         else:
             self.server.counters.foreign_target += 1

@@ -1,5 +1,5 @@
-"""What a client steers with: offboard setpoints, MANUAL_CONTROL sticks and SET_MODE, turned into the
-autopilot's requests. None of these has an answer in MAVLink: a refusal is said in a STATUSTEXT (at most
+"""What a client steers with: offboard setpoints, sticks (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) and SET_MODE,
+turned into the autopilot's requests. None of these has an answer in MAVLink: a refusal is said in a STATUSTEXT (at most
 one in :data:`REFUSAL_EVERY`, a stream of bad setpoints must not become a stream of texts)."""
 
 from __future__ import annotations
@@ -84,7 +84,12 @@ class Setpoints:
             self.server.statustext(message)
 
     def manual_control(self, msg) -> None:
-        outcome = self.server.autopilot.manual_control(msg.x, msg.y, msg.z, msg.r)
+        """MANUAL_CONTROL (the joystick) or RC_CHANNELS_OVERRIDE (the transmitter): sticks."""
+        ap = self.server.autopilot
+        if msg.get_type() == "RC_CHANNELS_OVERRIDE":
+            outcome = ap.rc_override(msg)
+        else:
+            outcome = ap.manual_control(msg.x, msg.y, msg.z, msg.r)
         if not outcome.accepted:
             counters = self.server.counters
             counters.manual_ignored += 1

@@ -69,6 +69,7 @@ DEFAULT_RATES_HZ = {
     "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
     "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
     "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0, "BATTERY_STATUS": 1.0, "GPS_GLOBAL_ORIGIN": 0.0,
+    "RC_CHANNELS": 5.0,
 }
 """Default stream rates [Hz of sim time], in the order the messages of one instant go out. The IMU,
 pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL: MAVSDK's
@@ -97,8 +98,13 @@ def sys_status(t: Telemetry, home: Home):
     for unit, bit in enumerate(HEALTH_BITS):
         if unhealthy & (1 << unit):
             health &= ~bit
+    present = SENSORS_PRESENT
+    rc_present, rc_receiving = t.rc_receiver
+    if rc_present:
+        present |= mavlink.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+        health |= mavlink.MAV_SYS_STATUS_SENSOR_RC_RECEIVER if rc_receiving else 0
     millivolts, centiamps, percent = battery_fields(t)
-    return mavlink.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 0, millivolts, centiamps,
+    return mavlink.MAVLink_sys_status_message(present, present, health, 0, millivolts, centiamps,
                                               percent, 0, 0, 0, 0, 0, 0)
 
 
@@ -301,6 +307,16 @@ def autopilot_version(sysid: int):
                                                      [0] * 8, 0, 0, sysid)
 
 
+def rc_channels(t: Telemetry, home: Home):
+    """The RC transmitter's channels as RC_CHANNELS_OVERRIDE last set them (unset ones UINT16_MAX); ``chancount``
+    up to the highest channel set, 0 without a transmitter; ``rssi`` 100 while its input is live, else 0
+    (MAVSDK's ``rc_status``)."""
+    pulses, live = t.rc
+    count = max((i + 1 for i, pulse in enumerate(pulses) if pulse), default=0)
+    return mavlink.MAVLink_rc_channels_message(t.boot_ms, count, *(pulse or UINT16_MAX for pulse in pulses),
+                                               100 if live else 0)
+
+
 BUILDERS = {
     "HEARTBEAT": heartbeat, "SYS_STATUS": sys_status, "GPS_RAW_INT": gps_raw_int,
     "GLOBAL_POSITION_INT": global_position_int, "LOCAL_POSITION_NED": local_position_ned, "ATTITUDE": attitude,
@@ -310,6 +326,6 @@ BUILDERS = {
     "ACTUATOR_OUTPUT_STATUS": actuator_output_status, "HIGHRES_IMU": highres_imu, "SCALED_IMU": scaled_imu,
     "RAW_IMU": raw_imu, "SCALED_PRESSURE": scaled_pressure, "ALTITUDE": altitude,
     "HIL_STATE_QUATERNION": hil_state_quaternion, "WIND_COV": wind_cov, "BATTERY_STATUS": battery_status,
-    "GPS_GLOBAL_ORIGIN": gps_global_origin,
+    "GPS_GLOBAL_ORIGIN": gps_global_origin, "RC_CHANNELS": rc_channels,
 }
 """Every stream but MISSION_CURRENT (the mission protocol's own) by name: ``builder(telemetry, home)``."""

@@ -223,7 +223,8 @@ def state_aspects(sitl) -> dict[str, object]:
         SPEED: ap.missions.speed_override_m_s,
         TARGET: (tuple(ap.guidance.target()), ap.guidance.yaw_rad),
         HOME: tuple(ap.home_ned),
-        STICKS: (ap.sticks.received_s, ap.sticks.pitch, ap.sticks.roll, ap.sticks.throttle, ap.sticks.yaw),
+        STICKS: (ap.sticks.received_s, ap.sticks.pitch, ap.sticks.roll, ap.sticks.throttle, ap.sticks.yaw,
+                 ap.sticks.rc_received_s, tuple(ap.sticks.rc_pulses)),
     }
 
 

@@ -115,7 +115,7 @@ MAY_CHANGE: dict[str, set[str]] = {
     "COMMAND/34": {FLIGHT, PROGRESS, TARGET}, "COMMAND/179": {HOME},
     "COMMAND/511": {RATES}, "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT, TARGET},
     "SET_POSITION_TARGET_GLOBAL_INT": {SETPOINT, TARGET}, "SET_ATTITUDE_TARGET": {SETPOINT, TARGET},
-    "SET_MODE": {FLIGHT, PROGRESS, SPEED, TARGET}, "MANUAL_CONTROL": {STICKS},
+    "SET_MODE": {FLIGHT, PROGRESS, SPEED, TARGET}, "MANUAL_CONTROL": {STICKS}, "RC_CHANNELS_OVERRIDE": {STICKS},
     "MISSION_COUNT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
     "MISSION_ITEM_INT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
     "MISSION_ITEM": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
@@ -199,6 +199,9 @@ def bases(sysid: int) -> list[Base]:
             target_system=sysid, base_mode=mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode=0x03040000)),
         Base("manual_control", mavlink.MAVLink_manual_control_message, dict(
             target=sysid, x=200, y=-100, z=500, r=0, buttons=0)),
+        Base("rc_channels_override", mavlink.MAVLink_rc_channels_override_message, dict(
+            target_system=sysid, target_component=1, chan1_raw=1500, chan2_raw=1600, chan3_raw=1500, chan4_raw=1500,
+            chan5_raw=65535, chan6_raw=65535, chan7_raw=65535, chan8_raw=65535)),
         Base("mission_count", mavlink.MAVLink_mission_count_message, dict(addressed, count=2, mission_type=0)),
         Base("mission_item_int", mavlink.MAVLink_mission_item_int_message, item, prelude=open_upload),
         Base("mission_item", mavlink.MAVLink_mission_item_message,

@@ -12,10 +12,11 @@ import math
 import os
 import sys
 import tempfile
+import threading
 import time
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mavsdk.asyncio.plugins.action import ActionAsync, OrbitYawBehavior
+from mavsdk.asyncio.plugins.action import ActionAsync, ActionError, ActionResult, OrbitYawBehavior
 from mavsdk.asyncio.plugins.failure import FailureAsync, FailureError, FailureResult, FailureType, FailureUnit
 from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon
 from mavsdk.asyncio.plugins.info import InfoAsync
@@ -434,12 +435,82 @@ async def failure_gps(url: str) -> None:
     await until(gps_healthy, "GPS healthy again", 15)
 
 
+async def failure_gps_ground(url: str) -> None:
+    """A GPS failed before take-off (PX4's health and arming checks run on the ground): MAVSDK's health report
+    loses the global position, ``action.arm()`` is refused, and after type OK the same call arms."""
+    _, system, telemetry = await connect(url)
+    action, failure, param = ActionAsync(system), FailureAsync(system), ParamAsync(system)
+    await param.set_param_int("SYS_FAILURE_EN", 1)
+
+    async def injected() -> bool:  # the plugin checks SYS_FAILURE_EN itself, from its own parameter cache
+        try:
+            await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+            return True
+        except FailureError as exc:
+            if exc.result is not FailureResult.DISABLED:
+                raise
+            return False
+    await until(injected, "the failure plugin to see SYS_FAILURE_EN 1", 10)
+
+    async def gps_ok() -> bool:
+        return (await telemetry.health()).is_global_position_ok
+    await until(lambda: _not(gps_ok), "GPS unhealthy on the ground", 10)
+    try:
+        await action.arm()
+        raise AssertionError("armed with the GPS failed")
+    except ActionError as exc:
+        assert exc.result is ActionResult.COMMAND_DENIED, exc
+    await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OK, 0)
+    await until(gps_ok, "GPS healthy again", 15)
+    await action.arm()
+    await action.disarm()
+
+
+async def _not(probe) -> bool:
+    return not await probe()
+
+
+def _rc_sender(api_port: int, stop: threading.Event) -> None:
+    """RC_CHANNELS_OVERRIDE at 20 Hz as MAVProxy's ``rc`` module sends it (MAVSDK has no plugin for it)."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{api_port}", source_system=246, source_component=190)
+    while not stop.wait(0.05):
+        conn.mav.rc_channels_override_send(0, 0, 1500, 1500, 1000, 1500, 65535, 65535, 65535, 65535)
+    conn.close()
+
+
+async def rc_status(url: str) -> None:
+    """MAVSDK's ``telemetry.rc_status()``: with RC input taken (COM_RC_IN_MODE 0, the sticks on channels 1-4)
+    and a transmitter's RC_CHANNELS_OVERRIDE arriving, the RC is available at full signal; when it stops,
+    it is no longer available."""
+    _, system, telemetry = await connect(url)
+    param = ParamAsync(system)
+    for name, value in (("COM_RC_IN_MODE", 0), ("RC_MAP_ROLL", 1), ("RC_MAP_PITCH", 2), ("RC_MAP_THROTTLE", 3),
+                        ("RC_MAP_YAW", 4)):
+        await param.set_param_int(name, value)
+    stop = threading.Event()
+    sender = threading.Thread(target=_rc_sender, args=(int(url.rsplit(":", 1)[1]) + 40, stop), daemon=True)
+    sender.start()
+
+    async def available() -> bool:
+        rc = await telemetry.rc_status()
+        return rc.is_available and rc.signal_strength_percent == 100
+    await until(available, "the RC available at full signal", 15)
+    stop.set()
+    sender.join()
+
+    async def lost() -> bool:
+        return not (await telemetry.rc_status()).is_available
+    await until(lost, "the RC no longer available", 15)
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
              "offboard_attitude_rate": offboard_attitude_rate, "geofence_breach": geofence_breach,
              "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
-             "failure_gps": failure_gps}
+             "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status}
 
 
 def main() -> None:

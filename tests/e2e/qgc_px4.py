@@ -11,6 +11,7 @@ or more (x, y, r in [-1000, 1000], z 0..1000 with 500 centred). QGroundControl's
 """
 
 import math
+import struct
 import time
 
 from mavclient import SYSID, Client
@@ -22,6 +23,44 @@ PX4 = {"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ORBIT": (3, 1), "A
        "STABILIZED": (7, 0), "TAKEOFF": (4, 2), "LOITER": (4, 3), "MISSION": (4, 4), "RTL": (4, 5), "LAND": (4, 6)}
 """QGroundControl's PX4 mode table (``src/FirmwarePlugin/PX4/PX4FirmwarePlugin.cc``, numbers from its
 ``px4_custom_mode.h``: PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT is 1)."""
+
+
+def param_number(msg) -> float:
+    """A PARAM_VALUE's value as QGroundControl reads it from PX4: INT32 byte-wise in the float's bytes."""
+    if msg.param_type == m.MAV_PARAM_TYPE_INT32:
+        return struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
+    return msg.param_value
+
+
+def setup_needed(values: dict[str, float]) -> list[str]:
+    """The Vehicle Setup components QGroundControl's PX4 plugin would find incomplete with these parameters
+    (a missing parameter is reported, as QGC's "parameters are missing" does), each rule as its
+    ``setupComplete()`` states it: ``AirframeComponent.cc`` (SYS_AUTOSTART not 0), ``Sensors/SensorsComponent.cc``
+    (CAL_GYRO0_ID and CAL_ACC0_ID not 0; CAL_MAG0_ID not 0 unless SYS_HAS_MAG is 0), ``PX4RadioComponent.cc``
+    and ``FlightModesComponent.cc`` (COM_RC_IN_MODE 1, or RC_MAP_ROLL/PITCH/YAW/THROTTLE and a mode switch
+    mapped), ``PX4BatteryComponent.cc`` (with BAT1_SOURCE 0 or 2: BAT1_V_CHARGED, BAT1_V_EMPTY, BAT1_N_CELLS
+    not 0)."""
+    needed = []
+
+    def value(name):
+        if name not in values:
+            needed.append(f"missing {name}")
+            return 0
+        return values[name]
+
+    if value("SYS_AUTOSTART") == 0:
+        needed.append("Airframe")
+    if value("CAL_GYRO0_ID") == 0 or value("CAL_ACC0_ID") == 0 or (
+            values.get("SYS_HAS_MAG", 1) and value("CAL_MAG0_ID") == 0):
+        needed.append("Sensors")
+    if value("COM_RC_IN_MODE") != 1:
+        if any(value(f"RC_MAP_{axis}") == 0 for axis in ("ROLL", "PITCH", "YAW", "THROTTLE")):
+            needed.append("Radio")
+        if value("RC_MAP_MODE_SW") == 0:
+            needed.append("Flight Modes")
+    if value("BAT1_SOURCE") in (0, 2) and 0 in (value("BAT1_V_CHARGED"), value("BAT1_V_EMPTY"), value("BAT1_N_CELLS")):
+        needed.append("Power")
+    return needed
 
 
 def custom_mode(name: str) -> int:

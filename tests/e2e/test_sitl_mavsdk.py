@@ -76,3 +76,11 @@ def test_mavsdk_imports_a_qgc_plan_with_fence_and_rally_and_flies_it(sitl_proces
 
 def test_mavsdk_failure_plugin_injects_and_clears_a_gps_failure(sitl_process):
     run_scenario("failure_gps")
+
+
+def test_mavsdk_refuses_to_arm_with_a_gps_failed_on_the_ground_and_arms_after_ok(sitl_process):
+    run_scenario("failure_gps_ground")
+
+
+def test_mavsdk_rc_status_follows_an_rc_override_transmitter(sitl_process):
+    run_scenario("rc_status")

@@ -7,7 +7,7 @@ import time
 
 import pytest
 from mavclient import SYSID
-from qgc_px4 import NAN, QgcClient, custom_mode, m
+from qgc_px4 import NAN, QgcClient, custom_mode, m, param_number, setup_needed
 
 HOME_LAT, HOME_LON, HOME_AMSL = 47.397742, 8.545594, 488.0
 QGC_TIMEOUT_S = 3.0  # QGroundControl's wait for each answer of its connect sequence
@@ -81,6 +81,11 @@ def test_qgc_connect_sequence_is_answered_within_its_timeouts(qgc):
     for name in sorted(values):
         crc = crc32_px4(struct.pack("<f", values[name].param_value), crc32_px4(name.encode(), crc))
     assert struct.unpack("<I", struct.pack("<f", first.param_value))[0] == crc
+    # Vehicle Setup: every component complete, so QGC neither opens it nor reports missing parameters.
+    numbers = {name: param_number(p) for name, p in values.items()}
+    assert setup_needed(numbers) == []
+    assert setup_needed({**numbers, "COM_RC_IN_MODE": 0})[:2] == ["Radio", "missing RC_MAP_MODE_SW"]  # RC needs setup
+    assert setup_needed({k: v for k, v in numbers.items() if k != "CAL_MAG0_ID"}) == ["missing CAL_MAG0_ID", "Sensors"]
     # A second connect with that cache: the hash written back is taken silently (no PARAM_ERROR). That it
     # stops the list is tested in-process (tests/test_parameters.py): here the list is sent faster than
     # the write-back can arrive.
