@@ -8,13 +8,18 @@ from sitl.contract.geodesy import Home
 from sitl.contract.mission_items import (
     ACCEPTED,
     DO_CHANGE_SPEED,
+    DO_JUMP,
+    INVALID_PARAM1,
+    INVALID_PARAM2,
     INVALID_PARAM5_X,
     INVALID_PARAM7,
     NAV_LAND,
     NAV_TAKEOFF,
     NAV_WAYPOINT,
+    UNSUPPORTED,
     UNSUPPORTED_FRAME,
     MissionItem,
+    check_mission,
     item_target,
     validate,
 )
@@ -125,3 +130,47 @@ def test_a_float_mission_item_with_an_infinite_latitude_is_refused_not_raised():
     assert validate(item_from_message(msg)) == INVALID_PARAM5_X
     msg = mavlink.MAVLink_mission_item_message(1, 1, 0, 3, 16, 0, 1, 0, 0, 0, 0, 47.4, float("nan"), 2.0, 0)
     assert validate(item_from_message(msg)) != 0
+
+
+def jump(seq, target, repeat):
+    return MissionItem(seq, 2, DO_JUMP, 0, 1, float(target), float(repeat), 0.0, 0.0, 0, 0, 0.0)
+
+
+def test_a_do_jump_mission_flies_its_loop_the_repeat_count_more_times_then_goes_on():
+    """QGroundControl's Jump item (MAVProxy's ``wp loop``): the waypoints before the DO_JUMP are flown once
+    and then once more for a repeat count of 1, each reached again; then the mission goes on to land."""
+    ap = new_autopilot(4, home=HOME)
+    ap.set_mission([item(0, NAV_TAKEOFF, altitude=2.0), item(1, NAV_WAYPOINT, 2.0, 0.0),
+                    item(2, NAV_WAYPOINT, 2.0, 2.0), jump(3, 1, 1), item(4, NAV_LAND)])
+    assert ap.arm().accepted and ap.set_mode(Mode.MISSION).accepted
+    assert run_until(ap, lambda: not ap.armed, 90.0)
+    assert ap.missions.reached == [0, 1, 2, 1, 2, 3, 4]
+    assert np.linalg.norm(ap.vehicle.x[[0, 2]] - [2.0, 2.0]) < 0.2  # landed where the loop ended
+
+
+def test_mission_checks_refuse_what_the_vehicle_cannot_fly():
+    """PX4 refuses an item it cannot parse (MAV_MISSION_UNSUPPORTED) instead of skipping it in flight; a
+    DO_JUMP needs a whole target and repeat count, to an item of the mission other than itself."""
+    roi = MissionItem(1, 3, 195, 0, 1, 0, 0, 0, 0, 473977420, 85455940, 2.0)  # DO_SET_ROI_LOCATION
+    takeoff = item(0, NAV_TAKEOFF)
+    assert check_mission([takeoff, roi]) == (UNSUPPORTED, 1)
+    assert check_mission([takeoff, jump(1, 0, 2)]) == (ACCEPTED, -1)
+    assert check_mission([takeoff, jump(1, 2, 2)]) == (INVALID_PARAM1, 1)  # no item 2
+    assert check_mission([takeoff, jump(1, 1, 2)]) == (INVALID_PARAM1, 1)  # itself
+    assert validate(jump(1, 0.5, 1)) == INVALID_PARAM1 and validate(jump(1, math.nan, 1)) == INVALID_PARAM1
+    assert validate(jump(1, 0, -2)) == INVALID_PARAM2 and validate(jump(1, 0, math.inf)) == INVALID_PARAM2
+    assert validate(jump(1, 0, -1)) == ACCEPTED  # for ever
+
+
+def test_a_zero_radius_fence_circle_is_stored_but_makes_no_zone():
+    from sitl.autopilot.geofence import FENCE_CIRCLE_INCLUSION, FENCE_POLYGON_INCLUSION, Geofence, check_fence
+
+    corners = [HOME.to_global(n, e, 0.0)[:2] for n, e in ((-5, -5), (5, -5), (5, 5), (-5, 5))]
+    polygon = [MissionItem(i, 5, FENCE_POLYGON_INCLUSION, 0, 0, 4.0, 0, 0, 0, round(la * 1e7), round(lo * 1e7), 0.0, 1)
+               for i, (la, lo) in enumerate(corners)]
+    placeholder = MissionItem(4, 5, FENCE_CIRCLE_INCLUSION, 0, 0, 0.0, 0, 0, 0, 0, 0, 0.0, 1)
+    assert check_fence([*polygon, placeholder]) == (ACCEPTED, -1)
+    assert check_fence([*polygon, MissionItem(4, 5, FENCE_CIRCLE_INCLUSION, 0, 0, -1.0, 0, 0, 0, 0, 0, 0.0, 1)])[0] \
+        == INVALID_PARAM1
+    fence = Geofence([*polygon, placeholder], HOME)
+    assert len(fence.zones) == 1 and fence.breach(0.0, 0.0) == "" and fence.breach(10.0, 0.0) == "outside the fence"

@@ -61,7 +61,8 @@ def check_fence(items: list[MissionItem]) -> tuple[int, int]:
     """(MISSION_ACK result, seq of the faulty item) of a whole fence list; (ACCEPTED, -1) when it is valid.
 
     Refused: a command that is not a fence item; a polygon's vertex count below 3, not an integer,
-    changing within the polygon, or running past the end of the list; a circle's radius not > 0.
+    changing within the polygon, or running past the end of the list; a circle's radius negative or not a
+    number (a zero radius is MAVSDK's placeholder for "no circle", which PX4 stores and ignores).
     """
     i = 0
     while i < len(items):
@@ -78,8 +79,8 @@ def check_fence(items: list[MissionItem]) -> tuple[int, int]:
             i += int(count)
             continue
         if item.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION) and not (
-                math.isfinite(item.param1) and item.param1 > 0):
-            return INVALID_PARAM1, item.seq
+                math.isfinite(item.param1) and item.param1 >= 0):
+            return INVALID_PARAM1, item.seq  # radius 0 is MAVSDK's "no circle": stored, and no zone
         i += 1
     return ACCEPTED, -1
 
@@ -106,7 +107,7 @@ class Geofence:
                 self.zones.append(Zone(item.command == FENCE_POLYGON_INCLUSION, vertices))
                 i += count
                 continue
-            if item.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):
+            if item.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION) and item.param1 > 0:
                 self.zones.append(Zone(item.command == FENCE_CIRCLE_INCLUSION, centre=_local(item, home),
                                        radius_m=float(item.param1)))
             i += 1

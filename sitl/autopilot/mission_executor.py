@@ -5,7 +5,9 @@ its first item's altitude first; waypoints are reached within their acceptance r
 the item has none) and held for their hold time; LOITER_UNLIM holds for ever; LAND and RTL items fly
 legs and end at touchdown; DO_CHANGE_SPEED changes the horizontal speed of the legs that follow, until
 the mission is replaced, restarts or completes, or the vehicle disarms (MPC_XY_CRUISE itself is left
-as set). Leaving Mission mode pauses an active mission; coming back resumes it at the same item.
+as set); DO_JUMP goes back (or on) to item ``param1`` ``param2`` times (-1: for ever), then the mission
+carries on after it, its count kept until the mission is replaced or restarts from its beginning. Leaving
+Mission mode pauses an active mission; coming back resumes it at the same item.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from sitl.autopilot.geofence import return_point
 from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M
 from sitl.contract.mission_items import (
     DO_CHANGE_SPEED,
+    DO_JUMP,
     NAV_LAND,
     NAV_LOITER_TIME,
     NAV_LOITER_UNLIM,
@@ -51,12 +54,15 @@ class MissionExecutor:
         self._climbing = False
         self._item_target: np.ndarray | None = None
         self._hold_until: float | None = None
+        self._jumps: dict[int, int] = {}
+        """Jumps made so far, by the DO_JUMP item's seq."""
 
     # ---------------------------------------------------------------- requests
     def replace(self, items: list[MissionItem], flying: bool) -> None:
         """A new mission (after a complete upload); one being flown (``flying``) restarts at item 0."""
         self.items = list(items)
         self.seq = 0
+        self._jumps.clear()
         self.speed_override_m_s = None
         self._item_started = False
         self.state = MissionState.NOT_STARTED if items else MissionState.NO_MISSION
@@ -77,6 +83,7 @@ class MissionExecutor:
         """Mission mode entered: fly from the current item (from the first, after a completed run)."""
         if self.state is MissionState.COMPLETE:
             self.seq = 0
+            self._jumps.clear()
             self.speed_override_m_s = None
         self.state = MissionState.ACTIVE if armed else MissionState.NOT_STARTED
         self._item_started = False
@@ -103,6 +110,8 @@ class MissionExecutor:
                 return
             self._climbing = False
         if not self._item_started:
+            if item.command == DO_JUMP and self._jump(item):
+                return
             self._begin(item)
             return
         if self._done(item):
@@ -111,6 +120,15 @@ class MissionExecutor:
             self._item_started = False
             if self.seq >= len(self.items):
                 self._complete()
+
+    def _jump(self, item: MissionItem) -> bool:
+        """Take the DO_JUMP ``item`` if it has repeats left: True when the mission went to its target."""
+        repeat, made = int(item.param2), self._jumps.get(item.seq, 0)
+        if 0 <= repeat <= made:
+            return False
+        self._jumps[item.seq] = made + 1
+        self.seq = int(item.param1)
+        return True
 
     def _complete(self) -> None:
         if self.state is not MissionState.COMPLETE:

@@ -13,8 +13,11 @@ from sitl.contract.geodesy import Home
 from sitl.contract.parameters import maximum
 
 NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH = 16, 17, 19, 20
-NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 21, 22, 178
+NAV_LAND, NAV_TAKEOFF, DO_JUMP, DO_CHANGE_SPEED = 21, 22, 177, 178
 POSITIONAL = {NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF}
+MISSION_COMMANDS = POSITIONAL | {NAV_RETURN_TO_LAUNCH, DO_JUMP, DO_CHANGE_SPEED}
+"""The mission items the vehicle flies; an upload with any other is refused MAV_MISSION_UNSUPPORTED, as PX4's
+``mavlink_mission.cpp`` refuses what it cannot parse (rather than accepting it and skipping it in flight)."""
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
 FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 5, 6
 GLOBAL_FRAMES = {FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -67,7 +70,26 @@ def validate(item: MissionItem) -> int:
         return INVALID_PARAM2  # acceptance radius; NaN is unset (NAV_ACC_RAD)
     if item.command == DO_CHANGE_SPEED and item.param2 > MAX_SPEED_M_S:
         return INVALID_PARAM2  # NaN or <= 0 is "no change"; +inf is refused here
+    if item.command == DO_JUMP:
+        if not (math.isfinite(item.param1) and item.param1 == int(item.param1) and item.param1 >= 0):
+            return INVALID_PARAM1  # the item to jump to
+        if not (math.isfinite(item.param2) and item.param2 == int(item.param2) and item.param2 >= -1):
+            return INVALID_PARAM2  # the repeat count, -1 for ever
     return ACCEPTED
+
+
+def check_mission(items: list[MissionItem]) -> tuple[int, int]:
+    """(MISSION_ACK result, seq of the faulty item) of a whole mission; (ACCEPTED, -1) when it can be flown.
+
+    Refused: an item the vehicle does not fly (UNSUPPORTED); a DO_JUMP to an item the mission does not have,
+    or to itself (INVALID_PARAM1).
+    """
+    for item in items:
+        if item.command not in MISSION_COMMANDS:
+            return UNSUPPORTED, item.seq
+        if item.command == DO_JUMP and not (0 <= item.param1 < len(items) and int(item.param1) != item.seq):
+            return INVALID_PARAM1, item.seq
+    return ACCEPTED, -1
 
 
 def item_target(item: MissionItem, home: Home, here_ned: tuple[float, float, float]) -> tuple[float, float, float]:

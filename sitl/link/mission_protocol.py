@@ -26,10 +26,12 @@ from sitl.contract.mission_items import (
     ACCEPTED,
     CAPACITY,
     INVALID_SEQUENCE,
+    MISSION_COMMANDS,
     NO_SPACE,
     OPERATION_CANCELLED,
     UNSUPPORTED,
     MissionItem,
+    check_mission,
     item_from_message,
     validate,
 )
@@ -43,6 +45,8 @@ PROTOCOL_TIMEOUT_S = 5.0
 sender (PX4's mission protocol timeout): a sender that is slow, not gone, is waited for however short the
 measured round trip made the retries."""
 MISSION, FENCE, RALLY = 0, 1, 2
+WHOLE_LIST_CHECKS = {MISSION: check_mission, FENCE: check_fence, RALLY: check_rally}
+"""Each list's check of a complete upload, (MISSION_ACK result, faulty seq), before it is stored."""
 
 
 @dataclass
@@ -164,6 +168,8 @@ class MissionService:
             self.retry.sample(self._now() - up.asked_at)
         item = item_from_message(msg)
         result = validate(item)
+        if result == ACCEPTED and up.mission_type == MISSION and item.command not in MISSION_COMMANDS:
+            result = UNSUPPORTED  # refused at once, as PX4 refuses an item it cannot parse
         if result != ACCEPTED:
             self._upload = None
             self._ack(msg, result, link, addr, up.mission_type)
@@ -174,11 +180,10 @@ class MissionService:
             self._request_next()
             return
         self._upload = None
-        if up.mission_type in (FENCE, RALLY):
-            result, _ = (check_fence if up.mission_type == FENCE else check_rally)(up.items)
-            if result != ACCEPTED:
-                self._ack(msg, result, link, addr, up.mission_type)
-                return
+        result, _ = WHOLE_LIST_CHECKS[up.mission_type](up.items)
+        if result != ACCEPTED:
+            self._ack(msg, result, link, addr, up.mission_type)
+            return
         self._store(up.mission_type, up.items)
         self._finished = (up.sysid, up.compid, up.mission_type, up.count - 1)
         self._ack(msg, ACCEPTED, link, addr, up.mission_type)

@@ -204,6 +204,9 @@ def bases(sysid: int) -> list[Base]:
             chan5_raw=65535, chan6_raw=65535, chan7_raw=65535, chan8_raw=65535)),
         Base("mission_count", mavlink.MAVLink_mission_count_message, dict(addressed, count=2, mission_type=0)),
         Base("mission_item_int", mavlink.MAVLink_mission_item_int_message, item, prelude=open_upload),
+        Base("mission_item_do_jump", mavlink.MAVLink_mission_item_int_message, dict(
+            item, frame=mavlink.MAV_FRAME_MISSION, command=mavlink.MAV_CMD_DO_JUMP, param1=0.0, param2=1.0,
+            param4=0.0, x=0, y=0, z=0.0), prelude=open_upload),
         Base("mission_item", mavlink.MAVLink_mission_item_message,
              dict(item, x=47.3977420 + 1e-5, y=8.5455940 + 1e-5), prelude=open_upload),
         Base("mission_request_list", mavlink.MAVLink_mission_request_list_message, dict(addressed, mission_type=0)),

@@ -124,3 +124,40 @@ def test_mission_flown_from_the_ground_to_landing(client):
     assert reached == [0, 1, 2, 3, 4]
     client.wait("MISSION_CURRENT", lambda x: x.mission_state == 5)
     client.wait("HEARTBEAT", lambda x: not x.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED, timeout=10)
+
+
+def test_an_unsupported_item_is_refused_and_a_do_jump_mission_flies_its_loop_twice(client):
+    """PX4's ``mavlink_mission.cpp`` answers an item it cannot fly with MAV_MISSION_UNSUPPORTED (here
+    DO_SET_ROI_LOCATION, as QGroundControl's ROI item sends it); QGroundControl's Jump item (DO_JUMP to item 1,
+    repeat 1) makes the vehicle reach waypoints 1 and 2 twice (MISSION_ITEM_REACHED), then land."""
+    takeoff, wp1, wp2 = items()[0], items()[1], items()[3]
+    roi = (1, m.MAV_FRAME_GLOBAL_RELATIVE_ALT, m.MAV_CMD_DO_SET_ROI_LOCATION, 0, 1, 0.0, 0.0, 0.0, 0.0, wp1[9],
+           wp1[10], 1.5)
+    assert upload(client, [takeoff, roi]).type == m.MAV_MISSION_UNSUPPORTED
+    jump = (3, m.MAV_FRAME_MISSION, m.MAV_CMD_DO_JUMP, 0, 1, 1.0, 1.0, 0.0, 0.0, 0, 0, 0.0)
+    land = (4, *items()[4][1:])
+    mission = [takeoff, (1, *wp1[1:]), (2, *wp2[1:]), jump, land]
+    assert upload(client, mission).type == m.MAV_MISSION_ACCEPTED
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+    client.command(m.MAV_CMD_MISSION_START, 0, 0)
+    assert client.ack(m.MAV_CMD_MISSION_START).result == m.MAV_RESULT_ACCEPTED
+    reached = []
+    while 4 not in reached:
+        reached.append(client.wait("MISSION_ITEM_REACHED", timeout=60).seq)
+    assert reached == [0, 1, 2, 1, 2, 3, 4]
+
+
+def test_a_fence_with_a_zero_radius_circle_placeholder_is_stored_and_its_polygon_alone_governs(client):
+    """A polygon plus an inclusion circle of radius 0 at 0°, 0° (the "no circle" placeholder earlier MAVSDK
+    geofence examples upload; MAVSDK 4.1 refuses to send it itself): PX4 stores the list and the circle makes
+    no zone, so arming at home inside the polygon works and the download returns all five items."""
+    lat, lon = round(HOME_LAT * 1e7), round(HOME_LON * 1e7)
+    polygon = [(i, m.MAV_FRAME_GLOBAL_INT, m.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, int(i == 0), 0, 4.0, 0.0,
+                0.0, 0.0, lat + dx, lon + dy, 0.0)
+               for i, (dx, dy) in enumerate(((-500, -700), (500, -700), (500, 700), (-500, 700)))]
+    placeholder = (4, m.MAV_FRAME_GLOBAL_INT, m.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0)
+    assert upload(client, polygon + [placeholder], 1).type == m.MAV_MISSION_ACCEPTED
+    assert [item.command for item in download(client, 1)] == [5001] * 4 + [5003]
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)  # home is inside the polygon, outside the "circle"
+    assert client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
