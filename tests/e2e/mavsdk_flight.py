@@ -352,8 +352,8 @@ async def telemetry_rates(url: str) -> None:
     scaled, raw = await telemetry.scaled_imu(), await telemetry.raw_imu()
     assert abs(scaled.acceleration_frd.down_m_s2 + 9.81) < 0.05, scaled
     # RAW_IMU has no units of its own; MAVSDK passes the numbers through. The vehicle sends milli-g and
-    # milligauss in it, as ArduPilot does.
-    assert raw.acceleration_frd.down_m_s2 == -1000 and raw.magnetic_field_frd.down_gauss == 430, raw
+    # milligauss in it, as ArduPilot does (with the sensors' noise: they run on the ground too).
+    assert abs(raw.acceleration_frd.down_m_s2 + 1000) <= 5 and abs(raw.magnetic_field_frd.down_gauss - 430) <= 10, raw
     truth = await telemetry.ground_truth()
     assert abs(truth.latitude_deg - HOME_LAT) < 1e-6 and abs(truth.absolute_altitude_m - 488.0) < 0.01, truth
     altitude = await telemetry.altitude()
