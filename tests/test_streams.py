@@ -117,6 +117,34 @@ def test_the_origin_and_home_requests_are_answered_to_the_requester():
     assert (position.latitude, position.longitude, to) == (475_000_000, 82_500_000, sender)
 
 
+def test_flight_information_tells_the_flight_on_the_vehicles_clock():
+    """FLIGHT_INFORMATION as MAVSDK's ``info.get_flight_information()`` asks for it (REQUEST_MESSAGE, and the
+    older MAV_CMD_REQUEST_FLIGHT_INFORMATION): times since boot, as MAVLink defines its misnamed fields; the
+    flight counter rises at each arming, which clears the takeoff and landing of the flight before."""
+    ap = new_autopilot(seed=9)
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=Home())
+    sender = ("127.0.0.1", 1)
+    server.receiver.dispatch(command(mavlink.MAV_CMD_REQUEST_FLIGHT_INFORMATION), link, sender)
+    [before] = link.of_type("FLIGHT_INFORMATION")
+    assert (before.arming_time_utc, before.takeoff_time_utc, before.flight_uuid, before.landing_time) == (0, 0, 0, 0)
+    run_for(ap, 1.0)
+    assert ap.arm().accepted and ap.takeoff(2.0).accepted
+    run_for(ap, 6.0)
+    assert ap.land().accepted
+    run_for(ap, 10.0)
+    server.receiver.dispatch(command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION),
+                             link, sender)
+    first = link.of_type("FLIGHT_INFORMATION")[-1]
+    assert first.arming_time_utc == 1_000_000 and 1_000_000 < first.takeoff_time_utc < 4_000_000
+    assert first.flight_uuid == 1 and first.takeoff_time_utc / 1000 < first.landing_time <= first.time_boot_ms
+    assert ap.arm().accepted
+    server.receiver.dispatch(command(mavlink.MAV_CMD_REQUEST_FLIGHT_INFORMATION), link, sender)
+    second = link.of_type("FLIGHT_INFORMATION")[-1]
+    assert second.flight_uuid == 2 and (second.takeoff_time_utc, second.landing_time) == (0, 0)
+    assert second.arming_time_utc == round(ap.t_s * 1e6)
+
+
 def test_a_handler_that_raises_is_answered_failed_and_counted(monkeypatch):
     ap = new_autopilot(seed=6)
     link = RecordingLink()

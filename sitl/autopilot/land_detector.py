@@ -9,10 +9,23 @@ time [s].
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from sitl.contract.modes import LandedState
 
 AIRBORNE_ALTITUDE_M = 0.3
 """Above this altitude (estimated) a vehicle that left the ground counts as in the air."""
+
+
+@dataclass
+class FlightRecord:
+    """One flight, from arming to disarming, on the vehicle's clock [s since boot] (PX4's FLIGHT_INFORMATION)."""
+
+    number: int = 0
+    """Flights since boot, this one included (PX4's flight UUID counts flights too); 0 before the first."""
+    armed_s: float | None = None
+    takeoff_s: float | None = None
+    landing_s: float | None = None
 
 
 class LandDetector:
@@ -33,9 +46,12 @@ class LandDetector:
         """When the vehicle last touched down, while it has not disarmed or left since."""
         self.armed_at_s: float | None = None
         """When the vehicle armed, while it is armed."""
+        self.flight = FlightRecord()
+        """The current (or last) flight's arming, takeoff and landing times, as FLIGHT_INFORMATION reports them."""
 
     def armed(self, t_s: float) -> None:
         self.armed_at_s = t_s
+        self.flight = FlightRecord(self.flight.number + 1, t_s)
 
     def disarmed(self) -> None:
         self.armed_at_s = None
@@ -45,12 +61,14 @@ class LandDetector:
         """Follow the vehicle's ground contact and estimated ``altitude_m``; True at a touchdown."""
         if on_ground and self.state in (LandedState.IN_AIR, LandedState.LANDING):
             self.state = LandedState.ON_GROUND
-            self.touchdown_s = t_s
+            self.touchdown_s = self.flight.landing_s = t_s
             return True
         if not on_ground and self.state in (LandedState.ON_GROUND, LandedState.TAKEOFF) \
                 and altitude_m > AIRBORNE_ALTITUDE_M:
             self.state = LandedState.IN_AIR
             self.touchdown_s = None
+            if self.flight.takeoff_s is None:
+                self.flight.takeoff_s = t_s
         return False
 
     def quiet(self, on_ground: bool) -> bool:

@@ -8,7 +8,7 @@ nothing of the plant's or the autopilot's internals: what a stream may say is wh
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 from sitl.autopilot.arming_checks import prearm_failure
@@ -104,6 +104,11 @@ class Telemetry:
         return Battery(v.battery_voltage_v, v.battery_current_a, v.battery_remaining, v.battery_used_mah,
                        v.battery_energy_j, v.config.battery.cells, v.config.battery.capacity_mah,
                        v.config.battery_flown.enabled, ap.failsafes.battery_level)
+
+    @cached_property
+    def flight(self):
+        """The current or last flight (:class:`~sitl.autopilot.land_detector.FlightRecord`)."""
+        return replace(self._autopilot.land_detector.flight)
 
     @cached_property
     def rc(self) -> tuple[list[int], bool]:

@@ -31,7 +31,8 @@ if TYPE_CHECKING:
 
 FORCE_DISARM_MAGIC = 21196
 LEGACY_REQUESTS = {mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                   mavlink.MAV_CMD_GET_HOME_POSITION: mavlink.MAVLINK_MSG_ID_HOME_POSITION}
+                   mavlink.MAV_CMD_GET_HOME_POSITION: mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+                   mavlink.MAV_CMD_REQUEST_FLIGHT_INFORMATION: mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION}
 """The commands that ask for one message each, from before REQUEST_MESSAGE (older MAVSDK, MAVROS, DroneKit)."""
 REPOSITION_CHANGE_MODE = 1  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 ACCEPTED, DENIED, UNSUPPORTED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED
@@ -61,6 +62,7 @@ class Commands:
             mavlink.MAV_CMD_REQUEST_MESSAGE: self.request_message,
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self.request_message,
             mavlink.MAV_CMD_GET_HOME_POSITION: self.request_message,
+            mavlink.MAV_CMD_REQUEST_FLIGHT_INFORMATION: self.request_message,
             mavlink.MAV_CMD_MISSION_START: self.mission_start,
             mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
             mavlink.MAV_CMD_DO_CHANGE_SPEED: self.change_speed,

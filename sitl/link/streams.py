@@ -49,10 +49,11 @@ HEALTH_BITS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO, mavlink.MAV_SYS_STATUS_SEN
 SENSORS_PRESENT = 0x1220FC2F
 SENSORS_HEALTH_OK = SENSORS_PRESENT | 0x100000  # plus GEOFENCE, health only
 PREARM_CHECK = 0x10000000
-CAPABILITIES = (0x8000 | 0x4000 | 0x2000 | 0x100 | 0x80 | 0x40 | 0x8 | 0x4)
-"""MAV_PROTOCOL_CAPABILITY: MISSION_RALLY, MISSION_FENCE, MAVLINK2, SET_POSITION_TARGET_GLOBAL_INT,
-SET_POSITION_TARGET_LOCAL_NED, SET_ATTITUDE_TARGET, COMMAND_INT, MISSION_INT (QGroundControl downloads
-fence and rally lists only from a vehicle that announces them)."""
+CAPABILITIES = (0x8000 | 0x4000 | 0x2000 | 0x1000 | 0x100 | 0x80 | 0x40 | 0x8 | 0x4 | 0x2 | 0x1)
+"""MAV_PROTOCOL_CAPABILITY: MISSION_RALLY, MISSION_FENCE, MAVLINK2, PARAM_ENCODE_BYTEWISE (INT32 parameters
+travel byte-wise, as PX4's), SET_POSITION_TARGET_GLOBAL_INT, SET_POSITION_TARGET_LOCAL_NED,
+SET_ATTITUDE_TARGET, COMMAND_INT, MISSION_INT, PARAM_FLOAT, MISSION_FLOAT (the float MISSION_ITEM is taken
+too). QGroundControl downloads fence and rally lists only from a vehicle that announces them."""
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 ACTUATOR_CHANNELS = 0x1FF  # ACTUATOR_OUTPUT_STATUS: u applied (4), u commanded (4) [N], saturation bits
 UNKNOWN_COVARIANCE = [math.nan] + [0.0] * 20
@@ -69,12 +70,13 @@ DEFAULT_RATES_HZ = {
     "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
     "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
     "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0, "BATTERY_STATUS": 1.0, "GPS_GLOBAL_ORIGIN": 0.0,
-    "RC_CHANNELS": 5.0,
+    "RC_CHANNELS": 5.0, "FLIGHT_INFORMATION": 0.0,
 }
 """Default stream rates [Hz of sim time], in the order the messages of one instant go out. The IMU,
 pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL: MAVSDK's
 set_rate_imu, set_rate_scaled_imu, set_rate_raw_imu, set_rate_altitude, set_rate_ground_truth), and
-GPS_GLOBAL_ORIGIN is sent when requested (MAVSDK's ``telemetry.get_gps_global_origin()``)."""
+GPS_GLOBAL_ORIGIN and FLIGHT_INFORMATION are sent when requested (MAVSDK's ``telemetry.get_gps_global_origin()``,
+``info.get_flight_information()``)."""
 MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
 MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
@@ -307,6 +309,20 @@ def autopilot_version(sysid: int):
                                                      [0] * 8, 0, 0, sysid)
 
 
+def flight_information(t: Telemetry, home: Home):
+    """FLIGHT_INFORMATION (on request: MAVSDK's ``info.get_flight_information()``) of the current or last flight,
+    as MAVLink defines its misnamed fields: arming and takeoff times [µs since boot] (0 until they happen;
+    takeoff and landing are cleared at arming), the flight's number since boot as its "uuid", the landing
+    [ms since boot]."""
+    f = t.flight
+
+    def since_boot(event_s: float | None, scale: float) -> int:
+        return 0 if event_s is None else round(event_s * scale)
+    return mavlink.MAVLink_flight_information_message(t.boot_ms, since_boot(f.armed_s, 1e6),
+                                                      since_boot(f.takeoff_s, 1e6), f.number,
+                                                      since_boot(f.landing_s, 1e3) & 0xFFFFFFFF)
+
+
 def rc_channels(t: Telemetry, home: Home):
     """The RC transmitter's channels as RC_CHANNELS_OVERRIDE last set them (unset ones UINT16_MAX); ``chancount``
     up to the highest channel set, 0 without a transmitter; ``rssi`` 100 while its input is live, else 0
@@ -326,6 +342,6 @@ BUILDERS = {
     "ACTUATOR_OUTPUT_STATUS": actuator_output_status, "HIGHRES_IMU": highres_imu, "SCALED_IMU": scaled_imu,
     "RAW_IMU": raw_imu, "SCALED_PRESSURE": scaled_pressure, "ALTITUDE": altitude,
     "HIL_STATE_QUATERNION": hil_state_quaternion, "WIND_COV": wind_cov, "BATTERY_STATUS": battery_status,
-    "GPS_GLOBAL_ORIGIN": gps_global_origin, "RC_CHANNELS": rc_channels,
+    "GPS_GLOBAL_ORIGIN": gps_global_origin, "RC_CHANNELS": rc_channels, "FLIGHT_INFORMATION": flight_information,
 }
 """Every stream but MISSION_CURRENT (the mission protocol's own) by name: ``builder(telemetry, home)``."""

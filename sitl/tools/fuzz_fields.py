@@ -89,6 +89,7 @@ COMMAND_BASES: list[tuple] = [
     ("return_to_launch", 20, (0,) * 7, True),
     ("request_message", 512, (148, 0, 0, 0, 0, 0, 0), True),
     ("get_home_position", 410, (0, 0, 0, 0, 0, 0, 0), True),  # the legacy request (older MAVSDK, DroneKit)
+    ("request_flight_information", 528, (1, 0, 0, 0, 0, 0, 0), True),  # MAVSDK's info plugin, older route
     ("request_capabilities", 520, (1, 0, 0, 0, 0, 0, 0), True),
     ("mission_start", 300, (0, 0, 0, 0, 0, 0, 0), True),
     ("set_mission_current", 224, (1, 0, 0, 0, 0, 0, 0), True),

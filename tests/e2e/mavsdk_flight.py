@@ -80,6 +80,12 @@ async def takeoff_land(url: str) -> None:
         return abs((await telemetry.position()).relative_altitude_m - 2.0) < 0.15
     await until(telemetry.in_air, "in air", 30)
     await until(at_altitude, "2 m altitude", 30)
+    async def first_flight_information():  # MAVSDK 4.1 asks for FLIGHT_INFORMATION until it has one
+        async for flight in InfoAsync(system).subscribe_flight_information():
+            return flight
+    flight = await asyncio.wait_for(first_flight_information(), 10)
+    assert flight.flight_uid == 1 and flight.duration_since_arming_ms > flight.duration_since_takeoff_ms > 0, \
+        vars(flight)
     await land_and_disarm(action, telemetry)
 
 
