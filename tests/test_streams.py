@@ -247,3 +247,51 @@ def test_an_upload_waits_for_a_slow_sender_and_gives_up_on_a_gone_one():
     assert [a.type for a in link.of_type("MISSION_ACK")] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
     cancel_due_s = 0.5 * PROTOCOL_TIMEOUT_S + PROTOCOL_TIMEOUT_S  # the timeout after the item's arrival
     assert cancel_due_s <= clock[0] < cancel_due_s + 0.5
+
+
+def test_flight_termination_stops_the_motors_in_the_air_and_stays_until_a_reboot():
+    """MAVSDK's ``action.terminate()`` (DO_FLIGHTTERMINATION, param1 1) in flight: ACCEPTED, the motors stop at
+    once and the vehicle falls, the heartbeat says FLIGHT_TERMINATION, and arming is refused after it."""
+    ap = new_autopilot(seed=3)
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=Home())
+    sender = ("127.0.0.1", 1)
+    assert ap.arm().accepted and ap.takeoff(3.0).accepted
+    run_for(ap, 8.0)
+    height = -ap.vehicle.x[Z]
+    assert height > 2.5
+    server.receiver.dispatch(command(mavlink.MAV_CMD_DO_FLIGHTTERMINATION, 0.0), link, sender)  # nothing to undo
+    server.receiver.dispatch(command(mavlink.MAV_CMD_DO_FLIGHTTERMINATION, 1.0), link, sender)
+    assert [a.result for a in link.of_type("COMMAND_ACK")] == [mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_ACCEPTED]
+    assert not ap.armed and "Flight termination active" in ap.messages
+    run_for(ap, 0.5)
+    assert -ap.vehicle.x[Z] < height - 0.5  # falling
+    assert streams.heartbeat(snapshot(ap), Home()).system_status == mavlink.MAV_STATE_FLIGHT_TERMINATION
+    refused = ap.arm()
+    assert not refused.accepted and "flight terminated" in refused.message
+
+
+def test_preflight_storage_resets_every_parameter_to_its_default_only_while_disarmed():
+    """QGroundControl's "Reset all to firmware's defaults" (PREFLIGHT_STORAGE param1 2): the changed parameters
+    return to their defaults and are announced; refused armed; reload and save (0, 1) are accepted."""
+    ap = new_autopilot(seed=3)
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=Home())
+    sender = ("127.0.0.1", 1)
+    table = server.params.table
+    table.set("MPC_XY_CRUISE", 3.5)
+    table.set("SIM_WIND_SPD", 4.0)
+    for action in (0, 1, 5):
+        server.receiver.dispatch(command(mavlink.MAV_CMD_PREFLIGHT_STORAGE, action), link, sender)
+    assert [a.result for a in link.of_type("COMMAND_ACK")] == [mavlink.MAV_RESULT_ACCEPTED] * 2 + [
+        mavlink.MAV_RESULT_UNSUPPORTED]
+    assert table.value("MPC_XY_CRUISE") == 3.5
+    assert ap.arm().accepted
+    server.receiver.dispatch(command(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 2), link, sender)
+    assert link.of_type("COMMAND_ACK")[-1].result == mavlink.MAV_RESULT_DENIED and table.value("SIM_WIND_SPD") == 4.0
+    assert ap.disarm().accepted
+    server.receiver.dispatch(command(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 2), link, sender)
+    assert link.of_type("COMMAND_ACK")[-1].result == mavlink.MAV_RESULT_ACCEPTED
+    assert table.value("MPC_XY_CRUISE") == 2.0 and table.value("SIM_WIND_SPD") == 0.0
+    assert ap.params.cruise_speed_m_s == 2.0 and ap.vehicle.config.wind.speed_m_s == 0.0
+    assert {p.param_id for p in link.of_type("PARAM_VALUE")} == {"MPC_XY_CRUISE", "SIM_WIND_SPD"}

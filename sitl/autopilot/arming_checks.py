@@ -29,6 +29,8 @@ def prearm_failure(ap: Autopilot, mode: Mode | None = None) -> str:
     armed)."""
     if ap.armed:
         return ""
+    if ap.terminated:
+        return "flight terminated (reboot to clear)"
     if ap.vehicle.crashed:
         return "vehicle crashed"
     if not ap.vehicle.landed:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl.autopilot.arming_checks import prearm_failure
-from sitl.autopilot.failsafe import Failsafes
+from sitl.autopilot.failsafe import SEVERITY_CRITICAL, Failsafes
 from sitl.autopilot.flight_modes import (
     Altitude,
     FlightMode,
@@ -118,6 +118,8 @@ class Autopilot:
         self.missions = MissionExecutor(self)
         self.offboard = Offboard(self)
         self.sticks = StickInput(self.params)
+        self.terminated = False
+        """A flight termination happened (latched until the vehicle reboots)."""
         self.rally_points: list[tuple[float, float]] = []
         """Rally points (north, east) [m]; RTL goes to the nearest when it is closer than home."""
         self.geofence = Geofence([], self.home)
@@ -216,6 +218,15 @@ class Autopilot:
             self.missions.pause()
         self.guidance.hold_here()
         return self.say(f"Disarmed ({reason})")
+
+    def terminate(self) -> Outcome:
+        """DO_FLIGHTTERMINATION (MAVSDK's ``action.terminate()``): the motors stop at once, in the air too, and
+        stay stopped; arming is refused until the vehicle reboots, as PX4's flight termination is latched."""
+        self.terminated = True
+        if self.armed:
+            self.disarm(force=True, reason="flight termination")
+        self.announce("Flight termination active", SEVERITY_CRITICAL)
+        return Outcome(True, "Flight termination active")
 
     def set_mode(self, mode: Mode) -> Outcome:
         """Switch mode as DO_SET_MODE asks; refusals follow the contract (section 5)."""

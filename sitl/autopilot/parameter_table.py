@@ -70,6 +70,10 @@ class ParameterTable:
         self._sysid = sysid
         self.entries = self._build()
         self.index = {p.name: i for i, p in enumerate(self.entries)}
+        self.defaults = self._defaults()
+        """What PREFLIGHT_STORAGE's reset restores, by name: the declared default, or for the vehicle file's and
+        the rule-bound parameters their value when the table was made (the vehicle file's, at boot; a reboot
+        carries the first boot's over). MAV_SYS_ID and the read-only ones are not reset."""
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -91,6 +95,23 @@ class ParameterTable:
             raise ParameterError(ParameterError.TYPE_MISMATCH, f"{name} is an integer")
         param.apply(value)
         return param.get()
+
+    def reset_to_defaults(self) -> list[str]:
+        """Set every parameter to :attr:`defaults`; returns the names whose value changed."""
+        changed = []
+        for name, value in self.defaults.items():
+            if self.value(name) != value:
+                self.set(name, value)
+                changed.append(name)
+        return changed
+
+    def _defaults(self) -> dict[str, float]:
+        out = {}
+        for spec, param in zip(PARAMETERS, self.entries, strict=True):
+            if spec.read_only or spec.binding == "sysid":
+                continue
+            out[spec.name] = float(spec.default) if spec.default is not None else param.get()
+        return out
 
     # ------------------------------------------------------------------ the list
     def _build(self) -> list[Parameter]:

@@ -35,6 +35,7 @@ class Telemetry:
         self.t_s: float = ap.t_s
         self.custom_mode: int = ap.mode.custom_mode
         self.armed: bool = ap.armed
+        self.terminated: bool = ap.terminated
         self.landed_state: int = int(ap.landed_state)
         self.estimate: list[float] = v.estimate.tolist()
         self.truth: list[float] = v.x.tolist()

@@ -73,6 +73,8 @@ class Commands:
             mavlink.MAV_CMD_DO_SET_HOME: lambda r: self.outcome(r, self.set_home(r)),
             mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self.reboot,
             mavlink.MAV_CMD_INJECT_FAILURE: lambda r: self.ack(r, failure_command.inject(self.server, r.p)),
+            mavlink.MAV_CMD_DO_FLIGHTTERMINATION: self.flight_termination,
+            mavlink.MAV_CMD_PREFLIGHT_STORAGE: self.preflight_storage,
         }
         """{MAV_CMD: handler(request)}."""
 
@@ -167,6 +169,34 @@ class Commands:
         server = self.server
         ok = message_id is not None and server.scheduler.set_interval(message_id, r.p[1], server.autopilot.t_s)
         self.ack(r, ACCEPTED if ok else DENIED)
+
+    def flight_termination(self, r: Request) -> None:
+        """DO_FLIGHTTERMINATION: param1 > 0.5 terminates (the motors stop and stay stopped until a reboot), as
+        PX4's commander takes it; param1 below 0.5 has nothing to undo (PX4 cannot undo a termination)."""
+        p1 = r.p[0]
+        if not math.isfinite(p1) or p1 < 0:
+            self.ack(r, DENIED)
+            return
+        self.outcome(r, self.server.autopilot.terminate() if p1 > 0.5 else None)
+
+    def preflight_storage(self, r: Request) -> None:
+        """PREFLIGHT_STORAGE, param1: 0 reload and 1 save the parameters (the vehicle's memory is its storage:
+        both are accepted and change nothing), 2 reset every parameter to its default (QGroundControl's
+        "Reset all to firmware's defaults"), only while disarmed, as PX4; the others are unsupported."""
+        action = param_int(r.p[0], low=0, high=255)
+        if action in (0, 1):
+            self.ack(r, ACCEPTED)
+        elif action == 2:
+            server = self.server
+            if server.autopilot.armed:
+                server.statustext("Parameter reset denied: armed")
+                self.ack(r, DENIED)
+                return
+            changed = server.params.reset_to_defaults()
+            self.ack(r, ACCEPTED)
+            server.statustext(f"Parameters reset to defaults ({changed} changed)")
+        else:
+            self.ack(r, DENIED if action is None else UNSUPPORTED)
 
     def reboot(self, r: Request) -> None:
         """PREFLIGHT_REBOOT_SHUTDOWN: param1 1 reboots the autopilot (only disarmed, as PX4), answered

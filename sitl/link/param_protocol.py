@@ -114,6 +114,14 @@ class ParamService:
             self._error(msg, name, index, exc.code, link, addr)
         self._broadcast(self._value(index))
 
+    def reset_to_defaults(self) -> int:
+        """Every parameter back to its default (PREFLIGHT_STORAGE 2); each changed one is announced in a
+        PARAM_VALUE, as a PARAM_SET's change is. Returns how many changed."""
+        changed = self.table.reset_to_defaults()
+        for name in changed:
+            self._broadcast(self._value(self.table.index[name]))
+        return len(changed)
+
     @property
     def pending(self) -> bool:
         """A parameter list is being sent (a burst per tick), or a change is to be announced."""

@@ -84,8 +84,9 @@ NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
 
 def heartbeat(t: Telemetry, home: Home):
     base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if t.armed else 0)
-    return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base, t.custom_mode,
-                                             MAV_STATE_ACTIVE if t.armed else MAV_STATE_STANDBY, 3)
+    state = (mavlink.MAV_STATE_FLIGHT_TERMINATION if t.terminated else MAV_STATE_ACTIVE if t.armed
+             else MAV_STATE_STANDBY)
+    return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base, t.custom_mode, state, 3)
 
 
 def battery_fields(t: Telemetry) -> tuple[int, int, int]:

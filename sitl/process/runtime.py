@@ -300,6 +300,7 @@ class Sitl:
             link.encoder.seq = 0
         self.server = VehicleServer(self.autopilot, self.links, old_server.sysid, self.settings.home, self.signing,
                                     self.pacing)
+        self.server.params.table.defaults = old_server.params.table.defaults  # what a reset restores: the boot's
         for mission_type, items in old_server.missions.stores.items():
             self.server.missions.stores[mission_type] = list(items)
         self.autopilot.set_fence(self.server.missions.stores[1])

@@ -212,7 +212,7 @@ def state_aspects(sitl) -> dict[str, object]:
     ap, server = sitl.autopilot, sitl.server
     sp = ap.offboard.setpoint
     return {
-        FLIGHT: (ap.mode, ap.armed, ap.landed_state),
+        FLIGHT: (ap.mode, ap.armed, ap.landed_state, ap.terminated),
         MISSION: (tuple(ap.missions.items), tuple(tuple(v) for v in server.missions.stores.values())),
         PROGRESS: (ap.missions.seq, ap.missions.state),
         PARAMS: tuple(p.get() for p in server.params.table.entries),

@@ -90,6 +90,8 @@ COMMAND_BASES: list[tuple] = [
     ("request_message", 512, (148, 0, 0, 0, 0, 0, 0), True),
     ("get_home_position", 410, (0, 0, 0, 0, 0, 0, 0), True),  # the legacy request (older MAVSDK, DroneKit)
     ("request_flight_information", 528, (1, 0, 0, 0, 0, 0, 0), True),  # MAVSDK's info plugin, older route
+    ("terminate", 185, (1, 0, 0, 0, 0, 0, 0), False),  # MAVSDK's action.terminate()
+    ("reset_parameters", 245, (2, 0, 0, 0, 0, 0, 0), True),  # QGC's "reset all to firmware's defaults"
     ("request_capabilities", 520, (1, 0, 0, 0, 0, 0, 0), True),
     ("mission_start", 300, (0, 0, 0, 0, 0, 0, 0), True),
     ("set_mission_current", 224, (1, 0, 0, 0, 0, 0, 0), True),
@@ -114,6 +116,7 @@ MAY_CHANGE: dict[str, set[str]] = {
     "COMMAND/224": {PROGRESS, TARGET}, "COMMAND/178": {SPEED, TARGET},
     "COMMAND/192": {FLIGHT, PROGRESS, TARGET}, "COMMAND/186": {FLIGHT, PROGRESS, TARGET},
     "COMMAND/34": {FLIGHT, PROGRESS, TARGET}, "COMMAND/179": {HOME},
+    "COMMAND/185": {FLIGHT, PROGRESS, SPEED, TARGET}, "COMMAND/245": {PARAMS},
     "COMMAND/511": {RATES}, "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT, TARGET},
     "SET_POSITION_TARGET_GLOBAL_INT": {SETPOINT, TARGET}, "SET_ATTITUDE_TARGET": {SETPOINT, TARGET},
     "SET_MODE": {FLIGHT, PROGRESS, SPEED, TARGET}, "MANUAL_CONTROL": {STICKS}, "RC_CHANNELS_OVERRIDE": {STICKS},

@@ -511,12 +511,29 @@ async def rc_status(url: str) -> None:
     await until(lost, "the RC no longer available", 15)
 
 
+async def terminate(url: str) -> None:
+    """``action.terminate()`` in the air: accepted, the motors stop (disarmed) and the vehicle comes down;
+    arming is refused afterwards (PX4's termination is latched until a reboot)."""
+    _, system, telemetry = await connect(url)
+    action = ActionAsync(system)
+    await take_off(action, telemetry, 2.5)
+    await action.terminate()
+    await until(lambda: _not(telemetry.armed), "disarmed by the termination", 5)
+    await until(lambda: _not(telemetry.in_air), "down", 15)
+    try:
+        await action.arm()
+        raise AssertionError("armed after a flight termination")
+    except ActionError as exc:
+        assert exc.result is ActionResult.COMMAND_DENIED, exc
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
              "offboard_attitude_rate": offboard_attitude_rate, "geofence_breach": geofence_breach,
              "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
-             "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status}
+             "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status,
+             "terminate": terminate}
 
 
 def main() -> None:

@@ -84,3 +84,7 @@ def test_mavsdk_refuses_to_arm_with_a_gps_failed_on_the_ground_and_arms_after_ok
 
 def test_mavsdk_rc_status_follows_an_rc_override_transmitter(sitl_process):
     run_scenario("rc_status")
+
+
+def test_mavsdk_terminate_stops_the_motors_in_the_air_and_latches(sitl_process):
+    run_scenario("terminate")
