@@ -292,3 +292,36 @@ def test_the_heading_of_an_attitude_setpoint_is_kept_when_the_setpoints_stop():
         ap.tick()
     run_for(ap, 2.0)  # lost: Hold
     assert ap.mode is Mode.HOLD and ap.vehicle.x[YAW] == pytest.approx(1.0, abs=0.05)
+
+
+def test_follow_mode_keeps_the_distance_behind_a_moving_target_faces_it_and_holds_when_it_is_lost():
+    """PX4's Follow Me (4/8) with FLW_TGT_DST 4, FLW_TGT_HT 3, the default angle (180: behind): a target
+    walking north at 1 m/s, reported each second as MAVSDK does, is followed 4 m behind at 3 m, the vehicle
+    facing it; reports stopping for 2.5 s make it brake and hold, saying so."""
+    ap = flying(height=3.0)
+    assert not new_autopilot(2).set_mode(Mode.FOLLOW).accepted  # on the ground: refused
+    ap.params.follow_distance_m, ap.params.follow_height_m = 4.0, 3.0
+    assert ap.set_mode(Mode.FOLLOW).accepted and ap.mode is Mode.FOLLOW
+    for k in range(30):
+        ap.follow_target_report(np.array([1.0 * k, 5.0, 0.0]), (1.0, 0.0, 0.0))
+        run_for(ap, 1.0)
+    x = ap.vehicle.x
+    assert (x[X], x[Y], -x[Z]) == pytest.approx((30.0 - 4.0, 5.0, 3.0), abs=0.3)  # the target is at 30 now
+    assert abs(x[YAW]) < 0.05 and x[1] == pytest.approx(1.0, abs=0.1)  # facing north, at its speed
+    run_for(ap, 5.0)
+    assert "Follow target lost, holding" in ap.messages and ap.mode is Mode.FOLLOW
+    assert math.hypot(ap.vehicle.x[1], ap.vehicle.x[3]) < 0.05
+
+
+def test_follow_target_reports_without_a_velocity_are_differenced_and_filtered():
+    """A FOLLOW_TARGET without the velocity bit (QGroundControl's Follow Me sends positions): the velocity is
+    estimated from successive reports, the estimate moving 1 - FLW_TGT_RS of the way at each."""
+    ap = flying()
+    ap.params.follow_responsiveness = 0.5
+    assert ap.set_mode(Mode.FOLLOW).accepted
+    follow = ap.modes[Mode.FOLLOW]
+    for k in range(20):
+        ap.follow_target_report(np.array([0.0, 2.0 * k, 0.0]))
+        run_for(ap, 1.0)
+    assert follow.target.velocity_ned == pytest.approx((0.0, 2.0, 0.0), abs=0.01)
+    assert follow.course_rad == pytest.approx(math.pi / 2)

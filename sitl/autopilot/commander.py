@@ -32,6 +32,7 @@ from sitl.autopilot.flight_modes import (
     ReturnToLaunch,
     Takeoff,
 )
+from sitl.autopilot.follow_target import FollowTarget
 from sitl.autopilot.geofence import Geofence, rally_points
 from sitl.autopilot.guidance import Guidance
 from sitl.autopilot.land_detector import LandDetector
@@ -87,6 +88,12 @@ class AutopilotParams:
     battery_emergency: float = default("BAT_EMERGEN_THR")
     failure_injection: int = default("SYS_FAILURE_EN")
     low_battery_action: int = default("COM_LOW_BAT_ACT")
+    follow_height_m: float = default("FLW_TGT_HT")
+    follow_distance_m: float = default("FLW_TGT_DST")
+    follow_angle_deg: float = default("FLW_TGT_FA")
+    follow_responsiveness: float = default("FLW_TGT_RS")
+    follow_altitude_mode: int = default("FLW_TGT_ALT_M")
+    follow_max_speed_m_s: float = default("FLW_TGT_MAX_VEL")
     rc_in_mode: int = default("COM_RC_IN_MODE")
     rc_map_roll: int = default("RC_MAP_ROLL")
     rc_map_pitch: int = default("RC_MAP_PITCH")
@@ -129,7 +136,8 @@ class Autopilot:
         self.modes: dict[Mode, FlightMode] = {
             Mode.HOLD: Hold(self), Mode.POSITION: Position(self), Mode.ALTITUDE: Altitude(self),
             Mode.ORBIT: Orbit(self), Mode.TAKEOFF: Takeoff(self), Mode.LAND: Land(self),
-            Mode.RTL: ReturnToLaunch(self), Mode.OFFBOARD: self.offboard, Mode.MISSION: MissionMode(self)}
+            Mode.RTL: ReturnToLaunch(self), Mode.OFFBOARD: self.offboard, Mode.MISSION: MissionMode(self),
+            Mode.FOLLOW: FollowTarget(self)}
         self.guidance.hold_here()
         self.failsafes = Failsafes(self)
 
@@ -218,6 +226,10 @@ class Autopilot:
             self.missions.pause()
         self.guidance.hold_here()
         return self.say(f"Disarmed ({reason})")
+
+    def follow_target_report(self, position_ned, velocity_ned=None) -> None:
+        """A FOLLOW_TARGET's target position (NED) and velocity (None: not reported), for Follow mode."""
+        self.modes[Mode.FOLLOW].report(position_ned, velocity_ned)
 
     def terminate(self) -> Outcome:
         """DO_FLIGHTTERMINATION (MAVSDK's ``action.terminate()``): the motors stop at once, in the air too, and

@@ -17,6 +17,8 @@ class Mode(Enum):
     MISSION = (4, 4)
     RTL = (4, 5)
     LAND = (4, 6)
+    FOLLOW = (4, 8)
+    """PX4's PX4_CUSTOM_SUB_MODE_AUTO_FOLLOW_TARGET (MAVSDK's ``follow_me``, QGroundControl's Follow Me)."""
     OFFBOARD = (6, 0)
 
     @property

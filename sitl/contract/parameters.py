@@ -201,6 +201,18 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     _fixed("BAT1_SOURCE", 0, "battery estimate's source: 0, the pack's voltage and current (as a power module)"),
     _ro("BAT1_V_CHARGED", "cell_full_v", "V", "a full cell's open-circuit voltage (the pack model's curve at 100 %)"),
     _ro("BAT1_V_EMPTY", "cell_empty_v", "V", "an empty cell's open-circuit voltage (the pack model's curve at 0 %)"),
+    _p("FLW_TGT_HT", "autopilot.follow_height_m", 1.0, MAX_ALTITUDE_M, "m", "Follow: height above home (or target)",
+       8.0),
+    _p("FLW_TGT_DST", "autopilot.follow_distance_m", 1.0, 100.0, "m", "Follow: horizontal distance from the target",
+       8.0),
+    _p("FLW_TGT_FA", "autopilot.follow_angle_deg", -180.0, 180.0, "deg",
+       "Follow: angle from the target's course, 0 front, 90 right, 180 behind", 180.0),
+    _p("FLW_TGT_RS", "autopilot.follow_responsiveness", 0.0, 1.0, "",
+       "Follow: target estimate's inertia, 0 takes each report as it is", 0.1),
+    _i("FLW_TGT_ALT_M", "autopilot.follow_altitude_mode", 0, 2,
+       "Follow: height above 0 home, 1 terrain (flat here: as 0), 2 the target", 0),
+    _p("FLW_TGT_MAX_VEL", "autopilot.follow_max_speed_m_s", 0.0, 20.0, "m/s",
+       "Follow: fastest closing on the follow point, on top of the target's speed", 5.0),
 )
 """Every parameter, in the order the parameter protocol indexes them."""
 

@@ -45,6 +45,7 @@ class Receiver:
             "SET_MODE": (lambda msg, link, addr: s.setpoints.set_mode(msg), True),
             "MANUAL_CONTROL": (self._manual_control, False),
             "RC_CHANNELS_OVERRIDE": (self._manual_control, False),
+            "FOLLOW_TARGET": (lambda msg, link, addr: s.setpoints.follow_target(msg), False),
             **{kind: (lambda msg, link, addr: s.missions.handle(msg, link, addr), True) for kind in MISSION_MESSAGES},
             **{kind: (lambda msg, link, addr: s.params.handle(msg, link, addr), True) for kind in PARAM_MESSAGES},
             "PING": (self._ping, False),

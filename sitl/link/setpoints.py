@@ -4,6 +4,7 @@ one in :data:`REFUSAL_EVERY`, a stream of bad setpoints must not become a stream
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -17,6 +18,8 @@ if TYPE_CHECKING:
     from sitl.link.server import VehicleServer
 
 REFUSAL_EVERY = 50
+FOLLOW_VELOCITY = 2
+"""FOLLOW_TARGET's ``est_capabilities`` bit for a velocity (bit 0 is the position, 2 acceleration...)."""
 
 
 class Setpoints:
@@ -95,6 +98,20 @@ class Setpoints:
             counters.manual_ignored += 1
             if counters.manual_ignored % REFUSAL_EVERY == 1:
                 self.server.statustext(outcome.message)
+
+    def follow_target(self, msg) -> None:
+        """FOLLOW_TARGET (MAVSDK's ``follow_me``, QGroundControl's Follow Me): the target's position (lat, lon
+        in degrees x 1e7, altitude AMSL) and, when ``est_capabilities`` has its velocity bit and the values are
+        numbers, its NED velocity; for Follow mode (:mod:`sitl.autopilot.follow_target`)."""
+        if not (-900_000_000 <= msg.lat <= 900_000_000 and -1_800_000_000 <= msg.lon <= 1_800_000_000
+                and math.isfinite(msg.alt) and abs(msg.alt) < 1e5):
+            self._refused("Follow target ignored: position out of range")
+            return
+        position = self.server.home.to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt)
+        velocity = None
+        if msg.est_capabilities & FOLLOW_VELOCITY and all(math.isfinite(v) and abs(v) < 100.0 for v in msg.vel):
+            velocity = tuple(float(v) for v in msg.vel)
+        self.server.autopilot.follow_target_report(position, velocity)
 
     def set_mode(self, msg) -> None:
         """SET_MODE (QGroundControl's route for PX4): the same rule as DO_SET_MODE, but no ACK exists,

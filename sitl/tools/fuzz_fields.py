@@ -84,6 +84,7 @@ COMMAND_BASES: list[tuple] = [
     ("set_mode_hold", 176, (1, 4, 3, NAN, NAN, NAN, NAN), True),
     ("set_mode_mission", 176, (1, 4, 4, NAN, NAN, NAN, NAN), True),
     ("set_mode_offboard", 176, (1, 6, 0, NAN, NAN, NAN, NAN), True),
+    ("set_mode_follow", 176, (1, 4, 8, NAN, NAN, NAN, NAN), True),  # MAVSDK's follow_me.start()
     ("takeoff", 22, (NAN,) * 7, True),
     ("land", 21, (0, 0, 0, NAN, NAN, NAN, NAN), True),
     ("return_to_launch", 20, (0,) * 7, True),
@@ -206,6 +207,10 @@ def bases(sysid: int) -> list[Base]:
         Base("rc_channels_override", mavlink.MAVLink_rc_channels_override_message, dict(
             target_system=sysid, target_component=1, chan1_raw=1500, chan2_raw=1600, chan3_raw=1500, chan4_raw=1500,
             chan5_raw=65535, chan6_raw=65535, chan7_raw=65535, chan8_raw=65535)),
+        Base("follow_target", mavlink.MAVLink_follow_target_message, dict(
+            timestamp=0, est_capabilities=3, lat=473977420 + 200, lon=85455940, alt=490.0, vel=[1.0, 0.0, 0.0],
+            acc=[NAN] * 3, attitude_q=[1.0, NAN, NAN, NAN], rates=[NAN] * 3, position_cov=[NAN] * 3,
+            custom_state=0)),
         Base("mission_count", mavlink.MAVLink_mission_count_message, dict(addressed, count=2, mission_type=0)),
         Base("mission_item_int", mavlink.MAVLink_mission_item_int_message, item, prelude=open_upload),
         Base("mission_item_do_jump", mavlink.MAVLink_mission_item_int_message, dict(

@@ -18,6 +18,9 @@ import time
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError, ActionResult, OrbitYawBehavior
 from mavsdk.asyncio.plugins.failure import FailureAsync, FailureError, FailureResult, FailureType, FailureUnit
+from mavsdk.asyncio.plugins.follow_me import Config as FollowConfig
+from mavsdk.asyncio.plugins.follow_me import FollowMeAsync
+from mavsdk.asyncio.plugins.follow_me import TargetLocation as FollowTarget
 from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon
 from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
@@ -527,13 +530,45 @@ async def terminate(url: str) -> None:
         assert exc.result is ActionResult.COMMAND_DENIED, exc
 
 
+async def follow_me(url: str) -> None:
+    """follow_me.py: set_config (FLW_TGT_*), take off, start (Follow mode, PX4's 4/8), then a target running
+    north at 2 m/s reported with set_target_location twice a second (the vehicle runs in real time: MAVSDK
+    also repeats the last report once a second of wall time); the vehicle keeps the distance behind it at
+    the height, and stop() returns it to Hold."""
+    _, system, telemetry = await connect(url)
+    action, follow = ActionAsync(system), FollowMeAsync(system)
+    config = FollowConfig(follow_height_m=8.0, follow_distance_m=4.0, responsiveness=0.1,
+                          altitude_mode=FollowConfig.FollowAltitudeMode.CONSTANT, max_tangential_vel_m_s=3.0,
+                          follow_angle_deg=180.0)
+    await follow.set_config(config)
+    await take_off(action, telemetry, 3.0)
+    await follow.start()
+    await until(lambda: _mode_is(telemetry, FlightMode.FOLLOW_ME), "Follow mode", 10)
+    home = await telemetry.home()
+    started = time.monotonic()
+    north = 0.0
+    while time.monotonic() - started < 25:
+        north = 2.0 * (time.monotonic() - started)
+        lat, lon = north_east(north, 3.0)
+        await follow.set_target_location(FollowTarget(lat, lon, home.absolute_altitude_m, 2.0, 0.0, 0.0))
+        await asyncio.sleep(0.5)
+        p = (await telemetry.position_velocity_ned()).position
+        if north > 20.0 and abs(p.north_m - (north - 4.0)) < 2.0 and abs(p.east_m - 3.0) < 1.0 \
+                and abs(-p.down_m - 8.0) < 0.5:
+            break
+    else:
+        raise AssertionError(f"not 4 m behind the target at 8 m: {p} with the target {north:.1f} m north")
+    await follow.stop()
+    await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "Hold after stop()", 10)
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
              "offboard_attitude_rate": offboard_attitude_rate, "geofence_breach": geofence_breach,
              "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
              "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status,
-             "terminate": terminate}
+             "terminate": terminate, "follow_me": follow_me}
 
 
 def main() -> None:

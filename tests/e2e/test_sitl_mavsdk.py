@@ -88,3 +88,8 @@ def test_mavsdk_rc_status_follows_an_rc_override_transmitter(sitl_process):
 
 def test_mavsdk_terminate_stops_the_motors_in_the_air_and_latches(sitl_process):
     run_scenario("terminate")
+
+
+def test_mavsdk_follow_me_keeps_behind_a_moving_target(start_sitl):
+    start_sitl("--speedup", "1")  # MAVSDK's reports are on wall time
+    run_scenario("follow_me")
