@@ -213,6 +213,9 @@ def test_no_nan_reaches_a_telemetry_field_after_an_estimator_fault(autopilot):
         ap.tick()
         for name in [*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION"]:
             msg = server.build(name)
+            if msg is None:  # a stream with nothing to say in this mode
+                assert name == "ORBIT_EXECUTION_STATUS"
+                continue
             msg.pack(mavlink.MAVLink(None))  # packs: every integer field in range
             for field in msg.get_fieldnames():
                 if "covariance" in field:  # MAVLink's "unknown" is a NaN in the first element, by definition

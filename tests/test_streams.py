@@ -4,6 +4,7 @@ the stream scheduler."""
 import math
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 from autopilot_helpers import new_autopilot, run_for
 from pymavlink.dialects.v20 import common as mavlink
@@ -12,6 +13,7 @@ from sitl.autopilot.telemetry import snapshot
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import VX, X, Y, Z
 from sitl.contract.mission_items import MissionItem
+from sitl.contract.modes import Mode
 from sitl.link import streams
 from sitl.link.scheduler import StreamScheduler
 from sitl.link.server import VehicleServer
@@ -45,8 +47,12 @@ def test_every_stream_is_a_function_of_the_snapshot_and_the_home(flying):
     home = Home()
     t = snapshot(flying)
     encoder = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-    for build in BUILDERS.values():
-        build(t, home).pack(encoder)  # every field in range
+    for name, build in BUILDERS.items():
+        msg = build(t, home)
+        if msg is None:  # nothing to say in this mode: only the orbit's status, outside Orbit
+            assert name == "ORBIT_EXECUTION_STATUS" and flying.mode is not Mode.ORBIT
+            continue
+        msg.pack(encoder)  # every field in range
     local = BUILDERS["LOCAL_POSITION_NED"](t, home)
     est = flying.vehicle.estimate
     assert (local.x, local.vx) == pytest.approx((est[X], est[VX]), abs=1e-6)
@@ -215,7 +221,8 @@ def test_the_scheduler_gives_each_stream_at_its_rate_in_the_tables_order():
                                         "EXTENDED_SYS_STATE", "HOME_POSITION", "VFR_HUD", "SYSTEM_TIME",
                                         "POSITION_TARGET_LOCAL_NED", "SIM_STATE", "MISSION_CURRENT", "ODOMETRY",
                                         "ACTUATOR_OUTPUT_STATUS", "HIGHRES_IMU", "WIND_COV", "BATTERY_STATUS",
-                                        "RC_CHANNELS"]
+                                        "RC_CHANNELS", "SERVO_OUTPUT_RAW", "ATTITUDE_TARGET",
+                                        "NAV_CONTROLLER_OUTPUT", "ORBIT_EXECUTION_STATUS"]
     assert scheduler.take_due(10.01) == ["HIGHRES_IMU"]
     assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 1e4, 10.0)  # on request only
     assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, math.nan, 10.0)
@@ -295,3 +302,35 @@ def test_preflight_storage_resets_every_parameter_to_its_default_only_while_disa
     assert table.value("MPC_XY_CRUISE") == 2.0 and table.value("SIM_WIND_SPD") == 0.0
     assert ap.params.cruise_speed_m_s == 2.0 and ap.vehicle.config.wind.speed_m_s == 0.0
     assert {p.param_id for p in link.of_type("PARAM_VALUE")} == {"MPC_XY_CRUISE", "SIM_WIND_SPD"}
+
+
+def test_the_setpoint_streams_say_what_the_loop_is_asked_for():
+    """QGroundControl's and MAVSDK's views of the controller: ATTITUDE_TARGET and NAV_CONTROLLER_OUTPUT carry
+    the reference the loop flies, SERVO_OUTPUT_RAW the actuators as PWM, ORBIT_EXECUTION_STATUS the circle,
+    only while orbiting (a REQUEST_MESSAGE for it outside Orbit is TEMPORARILY_REJECTED)."""
+    ap = new_autopilot(seed=4)
+    home = Home()
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=home)
+    servo = streams.servo_output_raw(snapshot(ap), home)
+    assert (servo.servo1_raw, servo.servo2_raw, servo.servo3_raw, servo.servo4_raw) == (1000, 1000, 1500, 1500)
+    assert ap.arm().accepted and ap.takeoff(3.0).accepted
+    run_for(ap, 8.0)
+    t = snapshot(ap)
+    target = streams.attitude_target(t, home)
+    hover = ap.vehicle.mass_kg * ap.vehicle.config.vehicle.gravity_m_s2 / ap.vehicle.thrust_max_n
+    assert target.thrust == pytest.approx(hover, rel=0.1) and target.q[0] == pytest.approx(1.0, abs=0.01)
+    servo = streams.servo_output_raw(t, home)
+    assert 1200 < servo.servo1_raw < 2000 and abs(servo.servo1_raw - servo.servo2_raw) < 50
+    nav = streams.nav_controller_output(t, home)
+    assert nav.wp_dist == 0 and abs(nav.alt_error) < 0.2
+    server.receiver.dispatch(command(mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                     mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS), link, ("127.0.0.1", 1))
+    assert link.of_type("COMMAND_ACK")[-1].result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert ap.orbit(np.array([5.0, 0.0, -3.0]), 2.0, 1.0, 0, 0.0).accepted
+    run_for(ap, 1.0)
+    orbit = streams.orbit_execution_status(snapshot(ap), home)
+    lat, lon, _ = home.to_global(5.0, 0.0, -3.0)
+    assert (orbit.x, orbit.y, orbit.radius) == (round(lat * 1e7), round(lon * 1e7), pytest.approx(2.0))
+    nav = streams.nav_controller_output(snapshot(ap), home)
+    assert nav.wp_dist <= 5

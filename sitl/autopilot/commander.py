@@ -13,6 +13,7 @@ same flight at any speed-up.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,7 +40,7 @@ from sitl.autopilot.land_detector import LandDetector
 from sitl.autopilot.mission_executor import MissionExecutor
 from sitl.autopilot.sticks import JOYSTICK, RC, StickInput, source_refused
 from sitl.contract.geodesy import Home
-from sitl.contract.layout import POSITION, Z
+from sitl.contract.layout import POSITION, R_POS, Z
 from sitl.contract.mission_items import MissionItem
 from sitl.contract.modes import LandedState, MissionState, Mode
 from sitl.contract.offboard import position_problem
@@ -226,6 +227,20 @@ class Autopilot:
             self.missions.pause()
         self.guidance.hold_here()
         return self.say(f"Disarmed ({reason})")
+
+    def setpoint_position(self) -> np.ndarray:
+        """The point the mode is flying to (NED): the end of the guidance path in the modes that fly one, the
+        reference itself in the others (sticks, offboard, orbit, follow)."""
+        if type(self.modes[self.mode]).reference is FlightMode.reference:
+            return self.guidance.target()
+        return self.reference()[R_POS:R_POS + 3].copy()
+
+    def orbit_status(self) -> tuple[np.ndarray, float] | None:
+        """The circle being orbited (centre NED, radius [m], + clockwise), or None when not in Orbit."""
+        orbit = self.modes[Mode.ORBIT]
+        if self.mode is not Mode.ORBIT or orbit.centre_ned is None:
+            return None
+        return orbit.centre_ned.copy(), math.copysign(orbit.radius_m, orbit.speed_m_s or 1.0)
 
     def follow_target_report(self, position_ned, velocity_ned=None) -> None:
         """A FOLLOW_TARGET's target position (NED) and velocity (None: not reported), for Follow mode."""

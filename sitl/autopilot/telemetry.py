@@ -107,6 +107,29 @@ class Telemetry:
                        v.config.battery_flown.enabled, ap.failsafes.battery_level)
 
     @cached_property
+    def reference_state(self) -> list[float]:
+        """The 12-state reference the loop flew at the last tick (attitude and rates from the flat map)."""
+        return self._autopilot.vehicle.reference.tolist()
+
+    @cached_property
+    def setpoint_position(self) -> list[float]:
+        """Where the mode is flying to, NED [m] (:meth:`Autopilot.setpoint_position`)."""
+        return self._autopilot.setpoint_position().tolist()
+
+    @cached_property
+    def orbit(self):
+        """(centre NED, signed radius [m]) of the orbit being flown, or None."""
+        return self._autopilot.orbit_status()
+
+    @cached_property
+    def rotor_commands(self) -> list[float]:
+        """``[omega_right, omega_left, tilt_right, tilt_left]`` [rad/s, rad] and the limits they are scaled by:
+        ``(commands, rotor_speed_max, tilt_max_rad)``."""
+        v = self._autopilot.vehicle
+        limits = v.config.actuators
+        return v.rotor_commands.tolist(), limits.rotor_speed_max, limits.tilt_max_rad
+
+    @cached_property
     def flight(self):
         """The current or last flight (:class:`~sitl.autopilot.land_detector.FlightRecord`)."""
         return replace(self._autopilot.land_detector.flight)

@@ -135,14 +135,18 @@ class Commands:
         """REQUEST_MESSAGE (and the older REQUEST_AUTOPILOT_CAPABILITIES and GET_HOME_POSITION): acknowledged,
         then the message to the requester alone. A message this vehicle never sends is UNSUPPORTED
         (QGroundControl then falls back, e.g. from AVAILABLE_MODES to its PX4 plugin's mode list); an id that is
-        no id is DENIED."""
+        no id is DENIED; one with nothing to say now (ORBIT_EXECUTION_STATUS outside Orbit) is TEMPORARILY_REJECTED."""
         command = r.msg.command
         wanted = (LEGACY_REQUESTS[command] if command in LEGACY_REQUESTS
                   else param_int(r.p[0], low=0, high=0xFFFFFF))
         name = NAMES_BY_ID.get(wanted)
+        msg = self.server.build(name) if name else None
+        if name and msg is None:
+            self.ack(r, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
+            return
         self.ack(r, ACCEPTED if name else DENIED if wanted is None else UNSUPPORTED)
-        if name:
-            r.link.send(self.server.build(name), r.addr)
+        if msg is not None:
+            r.link.send(msg, r.addr)
 
     def mission_start(self, r: Request) -> None:
         ap = self.server.autopilot

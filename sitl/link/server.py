@@ -144,8 +144,10 @@ class VehicleServer:
         for name in names:
             if name == "HEARTBEAT":
                 self.send_heartbeat(telemetry)
-            else:
-                self.broadcast(self.build(name, telemetry))
+                continue
+            msg = self.build(name, telemetry)
+            if msg is not None:  # a stream with nothing to say now (ORBIT_EXECUTION_STATUS outside Orbit)
+                self.broadcast(msg)
 
     def broadcast(self, msg) -> None:
         """To every link (encoded once, each link's own sequence number)."""

@@ -70,7 +70,8 @@ DEFAULT_RATES_HZ = {
     "SIM_STATE": 20.0, "MISSION_CURRENT": 2.0, "ODOMETRY": 10.0, "ACTUATOR_OUTPUT_STATUS": 5.0,
     "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
     "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0, "BATTERY_STATUS": 1.0, "GPS_GLOBAL_ORIGIN": 0.0,
-    "RC_CHANNELS": 5.0, "FLIGHT_INFORMATION": 0.0,
+    "RC_CHANNELS": 5.0, "FLIGHT_INFORMATION": 0.0, "SERVO_OUTPUT_RAW": 1.0, "ATTITUDE_TARGET": 2.0,
+    "NAV_CONTROLLER_OUTPUT": 1.0, "ORBIT_EXECUTION_STATUS": 2.0,
 }
 """Default stream rates [Hz of sim time], in the order the messages of one instant go out. The IMU,
 pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL: MAVSDK's
@@ -310,6 +311,55 @@ def autopilot_version(sysid: int):
                                                      [0] * 8, 0, 0, sysid)
 
 
+def servo_output_raw(t: Telemetry, home: Home):
+    """SERVO_OUTPUT_RAW as PWM [µs] of the four actuators, PX4's output order for this airframe: 1 right and
+    2 left rotor (1000 stopped .. 2000 at the rotor speed limit, linear in speed), 3 right and 4 left tilt
+    servo (1500 level, 1000 .. 2000 at -/+ the tilt limit); the rest unused (0)."""
+    (omega_r, omega_l, tilt_r, tilt_l), speed_max, tilt_max = t.rotor_commands
+
+    def esc(omega):
+        return round(1000 + 1000 * min(max(omega / speed_max, 0.0), 1.0))
+
+    def servo(tilt):
+        return round(1500 + 500 * min(max(tilt / tilt_max, -1.0), 1.0))
+    return mavlink.MAVLink_servo_output_raw_message(t.t_us & 0xFFFFFFFF, 0, esc(omega_r), esc(omega_l), servo(tilt_r),
+                                                    servo(tilt_l), 0, 0, 0, 0)
+
+
+def attitude_target(t: Telemetry, home: Home):
+    """ATTITUDE_TARGET: the attitude and body rates the closed loop was asked for at the last tick (the
+    reference state's, from the flat map) and the collective thrust commanded, 0..1 of the rotors' maximum."""
+    r = t.reference_state
+    _, commanded, _ = t.actuators
+    thrust = min(max(commanded[0] / t.thrust_max_n, 0.0), 1.0) if t.armed else 0.0
+    q = offboard.euler_to_quaternion(r[ROLL], r[PITCH], r[YAW])
+    return mavlink.MAVLink_attitude_target_message(t.boot_ms, 0, q, r[ROLL_RATE], r[PITCH_RATE], r[YAW_RATE], thrust)
+
+
+def nav_controller_output(t: Telemetry, home: Home):
+    """NAV_CONTROLLER_OUTPUT as PX4's multicopter fills it: the attitude the loop was asked for [deg], the
+    heading asked for and the bearing to the point being flown to [deg], its horizontal distance [m] and
+    the altitude error to it [m] (positive: below it); no airspeed or cross-track here (0)."""
+    r, est, target = t.reference_state, t.estimate, t.setpoint_position
+    north, east = target[0] - est[X], target[1] - est[Y]
+    distance = math.hypot(north, east)
+    bearing = round(math.degrees(math.atan2(east, north))) if distance > 0.01 else round(math.degrees(est[YAW]))
+    return mavlink.MAVLink_nav_controller_output_message(
+        math.degrees(r[ROLL]), math.degrees(r[PITCH]), round(math.degrees(r[YAW])), bearing,
+        min(round(distance), UINT16_MAX), est[Z] - target[2], 0.0, 0.0)
+
+
+def orbit_execution_status(t: Telemetry, home: Home):
+    """ORBIT_EXECUTION_STATUS while orbiting (QGroundControl draws the circle from it): the centre in global
+    coordinates (AMSL) and the radius, positive clockwise; None (nothing sent) in any other mode."""
+    if t.orbit is None:
+        return None
+    centre, radius = t.orbit
+    lat, lon, alt = home.to_global(*centre)
+    return mavlink.MAVLink_orbit_execution_status_message(t.t_us, radius, mavlink.MAV_FRAME_GLOBAL, round(lat * 1e7),
+                                                          round(lon * 1e7), alt)
+
+
 def flight_information(t: Telemetry, home: Home):
     """FLIGHT_INFORMATION (on request: MAVSDK's ``info.get_flight_information()``) of the current or last flight,
     as MAVLink defines its misnamed fields: arming and takeoff times [µs since boot] (0 until they happen;
@@ -344,5 +394,7 @@ BUILDERS = {
     "RAW_IMU": raw_imu, "SCALED_PRESSURE": scaled_pressure, "ALTITUDE": altitude,
     "HIL_STATE_QUATERNION": hil_state_quaternion, "WIND_COV": wind_cov, "BATTERY_STATUS": battery_status,
     "GPS_GLOBAL_ORIGIN": gps_global_origin, "RC_CHANNELS": rc_channels, "FLIGHT_INFORMATION": flight_information,
+    "SERVO_OUTPUT_RAW": servo_output_raw, "ATTITUDE_TARGET": attitude_target,
+    "NAV_CONTROLLER_OUTPUT": nav_controller_output, "ORBIT_EXECUTION_STATUS": orbit_execution_status,
 }
 """Every stream but MISSION_CURRENT (the mission protocol's own) by name: ``builder(telemetry, home)``."""

@@ -33,6 +33,7 @@ from sitl.model.failures import F_HEALTH, F_HELD, F_TYPE, new_fault_state, senso
 from sitl.model.sensors import AIR_STREAM, GROUND_STREAM, fill_normal, rng_states
 from sitl.model.wind import air_step, new_air_state
 from sitl.sim.tick import (
+    B_CMD,
     B_MISSING,
     B_RK4,
     B_Y,
@@ -246,6 +247,15 @@ class Vehicle:
         if not self.config.battery_flown.enabled:
             return 1.0
         return max(0.0, 1.0 - self.battery_used_mah / self.config.battery.capacity_mah)
+
+    @property
+    def rotor_commands(self) -> np.ndarray:
+        """The last tick's actuator commands ``[omega_right, omega_left, tilt_right, tilt_left]`` [rad/s, rad]
+        (:func:`sitl.model.actuators.allocate`); motors off, the speeds are zero."""
+        cmd = self._buf[B_CMD, :4].copy()
+        if not self.armed or self.crashed:
+            cmd[:2] = 0.0
+        return cmd
 
     @property
     def measurement(self) -> np.ndarray:
