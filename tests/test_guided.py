@@ -15,7 +15,7 @@ from sitl.autopilot.geofence import (
     check_fence,
 )
 from sitl.contract.geodesy import Home
-from sitl.contract.layout import PITCH, ROLL, YAW, X, Y, Z
+from sitl.contract.layout import PITCH, R_YAW, ROLL, YAW, X, Y, Z
 from sitl.contract.mission_items import ACCEPTED, INVALID_PARAM1, MissionItem
 from sitl.contract.modes import LandedState, Mode
 from sitl.contract.offboard import FRAME_BODY_NED, FRAME_BODY_OFFSET_NED, quaternion_to_euler, to_local_ned
@@ -325,3 +325,25 @@ def test_follow_target_reports_without_a_velocity_are_differenced_and_filtered()
         run_for(ap, 1.0)
     assert follow.target.velocity_ned == pytest.approx((0.0, 2.0, 0.0), abs=0.01)
     assert follow.course_rad == pytest.approx(math.pi / 2)
+
+
+def test_a_roi_points_the_heading_at_it_in_hold_while_the_vehicle_moves_and_none_keeps_the_heading():
+    """DO_SET_ROI_LOCATION as QGroundControl's "ROI" sends it, in Hold: the vehicle turns onto the ROI at
+    MPC_MAN_Y_MAX at most and keeps pointing at it while a reposition carries it north; DO_SET_ROI_NONE
+    keeps the heading it has."""
+    ap = flying()
+    assert ap.set_roi(np.array([0.0, -10.0, 0.0])).accepted
+    run_for(ap, 0.5)
+    assert ap.reference()[R_YAW] == pytest.approx(-math.pi / 4, abs=0.05)  # half way at 90 deg/s
+    run_for(ap, 1.5)
+    assert ap.vehicle.x[YAW] == pytest.approx(-math.pi / 2, abs=0.03)
+    assert ap.reposition(8.0, 0.0, None, 1.0, None, True).accepted
+    run_for(ap, 20.0)
+    x = ap.vehicle.x
+    assert x[X] == pytest.approx(8.0, abs=0.1)
+    assert x[YAW] == pytest.approx(math.atan2(-10.0 - x[Y], 0.0 - x[X]), abs=0.03)  # still at the ROI
+    held = x[YAW]
+    assert ap.set_roi(None).accepted
+    assert ap.reposition(0.0, 0.0, None, 1.0, None, True).accepted
+    run_for(ap, 20.0)
+    assert ap.vehicle.x[YAW] == pytest.approx(held, abs=0.03)

@@ -334,3 +334,25 @@ def test_the_setpoint_streams_say_what_the_loop_is_asked_for():
     assert (orbit.x, orbit.y, orbit.radius) == (round(lat * 1e7), round(lon * 1e7), pytest.approx(2.0))
     nav = streams.nav_controller_output(snapshot(ap), home)
     assert nav.wp_dist <= 5
+
+
+def test_the_gripper_releases_and_holds_the_payload_by_do_gripper_and_actuator_1():
+    """DO_GRIPPER (param2 0 release, 1 grab) and DO_SET_ACTUATOR's actuator 1 drive the payload's gripper, as
+    BIC_PAYLOAD does; an actuator with nothing connected, or a value out of [-1, 1], is refused."""
+    ap = new_autopilot(seed=2)
+    link = RecordingLink()
+    server = VehicleServer(ap, [link], sysid=1, home=Home())
+    sender = ("127.0.0.1", 1)
+    server.params.table.set("BIC_PAYLOAD", 1)
+    assert ap.vehicle.payload.attached
+    server.receiver.dispatch(command(mavlink.MAV_CMD_DO_GRIPPER, 1, mavlink.GRIPPER_ACTION_RELEASE), link, sender)
+    assert not ap.vehicle.payload.attached and "Payload released" in ap.messages
+    server.receiver.dispatch(command(mavlink.MAV_CMD_DO_SET_ACTUATOR, -1.0, *[math.nan] * 5, 0), link, sender)
+    assert ap.vehicle.payload.attached and server.params.table.value("BIC_PAYLOAD") == 1
+    server.receiver.dispatch(command(mavlink.MAV_CMD_DO_SET_ACTUATOR, math.nan, 0.5, *[math.nan] * 4, 0), link,
+                             sender)
+    server.receiver.dispatch(command(mavlink.MAV_CMD_DO_SET_ACTUATOR, 2.0, *[math.nan] * 5, 0), link, sender)
+    server.receiver.dispatch(command(mavlink.MAV_CMD_DO_GRIPPER, 3, 0), link, sender)
+    assert [a.result for a in link.of_type("COMMAND_ACK")] == [mavlink.MAV_RESULT_ACCEPTED] * 2 + [
+        mavlink.MAV_RESULT_DENIED] * 3
+    assert ap.vehicle.payload.attached

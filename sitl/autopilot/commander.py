@@ -14,7 +14,7 @@ same flight at any speed-up.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -241,6 +241,24 @@ class Autopilot:
         if self.mode is not Mode.ORBIT or orbit.centre_ned is None:
             return None
         return orbit.centre_ned.copy(), math.copysign(orbit.radius_m, orbit.speed_m_s or 1.0)
+
+    def gripper(self, release: bool) -> Outcome:
+        """DO_GRIPPER (and actuator 1 of DO_SET_ACTUATOR): the payload's gripper releases the payload or
+        holds it again, as ``BIC_PAYLOAD`` 0 / 1 does, in flight too (the gains do not change: the payload is
+        a disturbance the flight controller rejects)."""
+        v = self.vehicle
+        if v.payload.attached != release:
+            return Outcome(True, "")  # already so
+        v.set_payload(replace(v.payload, attached=not release))
+        return self.say("Payload released" if release else "Payload held")
+
+    def set_roi(self, roi_ned: np.ndarray | None) -> Outcome:
+        """DO_SET_ROI_LOCATION / DO_SET_ROI_NONE: in the modes that fly the guidance path (Hold, Mission,
+        Takeoff, Land, RTL) the heading points at the ROI, as PX4's navigator points it in its auto modes."""
+        self.guidance.set_roi(roi_ned)
+        if roi_ned is None:
+            return self.say("ROI cleared")
+        return self.say(f"ROI at {roi_ned[0]:.1f} {roi_ned[1]:.1f} m")
 
     def follow_target_report(self, position_ned, velocity_ned=None) -> None:
         """A FOLLOW_TARGET's target position (NED) and velocity (None: not reported), for Follow mode."""

@@ -9,6 +9,7 @@ that thrust stays below weight and the vehicle stays down. Positions here are NE
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,6 +21,8 @@ from sitl.reference.trajectories import WaypointPath
 if TYPE_CHECKING:
     from sitl.autopilot.commander import Autopilot
 
+ROI_MIN_DISTANCE_M = 1.0
+"""Nearer than this (horizontally) to the ROI, the heading is held rather than pointed."""
 GROUND_HOLD_DEPTH_M = 0.5
 """Landing and holding on the ground aim this far below the ground, so that thrust stays below weight."""
 
@@ -95,13 +98,55 @@ class Guidance:
         self._legs: list = []
         self._descending = False
         self._ref = np.zeros(REF_SIZE)
+        self.roi: np.ndarray | None = None
+        """The region of interest the heading points at (DO_SET_ROI_LOCATION), NED; None: the held yaw."""
+        self._roi_turn: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def reference(self) -> np.ndarray:
         """The flat reference (14,) of the path at the autopilot's time (a buffer of this guidance's, valid
         until the next call: every caller copies it or uses it at once)."""
         ref = self.path.sample_one(self.ap.t_s, self._ref)
         ref[R_YAW] = self.yaw_rad
+        if self.roi is not None:
+            self._point_at_roi(ref, self.ap.t_s)
         return ref
+
+    def set_roi(self, roi_ned: np.ndarray | None) -> None:
+        """Point the heading at ``roi_ned`` (PX4's ROI in its auto modes), turning onto it at ``MPC_MAN_Y_MAX``
+        at most; None goes back to holding the heading it has."""
+        t_s = self.ap.t_s
+        if roi_ned is None:
+            if self.roi is not None:
+                self.yaw_rad = float(self.reference()[R_YAW])
+            self.roi = None
+            return
+        current = float(self.reference()[R_YAW])
+        self.roi = np.asarray(roi_ned, float)
+        bearing = self._bearing(self.path.sample_one(t_s)[R_POS:R_POS + 3], current)[0]
+        offset = wrap_pi(current - bearing)
+        self._roi_turn = (t_s, offset, abs(offset) / self.ap.params.manual_yaw_rate_rad_s)
+
+    def _bearing(self, position: np.ndarray, fallback: float) -> tuple[float, float]:
+        """(bearing from ``position`` to the ROI, its distance) [rad, m]; ``fallback`` within 1 m of it."""
+        north, east = self.roi[0] - position[0], self.roi[1] - position[1]
+        distance = math.hypot(north, east)
+        return (math.atan2(east, north) if distance > ROI_MIN_DISTANCE_M else fallback), distance
+
+    def _point_at_roi(self, ref: np.ndarray, t_s: float) -> None:
+        """The heading of ``ref`` at the ROI, from the reference's own position (a function of time, as the
+        path is: blocks of ticks stay exact), with the turn onto it ramped out and its rate fed forward."""
+        position, velocity = ref[R_POS:R_POS + 3], ref[R_VEL:R_VEL + 3]
+        bearing, distance = self._bearing(position, self.yaw_rad)
+        rate = 0.0
+        if distance > ROI_MIN_DISTANCE_M:
+            north, east = self.roi[0] - position[0], self.roi[1] - position[1]
+            rate = (east * velocity[0] - north * velocity[1]) / (distance * distance)
+        start_s, offset, turn_s = self._roi_turn
+        left = 1.0 - (t_s - start_s) / turn_s if turn_s > 0 else 0.0
+        if left > 0.0:
+            bearing += offset * left
+            rate -= offset / turn_s
+        ref[R_YAW], ref[R_YAW_RATE] = wrap_pi(bearing), rate
 
     def fly_to(self, target: np.ndarray, speed_m_s: float, hold_s: float = 0.0) -> None:
         """From where the reference is now (or the vehicle, before any path) to ``target`` (NED)."""

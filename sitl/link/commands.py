@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.autopilot.flight_modes import Outcome
 from sitl.autopilot.guidance import wrap_pi
 from sitl.contract import offboard
 from sitl.contract.fields import param_int
@@ -74,6 +75,10 @@ class Commands:
             mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self.reboot,
             mavlink.MAV_CMD_INJECT_FAILURE: lambda r: self.ack(r, failure_command.inject(self.server, r.p)),
             mavlink.MAV_CMD_DO_FLIGHTTERMINATION: self.flight_termination,
+            mavlink.MAV_CMD_DO_SET_ROI_LOCATION: lambda r: self.outcome(r, self.roi(r)),
+            mavlink.MAV_CMD_DO_GRIPPER: lambda r: self.outcome(r, self.gripper(r)),
+            mavlink.MAV_CMD_DO_SET_ACTUATOR: lambda r: self.outcome(r, self.set_actuator(r)),
+            mavlink.MAV_CMD_DO_SET_ROI_NONE: lambda r: self.outcome(r, self.server.autopilot.set_roi(None)),
             mavlink.MAV_CMD_PREFLIGHT_STORAGE: self.preflight_storage,
         }
         """{MAV_CMD: handler(request)}."""
@@ -173,6 +178,45 @@ class Commands:
         server = self.server
         ok = message_id is not None and server.scheduler.set_interval(message_id, r.p[1], server.autopilot.t_s)
         self.ack(r, ACCEPTED if ok else DENIED)
+
+    def roi(self, r: Request):
+        """DO_SET_ROI_LOCATION: the ROI at params 5-7 (COMMAND_INT x, y, z), latitude and longitude required
+        (the altitude, unused by the heading, may be unset); param1, the gimbal, is not used (none here)."""
+        ap = self.server.autopilot
+        try:
+            north, east, down = local_target(r.msg, self.server.home)
+        except FieldError as exc:
+            return ap.refuse(f"ROI denied: {exc}")
+        if north is None:
+            return ap.refuse("ROI denied: needs a latitude and a longitude")
+        if math.hypot(north, east) > offboard.MAX_HORIZONTAL_M:
+            return ap.refuse("ROI denied: too far from home")
+        return ap.set_roi(np.array([north, east, 0.0 if down is None else down]))
+
+    def gripper(self, r: Request):
+        """DO_GRIPPER: param1 the gripper (NaN, 0 or 1: the payload's, the only one), param2 0 release,
+        1 grab (MAV_GRIPPER_ACTIONS), as PX4's payload deliverer takes it."""
+        ap = self.server.autopilot
+        instance, action = param_int(r.p[0], default=1, low=0, high=1), param_int(r.p[1], low=0, high=1)
+        if instance is None or action is None:
+            return ap.refuse("Gripper denied: no such gripper or action")
+        return ap.gripper(release=action == mavlink.GRIPPER_ACTION_RELEASE)
+
+    def set_actuator(self, r: Request):
+        """DO_SET_ACTUATOR (PX4's "Peripheral via Actuator Set"): set 0 (param7) actuator 1 (param1) is the
+        payload's gripper, > 0 releases and < 0 holds (0 and NaN leave it); actuators 2-6 have nothing
+        connected and must be NaN or 0."""
+        ap, p = self.server.autopilot, r.p
+        index = param_int(r.msg.param7 if r.msg.get_type() == "COMMAND_LONG" else r.msg.z, default=0, low=0, high=0)
+        values = [p[0], p[1], p[2], p[3], r.msg.param5 if r.msg.get_type() == "COMMAND_LONG" else math.nan,
+                  r.msg.param6 if r.msg.get_type() == "COMMAND_LONG" else math.nan]
+        if index is None or any(math.isinf(v) or abs(v) > 1.0 for v in values if not math.isnan(v)):
+            return ap.refuse("Actuator denied: set 0 only, values in [-1, 1]")
+        if any(not math.isnan(v) and v != 0.0 for v in values[1:]):
+            return ap.refuse("Actuator denied: only actuator 1 (the payload gripper) is connected")
+        if math.isnan(values[0]) or values[0] == 0.0:
+            return Outcome(True, "")
+        return ap.gripper(release=values[0] > 0.0)
 
     def flight_termination(self, r: Request) -> None:
         """DO_FLIGHTTERMINATION: param1 > 0.5 terminates (the motors stop and stay stopped until a reboot), as

@@ -106,6 +106,10 @@ COMMAND_BASES: list[tuple] = [
     ("orbit", 34, (2.0, 1.0, 0, NAN, 47.397745, 8.545597, 491.0), True, NEAR_E7, 5),
     ("change_altitude", 186, (4.0, 3, NAN, NAN, NAN, NAN, NAN), True),
     ("set_home", 179, (0, NAN, NAN, NAN, 47.397745, 8.545597, 488.0), True, NEAR_E7, 0),
+    ("roi", 195, (0, NAN, NAN, NAN, 47.397745, 8.545597, 490.0), True, NEAR_E7, 0),  # QGC's "ROI"
+    ("roi_none", 197, (0, NAN, NAN, NAN, NAN, NAN, NAN), True),
+    ("gripper_release", 211, (1, 0, NAN, NAN, NAN, NAN, NAN), True),  # MAVSDK's gripper.release()
+    ("set_actuator", 187, (1.0, NAN, NAN, NAN, NAN, NAN, 0), True),  # MAVSDK's action.set_actuator(1, 1.0)
 ]
 MAY_CHANGE: dict[str, set[str]] = {
     # What an accepted message may change (commands: only when ACKed ACCEPTED).
@@ -116,7 +120,8 @@ MAY_CHANGE: dict[str, set[str]] = {
     "COMMAND/20": {FLIGHT, PROGRESS, TARGET}, "COMMAND/300": {FLIGHT, PROGRESS, SPEED, TARGET},
     "COMMAND/224": {PROGRESS, TARGET}, "COMMAND/178": {SPEED, TARGET},
     "COMMAND/192": {FLIGHT, PROGRESS, TARGET}, "COMMAND/186": {FLIGHT, PROGRESS, TARGET},
-    "COMMAND/34": {FLIGHT, PROGRESS, TARGET}, "COMMAND/179": {HOME},
+    "COMMAND/34": {FLIGHT, PROGRESS, TARGET}, "COMMAND/179": {HOME}, "COMMAND/195": {TARGET},
+    "COMMAND/197": {TARGET}, "COMMAND/211": {PARAMS}, "COMMAND/187": {PARAMS},
     "COMMAND/185": {FLIGHT, PROGRESS, SPEED, TARGET}, "COMMAND/245": {PARAMS},
     "COMMAND/511": {RATES}, "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT, TARGET},
     "SET_POSITION_TARGET_GLOBAL_INT": {SETPOINT, TARGET}, "SET_ATTITUDE_TARGET": {SETPOINT, TARGET},
