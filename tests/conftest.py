@@ -17,6 +17,37 @@ from sitl.model.config import load_config
 E2E_DIR = Path(__file__).parent / "e2e"
 
 
+WARM_KERNELS = """
+from sitl.model.config import load_config
+from sitl.reference.trajectories import Circle
+from sitl.sim import offline as sim
+from sitl.sim.vehicle import Vehicle
+config = load_config()
+Vehicle(config).warm_up()
+sim.run(config, Circle(), 0.05)
+sim.run_batch(config, Circle(), 0.05, 2, record_every=0)
+sim.run_batch(config, Circle(), 0.05, 2)
+"""
+
+
+def pytest_configure(config):
+    """Before pytest-xdist starts its workers: compile every kernel once, in a process of its own, so that all
+    the suite's processes load one compilation from numba's cache.
+
+    Why: a kernel compiled in a process that loaded its callees from the cache cannot inline them (numba
+    links their object code), one compiled with them fresh does; with fast-math's contraction and
+    reassociation the two differ in the last bits. With a cold cache, test processes and the Dask workers
+    they start compiled in whatever order they met the kernels, and rows meant to be identical between a
+    synchronous and a distributed sweep differed by an ulp. A complete cache first makes every process run
+    the same code, as a user's machine does once the kernels are compiled."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    import subprocess
+    import sys
+
+    subprocess.run([sys.executable, "-c", WARM_KERNELS], check=True, timeout=900)
+
+
 def pytest_collection_modifyitems(items):
     for item in items:
         if E2E_DIR in Path(item.path).parents:
