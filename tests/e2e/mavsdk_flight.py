@@ -373,6 +373,8 @@ async def telemetry_rates(url: str) -> None:
     assert 12.5 < battery.voltage_v < 12.7 and battery.remaining_percent > 99.0, battery
     version = await InfoAsync(system).get_version()
     assert version.flight_sw_major == 1, version
+    origin = await telemetry.get_gps_global_origin()  # REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN
+    assert abs(origin.latitude_deg - HOME_LAT) < 1e-6 and abs(origin.altitude_m - 488.0) < 0.01, origin
 
 
 def qgc_plan() -> str:
