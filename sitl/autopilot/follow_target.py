@@ -79,7 +79,10 @@ class FollowTarget(FlightMode):
         t_s, keep = self.ap.t_s, self.ap.params.follow_responsiveness
         position = np.asarray(position_ned, float)
         old = self.target
-        if old is None or t_s - old.t_s > TARGET_TIMEOUT_S or t_s <= old.t_s:
+        if old is not None and t_s <= old.t_s:  # a second report in one tick: the newer position, same velocity
+            velocity = old.velocity_ned if velocity_ned is None else np.asarray(velocity_ned, float)
+            self.target = TargetEstimate(position, velocity, t_s)
+        elif old is None or t_s - old.t_s > TARGET_TIMEOUT_S:
             velocity = np.zeros(3) if velocity_ned is None else np.asarray(velocity_ned, float)
             self.target = TargetEstimate(position, velocity, t_s)
         else:
