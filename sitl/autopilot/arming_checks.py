@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from sitl.autopilot.failsafe import BATTERY_OK
-from sitl.contract.failure_units import UNIT_NAMES
+from sitl.contract.failure_units import unit_names
 from sitl.contract.layout import X, Y
 from sitl.contract.modes import Mode
 
@@ -39,7 +39,7 @@ def prearm_failure(ap: Autopilot, mode: Mode | None = None) -> str:
     if mode not in ARMABLE_MODES:
         return f"not in mode {mode.name}"
     v = ap.vehicle
-    unhealthy = [name for unit, name in enumerate(UNIT_NAMES) if v.unhealthy_units & (1 << unit)]
+    unhealthy = unit_names(v.unhealthy_units)
     if unhealthy:
         return f"{', '.join(unhealthy)} unhealthy"
     if v.config.battery_flown.enabled and ap.failsafes.battery_level_at(v.battery_remaining) > BATTERY_OK:

@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from sitl.contract.failure_units import UNIT_NAMES
+from sitl.contract.failure_units import unit_names
 from sitl.contract.layout import PITCH, ROLL, X, Y, Z
 from sitl.contract.modes import Mode
 
@@ -109,10 +109,9 @@ class Failsafes:
             return
         failed, recovered = unhealthy & ~self._unhealthy, self._unhealthy & ~unhealthy
         self._unhealthy = unhealthy
-        for unit, name in enumerate(UNIT_NAMES):
-            if recovered & (1 << unit):
-                ap.announce(f"{name} healthy again", SEVERITY_NOTICE)
-        names = [name for unit, name in enumerate(UNIT_NAMES) if failed & (1 << unit)]
+        for name in unit_names(recovered):
+            ap.announce(f"{name} healthy again", SEVERITY_NOTICE)
+        names = unit_names(failed)
         if not names:
             return
         what = ", ".join(names)

@@ -19,3 +19,8 @@ SERVO_TYPES = (TYPE_STUCK, TYPE_SLOW)
 UNIT_NAMES = ("gyro", "accelerometer", "magnetometer", "barometer", "GPS", "right rotor", "left rotor",
               "right tilt servo", "left tilt servo")
 """The units (U_*), as the announcements name them."""
+
+
+def unit_names(mask: int) -> list[str]:
+    """The names of the units whose bit is set in ``mask`` (bit k: unit k), in the units' order."""
+    return [name for unit, name in enumerate(UNIT_NAMES) if mask & (1 << unit)]

@@ -206,10 +206,10 @@ class Commands:
         """DO_SET_ACTUATOR (PX4's "Peripheral via Actuator Set"): set 0 (param7) actuator 1 (param1) is the
         payload's gripper, > 0 releases and < 0 holds (0 and NaN leave it); actuators 2-6 have nothing
         connected and must be NaN or 0."""
-        ap, p = self.server.autopilot, r.p
-        index = param_int(r.msg.param7 if r.msg.get_type() == "COMMAND_LONG" else r.msg.z, default=0, low=0, high=0)
-        values = [p[0], p[1], p[2], p[3], r.msg.param5 if r.msg.get_type() == "COMMAND_LONG" else math.nan,
-                  r.msg.param6 if r.msg.get_type() == "COMMAND_LONG" else math.nan]
+        ap, msg = self.server.autopilot, r.msg
+        long = msg.get_type() == "COMMAND_LONG"  # COMMAND_INT's x and y are integers: no actuator values
+        index = param_int(msg.param7 if long else msg.z, default=0, low=0, high=0)
+        values = [*r.p, msg.param5 if long else math.nan, msg.param6 if long else math.nan]
         if index is None or any(math.isinf(v) or abs(v) > 1.0 for v in values if not math.isnan(v)):
             return ap.refuse("Actuator denied: set 0 only, values in [-1, 1]")
         if any(not math.isnan(v) and v != 0.0 for v in values[1:]):
