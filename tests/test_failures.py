@@ -198,3 +198,58 @@ def test_arming_is_refused_outside_the_geofence():
     assert not outcome.accepted and outcome.message == "Arming denied: outside the fence"
     ap.set_fence([])
     assert ap.arm().accepted
+
+
+def test_estimator_status_reports_the_gate_the_health_and_the_filters_accuracy():
+    """ESTIMATOR_STATUS as PX4's EKF2 fills it (src/modules/mavlink/streams/ESTIMATOR_STATUS.hpp): a healthy
+    hover has every solution flag and test ratios below 1; a GPS 5 m wrong is beyond its gate (ratio above 1,
+    GPS_GLITCH) before the monitor judges it, then the position is lost (CONST_POS_MODE). The filter's
+    accuracy is better than the raw sensor's, which is what an LQR flies on."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from sitl.autopilot.telemetry import snapshot
+    from sitl.contract.geodesy import Home
+    from sitl.link.streams import BARO_FLAGS, GPS_FLAGS, estimator_status
+
+    ap = hovering()
+    m = estimator_status(snapshot(ap), Home())
+    assert m.flags == mavlink.ESTIMATOR_ATTITUDE | GPS_FLAGS | BARO_FLAGS
+    assert 0 < m.pos_horiz_ratio < 1 and 0 < m.vel_ratio < 1 and 0 < m.pos_vert_ratio < 1 and m.mag_ratio < 1
+    config = ap.vehicle.config.noise
+    assert 0 < m.pos_horiz_accuracy < np.hypot(config.position_std_m, config.position_std_m)
+    raw = estimator_status(snapshot(hovering("none")), Home())
+    assert raw.pos_horiz_accuracy == pytest.approx(np.hypot(config.position_std_m, config.position_std_m), rel=1e-6)
+    ap.vehicle.inject_failure(failures.U_GPS, failures.TYPE_WRONG)
+    run_for(ap, 0.02)
+    glitch = estimator_status(snapshot(ap), Home())
+    assert glitch.pos_horiz_ratio > 1 and glitch.flags & mavlink.ESTIMATOR_GPS_GLITCH
+    assert run_until(ap, lambda: unhealthy(ap, failures.U_GPS), 1.0)
+    lost = estimator_status(snapshot(ap), Home())
+    assert lost.flags & mavlink.ESTIMATOR_CONST_POS_MODE and not lost.flags & mavlink.ESTIMATOR_POS_HORIZ_ABS
+    assert lost.flags & mavlink.ESTIMATOR_ATTITUDE and lost.flags & mavlink.ESTIMATOR_POS_VERT_ABS
+
+
+def test_vibration_is_the_imus_own_metric_and_a_hard_touchdown_clips_the_accelerometer():
+    """VIBRATION as PX4 fills it (VIBRATION.hpp: x coning, y gyro, z accelerometer, from vehicle_imu's
+    filtered sample-to-sample differences): a gyro delivering garbage vibrates by orders of magnitude more
+    than a healthy one; the accelerometer reads gravity's reaction standing and clips when the vehicle hits
+    the ground."""
+    from sitl.autopilot.telemetry import snapshot
+    from sitl.contract.geodesy import Home
+    from sitl.link.streams import vibration
+
+    ap = hovering()
+    quiet = vibration(snapshot(ap), Home())
+    assert quiet.vibration_x > 0 and 0 < quiet.vibration_y < 1e-3 and 0 < quiet.vibration_z < 0.05
+    assert quiet.clipping_0 == 0
+    ap.vehicle.inject_failure(failures.U_GYRO, failures.TYPE_GARBAGE)
+    run_for(ap, 0.5)
+    assert vibration(snapshot(ap), Home()).vibration_y > 100 * quiet.vibration_y
+
+    ap = new_autopilot(7)
+    run_for(ap, 0.5)
+    assert ap.vehicle.specific_force.tolist() == pytest.approx([0.0, 0.0, -9.80665], abs=0.3)
+    ap.vehicle.x[Z], ap.vehicle.x[5] = -0.5, 4.0  # half a metre up, falling at 4 m/s
+    ap.vehicle.status = 0
+    run_for(ap, 0.2)
+    assert vibration(snapshot(ap), Home()).clipping_0 > 0

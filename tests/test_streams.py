@@ -222,7 +222,8 @@ def test_the_scheduler_gives_each_stream_at_its_rate_in_the_tables_order():
                                         "POSITION_TARGET_LOCAL_NED", "SIM_STATE", "MISSION_CURRENT", "ODOMETRY",
                                         "ACTUATOR_OUTPUT_STATUS", "HIGHRES_IMU", "WIND_COV", "BATTERY_STATUS",
                                         "RC_CHANNELS", "SERVO_OUTPUT_RAW", "ATTITUDE_TARGET",
-                                        "NAV_CONTROLLER_OUTPUT", "ORBIT_EXECUTION_STATUS"]
+                                        "NAV_CONTROLLER_OUTPUT", "ORBIT_EXECUTION_STATUS", "ESTIMATOR_STATUS",
+                                        "VIBRATION"]
     assert scheduler.take_due(10.01) == ["HIGHRES_IMU"]
     assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 1e4, 10.0)  # on request only
     assert not scheduler.set_interval(mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, math.nan, 10.0)

@@ -13,7 +13,7 @@ from functools import cached_property
 
 from sitl.autopilot.arming_checks import prearm_failure
 from sitl.autopilot.sticks import RC, SOURCES
-from sitl.contract.layout import PITCH, ROLL, YAW, Z
+from sitl.contract.layout import Z
 from sitl.contract.status_bits import SATURATED
 from sitl.model.wind import dryden_scales
 
@@ -80,16 +80,9 @@ class Telemetry:
 
     @cached_property
     def specific_force(self) -> tuple[float, float, float]:
-        """What an accelerometer measures [m/s^2, body frame]: the applied collective thrust per unit mass
-        along -z, plus the drag (the model's only forces besides gravity and the ground's); motors off,
-        gravity's reaction alone."""
-        v = self._autopilot.vehicle
-        if not v.armed:  # gravity's reaction, at the attitude the sensors measure (with their noise)
-            y = v.measurement
-            return tuple(ned_to_body((0.0, 0.0, -9.80665), float(y[ROLL]), float(y[PITCH]), float(y[YAW])))
-        x = v.x
-        drag = ned_to_body(v.drag_accel_ned, float(x[ROLL]), float(x[PITCH]), float(x[YAW]))
-        return (drag[0], drag[1], drag[2] - float(v.u_applied[0]) / v.mass_kg)
+        """What the accelerometer measured [m/s^2, body frame] (:attr:`sitl.sim.vehicle.Vehicle.specific_force`:
+        thrust, drag and the ground's reaction, at the attitude the sensor delivers, with its noise)."""
+        return tuple(self._autopilot.vehicle.specific_force.tolist())
 
     @cached_property
     def air(self) -> tuple[list[float], float, float]:
@@ -151,6 +144,21 @@ class Telemetry:
     def unhealthy_units(self) -> int:
         """Bit k set: unit k (:mod:`sitl.model.failures` U_*) judged unhealthy."""
         return self._autopilot.vehicle.unhealthy_units
+
+    @cached_property
+    def estimator(self) -> tuple[list[float], list[float], bool]:
+        """(test ratios, expected error std, filter running) of the navigation solution: each channel's
+        innovation test ratio this tick and the estimate's expected standard deviation, both in state order
+        (:attr:`sitl.sim.vehicle.Vehicle.test_ratios`, :attr:`~sitl.sim.vehicle.Vehicle.estimate_std`)."""
+        v = self._autopilot.vehicle
+        return v.test_ratios.tolist(), v.estimate_std.tolist(), v.filter_running
+
+    @cached_property
+    def vibration(self) -> tuple[list[float], list[int]]:
+        """The IMU's vibration metrics (coning, gyro, accelerometer) and clipping counts per axis
+        (:attr:`sitl.sim.vehicle.Vehicle.vibration`)."""
+        metrics, clipping = self._autopilot.vehicle.vibration
+        return metrics.tolist(), [int(c) for c in clipping]
 
     @cached_property
     def prearm_failure(self) -> bool:

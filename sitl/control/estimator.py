@@ -69,6 +69,10 @@ class ObserverDesign:
     """Continuous observer poles [rad/s] (paper) or discrete ones (flight)."""
     L: np.ndarray
     """The Kalman gain as python-control returns it (continuous ``lqe`` or predictor-form ``dlqe``)."""
+    state_std: np.ndarray
+    """(12,) standard deviation of the estimate's error the design expects in steady state, NED state order
+    (the square root of the error covariance's diagonal: the paper observer's ``lqe`` covariance, the flight
+    filter's after its correction): what ESTIMATOR_STATUS reports as the position accuracy."""
 
 
 def paper_observer(model: LinearModel, w: float, v: float, dt: float) -> ObserverDesign:
@@ -77,11 +81,12 @@ def paper_observer(model: LinearModel, w: float, v: float, dt: float) -> Observe
     ``model`` is in the paper's coordinates; the result acts on NED states.
     """
     n = model.A.shape[0]
-    L, _, poles = control.lqe(model.A, w * np.eye(n), model.C, w * np.eye(n), v * np.eye(model.C.shape[0]))
+    L, P, poles = control.lqe(model.A, w * np.eye(n), model.C, w * np.eye(n), v * np.eye(model.C.shape[0]))
     observer = control.ss(model.A - L @ model.C, np.hstack([model.B, L]), np.eye(n), 0)
     sampled = control.c2d(observer, dt, method="zoh")
     F, G_u, G_y = paper_observer_to_ned(sampled.A, sampled.B[:, :N_INPUTS], sampled.B[:, N_INPUTS:])
-    return ObserverDesign(np.zeros((n, n)), F, G_u, G_y, np.asarray(poles), np.asarray(L))
+    std = np.sqrt(np.abs(np.diag(P)))  # the z-up flip changes signs of covariances, not variances
+    return ObserverDesign(np.zeros((n, n)), F, G_u, G_y, np.asarray(poles), np.asarray(L), std)
 
 
 def kalman_filter(A_d: np.ndarray, B_d: np.ndarray, process_cov: np.ndarray,
@@ -102,7 +107,9 @@ def kalman_filter(A_d: np.ndarray, B_d: np.ndarray, process_cov: np.ndarray,
     C = np.eye(N_STATES, n)
     L, P, poles = control.dlqe(A_d, np.eye(n), C, process_cov, sensor_cov)
     M = P @ C.T @ np.linalg.inv(C @ P @ C.T + sensor_cov)
-    return ObserverDesign(M, A_d.copy(), B_d.copy(), np.zeros((n, N_STATES)), np.asarray(poles), np.asarray(L))
+    corrected = (np.eye(n) - M @ C) @ P
+    std = np.sqrt(np.abs(np.diag(corrected)[:N_STATES]))
+    return ObserverDesign(M, A_d.copy(), B_d.copy(), np.zeros((n, N_STATES)), np.asarray(poles), np.asarray(L), std)
 
 
 def with_disturbances(A_d: np.ndarray, B_d: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

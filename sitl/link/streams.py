@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.telemetry import Telemetry, ned_to_body
 from sitl.contract import offboard
-from sitl.contract.failure_units import U_GPS
+from sitl.contract.failure_units import U_ACCEL, U_BARO, U_GPS, U_GYRO, U_MAG
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import (
     PITCH,
@@ -71,7 +71,7 @@ DEFAULT_RATES_HZ = {
     "HIGHRES_IMU": 0.0, "SCALED_IMU": 0.0, "RAW_IMU": 0.0, "SCALED_PRESSURE": 0.0, "ALTITUDE": 0.0,
     "HIL_STATE_QUATERNION": 0.0, "WIND_COV": 1.0, "BATTERY_STATUS": 1.0, "GPS_GLOBAL_ORIGIN": 0.0,
     "RC_CHANNELS": 5.0, "FLIGHT_INFORMATION": 0.0, "SERVO_OUTPUT_RAW": 1.0, "ATTITUDE_TARGET": 2.0,
-    "NAV_CONTROLLER_OUTPUT": 1.0, "ORBIT_EXECUTION_STATUS": 2.0,
+    "NAV_CONTROLLER_OUTPUT": 1.0, "ORBIT_EXECUTION_STATUS": 2.0, "ESTIMATOR_STATUS": 0.5, "VIBRATION": 0.1,
 }
 """Default stream rates [Hz of sim time], in the order the messages of one instant go out. The IMU,
 pressure, altitude and ground-truth messages are off until asked for (SET_MESSAGE_INTERVAL: MAVSDK's
@@ -384,6 +384,45 @@ def rc_channels(t: Telemetry, home: Home):
                                                100 if live else 0)
 
 
+GPS_FLAGS = (mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_VELOCITY_VERT | mavlink.ESTIMATOR_POS_HORIZ_REL
+             | mavlink.ESTIMATOR_POS_HORIZ_ABS | mavlink.ESTIMATOR_PRED_POS_HORIZ_REL
+             | mavlink.ESTIMATOR_PRED_POS_HORIZ_ABS)
+"""ESTIMATOR_STATUS solution flags a healthy GPS gives: velocities and the horizontal position (relative and
+absolute, now and predicted)."""
+BARO_FLAGS = mavlink.ESTIMATOR_POS_VERT_ABS | mavlink.ESTIMATOR_POS_VERT_AGL
+"""What a healthy barometer gives: the altitude, and (the ground being flat at home's altitude) the height
+above it."""
+
+
+def estimator_status(t: Telemetry, home: Home):
+    """ESTIMATOR_STATUS as PX4's EKF2 reports it: solution flags from the sensors' health, the largest test
+    ratio of each group of channels (velocities; north and east; down; heading: above 1 the group is
+    beyond its gate), and the horizontal and vertical accuracy the estimator design expects with every
+    sensor delivering (so a lost GPS shows in the flags, CONST_POS_MODE, not in the accuracy). No range
+    finder and no airspeed sensor: their ratios are 0."""
+    ratios, std, _ = t.estimator
+    unhealthy = t.unhealthy_units
+    ok = {unit: not unhealthy & (1 << unit) for unit in (U_GPS, U_BARO, U_ACCEL, U_GYRO, U_MAG)}
+    flags = mavlink.ESTIMATOR_ATTITUDE if ok[U_ACCEL] and ok[U_GYRO] and ok[U_MAG] else 0
+    flags |= GPS_FLAGS if ok[U_GPS] else mavlink.ESTIMATOR_CONST_POS_MODE
+    flags |= BARO_FLAGS if ok[U_BARO] else 0
+    flags |= 0 if ok[U_ACCEL] else mavlink.ESTIMATOR_ACCEL_ERROR
+    position_ratio = max(ratios[X], ratios[Y])
+    if ok[U_GPS] and position_ratio > 1.0:
+        flags |= mavlink.ESTIMATOR_GPS_GLITCH  # beyond the gate, refused, not yet judged unhealthy
+    return mavlink.MAVLink_estimator_status_message(
+        t.t_us, flags, max(ratios[VX], ratios[VY], ratios[VZ]), position_ratio, ratios[Z], ratios[YAW], 0.0, 0.0,
+        math.hypot(std[X], std[Y]), std[Z])
+
+
+def vibration(t: Telemetry, home: Home):
+    """VIBRATION as PX4 fills it (not as the message's text reads): x the gyro's coning metric, y its
+    vibration, z the accelerometer's vibration; clipping_0 the one accelerometer's clipped samples (all
+    axes), the other two IMUs absent."""
+    metrics, clipping = t.vibration
+    return mavlink.MAVLink_vibration_message(t.t_us, *metrics, sum(clipping), 0, 0)
+
+
 BUILDERS = {
     "HEARTBEAT": heartbeat, "SYS_STATUS": sys_status, "GPS_RAW_INT": gps_raw_int,
     "GLOBAL_POSITION_INT": global_position_int, "LOCAL_POSITION_NED": local_position_ned, "ATTITUDE": attitude,
@@ -396,5 +435,7 @@ BUILDERS = {
     "GPS_GLOBAL_ORIGIN": gps_global_origin, "RC_CHANNELS": rc_channels, "FLIGHT_INFORMATION": flight_information,
     "SERVO_OUTPUT_RAW": servo_output_raw, "ATTITUDE_TARGET": attitude_target,
     "NAV_CONTROLLER_OUTPUT": nav_controller_output, "ORBIT_EXECUTION_STATUS": orbit_execution_status,
+    "ESTIMATOR_STATUS": estimator_status, "VIBRATION": vibration,
 }
 """Every stream but MISSION_CURRENT (the mission protocol's own) by name: ``builder(telemetry, home)``."""
+

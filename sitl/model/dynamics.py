@@ -198,13 +198,6 @@ def rk4_step(x, u, disturbance, p, dt, work):
     return ground_contact(x, u, p)
 
 
-def drag_accel(x: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """The drag's acceleration (NED) [m/s^2] on state ``x`` in the air of plant row ``p`` (what an
-    accelerometer feels of it, besides the thrust)."""
-    relative = np.asarray(x, float)[[1, 3, 5]] - p[P_AIR:P_AIR + 3]
-    return -p[P_DRAG] * p[P_INV_MASS] * float(np.linalg.norm(relative)) * relative
-
-
 def state_derivative(x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
     """``dx/dt`` of the nonlinear model for one state ``x`` (12,) and input ``u`` (4,)."""
     out = np.empty(N_STATES)

@@ -81,6 +81,8 @@ innovation of a healthy flight into the circle over MAVLink with the unknown pay
 0.09 rad, and 24 rad/s on the rates: the filter's model has a sixth of the pitch inertia). A tighter rate
 gate refused the gyro in that transient, the attitude drifted and the accelerometer was refused in turn."""
 GATE_SIGMAS = 10.0
+RATIO_CAP = 1e6
+"""The largest test ratio kept (an infinite or undefined innovation, from a broken prediction, reads as this)."""
 UNHEALTHY_S = 0.2
 RECOVER_S = 1.0
 """An unhealthy sensor is healthy again after this long without evidence (so an intermittent one stays
@@ -92,7 +94,9 @@ DEGRADED_THRUST = 0.5
 SLOW_SERVO_RAD_S = 0.5
 
 # The fault state (float64): each unit's failure type, the stuck values, the last delivered measurement,
-# the monitor's counters (ticks), the health bits (bit k: unit k unhealthy), a clock, the stuck servo angles.
+# the monitor's counters (ticks), the health bits (bit k: unit k unhealthy), a clock, the stuck servo angles,
+# each channel's test ratio, the IMU's vibration metrics and clipping counts, and what the IMU metrics
+# compare with (the last tick's velocity, delta velocity and delta angle, and whether there is one).
 F_TYPE = 0
 F_STUCK = F_TYPE + N_UNITS
 F_STUCK_SET = F_STUCK + N_STATES
@@ -105,7 +109,13 @@ F_HEALTH = F_CLEAN + N_SENSORS
 F_TICK = F_HEALTH + 1
 F_SERVO = F_TICK + 1
 F_SERVO_SET = F_SERVO + 2
-FAULT_STATE_SIZE = F_SERVO_SET + 2
+F_RATIO = F_SERVO_SET + 2
+F_VIBRATION = F_RATIO + N_STATES
+F_CLIPPING = F_VIBRATION + 3
+F_IMU_LAST = F_CLIPPING + 3
+F_DELTA_VELOCITY = F_IMU_LAST + 3
+F_IMU_PRIMED = F_IMU_LAST + 9
+FAULT_STATE_SIZE = F_IMU_PRIMED + 1
 
 
 def new_fault_state() -> np.ndarray:
@@ -176,6 +186,9 @@ def sensor_monitor(f, y, reference, missing, std, dt, refuse):
     prediction reset onto it) or, without a filter, the last delivered value. Then the delivered values
     are kept.
 
+    Each delivered channel's test ratio, ``(innovation / gate)^2`` (above 1: beyond the gate), is kept at
+    :data:`F_RATIO` (0 for a channel without data), as PX4's EKF2 reports its innovation test ratios.
+
     One pass over the channels gathers, per sensor, bit ``unit`` of five masks: a channel without data, one
     beyond the gate from ``reference``, one that jumped beyond it from the last value, one that moved at
     all, and one whose sensor is noisy (a sensor is "the same" when it delivered all its channels and none
@@ -186,11 +199,14 @@ def sensor_monitor(f, y, reference, missing, std, dt, refuse):
         bit = 1 << SENSOR_OF_STATE[k]
         if missing[k] != 0.0:
             no_data |= bit
+            f[F_RATIO + k] = 0.0
             continue
         gate = max(GATE[k], GATE_SIGMAS * std[k])
         d, step = y[k] - reference[k], y[k] - f[F_HELD + k]
         if k == YAW:
             d, step = wrap_angle(d), wrap_angle(step)
+        ratio = (d / gate) * (d / gate)
+        f[F_RATIO + k] = ratio if ratio <= RATIO_CAP else RATIO_CAP  # a broken prediction: far beyond, finite
         if abs(d) > gate:
             beyond |= bit
         if abs(step) > gate:
@@ -233,6 +249,64 @@ def sensor_monitor(f, y, reference, missing, std, dt, refuse):
     f[F_HEALTH] = health
     for k in range(N_STATES):
         f[F_HELD + k] = y[k]
+
+
+VIBRATION_WEIGHT = 0.01
+"""Weight of each new sample in the IMU's vibration metrics (first-order low-pass; PX4's vehicle_imu uses the
+same, per integrated IMU sample)."""
+CLIP_M_S2 = 16.0 * 9.80665
+"""The accelerometer's range per axis [m/s^2] (16 g, as PX4 SITL's simulated one): beyond it a sample clips."""
+
+
+@kernel
+def imu_monitor(f, x, y, g, dt):
+    """The IMU's own status after a control period, as PX4's ``vehicle_imu_status`` reports it.
+
+    The accelerometer integrates the specific force over the period: its delta velocity is the change of
+    the true velocity less gravity's part (thrust, drag, the ground's reaction and any process disturbance,
+    whatever made the velocity change), in the body frame of the roll and pitch the accelerometer itself
+    delivers this tick (``y``: their noise, or a failure, shows in its reading as on a real one; the heading
+    is the true one, which an accelerometer cannot sense). It is kept at ``F_IMU_LAST + 3`` (what the IMU
+    messages report, :attr:`sitl.sim.vehicle.Vehicle.specific_force`). The gyro's delta angle is its measured rates
+    (``y``, with their noise and any failure) times ``dt``. From one sample to the next (weight
+    :data:`VIBRATION_WEIGHT`) the metrics low-pass ``|dv - dv_prev|`` (accelerometer vibration [m/s]),
+    ``|da - da_prev|`` (gyro vibration [rad]) and ``|da x da_prev|`` (coning [rad^2]) into
+    :data:`F_VIBRATION` (coning, gyro, accelerometer: VIBRATION's x, y, z as PX4 fills them); an axis whose
+    specific force exceeds :data:`CLIP_M_S2` adds one to its count at :data:`F_CLIPPING`.
+    """
+    last, primed = F_IMU_LAST, f[F_IMU_PRIMED]  # last + 3: F_DELTA_VELOCITY
+    a0, a1, a2 = y[7] * dt, y[9] * dt, y[11] * dt
+    w = VIBRATION_WEIGHT
+    if primed >= 1.0:  # the last velocity and delta angle are known: a delta velocity and the gyro's metrics
+        sphi, cphi = np.sin(y[6]), np.cos(y[6])
+        sth, cth = np.sin(y[8]), np.cos(y[8])
+        spsi, cpsi = np.sin(x[10]), np.cos(x[10])
+        n0, n1, n2 = x[1] - f[last], x[3] - f[last + 1], x[5] - f[last + 2] - g * dt
+        # NED to body (FRD) for ZYX Euler angles: the transpose of the body-to-NED rotation.
+        b0 = cth * cpsi * n0 + cth * spsi * n1 - sth * n2
+        b1 = (sphi * sth * cpsi - cphi * spsi) * n0 + (sphi * sth * spsi + cphi * cpsi) * n1 + sphi * cth * n2
+        b2 = (cphi * sth * cpsi + sphi * spsi) * n0 + (cphi * sth * spsi - sphi * cpsi) * n1 + cphi * cth * n2
+        q0, q1, q2 = f[last + 6], f[last + 7], f[last + 8]
+        c0, c1, c2 = a1 * q2 - a2 * q1, a2 * q0 - a0 * q2, a0 * q1 - a1 * q0
+        coning = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        gyro = np.sqrt((a0 - q0) ** 2 + (a1 - q1) ** 2 + (a2 - q2) ** 2)
+        f[F_VIBRATION] += w * (coning - f[F_VIBRATION])
+        f[F_VIBRATION + 1] += w * (gyro - f[F_VIBRATION + 1])
+        if primed >= 2.0:  # and the last delta velocity
+            p0, p1, p2 = f[last + 3], f[last + 4], f[last + 5]
+            accel = np.sqrt((b0 - p0) ** 2 + (b1 - p1) ** 2 + (b2 - p2) ** 2)
+            f[F_VIBRATION + 2] += w * (accel - f[F_VIBRATION + 2])
+        limit = CLIP_M_S2 * dt
+        if abs(b0) > limit:
+            f[F_CLIPPING] += 1.0
+        if abs(b1) > limit:
+            f[F_CLIPPING + 1] += 1.0
+        if abs(b2) > limit:
+            f[F_CLIPPING + 2] += 1.0
+        f[last + 3], f[last + 4], f[last + 5] = b0, b1, b2
+    f[last], f[last + 1], f[last + 2] = x[1], x[3], x[5]
+    f[last + 6], f[last + 7], f[last + 8] = a0, a1, a2
+    f[F_IMU_PRIMED] = min(primed + 1.0, 2.0)
 
 
 @kernel

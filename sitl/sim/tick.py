@@ -45,8 +45,15 @@ from sitl.control.estimator import N_FILTER, correct, predict
 from sitl.jit import kernel
 from sitl.model.actuators import allocate
 from sitl.model.battery import BATTERY_STATE_SIZE, battery_step
-from sitl.model.dynamics import P_AIR, P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
-from sitl.model.failures import F_HELD, FAULT_STATE_SIZE, actuator_faults, sensor_faults, sensor_monitor
+from sitl.model.dynamics import P_AIR, P_G, P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
+from sitl.model.failures import (
+    F_HELD,
+    FAULT_STATE_SIZE,
+    actuator_faults,
+    imu_monitor,
+    sensor_faults,
+    sensor_monitor,
+)
 from sitl.model.sensors import fill_normal
 from sitl.model.wind import AIR_STATE_SIZE, air_step
 
@@ -223,6 +230,7 @@ def closed_loop_step(plant, gains, ref, state, noise, status, out):
         contact = rk4_step(state.x, out.u_applied, dist, plant.row, plant.dt_s, work)
         if contact & FLAG_CRASHED:
             break
+    imu_monitor(state.faults, state.x, state.buf[B_Y], plant.row[P_G], plant.dt_s * plant.substeps)
     return flags | contact
 
 

@@ -14,22 +14,42 @@ import numpy as np
 
 from sitl.contract.layout import N_INPUTS, N_STATES, REF_SIZE
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
-from sitl.control.controller import ControllerDesign, design, drag_feedforward, learned_mass, reference_state
+from sitl.control.controller import (
+    CF_ESTIMATOR,
+    ControllerDesign,
+    design,
+    drag_feedforward,
+    learned_mass,
+    reference_state,
+)
 from sitl.control.estimator import N_FILTER
 from sitl.jit import kernel
 from sitl.model.battery import B_CURRENT_A, B_ENERGY_J, B_USED_C, B_VOLTAGE_V, battery_step, new_battery_state
 from sitl.model.config import BatteryParams, Payload, SimConfig, WindParams
 from sitl.model.dynamics import (
     P_AIR,
+    P_G,
     P_SENSOR_STD,
     P_THRUST_MAX,
     P_THRUST_MAX_NOMINAL,
     PLANT_ROW_SIZE,
-    drag_accel,
     plant_row,
     rk4_step,
 )
-from sitl.model.failures import F_HEALTH, F_HELD, F_TYPE, new_fault_state, sensor_faults, sensor_monitor, set_failure
+from sitl.model.failures import (
+    F_CLIPPING,
+    F_DELTA_VELOCITY,
+    F_HEALTH,
+    F_HELD,
+    F_RATIO,
+    F_TYPE,
+    F_VIBRATION,
+    imu_monitor,
+    new_fault_state,
+    sensor_faults,
+    sensor_monitor,
+    set_failure,
+)
 from sitl.model.sensors import AIR_STREAM, GROUND_STREAM, fill_normal, rng_states
 from sitl.model.wind import air_step, new_air_state
 from sitl.sim.tick import (
@@ -78,6 +98,7 @@ def motors_off_step(plant, state, noise, zeros):
         contact = rk4_step(x, zero_u, zeros, p, dt_phys, work)
         if contact & FLAG_CRASHED:
             break
+    imu_monitor(state.faults, x, y, p[P_G], dt)
     return contact
 
 
@@ -268,11 +289,6 @@ class Vehicle:
         """The air's velocity the last tick flew through, NED [m/s] (steady wind, gust and turbulence)."""
         return self._plant[P_AIR:P_AIR + 3]
 
-    @property
-    def drag_accel_ned(self) -> np.ndarray:
-        """The drag's acceleration on the vehicle now, NED [m/s^2] (what the accelerometer feels besides thrust)."""
-        return drag_accel(self.x, self._plant)
-
     def drag_feedforward(self, velocity_ned: np.ndarray) -> np.ndarray:
         """What the flight law adds to a reference acceleration at ``velocity_ned`` to overcome the
         airframe's drag (:func:`sitl.control.controller.drag_feedforward`, at the mass learned so far)."""
@@ -377,6 +393,39 @@ class Vehicle:
     def unhealthy_units(self) -> int:
         """Bit k set: unit k (U_*) judged unhealthy by the sensor monitor or its actuator's telemetry."""
         return int(self._faults[F_HEALTH])
+
+    @property
+    def test_ratios(self) -> np.ndarray:
+        """Each measured channel's innovation test ratio this tick, state order (``(innovation / gate)^2``;
+        above 1 the channel is beyond its gate; 0 without data: :func:`sitl.model.failures.sensor_monitor`)."""
+        return self._faults[F_RATIO:F_RATIO + N_STATES]
+
+    @property
+    def specific_force(self) -> np.ndarray:
+        """What the accelerometer measured over the last tick [m/s^2, body frame]: its delta velocity over the
+        period (:func:`sitl.model.failures.imu_monitor`); zero before the first two ticks."""
+        return self._faults[F_DELTA_VELOCITY:F_DELTA_VELOCITY + 3] / self.dt_s
+
+    @property
+    def vibration(self) -> tuple[np.ndarray, np.ndarray]:
+        """The IMU's vibration metrics (coning [rad^2], gyro [rad], accelerometer [m/s]) and its accelerometer's
+        clipping counts per axis since boot (:func:`sitl.model.failures.imu_monitor`)."""
+        return self._faults[F_VIBRATION:F_VIBRATION + 3], self._faults[F_CLIPPING:F_CLIPPING + 3]
+
+    @property
+    def estimate_std(self) -> np.ndarray:
+        """(12,) the expected standard deviation of the estimate's error, state order: the estimator design's
+        steady-state figure, or, flying on raw measurements, the sensors' noise."""
+        observer = self.controller.observer if self._gains.flags[CF_ESTIMATOR] else None
+        if observer is not None:
+            return observer.state_std
+        return self._plant[P_SENSOR_STD:P_SENSOR_STD + N_STATES]
+
+    @property
+    def filter_running(self) -> bool:
+        """Whether an estimator (the paper's observer or the flight filter) stands between the sensors and the
+        control law (LQG); an LQR flies on the measurements themselves."""
+        return bool(self._gains.flags[CF_ESTIMATOR])
 
     def set_world(self, wind: WindParams | None = None, battery: BatteryParams | None = None) -> None:
         """Change the air (steady wind, gust, turbulence) and the battery's settings from the next tick on;

@@ -103,6 +103,16 @@ def test_qgc_connect_sequence_is_answered_within_its_timeouts(qgc):
     status = qgc.wait("SYS_STATUS")
     assert status.onboard_control_sensors_present & m.MAV_SYS_STATUS_PREARM_CHECK
 
+    # The EKF and vibration widgets (QGC's VehicleEstimatorStatusFactGroup and VehicleVibrationFactGroup read
+    # ESTIMATOR_STATUS and VIBRATION): on the ground, a full solution inside its gates, a live vibration.
+    qgc.command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 0.0)
+    ekf = qgc.wait("ESTIMATOR_STATUS", timeout=QGC_TIMEOUT_S)
+    assert ekf.flags & m.ESTIMATOR_POS_HORIZ_ABS and ekf.flags & m.ESTIMATOR_ATTITUDE
+    assert not ekf.flags & m.ESTIMATOR_CONST_POS_MODE and 0 < ekf.pos_horiz_ratio < 1
+    qgc.command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_VIBRATION, 0.0)
+    vibration = qgc.wait("VIBRATION", timeout=QGC_TIMEOUT_S)
+    assert vibration.vibration_y > 0 and vibration.vibration_z > 0 and vibration.clipping_0 == 0
+
 
 def test_qgc_takeoff_goto_change_altitude_orbit_mode_menu_and_rtl(qgc):
     qgc.guided_takeoff(3.0, HOME_AMSL)
