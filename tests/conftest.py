@@ -7,6 +7,8 @@ processes talking over loopback), ``browser`` for those that drive Chromium or a
 ``pytest -m "not e2e and not browser and not campaign"``, runs in a minute or two.
 """
 
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -15,6 +17,11 @@ from lanes import LANE
 from sitl.model.config import load_config
 
 E2E_DIR = Path(__file__).parent / "e2e"
+
+# Every vehicle the suite starts (in-process, or as a process: they inherit this) writes its flight logs and
+# keeps its state under a directory of the run's own, never in the user's ~/.local/state.
+os.environ.setdefault("BICOPTER_TEST_STATE", tempfile.mkdtemp(prefix="bicopter-test-state-"))
+os.environ["XDG_STATE_HOME"] = os.environ["BICOPTER_TEST_STATE"]
 
 
 WARM_KERNELS = """

@@ -96,6 +96,7 @@ class AutopilotParams:
     follow_altitude_mode: int = default("FLW_TGT_ALT_M")
     follow_max_speed_m_s: float = default("FLW_TGT_MAX_VEL")
     rc_in_mode: int = default("COM_RC_IN_MODE")
+    log_mode: int = default("SDLOG_MODE")
     rc_map_roll: int = default("RC_MAP_ROLL")
     rc_map_pitch: int = default("RC_MAP_PITCH")
     rc_map_yaw: int = default("RC_MAP_YAW")

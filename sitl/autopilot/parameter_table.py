@@ -70,6 +70,8 @@ class ParameterTable:
         self._sysid = sysid
         self.entries = self._build()
         self.index = {p.name: i for i, p in enumerate(self.entries)}
+        self.listeners: list[Callable[[str, float], None]] = []
+        """Called with (name, value held) after every accepted write (the flight log records changes)."""
         self.defaults = self._defaults()
         """What PREFLIGHT_STORAGE's reset restores, by name: the declared default, or for the vehicle file's and
         the rule-bound parameters their value when the table was made (the vehicle file's, at boot; a reboot
@@ -94,7 +96,10 @@ class ParameterTable:
         if param.is_integer and value != int(value):
             raise ParameterError(ParameterError.TYPE_MISMATCH, f"{name} is an integer")
         param.apply(value)
-        return param.get()
+        held = param.get()
+        for listener in self.listeners:
+            listener(name, held)
+        return held
 
     def reset_to_defaults(self) -> list[str]:
         """Set every parameter to :attr:`defaults`; returns the names whose value changed."""

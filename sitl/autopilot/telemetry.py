@@ -153,6 +153,17 @@ class Telemetry:
         v = self._autopilot.vehicle
         return v.test_ratios.tolist(), v.estimate_std.tolist(), v.filter_running
 
+    @property
+    def dt_s(self) -> float:
+        """The control period [s] (the IMU's integration interval)."""
+        return self._autopilot.vehicle.dt_s
+
+    @cached_property
+    def disturbance_estimate(self) -> list[float]:
+        """The flight filter's disturbances (:data:`sitl.control.estimator.N_DISTURBANCES`: accelerations along
+        x, y, z [m/s^2], angular accelerations about roll, pitch, yaw [rad/s^2]); zeros without the filter."""
+        return self._autopilot.vehicle.disturbance_estimate.tolist()
+
     @cached_property
     def vibration(self) -> tuple[list[float], list[int]]:
         """The IMU's vibration metrics (coning, gyro, accelerometer) and clipping counts per axis

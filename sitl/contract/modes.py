@@ -51,6 +51,16 @@ class Mode(Enum):
         return cls.from_px4(*cls.split_custom_mode(custom_mode))
 
 
+NAV_STATES = {Mode.ALTITUDE: 1, Mode.POSITION: 2, Mode.MISSION: 3, Mode.HOLD: 4, Mode.RTL: 5, Mode.OFFBOARD: 14,
+              Mode.TAKEOFF: 17, Mode.LAND: 18, Mode.FOLLOW: 19, Mode.ORBIT: 21}
+"""PX4's ``vehicle_status.nav_state`` of each mode (NAVIGATION_STATE_*), as a PX4 flight log records it."""
+
+
+def nav_state(mode: Mode | None) -> int:
+    """The ``nav_state`` a PX4 log records for ``mode`` (0, MANUAL, for none)."""
+    return NAV_STATES.get(mode, 0)
+
+
 def mode_name(custom_mode: int) -> str:
     """The PX4 mode name of a heartbeat's ``custom_mode`` (e.g. ``OFFBOARD``), or ``main/sub`` for one this
     vehicle does not have."""

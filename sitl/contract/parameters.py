@@ -213,6 +213,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
        "Follow: height above 0 home, 1 terrain (flat here: as 0), 2 the target", 0),
     _p("FLW_TGT_MAX_VEL", "autopilot.follow_max_speed_m_s", 0.0, 20.0, "m/s",
        "Follow: fastest closing on the follow point, on top of the target's speed", 5.0),
+    _i("SDLOG_MODE", "autopilot.log_mode", -1, 2,
+       "flight log: -1 none, 0 from arming to disarming, 1 from boot to the first disarming, 2 from boot to "
+       "shutdown (PX4's)", 0),
 )
 """Every parameter, in the order the parameter protocol indexes them."""
 

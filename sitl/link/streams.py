@@ -311,10 +311,10 @@ def autopilot_version(sysid: int):
                                                      [0] * 8, 0, 0, sysid)
 
 
-def servo_output_raw(t: Telemetry, home: Home):
-    """SERVO_OUTPUT_RAW as PWM [µs] of the four actuators, PX4's output order for this airframe: 1 right and
-    2 left rotor (1000 stopped .. 2000 at the rotor speed limit, linear in speed), 3 right and 4 left tilt
-    servo (1500 level, 1000 .. 2000 at -/+ the tilt limit); the rest unused (0)."""
+def pwm_outputs(t: Telemetry) -> tuple[int, int, int, int]:
+    """The four actuators as PWM [µs], PX4's output order for this airframe: 1 right and 2 left rotor (1000
+    stopped .. 2000 at the rotor speed limit, linear in speed), 3 right and 4 left tilt servo (1500 level,
+    1000 .. 2000 at -/+ the tilt limit)."""
     (omega_r, omega_l, tilt_r, tilt_l), speed_max, tilt_max = t.rotor_commands
 
     def esc(omega):
@@ -322,8 +322,12 @@ def servo_output_raw(t: Telemetry, home: Home):
 
     def servo(tilt):
         return round(1500 + 500 * min(max(tilt / tilt_max, -1.0), 1.0))
-    return mavlink.MAVLink_servo_output_raw_message(t.t_us & 0xFFFFFFFF, 0, esc(omega_r), esc(omega_l), servo(tilt_r),
-                                                    servo(tilt_l), 0, 0, 0, 0)
+    return esc(omega_r), esc(omega_l), servo(tilt_r), servo(tilt_l)
+
+
+def servo_output_raw(t: Telemetry, home: Home):
+    """SERVO_OUTPUT_RAW: :func:`pwm_outputs` on servos 1-4, the rest unused (0)."""
+    return mavlink.MAVLink_servo_output_raw_message(t.t_us & 0xFFFFFFFF, 0, *pwm_outputs(t), 0, 0, 0, 0)
 
 
 def attitude_target(t: Telemetry, home: Home):

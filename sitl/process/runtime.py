@@ -34,6 +34,7 @@ from sitl.link.server import VehicleServer
 from sitl.link.signing import SigningPolicy, default_timestamp_file
 from sitl.link.udp import UdpLink
 from sitl.link.zenoh_telemetry import ZenohTelemetry, load_config_file
+from sitl.logger.flight_log import FlightLogger, default_log_dir
 from sitl.model.config import SimConfig
 from sitl.process.clock import TickClock
 from sitl.sim.vehicle import MAX_BLOCK_TICKS, Vehicle
@@ -95,6 +96,8 @@ class SitlSettings:
     """Where the signing timestamp survives restarts (None: :func:`sitl.link.signing.default_timestamp_file`)."""
     max_block_ticks: int = MAX_BLOCK_TICKS
     """Longest block of ticks run in one call when not paced by the wall clock (1: tick by tick)."""
+    log_dir: Path | None = field(default_factory=default_log_dir)
+    """Where the vehicle's ULog flight logs go (:mod:`sitl.logger.flight_log`); None: no flight log."""
 
     @property
     def system_id(self) -> int:
@@ -147,6 +150,9 @@ class Sitl:
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing,
                                     self.pacing)
         self.clock = TickClock(config.timing.control_dt_s, None if settings.paced else settings.speedup)
+        self.flight_log = None if settings.log_dir is None else FlightLogger(settings.log_dir, settings.home)
+        if self.flight_log is not None:
+            self.flight_log.bind(self.autopilot, self.server.params.table)
         self.telemetry = None
         if settings.zenoh:
             try:
@@ -267,6 +273,8 @@ class Sitl:
                 n = self.telemetry.ticks_until_due(n)
             n = self.autopilot.block_ticks(n)
         ran = self.autopilot.advance(n)
+        if self.flight_log is not None:
+            self.flight_log.update()
         self.server.stream()
         if self.telemetry is not None:
             self.telemetry.publish()
@@ -307,6 +315,8 @@ class Sitl:
         self.autopilot.set_rally(self.server.missions.stores[2])
         if self.telemetry is not None:
             self.telemetry.rebind(self.autopilot, self.server.params.table)
+        if self.flight_log is not None:
+            self.flight_log.bind(self.autopilot, self.server.params.table)  # ends the old boot's log
         if self.pacing is not None:
             self.pacing.restart()  # a pacer attaches to the new boot as to a new vehicle
         self.server.service_wall_clock()  # the first heartbeat of the new boot, at once
@@ -334,10 +344,14 @@ class Sitl:
         try:
             if self.autopilot.armed:
                 self.autopilot.disarm(force=True, reason="shutdown")
+            if self.flight_log is not None:
+                self.flight_log.update()  # the disarming's message, into the log it ends
             self.server.flush_messages()
             self.server.heartbeat_if_changed()
         except Exception:  # noqa: BLE001 - the links and the Zenoh session are closed whatever state this is in
             log.exception("shutdown: could not disarm and announce it")
+        if self.flight_log is not None:
+            self.flight_log.close()
         if self.signing is not None:
             log.warning("%s", self.signing.summary())
             try:

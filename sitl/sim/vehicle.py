@@ -422,6 +422,12 @@ class Vehicle:
         return self._plant[P_SENSOR_STD:P_SENSOR_STD + N_STATES]
 
     @property
+    def disturbance_estimate(self) -> np.ndarray:
+        """The flight filter's disturbance states at the last tick (:data:`sitl.control.estimator.N_DISTURBANCES`;
+        zeros for the paper's observer and the LQR, which estimate none)."""
+        return self._xh[N_STATES:]  # never written by the paper's observer or the LQR
+
+    @property
     def filter_running(self) -> bool:
         """Whether an estimator (the paper's observer or the flight filter) stands between the sensors and the
         control law (LQG); an LQR flies on the measurements themselves."""
