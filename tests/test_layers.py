@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 SITL = Path(__file__).resolve().parents[1] / "sitl"
-LAYERS = ["contract", "util", "reference", "model", "control", "sim", "autopilot", "link", "logger", "process",
+LAYERS = ["contract", "util", "reference", "model", "control", "sim", "autopilot", "logger", "link", "process",
           "tools"]
 """Lowest first: a layer imports only from layers before it (and ``sitl.jit``, the kernels' decorator)."""
 

@@ -74,10 +74,11 @@ def run_demo(out: Path, quick: bool = False, speedup: float | None = None, insta
     vehicle_log = open(out / "sitl.log", "w")  # noqa: SIM115 - closed below
     pace = ["--paced"] if speedup is None else ["--speedup", f"{speedup:g}"]
     vehicle = subprocess.Popen([sys.executable, "-m", "sitl", *pace, "--instance", str(instance),
-                                "--log-level", "warning"], stdout=vehicle_log, stderr=subprocess.STDOUT, text=True)
+                                "--log-level", "warning", "--log-dir", str(out / "vehicle_logs")],
+                               stdout=vehicle_log, stderr=subprocess.STDOUT, text=True)
     described = "paced by its flights" if speedup is None else f"{speedup:g}x real time"
     say(f"started bicopter-sitl (pid {vehicle.pid}, instance {instance}, {described}); "
-        f"its output goes to {out / 'sitl.log'}")
+        f"its output goes to {out / 'sitl.log'}, its ULog flight logs to {out / 'vehicle_logs'}")
     connect = f"udpin:127.0.0.1:{API_PORT + instance}"
     view = importlib.util.find_spec("rerun") is not None
     logs = []

@@ -192,6 +192,20 @@ class Battery:
     """The battery failsafe's level, 0 (ok) to 3 (emergency)."""
 
 
+def pwm_outputs(t) -> tuple[int, int, int, int]:
+    """The four actuators of ``t`` (a :class:`Telemetry`, or a flight log's row read as one) as PWM [µs], PX4's
+    output order for this airframe: 1 right and 2 left rotor (1000 stopped .. 2000 at the rotor speed limit,
+    linear in speed), 3 right and 4 left tilt servo (1500 level, 1000 .. 2000 at -/+ the tilt limit)."""
+    (omega_r, omega_l, tilt_r, tilt_l), speed_max, tilt_max = t.rotor_commands
+
+    def esc(omega):
+        return round(1000 + 1000 * min(max(omega / speed_max, 0.0), 1.0))
+
+    def servo(tilt):
+        return round(1500 + 500 * min(max(tilt / tilt_max, -1.0), 1.0))
+    return esc(omega_r), esc(omega_l), servo(tilt_r), servo(tilt_l)
+
+
 def snapshot(autopilot) -> Telemetry:
     """The :class:`Telemetry` of ``autopilot`` (a :class:`~sitl.autopilot.commander.Autopilot`) now."""
     return Telemetry(autopilot)

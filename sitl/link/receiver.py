@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.link.commands import ack_to
+from sitl.link.log_protocol import LOG_MESSAGES
 from sitl.link.udp import UdpLink
 
 if TYPE_CHECKING:
@@ -51,6 +52,7 @@ class Receiver:
             "PING": (self._ping, False),
             "TIMESYNC": (self._timesync, False),
             "FILE_TRANSFER_PROTOCOL": (self._ftp_nak, True),
+            **{kind: (lambda msg, link, addr: s.logs.handle(msg, link, addr), True) for kind in LOG_MESSAGES},
         }
         self._last_fault_text_wall = -float("inf")
 

@@ -4,6 +4,7 @@
 * :mod:`sitl.link.commands`: COMMAND_LONG / COMMAND_INT, one handler per MAV_CMD;
 * :mod:`sitl.link.setpoints`: offboard setpoints, sticks and SET_MODE;
 * :mod:`sitl.link.param_protocol`, :mod:`sitl.link.mission_protocol`: the two list protocols;
+* :mod:`sitl.link.log_protocol`: log download;
 * :mod:`sitl.link.streams` and :mod:`sitl.link.scheduler`: what each stream says (a function of the
   autopilot's telemetry snapshot) and when it is due;
 * this module: the outputs they share (broadcast, STATUSTEXT, the heartbeat) and the order of one step's
@@ -28,6 +29,7 @@ from sitl.autopilot.parameter_table import ParameterTable
 from sitl.autopilot.telemetry import snapshot
 from sitl.contract.geodesy import Home
 from sitl.link.commands import Commands
+from sitl.link.log_protocol import LogService
 from sitl.link.mission_protocol import MissionService
 from sitl.link.pacing import Pacing
 from sitl.link.param_protocol import ParamService
@@ -37,6 +39,7 @@ from sitl.link.setpoints import Setpoints
 from sitl.link.signing import SigningPolicy
 from sitl.link.streams import BUILDERS, autopilot_version
 from sitl.link.udp import UdpLink
+from sitl.logger.log_store import LogStore
 from sitl.util.faults import FaultLog
 
 log = logging.getLogger("bicopter-sitl")
@@ -67,10 +70,13 @@ class VehicleServer:
         With one, only validly signed messages are handled (the encoder is expected to sign).
     pacing : Pacing, optional
         Client-paced lockstep: grants go to it, and the pacer's messages act at the tick it says.
+    log_store : LogStore, optional
+        The flight logs that log download lists and sends (None: a vehicle that keeps none).
     """
 
     def __init__(self, autopilot: Autopilot, links: list[UdpLink], sysid: int, home: Home,
-                 signing: SigningPolicy | None = None, pacing: Pacing | None = None) -> None:
+                 signing: SigningPolicy | None = None, pacing: Pacing | None = None,
+                 log_store: LogStore | None = None) -> None:
         self.autopilot = autopilot
         self.pacing = pacing
         self.links = links
@@ -83,6 +89,7 @@ class VehicleServer:
         """Faults raised while handling a received message, by message type (see :meth:`Receiver.dispatch`)."""
         self.params = ParamService(ParameterTable(autopilot, sysid), self.broadcast)
         self.missions = MissionService(autopilot, self.broadcast)
+        self.logs = LogService(log_store)
         self.scheduler = StreamScheduler()
         self.commands = Commands(self)
         self.setpoints = Setpoints(self)
@@ -199,8 +206,10 @@ class VehicleServer:
         self._last_heartbeat_wall = time.monotonic()
 
     def service_wall_clock(self) -> None:
-        """Heartbeat at least once a second of wall time, whatever the simulation does; protocol retries."""
+        """Heartbeat at least once a second of wall time, whatever the simulation does; protocol retries; log
+        download."""
         self.missions.service()
+        self.logs.service()
         if time.monotonic() - self._last_heartbeat_wall >= WALL_HEARTBEAT_S:
             self.send_heartbeat()
 

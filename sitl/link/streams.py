@@ -13,7 +13,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.autopilot.telemetry import Telemetry, ned_to_body
+from sitl.autopilot.telemetry import Telemetry, ned_to_body, pwm_outputs
 from sitl.contract import offboard
 from sitl.contract.failure_units import U_ACCEL, U_BARO, U_GPS, U_GYRO, U_MAG
 from sitl.contract.geodesy import Home
@@ -309,20 +309,6 @@ def autopilot_version(sysid: int):
     """AUTOPILOT_VERSION (on request only): capabilities, flight software version, and the system id as uid."""
     return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
                                                      [0] * 8, 0, 0, sysid)
-
-
-def pwm_outputs(t: Telemetry) -> tuple[int, int, int, int]:
-    """The four actuators as PWM [µs], PX4's output order for this airframe: 1 right and 2 left rotor (1000
-    stopped .. 2000 at the rotor speed limit, linear in speed), 3 right and 4 left tilt servo (1500 level,
-    1000 .. 2000 at -/+ the tilt limit)."""
-    (omega_r, omega_l, tilt_r, tilt_l), speed_max, tilt_max = t.rotor_commands
-
-    def esc(omega):
-        return round(1000 + 1000 * min(max(omega / speed_max, 0.0), 1.0))
-
-    def servo(tilt):
-        return round(1500 + 500 * min(max(tilt / tilt_max, -1.0), 1.0))
-    return esc(omega_r), esc(omega_l), servo(tilt_r), servo(tilt_l)
 
 
 def servo_output_raw(t: Telemetry, home: Home):

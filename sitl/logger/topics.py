@@ -17,13 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl.autopilot.telemetry import Telemetry
+from sitl.autopilot.telemetry import Telemetry, pwm_outputs
 from sitl.contract import offboard
 from sitl.contract.failure_units import U_BARO, U_GPS
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import N_STATES, PITCH, PITCH_RATE, ROLL, ROLL_RATE, VX, VY, VZ, YAW, YAW_RATE, X, Y, Z
 from sitl.contract.modes import Mode, nav_state
-from sitl.link.streams import pwm_outputs
 
 STATE_FIELDS = ("x", "vx", "y", "vy", "z", "vz", "roll", "rollspeed", "pitch", "pitchspeed", "yaw", "yawspeed")
 """The 12 states' field names in the ``bicopter_*`` topics (the layout's order: NED [m, m/s], ZYX Euler [rad,

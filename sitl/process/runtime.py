@@ -35,6 +35,7 @@ from sitl.link.signing import SigningPolicy, default_timestamp_file
 from sitl.link.udp import UdpLink
 from sitl.link.zenoh_telemetry import ZenohTelemetry, load_config_file
 from sitl.logger.flight_log import FlightLogger, default_log_dir
+from sitl.logger.log_store import LogStore
 from sitl.model.config import SimConfig
 from sitl.process.clock import TickClock
 from sitl.sim.vehicle import MAX_BLOCK_TICKS, Vehicle
@@ -147,8 +148,9 @@ class Sitl:
                                          or default_timestamp_file(settings.system_id))
         self.pacing = Pacing(config.timing.control_dt_s, settings.pace_grace_s) if settings.paced else None
         self.links = open_links(settings, self.signing)
+        self.log_store = None if settings.log_dir is None else LogStore(settings.log_dir)
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing,
-                                    self.pacing)
+                                    self.pacing, self.log_store)
         self.clock = TickClock(config.timing.control_dt_s, None if settings.paced else settings.speedup)
         self.flight_log = None if settings.log_dir is None else FlightLogger(settings.log_dir, settings.home)
         if self.flight_log is not None:
@@ -307,7 +309,7 @@ class Sitl:
         for link in self.links:
             link.encoder.seq = 0
         self.server = VehicleServer(self.autopilot, self.links, old_server.sysid, self.settings.home, self.signing,
-                                    self.pacing)
+                                    self.pacing, self.log_store)
         self.server.params.table.defaults = old_server.params.table.defaults  # what a reset restores: the boot's
         for mission_type, items in old_server.missions.stores.items():
             self.server.missions.stores[mission_type] = list(items)

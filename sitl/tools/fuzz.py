@@ -15,8 +15,10 @@ from __future__ import annotations
 import math
 import socket
 import struct
+import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -260,7 +262,9 @@ class FuzzHarness:
         from sitl.model.config import load_config
         from sitl.process.runtime import Sitl, SitlSettings
 
-        self.sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=instance, zenoh=False, seed=seed))
+        self._logs = tempfile.TemporaryDirectory(prefix="bicopter-fuzz-logs-")  # never the user's own logs
+        self.sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=instance, zenoh=False, seed=seed,
+                                                     log_dir=Path(self._logs.name)))
         self.sysid = self.sitl.settings.system_id
         self.vehicle_port = 14580 + instance
         self.meter = HeartbeatMeter(instance)
@@ -269,6 +273,7 @@ class FuzzHarness:
 
     def close(self) -> None:
         self.sitl.shutdown()
+        self._logs.cleanup()
         self.meter.close()
         self.sender.close()
 

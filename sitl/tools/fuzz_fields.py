@@ -27,9 +27,11 @@ import itertools
 import logging
 import math
 import socket
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -242,6 +244,11 @@ def bases(sysid: int) -> list[Base]:
         Base("heartbeat", mavlink.MAVLink_heartbeat_message, dict(
             type=mavlink.MAV_TYPE_GCS, autopilot=mavlink.MAV_AUTOPILOT_INVALID, base_mode=0, custom_mode=0,
             system_status=mavlink.MAV_STATE_ACTIVE, mavlink_version=3)),
+        Base("log_request_list", mavlink.MAVLink_log_request_list_message, dict(addressed, start=0, end=0xFFFF)),
+        Base("log_request_data", mavlink.MAVLink_log_request_data_message, dict(addressed, id=0, ofs=0, count=900),
+             prelude=lambda sysid_: [mavlink.MAVLink_log_request_list_message(sysid_, 1, 0, 0xFFFF)]),
+        Base("log_request_end", mavlink.MAVLink_log_request_end_message, dict(addressed)),
+        Base("log_erase", mavlink.MAVLink_log_erase_message, dict(addressed)),
         Base("ftp", mavlink.MAVLink_file_transfer_protocol_message, dict(
             target_network=0, target_system=sysid, target_component=1, payload=[0, 0, 0, 3] + [0] * 247)),
     ]
@@ -341,6 +348,8 @@ class StructuredHarness:
         self.encoder = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
         self.parser = mavlink.MAVLink(None)
         self.report = StructuredReport()
+        self._logs = tempfile.TemporaryDirectory(prefix="bicopter-fuzz-logs-")
+        """The vehicles' flight logs (LOG_ERASE is among the cases: never the user's own logs)."""
 
     @property
     def sysid(self) -> int:
@@ -348,6 +357,7 @@ class StructuredHarness:
 
     def close(self) -> None:
         self._shutdown_quietly()
+        self._logs.cleanup()
         self.meter.close()
         self.sender.close()
 
@@ -355,7 +365,8 @@ class StructuredHarness:
     def enter(self, state: str) -> None:
         """A fresh vehicle, flown into ``state`` (one of :data:`STATES`) with the autopilot's own calls."""
         self._shutdown_quietly()
-        self.sitl = Sitl(self.config, SitlSettings(speedup=0.0, instance=self.instance, zenoh=False, seed=self.seed))
+        self.sitl = Sitl(self.config, SitlSettings(speedup=0.0, instance=self.instance, zenoh=False, seed=self.seed,
+                                                   log_dir=Path(self._logs.name)))
         ap = self.sitl.autopilot
         ap.set_mission(demo_mission())
         self._ticks(5)

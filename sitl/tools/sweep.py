@@ -472,7 +472,8 @@ def verify(spec: SweepSpec, out: Path, k: int, say: Callable[[str], None] = prin
         log = folder / f"point_{point:05d}.tlog"
         say(f"verify: grid point {point} through bicopter-sitl and bicopter-gcs fly")
         vehicle = subprocess.Popen([sys.executable, "-m", "sitl", "--paced", "--config", str(config_path),
-                                    "--instance", str(VERIFY_INSTANCE), "--no-zenoh", "--log-level", "warning"],
+                                    "--instance", str(VERIFY_INSTANCE), "--no-zenoh", "--log-level", "warning",
+                                    "--log-dir", str(folder / "vehicle_logs")],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         try:
             fly = subprocess.run([sys.executable, "-m", "gcs_tools", "fly", mission, "--connect",

@@ -23,6 +23,7 @@ from mavsdk.asyncio.plugins.follow_me import FollowMeAsync
 from mavsdk.asyncio.plugins.follow_me import TargetLocation as FollowTarget
 from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon
 from mavsdk.asyncio.plugins.info import InfoAsync
+from mavsdk.asyncio.plugins.log_files import LogFilesAsync, LogFilesError, LogFilesResult
 from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
@@ -564,13 +565,36 @@ async def follow_me(url: str) -> None:
     await until(lambda: _mode_is(telemetry, FlightMode.HOLD), "Hold after stop()", 10)
 
 
+async def log_files(url: str) -> None:
+    """MAVSDK-Python's log_files example (list, then download the newest) after a flight, then erase_all:
+    the file lands where $BICOPTER_LOG_DOWNLOAD says, for the test to compare with the vehicle's own."""
+    mavsdk, system, telemetry = await connect(url)  # held: MAVSDK destroys the plugins with it
+    action, logs = ActionAsync(system), LogFilesAsync(system)
+    await take_off(action, telemetry, 2.0)
+    await land_and_disarm(action, telemetry)
+    entries = []
+    for _attempt in range(20):  # the log is written when the vehicle disarms, off its loop
+        try:
+            entries = await logs.get_entries()
+            break
+        except LogFilesError as exc:  # NO_LOGFILES until it is on disk
+            assert exc.result == LogFilesResult.NO_LOGFILES, exc
+        await asyncio.sleep(0.5)
+    assert len(entries) == 1 and entries[0].id == 0 and entries[0].size_bytes > 10_000, entries
+    target = os.environ["BICOPTER_LOG_DOWNLOAD"]
+    results = [result async for result, _progress in logs.download_log_file(entries[0], target)]
+    assert results[-1] == LogFilesResult.SUCCESS, results
+    await logs.erase_all_log_files()
+    del mavsdk
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
              "offboard_attitude_rate": offboard_attitude_rate, "geofence_breach": geofence_breach,
              "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
              "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status,
-             "terminate": terminate, "follow_me": follow_me}
+             "terminate": terminate, "follow_me": follow_me, "log_files": log_files}
 
 
 def main() -> None:

@@ -9,10 +9,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mavclient import INSTANCE, SYSID
 from pymavlink import mavutil
+from pyulog import ULog
 
+from gcs_tools.logs.flightlog import load_flight
 from gcs_tools.logs.tlog import TlogError, read_tlog
 from sitl.contract.zenoh_keys import DEFAULT_PORT
 
@@ -53,7 +56,9 @@ def test_fly_a_waypoint_file_and_score_it_against_the_path(start_sitl, tmp_path)
 
 
 def test_fly_timed_targets_with_an_altitude_step(start_sitl, tmp_path):
-    start_sitl("--paced")  # the offboard targets pace the vehicle: the same flight however loaded the machine
+    vehicle_logs = tmp_path / "vehicle_logs"
+    # The offboard targets pace the vehicle: the same flight however loaded the machine.
+    start_sitl("--paced", "--log-dir", str(vehicle_logs))
     (tmp_path / "step.csv").write_text("t,x,y,z\n0,0,0,-2\n3,0,0,-3\n9,0,0,-3\n")
     log = tmp_path / "step.tlog"
     proc = gcs("fly", str(tmp_path / "step.csv"), "--connect", CONNECT, "--log", str(log), "--controller", "lqr")
@@ -63,6 +68,26 @@ def test_fly_timed_targets_with_an_altitude_step(start_sitl, tmp_path):
     assert len(steps) == 1 and steps[0]["to_m"] == pytest.approx(3.0)
     assert 0.2 < steps[0]["rise_time_s"] < 3.0 and steps[0]["settling_time_s"] < 6.0
     assert result["controller"] == "lqr"
+
+    # The vehicle's own ULog of the flight holds the same truth and estimate as the ground station's .tlog,
+    # at every instant both recorded (float32 both, so equal to the bit).
+    deadline = time.monotonic() + 20
+    while not list(vehicle_logs.rglob("*.ulg")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    (ulg,) = vehicle_logs.rglob("*.ulg")
+    ulog = ULog(str(ulg))
+    flight = load_flight(log)
+    for ulog_topic, fields, tlog_series in (("bicopter_truth", ("x", "y", "z", "vx", "vy", "vz"), flight.truth),
+                                            ("vehicle_local_position", ("x", "y", "z", "vx", "vy", "vz"),
+                                             flight.estimate)):
+        data = ulog.get_dataset(ulog_topic).data
+        logged = {int(t): np.array([data[f][i] for f in fields]) for i, t in enumerate(data["timestamp"])}
+        streamed = {round(t * 1e6): row[:6].astype(np.float32) for t, row in zip(tlog_series.t_s,
+                                                                                    tlog_series.values, strict=True)}
+        common = sorted(set(logged) & set(streamed))
+        assert len(common) > 100, (ulog_topic, len(logged), len(streamed))
+        for t in common:
+            assert np.array_equal(logged[t], streamed[t]), (ulog_topic, t, logged[t], streamed[t])
 
 
 def test_fly_refusal_is_a_clear_error(start_sitl, tmp_path):
