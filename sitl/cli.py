@@ -166,11 +166,14 @@ def sitl_parser() -> argparse.ArgumentParser:
     parser.add_argument("--signing-timestamp-file", type=Path, metavar="FILE",
                         help="where the signing timestamp is kept across restarts (default: "
                              "~/.local/state/bicopter-sitl/signing-timestamp-SYSID)")
+    parser.add_argument("--storage-dir", type=Path, metavar="DIR",
+                        help="the vehicle's storage, / of its MAVLink FTP (PX4's SD card), with the flight logs in "
+                             "DIR/log and generated files in DIR/etc (default: "
+                             "~/.local/state/bicopter-sitl/instance-N, or under $XDG_STATE_HOME)")
     logs = parser.add_mutually_exclusive_group()
     logs.add_argument("--log-dir", type=Path, metavar="DIR",
                       help="where the vehicle writes its ULog flight logs, DIR/YYYY-MM-DD/HH_MM_SS.ulg, when "
-                           "SDLOG_MODE says (default: from arming to disarming; default DIR: "
-                           "~/.local/state/bicopter-sitl/log, or under $XDG_STATE_HOME)")
+                           "SDLOG_MODE says (default: from arming to disarming; default DIR: the storage's log)")
     logs.add_argument("--no-log", action="store_true", help="write no flight log")
     parser.add_argument("--summary", type=Path, metavar="FILE",
                         help="at exit, write the run's figures (sim and wall time, speed-up, tick lateness, message "
@@ -197,7 +200,6 @@ def sitl_main(argv: list[str] | None = None) -> int:
     """Run the MAVLink vehicle; once it runs, the process ends here (see :func:`sitl.process.runtime.end_process`)."""
     import logging
 
-    from sitl.logger.flight_log import default_log_dir
     from sitl.model.config import ConfigError, load_config
     from sitl.process.runtime import Sitl, SitlSettings, end_process, exit_after_loop_death, install_signal_handlers
 
@@ -215,7 +217,7 @@ def sitl_main(argv: list[str] | None = None) -> int:
                             outs=args.out, listens=args.listen, home=args.home, seed=args.seed,
                             duration_s=args.duration, zenoh=not args.no_zenoh, zenoh_config=args.zenoh_config,
                             zenoh_rate_hz=args.zenoh_rate, signing_timestamp_file=args.signing_timestamp_file,
-                            log_dir=None if args.no_log else args.log_dir or default_log_dir())
+                            storage_dir=args.storage_dir, log_dir=args.log_dir, flight_log=not args.no_log)
     try:
         settings.signing_key = signing_key(args)
         sitl = Sitl(config, settings)

@@ -51,12 +51,14 @@ class Telemetry:
 
     @property
     def boot_ms(self) -> int:
-        """Time since boot [ms], as a uint32 field carries it."""
-        return int(self.t_s * 1000) & 0xFFFFFFFF
+        """Time since boot [ms], as a uint32 field carries it (rounded: sim time is a whole number of ticks, and
+        truncating ``ticks * dt`` put some stamps a millisecond early)."""
+        return round(self.t_s * 1000) & 0xFFFFFFFF
 
     @property
     def t_us(self) -> int:
-        return int(self.t_s * 1e6)
+        """Time since boot [µs] (rounded, as :attr:`boot_ms`)."""
+        return round(self.t_s * 1e6)
 
     @cached_property
     def reference(self) -> list[float]:

@@ -51,7 +51,7 @@ class Receiver:
             **{kind: (lambda msg, link, addr: s.params.handle(msg, link, addr), True) for kind in PARAM_MESSAGES},
             "PING": (self._ping, False),
             "TIMESYNC": (self._timesync, False),
-            "FILE_TRANSFER_PROTOCOL": (self._ftp_nak, True),
+            "FILE_TRANSFER_PROTOCOL": (self._ftp, True),
             **{kind: (lambda msg, link, addr: s.logs.handle(msg, link, addr), True) for kind in LOG_MESSAGES},
         }
         self._last_fault_text_wall = -float("inf")
@@ -162,10 +162,16 @@ class Receiver:
             now_ns = round(self.server.autopilot.t_s * 1e9)
             link.send(mavlink.MAVLink_timesync_message(now_ns, msg.ts1), addr)
 
+    def _ftp(self, msg, link: UdpLink, addr) -> None:
+        if self.server.ftp is not None:
+            self.server.ftp.handle(msg, link, addr)
+        else:
+            self._ftp_nak(msg, link, addr)
+
     @staticmethod
     def _ftp_nak(msg, link: UdpLink, addr) -> None:
-        """MAVLink FTP is not served yet: every request gets a NAK (FileNotFound for the opens and the
-        create, UnknownCommand for the rest) so that a client stops waiting."""
+        """A vehicle without storage: every FTP request gets a NAK (FileNotFound for the opens and the create,
+        UnknownCommand for the rest) so that a client stops waiting."""
         request = bytes(msg.payload)
         if len(request) < 12 or request[3] in (128, 129):
             return

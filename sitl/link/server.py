@@ -4,7 +4,7 @@
 * :mod:`sitl.link.commands`: COMMAND_LONG / COMMAND_INT, one handler per MAV_CMD;
 * :mod:`sitl.link.setpoints`: offboard setpoints, sticks and SET_MODE;
 * :mod:`sitl.link.param_protocol`, :mod:`sitl.link.mission_protocol`: the two list protocols;
-* :mod:`sitl.link.log_protocol`: log download;
+* :mod:`sitl.link.log_protocol`, :mod:`sitl.link.ftp`: log download and MAVLink FTP;
 * :mod:`sitl.link.streams` and :mod:`sitl.link.scheduler`: what each stream says (a function of the
   autopilot's telemetry snapshot) and when it is due;
 * this module: the outputs they share (broadcast, STATUSTEXT, the heartbeat) and the order of one step's
@@ -29,6 +29,7 @@ from sitl.autopilot.parameter_table import ParameterTable
 from sitl.autopilot.telemetry import snapshot
 from sitl.contract.geodesy import Home
 from sitl.link.commands import Commands
+from sitl.link.ftp import FtpService
 from sitl.link.log_protocol import LogService
 from sitl.link.mission_protocol import MissionService
 from sitl.link.pacing import Pacing
@@ -72,11 +73,13 @@ class VehicleServer:
         Client-paced lockstep: grants go to it, and the pacer's messages act at the tick it says.
     log_store : LogStore, optional
         The flight logs that log download lists and sends (None: a vehicle that keeps none).
+    ftp : FtpService, optional
+        MAVLink FTP on the vehicle's storage (None: a vehicle without one; every request is refused).
     """
 
     def __init__(self, autopilot: Autopilot, links: list[UdpLink], sysid: int, home: Home,
                  signing: SigningPolicy | None = None, pacing: Pacing | None = None,
-                 log_store: LogStore | None = None) -> None:
+                 log_store: LogStore | None = None, ftp: FtpService | None = None) -> None:
         self.autopilot = autopilot
         self.pacing = pacing
         self.links = links
@@ -90,6 +93,7 @@ class VehicleServer:
         self.params = ParamService(ParameterTable(autopilot, sysid), self.broadcast)
         self.missions = MissionService(autopilot, self.broadcast)
         self.logs = LogService(log_store)
+        self.ftp = ftp
         self.scheduler = StreamScheduler()
         self.commands = Commands(self)
         self.setpoints = Setpoints(self)
@@ -210,6 +214,8 @@ class VehicleServer:
         download."""
         self.missions.service()
         self.logs.service()
+        if self.ftp is not None:
+            self.ftp.service()
         if time.monotonic() - self._last_heartbeat_wall >= WALL_HEARTBEAT_S:
             self.send_heartbeat()
 

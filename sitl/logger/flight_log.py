@@ -24,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import datetime
 import logging
-import os
 import queue
 import struct
 import threading
@@ -53,12 +52,6 @@ FRAME_RATE_HZ = max(topic.rate_hz for topic in TOPICS)
 """How often a row is recorded (the fastest topic's rate); slower topics take the row at or after each point
 of their own grid."""
 INTEGER_PARAMETERS = frozenset(p.name for p in PARAMETERS if p.integer)
-
-
-def default_log_dir() -> Path:
-    """``$XDG_STATE_HOME/bicopter-sitl/log`` (``~/.local/state`` without XDG): where logs go without ``--log-dir``."""
-    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
-    return Path(base) / "bicopter-sitl" / "log"
 
 
 class FrameBuffer:

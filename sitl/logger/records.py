@@ -102,7 +102,7 @@ class Frame:
 
     @property
     def t_us(self) -> int:
-        return int(self.t_s * 1e6)  # as Telemetry.t_us: a log's and a stream's stamp of one instant agree
+        return round(self.t_s * 1e6)  # as Telemetry.t_us: a log's and a stream's stamp of one instant agree
 
     estimate = property(lambda self: self._get("estimate"))
     truth = property(lambda self: self._get("truth"))

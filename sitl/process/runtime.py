@@ -29,12 +29,13 @@ from sitl.contract.geodesy import Home
 from sitl.contract.layout import X, Y
 from sitl.contract.wire import parse_address
 from sitl.contract.zenoh_keys import default_config
+from sitl.link.ftp import FtpService
 from sitl.link.pacing import DEFAULT_GRACE_S, Pacing, PacingState
 from sitl.link.server import VehicleServer
 from sitl.link.signing import SigningPolicy, default_timestamp_file
 from sitl.link.udp import UdpLink
 from sitl.link.zenoh_telemetry import ZenohTelemetry, load_config_file
-from sitl.logger.flight_log import FlightLogger, default_log_dir
+from sitl.logger.flight_log import FlightLogger
 from sitl.logger.log_store import LogStore
 from sitl.model.config import SimConfig
 from sitl.process.clock import TickClock
@@ -97,12 +98,32 @@ class SitlSettings:
     """Where the signing timestamp survives restarts (None: :func:`sitl.link.signing.default_timestamp_file`)."""
     max_block_ticks: int = MAX_BLOCK_TICKS
     """Longest block of ticks run in one call when not paced by the wall clock (1: tick by tick)."""
-    log_dir: Path | None = field(default_factory=default_log_dir)
-    """Where the vehicle's ULog flight logs go (:mod:`sitl.logger.flight_log`); None: no flight log."""
+    storage_dir: Path | None = None
+    """The vehicle's storage, what MAVLink FTP shows as ``/`` (PX4's SD card): None for
+    :func:`default_storage_dir`."""
+    log_dir: Path | None = None
+    """Where the ULog flight logs go (:mod:`sitl.logger.flight_log`); None: ``log`` in the storage."""
+    flight_log: bool = True
+    """Write flight logs (as ``SDLOG_MODE`` says); False: none, and an empty log list."""
 
     @property
     def system_id(self) -> int:
         return self.instance + 1 if self.sysid is None else self.sysid
+
+    @property
+    def storage(self) -> Path:
+        return self.storage_dir if self.storage_dir is not None else default_storage_dir(self.instance)
+
+    @property
+    def logs(self) -> Path:
+        return self.log_dir if self.log_dir is not None else self.storage / "log"
+
+
+def default_storage_dir(instance: int) -> Path:
+    """``$XDG_STATE_HOME/bicopter-sitl/instance-N`` (``~/.local/state`` without XDG): a vehicle's storage by
+    default, one per instance, as each PX4 SITL instance has a root file system of its own."""
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "bicopter-sitl" / f"instance-{instance}"
 
 
 def open_links(settings: SitlSettings, signing: SigningPolicy | None = None) -> list[UdpLink]:
@@ -148,11 +169,17 @@ class Sitl:
                                          or default_timestamp_file(settings.system_id))
         self.pacing = Pacing(config.timing.control_dt_s, settings.pace_grace_s) if settings.paced else None
         self.links = open_links(settings, self.signing)
-        self.log_store = None if settings.log_dir is None else LogStore(settings.log_dir)
+        try:
+            for folder in (settings.storage / "etc", settings.logs):
+                folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OSError(f"cannot make the vehicle's storage {folder}: {exc.strerror}") from exc
+        self.log_store = LogStore(settings.logs) if settings.flight_log else None
+        self.ftp = FtpService(settings.storage, {"log": settings.logs, "etc": settings.storage / "etc"})
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing,
-                                    self.pacing, self.log_store)
+                                    self.pacing, self.log_store, self.ftp)
         self.clock = TickClock(config.timing.control_dt_s, None if settings.paced else settings.speedup)
-        self.flight_log = None if settings.log_dir is None else FlightLogger(settings.log_dir, settings.home)
+        self.flight_log = FlightLogger(settings.logs, settings.home) if settings.flight_log else None
         if self.flight_log is not None:
             self.flight_log.bind(self.autopilot, self.server.params.table)
         self.telemetry = None
@@ -309,7 +336,7 @@ class Sitl:
         for link in self.links:
             link.encoder.seq = 0
         self.server = VehicleServer(self.autopilot, self.links, old_server.sysid, self.settings.home, self.signing,
-                                    self.pacing, self.log_store)
+                                    self.pacing, self.log_store, self.ftp)
         self.server.params.table.defaults = old_server.params.table.defaults  # what a reset restores: the boot's
         for mission_type, items in old_server.missions.stores.items():
             self.server.missions.stores[mission_type] = list(items)

@@ -41,6 +41,25 @@ from sitl.contract.mission_items import INT32_MAX, MissionItem
 from sitl.contract.modes import LandedState, Mode
 from sitl.contract.param_encoding import encode_value
 from sitl.contract.wire import pack_frame
+from sitl.link.ftp import (
+    BURST_READ_FILE,
+    CALC_FILE_CRC32,
+    CREATE_DIRECTORY,
+    CREATE_FILE,
+    LIST_DIRECTORY,
+    OPEN_FILE_RO,
+    OPEN_FILE_WO,
+    READ_FILE,
+    REMOVE_DIRECTORY,
+    REMOVE_FILE,
+    RENAME,
+    RESET_SESSIONS,
+    TERMINATE_SESSION,
+    TRUNCATE_FILE,
+    WRITE_FILE,
+)
+from sitl.link.ftp import HEADER as FTP_HEADER
+from sitl.link.ftp import PAYLOAD_LEN as FTP_PAYLOAD_LEN
 from sitl.model.config import load_config
 from sitl.process.runtime import Sitl, SitlSettings
 from sitl.tools.fuzz import (
@@ -249,10 +268,34 @@ def bases(sysid: int) -> list[Base]:
              prelude=lambda sysid_: [mavlink.MAVLink_log_request_list_message(sysid_, 1, 0, 0xFFFF)]),
         Base("log_request_end", mavlink.MAVLink_log_request_end_message, dict(addressed)),
         Base("log_erase", mavlink.MAVLink_log_erase_message, dict(addressed)),
-        Base("ftp", mavlink.MAVLink_file_transfer_protocol_message, dict(
-            target_network=0, target_system=sysid, target_component=1, payload=[0, 0, 0, 3] + [0] * 247)),
     ]
+    ftp_open = [mavlink.MAVLink_file_transfer_protocol_message(0, sysid, 1, ftp_payload(OPEN_FILE_WO, b"/fuzz.bin"))]
+    for name, opcode, data, offset, prelude in FTP_CASES:
+        out.append(Base(f"ftp_{name}", mavlink.MAVLink_file_transfer_protocol_message, dict(
+            target_network=0, target_system=sysid, target_component=1, payload=ftp_payload(opcode, data, offset)),
+            prelude=(lambda sysid_, p=ftp_open: list(p)) if prelude else None))
     return out
+
+
+FTP_CASES = (
+    ("list", LIST_DIRECTORY, b"/", 0, False), ("list_log", LIST_DIRECTORY, b"/log", 0, False),
+    ("open_ro", OPEN_FILE_RO, b"/etc", 0, False), ("read", READ_FILE, b"", 0, True),
+    ("burst", BURST_READ_FILE, b"", 0, True), ("create", CREATE_FILE, b"/fuzz_new.bin", 0, False),
+    ("open_wo", OPEN_FILE_WO, b"/fuzz.bin", 0, False), ("write", WRITE_FILE, b"data", 8, True),
+    ("truncate", TRUNCATE_FILE, b"/fuzz.bin", 2, False), ("crc", CALC_FILE_CRC32, b"/fuzz.bin", 0, False),
+    ("rename", RENAME, b"/fuzz.bin\0/fuzz2.bin", 0, False), ("remove", REMOVE_FILE, b"/fuzz2.bin", 0, False),
+    ("mkdir", CREATE_DIRECTORY, b"/fuzzdir", 0, False), ("rmdir", REMOVE_DIRECTORY, b"/fuzzdir", 0, False),
+    ("traversal", OPEN_FILE_RO, b"/../../etc/passwd", 0, False), ("terminate", TERMINATE_SESSION, b"", 0, True),
+    ("reset", RESET_SESSIONS, b"", 0, False),
+)
+"""Every FTP opcode the vehicle serves, as a client sends it: (name, opcode, data, offset, opens a file first)."""
+
+
+def ftp_payload(opcode: int, data: bytes = b"", offset: int = 0, seq: int = 1) -> list[int]:
+    """A FILE_TRANSFER_PROTOCOL payload (:mod:`sitl.link.ftp`): header, then ``data`` (a path NUL-terminated)."""
+    body = data + b"\0" if data and opcode not in (WRITE_FILE,) else data
+    raw = FTP_HEADER.pack(seq, 0, opcode, len(body), 0, 0, 0, offset) + body
+    return list(raw.ljust(FTP_PAYLOAD_LEN, b"\0"))
 
 
 def _int_as_float(value: int) -> float:
@@ -366,7 +409,7 @@ class StructuredHarness:
         """A fresh vehicle, flown into ``state`` (one of :data:`STATES`) with the autopilot's own calls."""
         self._shutdown_quietly()
         self.sitl = Sitl(self.config, SitlSettings(speedup=0.0, instance=self.instance, zenoh=False, seed=self.seed,
-                                                   log_dir=Path(self._logs.name)))
+                                                   storage_dir=Path(self._logs.name)))
         ap = self.sitl.autopilot
         ap.set_mission(demo_mission())
         self._ticks(5)

@@ -21,6 +21,7 @@ from mavsdk.asyncio.plugins.failure import FailureAsync, FailureError, FailureRe
 from mavsdk.asyncio.plugins.follow_me import Config as FollowConfig
 from mavsdk.asyncio.plugins.follow_me import FollowMeAsync
 from mavsdk.asyncio.plugins.follow_me import TargetLocation as FollowTarget
+from mavsdk.asyncio.plugins.ftp import FilesystemEntry, FtpAsync, FtpError, FtpResult
 from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon
 from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.log_files import LogFilesAsync, LogFilesError, LogFilesResult
@@ -588,13 +589,48 @@ async def log_files(url: str) -> None:
     del mavsdk
 
 
+async def ftp(url: str) -> None:
+    """MAVSDK-Python's ftp examples against the vehicle's storage: list /, download a flight log by reads and
+    by a burst, upload a file, compare it by CRC, rename, remove, make and remove a directory, and be refused
+    outside the root. $BICOPTER_FTP_WORK is the local folder; $BICOPTER_FTP_LOG the log's path under /log."""
+    mavsdk, system, _ = await connect(url)  # held: MAVSDK destroys the plugins with it
+    files, work = FtpAsync(system), os.environ["BICOPTER_FTP_WORK"]
+    root = await files.list_directory("/")
+    directories = {e.name for e in root.entries if e.entry_type == FilesystemEntry.EntryType.DIRECTORY}
+    assert {"etc", "log"} <= directories, [vars(e) for e in root.entries]
+    remote_log = "/log/" + os.environ["BICOPTER_FTP_LOG"]
+    for use_burst, folder in ((False, "reads"), (True, "burst")):
+        os.makedirs(os.path.join(work, folder), exist_ok=True)  # MAVSDK's burst download does not make it
+        results = [r async for r, _progress in files.download(remote_log, os.path.join(work, folder), use_burst)]
+        assert results[-1] == FtpResult.SUCCESS, results[-3:]
+    local = os.path.join(work, "upload.bin")
+    with open(local, "wb") as f:
+        f.write(os.urandom(5000))
+    await files.create_directory("/uploads")
+    results = [r async for r, _progress in files.upload(local, "/uploads")]
+    assert results[-1] == FtpResult.SUCCESS, results[-3:]
+    assert await files.are_files_identical(local, "/uploads/upload.bin")
+    await files.rename("/uploads/upload.bin", "/uploads/kept.bin")
+    listed = await files.list_directory("/uploads")
+    assert [(e.name, e.size_bytes) for e in listed.entries] == [("kept.bin", 5000)], [vars(e) for e in listed.entries]
+    await files.remove_file("/uploads/kept.bin")
+    await files.remove_directory("/uploads")
+    try:
+        await files.remove_file("/../outside.txt")
+        raise AssertionError("a path out of the root was not refused")
+    except FtpError as exc:
+        assert exc.result == FtpResult.FILE_PROTECTED, exc
+    del mavsdk
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
              "offboard_attitude_rate": offboard_attitude_rate, "geofence_breach": geofence_breach,
              "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
              "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status,
-             "terminate": terminate, "follow_me": follow_me, "log_files": log_files}
+             "terminate": terminate, "follow_me": follow_me, "log_files": log_files,
+             "ftp": ftp}
 
 
 def main() -> None:
