@@ -29,6 +29,7 @@ from sitl.autopilot.parameter_table import ParameterTable
 from sitl.autopilot.telemetry import snapshot
 from sitl.contract.geodesy import Home
 from sitl.link.commands import Commands
+from sitl.link.component_metadata import ComponentInformationMessage, ComponentMetadataMessage
 from sitl.link.ftp import FtpService
 from sitl.link.log_protocol import LogService
 from sitl.link.mission_protocol import MissionService
@@ -75,11 +76,15 @@ class VehicleServer:
         The flight logs that log download lists and sends (None: a vehicle that keeps none).
     ftp : FtpService, optional
         MAVLink FTP on the vehicle's storage (None: a vehicle without one; every request is refused).
+    metadata : (str, int), optional
+        The URI and CRC of the general component metadata file in that storage
+        (:func:`sitl.link.component_metadata.write_metadata`).
     """
 
     def __init__(self, autopilot: Autopilot, links: list[UdpLink], sysid: int, home: Home,
                  signing: SigningPolicy | None = None, pacing: Pacing | None = None,
-                 log_store: LogStore | None = None, ftp: FtpService | None = None) -> None:
+                 log_store: LogStore | None = None, ftp: FtpService | None = None,
+                 metadata: tuple[str, int] | None = None) -> None:
         self.autopilot = autopilot
         self.pacing = pacing
         self.links = links
@@ -94,6 +99,7 @@ class VehicleServer:
         self.missions = MissionService(autopilot, self.broadcast)
         self.logs = LogService(log_store)
         self.ftp = ftp
+        self.metadata = metadata
         self.scheduler = StreamScheduler()
         self.commands = Commands(self)
         self.setpoints = Setpoints(self)
@@ -126,9 +132,23 @@ class VehicleServer:
         """The stream message ``name`` (or AUTOPILOT_VERSION) from ``telemetry``, by default the state of now."""
         if name == "AUTOPILOT_VERSION":
             return autopilot_version(self.sysid)
+        if name in ("COMPONENT_METADATA", "COMPONENT_INFORMATION"):
+            return self._component_metadata(name)
         if name == "MISSION_CURRENT":
             return self.missions.current_message()
         return BUILDERS[name](snapshot(self.autopilot) if telemetry is None else telemetry, self.home)
+
+    def _component_metadata(self, name: str):
+        """The general metadata file's URI and CRC (None for a vehicle without storage: nothing to point at)."""
+        if self.metadata is None:
+            return None
+        uri, crc = self.metadata
+        boot_ms = round(self.autopilot.t_s * 1000) & 0xFFFFFFFF
+        if name == "COMPONENT_METADATA":
+            return ComponentMetadataMessage(time_boot_ms=boot_ms, file_crc=crc, uri=uri)
+        return ComponentInformationMessage(time_boot_ms=boot_ms, general_metadata_file_crc=crc,
+                                           general_metadata_uri=uri, peripherals_metadata_file_crc=0,
+                                           peripherals_metadata_uri="")
 
     def stream(self) -> None:
         """Send every stream that is due at the current sim time, each link's in as few datagrams as they fit."""

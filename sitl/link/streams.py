@@ -80,6 +80,7 @@ GPS_GLOBAL_ORIGIN and FLIGHT_INFORMATION are sent when requested (MAVSDK's ``tel
 ``info.get_flight_information()``)."""
 MESSAGE_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
 MESSAGE_IDS["AUTOPILOT_VERSION"] = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+MESSAGE_IDS["COMPONENT_INFORMATION"], MESSAGE_IDS["COMPONENT_METADATA"] = 395, 397  # on request (component_metadata)
 NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
 
 

@@ -29,6 +29,7 @@ from sitl.contract.geodesy import Home
 from sitl.contract.layout import X, Y
 from sitl.contract.wire import parse_address
 from sitl.contract.zenoh_keys import default_config
+from sitl.link.component_metadata import write_metadata
 from sitl.link.ftp import FtpService
 from sitl.link.pacing import DEFAULT_GRACE_S, Pacing, PacingState
 from sitl.link.server import VehicleServer
@@ -168,16 +169,23 @@ class Sitl:
             self.signing = SigningPolicy(settings.signing_key, settings.signing_timestamp_file
                                          or default_timestamp_file(settings.system_id))
         self.pacing = Pacing(config.timing.control_dt_s, settings.pace_grace_s) if settings.paced else None
-        self.links = open_links(settings, self.signing)
+        etc = settings.storage / "etc"
         try:
-            for folder in (settings.storage / "etc", settings.logs):
+            for folder in (etc, settings.logs):
                 folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OSError(f"cannot make the vehicle's storage {folder}: {exc.strerror}") from exc
+        self.links = open_links(settings, self.signing)
         self.log_store = LogStore(settings.logs) if settings.flight_log else None
-        self.ftp = FtpService(settings.storage, {"log": settings.logs, "etc": settings.storage / "etc"})
+        self.ftp = FtpService(settings.storage, {"log": settings.logs, "etc": etc})
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing,
                                     self.pacing, self.log_store, self.ftp)
+        try:  # from the parameter table as bound: the vehicle file's values are the defaults it documents
+            self.server.metadata = write_metadata(etc, self.server.params.table.defaults)
+        except OSError as exc:
+            for link in self.links:
+                link.close()
+            raise OSError(f"cannot write the component metadata into {etc}: {exc.strerror}") from exc
         self.clock = TickClock(config.timing.control_dt_s, None if settings.paced else settings.speedup)
         self.flight_log = FlightLogger(settings.logs, settings.home) if settings.flight_log else None
         if self.flight_log is not None:
@@ -336,7 +344,7 @@ class Sitl:
         for link in self.links:
             link.encoder.seq = 0
         self.server = VehicleServer(self.autopilot, self.links, old_server.sysid, self.settings.home, self.signing,
-                                    self.pacing, self.log_store, self.ftp)
+                                    self.pacing, self.log_store, self.ftp, old_server.metadata)
         self.server.params.table.defaults = old_server.params.table.defaults  # what a reset restores: the boot's
         for mission_type, items in old_server.missions.stores.items():
             self.server.missions.stores[mission_type] = list(items)

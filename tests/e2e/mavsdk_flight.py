@@ -17,6 +17,7 @@ import time
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError, ActionResult, OrbitYawBehavior
+from mavsdk.asyncio.plugins.component_metadata import ComponentMetadataAsync, MetadataType
 from mavsdk.asyncio.plugins.failure import FailureAsync, FailureError, FailureResult, FailureType, FailureUnit
 from mavsdk.asyncio.plugins.follow_me import Config as FollowConfig
 from mavsdk.asyncio.plugins.follow_me import FollowMeAsync
@@ -623,6 +624,23 @@ async def ftp(url: str) -> None:
     del mavsdk
 
 
+async def component_metadata(url: str) -> None:
+    """MAVSDK's component_metadata plugin: COMPONENT_METADATA, the general file and the parameters' over FTP,
+    parsed; every parameter of the vehicle is documented with its unit."""
+    mavsdk, system, _ = await connect(url)  # held: MAVSDK destroys the plugins with it
+    metadata = ComponentMetadataAsync(system)
+    await metadata.request_autopilot_component()
+    async for update in metadata.subscribe_metadata_available():
+        if update.type == MetadataType.PARAMETER:
+            documented = json.loads(update.json_metadata)["parameters"]
+            break
+    names = {p["name"]: p for p in documented}
+    assert names["MPC_XY_CRUISE"]["units"] == "m/s" and names["SDLOG_MODE"]["type"] == "Int32", names["SDLOG_MODE"]
+    params = await ParamAsync(system).get_all_params()
+    assert {p.name for p in params.float_params} | {p.name for p in params.int_params} == set(names)
+    del mavsdk
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
@@ -630,7 +648,7 @@ SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": 
              "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
              "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status,
              "terminate": terminate, "follow_me": follow_me, "log_files": log_files,
-             "ftp": ftp}
+             "ftp": ftp, "component_metadata": component_metadata}
 
 
 def main() -> None:

@@ -130,3 +130,22 @@ class QgcClient(Client):
             self.conn.mav.manual_control_send(SYSID, round(x), round(y), round(z), round(r), 0)
             self.hello()
             self.conn.recv_match(blocking=True, timeout=1.0 / rate_hz)
+
+
+def component_metadata_replies(client) -> tuple[dict, dict]:
+    """COMPONENT_METADATA and COMPONENT_INFORMATION as QGC's ComponentInformationManager requests them, decoded
+    from their frames (pymavlink's common dialect has neither: it hands them over as UNKNOWN_397/395)."""
+    out = []
+    for message_id, numbers, texts in ((397, ("time_boot_ms", "file_crc"), ("uri",)),
+                                       (395, ("time_boot_ms", "general_metadata_file_crc",
+                                              "peripherals_metadata_file_crc"),
+                                        ("general_metadata_uri", "peripherals_metadata_uri"))):
+        client.command(m.MAV_CMD_REQUEST_MESSAGE, message_id)
+        frame = bytes(client.wait(f"UNKNOWN_{message_id}", timeout=3.0).data)
+        payload = frame[10:10 + frame[1]].ljust(4 * len(numbers) + 100 * len(texts), b"\0")
+        fields = {name: int.from_bytes(payload[4 * i:4 * i + 4], "little") for i, name in enumerate(numbers)}
+        start = 4 * len(numbers)
+        for i, name in enumerate(texts):
+            fields[name] = payload[start + 100 * i:start + 100 * (i + 1)].split(b"\0", 1)[0].decode()
+        out.append(fields)
+    return out[0], out[1]

@@ -59,3 +59,7 @@ def test_mavsdk_ftp_lists_downloads_uploads_compares_and_removes_in_the_vehicles
     for folder in ("reads", "burst"):
         assert (work / folder / "10_00_00.ulg").read_bytes() == log.read_bytes()
     assert (tmp_path / "outside.txt").exists() and not (storage / "uploads").exists()
+
+
+def test_mavsdk_reads_the_parameters_documentation_from_the_component_metadata(sitl_process):
+    run_scenario("component_metadata")

@@ -1,13 +1,16 @@
 """The vehicle against what QGroundControl's PX4 plugin sends (qgc_px4.py): connect, takeoff, go to,
 change altitude, orbit, the mode menu, start mission, RTL, land, the joystick, and the fence."""
 
+import json
 import math
 import struct
 import time
+import zlib
 
 import pytest
-from mavclient import SYSID
-from qgc_px4 import NAN, QgcClient, custom_mode, m, param_number, setup_needed
+from ftp_client import FtpClient
+from mavclient import API_PORT, SYSID
+from qgc_px4 import NAN, QgcClient, component_metadata_replies, custom_mode, m, param_number, setup_needed
 
 HOME_LAT, HOME_LON, HOME_AMSL = 47.397742, 8.545594, 488.0
 QGC_TIMEOUT_S = 3.0  # QGroundControl's wait for each answer of its connect sequence
@@ -60,9 +63,21 @@ def test_qgc_connect_sequence_is_answered_within_its_timeouts(qgc):
     fence_and_rally = m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
     assert version.capabilities & fence_and_rally == fence_and_rally
     assert version.flight_sw_version >> 24 == 1 and (version.flight_sw_version >> 16) & 0xFF >= 4  # QGC: >= 1.4
-    for unsupported in ((m.MAV_CMD_REQUEST_MESSAGE, 435), (m.MAV_CMD_REQUEST_MESSAGE, 397),
-                        (m.MAV_CMD_REQUEST_MESSAGE, 395), (m.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1)):
+    for unsupported in ((m.MAV_CMD_REQUEST_MESSAGE, 435), (m.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1)):
         assert results[unsupported] == m.MAV_RESULT_UNSUPPORTED  # what QGC falls back from
+    # Component metadata (QGC's ComponentInformationManager): COMPONENT_METADATA (and the older
+    # COMPONENT_INFORMATION) point at the general file over MAVLink FTP, which points at the parameters'.
+    assert results[(m.MAV_CMD_REQUEST_MESSAGE, 397)] == results[(m.MAV_CMD_REQUEST_MESSAGE, 395)] == \
+        m.MAV_RESULT_ACCEPTED
+    metadata, information = component_metadata_replies(qgc)
+    assert metadata["uri"] == information["general_metadata_uri"] == "mftp://[;comp=1]/etc/component_general.json"
+    files = FtpClient(API_PORT)
+    general_bytes = files.download(metadata["uri"].removeprefix("mftp://[;comp=1]"))
+    assert zlib.crc32(general_bytes) == metadata["file_crc"] == information["general_metadata_file_crc"]
+    (parameter_type,) = [t for t in json.loads(general_bytes)["metadataTypes"] if t["type"] == 1]
+    parameter_bytes = files.download(parameter_type["uri"].removeprefix("mftp://[;comp=1]"))
+    assert zlib.crc32(parameter_bytes) == parameter_type["fileCrc"]
+    documented = {p["name"]: p for p in json.loads(parameter_bytes)["parameters"]}
     assert results[(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_HOME_POSITION)] == m.MAV_RESULT_ACCEPTED
     assert replies[m.MAVLINK_MSG_ID_HOME_POSITION].altitude == round(HOME_AMSL * 1000)
 
@@ -83,6 +98,13 @@ def test_qgc_connect_sequence_is_answered_within_its_timeouts(qgc):
     assert struct.unpack("<I", struct.pack("<f", first.param_value))[0] == crc
     # Vehicle Setup: every component complete, so QGC neither opens it nor reports missing parameters.
     numbers = {name: param_number(p) for name, p in values.items()}
+    # Every parameter QGC downloaded is documented, with the type it travels as and its range and default.
+    assert set(documented) == set(values)
+    cruise = documented["MPC_XY_CRUISE"]
+    assert (cruise["type"], cruise["units"], cruise["min"], cruise["max"], cruise["default"]) == \
+        ("Float", "m/s", 0.1, 10.0, pytest.approx(numbers["MPC_XY_CRUISE"]))
+    assert cruise["group"] == "Multicopter Position Control" and cruise["shortDesc"]
+    assert documented["NAV_DLL_ACT"]["type"] == "Int32" and documented["SYS_AUTOSTART"]["readOnly"]
     assert setup_needed(numbers) == []
     assert setup_needed({**numbers, "COM_RC_IN_MODE": 0})[:2] == ["Radio", "missing RC_MAP_MODE_SW"]  # RC needs setup
     assert setup_needed({k: v for k, v in numbers.items() if k != "CAL_MAG0_ID"}) == ["missing CAL_MAG0_ID", "Sensors"]
