@@ -108,11 +108,19 @@ class ParamService:
                                         mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT16,
                                         mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8)
         try:
-            self.table.set(name, decode_value(msg.param_value, is_integer), is_integer)
-            self._changed.append((index, time.monotonic() + CHANGE_NOTICE_S))
+            self.set(name, decode_value(msg.param_value, is_integer), is_integer)
         except ParameterError as exc:
             self._error(msg, name, index, exc.code, link, addr)
+            self._broadcast(self._value(index))
+
+    def set(self, name: str, value: float, is_integer: bool | None = None) -> float:
+        """Write a parameter and announce it as a PARAM_SET's change is (the PARAM_VALUE at once, and again
+        after the change notice's delay); returns the value held. Raises ParameterError when refused."""
+        index = self.table.index.get(name, -1)
+        held = self.table.set(name, value, is_integer)
+        self._changed.append((index, time.monotonic() + CHANGE_NOTICE_S))
         self._broadcast(self._value(index))
+        return held
 
     def reset_to_defaults(self) -> int:
         """Every parameter back to its default (PREFLIGHT_STORAGE 2); each changed one is announced in a

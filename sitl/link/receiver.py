@@ -52,6 +52,7 @@ class Receiver:
             "PING": (self._ping, False),
             "TIMESYNC": (self._timesync, False),
             "FILE_TRANSFER_PROTOCOL": (self._ftp, True),
+            "SERIAL_CONTROL": (lambda msg, link, addr: s.shell.handle(msg, link, addr), True),
             **{kind: (lambda msg, link, addr: s.logs.handle(msg, link, addr), True) for kind in LOG_MESSAGES},
         }
         self._last_fault_text_wall = -float("inf")

@@ -4,7 +4,8 @@
 * :mod:`sitl.link.commands`: COMMAND_LONG / COMMAND_INT, one handler per MAV_CMD;
 * :mod:`sitl.link.setpoints`: offboard setpoints, sticks and SET_MODE;
 * :mod:`sitl.link.param_protocol`, :mod:`sitl.link.mission_protocol`: the two list protocols;
-* :mod:`sitl.link.log_protocol`, :mod:`sitl.link.ftp`: log download and MAVLink FTP;
+* :mod:`sitl.link.log_protocol`, :mod:`sitl.link.ftp`, :mod:`sitl.link.shell`: log download, MAVLink
+  FTP and the shell;
 * :mod:`sitl.link.streams` and :mod:`sitl.link.scheduler`: what each stream says (a function of the
   autopilot's telemetry snapshot) and when it is due;
 * this module: the outputs they share (broadcast, STATUSTEXT, the heartbeat) and the order of one step's
@@ -38,6 +39,7 @@ from sitl.link.param_protocol import ParamService
 from sitl.link.receiver import Receiver
 from sitl.link.scheduler import StreamScheduler, ticks_until
 from sitl.link.setpoints import Setpoints
+from sitl.link.shell import Shell
 from sitl.link.signing import SigningPolicy
 from sitl.link.streams import BUILDERS, autopilot_version
 from sitl.link.udp import UdpLink
@@ -100,6 +102,7 @@ class VehicleServer:
         self.logs = LogService(log_store)
         self.ftp = ftp
         self.metadata = metadata
+        self.shell = Shell(self)
         self.scheduler = StreamScheduler()
         self.commands = Commands(self)
         self.setpoints = Setpoints(self)
@@ -156,6 +159,7 @@ class VehicleServer:
             link.bundle()
         try:
             self._stream()
+            self.shell.service()
         finally:
             for link in self.links:
                 link.flush()

@@ -268,6 +268,9 @@ def bases(sysid: int) -> list[Base]:
              prelude=lambda sysid_: [mavlink.MAVLink_log_request_list_message(sysid_, 1, 0, 0xFFFF)]),
         Base("log_request_end", mavlink.MAVLink_log_request_end_message, dict(addressed)),
         Base("log_erase", mavlink.MAVLink_log_erase_message, dict(addressed)),
+        Base("serial_control", mavlink.MAVLink_serial_control_message, dict(
+            device=mavlink.SERIAL_CONTROL_DEV_SHELL, flags=6, timeout=0, baudrate=0, count=7,
+            data=list(b"status\n".ljust(70, b"\0")))),
     ]
     ftp_open = [mavlink.MAVLink_file_transfer_protocol_message(0, sysid, 1, ftp_payload(OPEN_FILE_WO, b"/fuzz.bin"))]
     for name, opcode, data, offset, prelude in FTP_CASES:

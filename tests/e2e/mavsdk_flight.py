@@ -37,6 +37,8 @@ from mavsdk.asyncio.plugins.offboard import (
     VelocityBodyYawspeed,
 )
 from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.shell import Device as ShellDevice
+from mavsdk.asyncio.plugins.shell import ShellAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 HOME_LAT, HOME_LON = 47.397742, 8.545594
@@ -641,6 +643,49 @@ async def component_metadata(url: str) -> None:
     del mavsdk
 
 
+async def shell(url: str) -> None:
+    """MAVSDK-Python's shell example: commands typed into the vehicle's console, its answers read back; the
+    shell arms, takes off and lands the vehicle as PX4's commander does."""
+    mavsdk, system, telemetry = await connect(url)  # held: MAVSDK destroys the plugins with it
+    console = ShellAsync(system)
+    received: list[str] = []
+
+    async def read():
+        async for chunk in console.subscribe_receive():
+            received.append(chunk.data)
+    reader = asyncio.ensure_future(read())
+
+    async def answered(text: str, timeout_s: float = 10.0) -> str:
+        async def seen():
+            return text in "".join(received)
+        await until(seen, f"{text!r} from the shell", timeout_s)
+        return "".join(received)
+
+    await console.send("ver all", ShellDevice.SHELL)
+    assert "bicopter-sitl" in await answered("Python")
+    await console.send("param set MIS_TAKEOFF_ALT 2.0", ShellDevice.SHELL)
+    await answered("MIS_TAKEOFF_ALT: 2.0000")
+    await console.send("commander arm", ShellDevice.SHELL)
+    await until(telemetry.armed, "armed by the shell", 10)
+    await console.send("commander takeoff", ShellDevice.SHELL)
+    await until(telemetry.in_air, "in the air", 30)
+    await console.send("listener vehicle_local_position -n 2", ShellDevice.SHELL)
+    out = await answered("ref_lat", 10)
+    await until(lambda: _async_true("".join(received).count("TOPIC: vehicle_local_position") >= 2), "2 samples", 10)
+    assert "xy_valid: 1" in out
+    await console.send("commander land", ShellDevice.SHELL)
+
+    async def down():
+        return not await telemetry.in_air() and not await telemetry.armed()
+    await until(down, "landed and disarmed", 60)
+    reader.cancel()
+    del mavsdk
+
+
+async def _async_true(value: bool) -> bool:
+    return value
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
@@ -648,7 +693,7 @@ SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": 
              "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
              "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status,
              "terminate": terminate, "follow_me": follow_me, "log_files": log_files,
-             "ftp": ftp, "component_metadata": component_metadata}
+             "ftp": ftp, "component_metadata": component_metadata, "shell": shell}
 
 
 def main() -> None:

@@ -63,3 +63,7 @@ def test_mavsdk_ftp_lists_downloads_uploads_compares_and_removes_in_the_vehicles
 
 def test_mavsdk_reads_the_parameters_documentation_from_the_component_metadata(sitl_process):
     run_scenario("component_metadata")
+
+
+def test_mavsdk_shell_runs_commands_and_flies_the_vehicle(sitl_process):
+    run_scenario("shell")
