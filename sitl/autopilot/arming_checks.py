@@ -35,6 +35,8 @@ def prearm_failure(ap: Autopilot, mode: Mode | None = None) -> str:
         return "vehicle crashed"
     if not ap.vehicle.landed:
         return "not on the ground"
+    if ap.calibration.active:
+        return f"{ap.calibration.kind} calibration in progress"
     mode = ap.mode if mode is None else mode
     if mode not in ARMABLE_MODES:
         return f"not in mode {mode.name}"

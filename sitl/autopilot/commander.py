@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sitl.autopilot.arming_checks import prearm_failure
+from sitl.autopilot.calibration import Calibration
 from sitl.autopilot.failsafe import SEVERITY_CRITICAL, Failsafes
 from sitl.autopilot.flight_modes import (
     Altitude,
@@ -97,6 +98,23 @@ class AutopilotParams:
     follow_max_speed_m_s: float = default("FLW_TGT_MAX_VEL")
     rc_in_mode: int = default("COM_RC_IN_MODE")
     log_mode: int = default("SDLOG_MODE")
+    cal_gyro_x_off: float = default("CAL_GYRO0_XOFF")
+    cal_gyro_y_off: float = default("CAL_GYRO0_YOFF")
+    cal_gyro_z_off: float = default("CAL_GYRO0_ZOFF")
+    cal_acc_x_off: float = default("CAL_ACC0_XOFF")
+    cal_acc_y_off: float = default("CAL_ACC0_YOFF")
+    cal_acc_z_off: float = default("CAL_ACC0_ZOFF")
+    cal_acc_x_scale: float = default("CAL_ACC0_XSCALE")
+    cal_acc_y_scale: float = default("CAL_ACC0_YSCALE")
+    cal_acc_z_scale: float = default("CAL_ACC0_ZSCALE")
+    cal_mag_x_off: float = default("CAL_MAG0_XOFF")
+    cal_mag_y_off: float = default("CAL_MAG0_YOFF")
+    cal_mag_z_off: float = default("CAL_MAG0_ZOFF")
+    cal_mag_x_scale: float = default("CAL_MAG0_XSCALE")
+    cal_mag_y_scale: float = default("CAL_MAG0_YSCALE")
+    cal_mag_z_scale: float = default("CAL_MAG0_ZSCALE")
+    board_x_off_deg: float = default("SENS_BOARD_X_OFF")
+    board_y_off_deg: float = default("SENS_BOARD_Y_OFF")
     rc_map_roll: int = default("RC_MAP_ROLL")
     rc_map_pitch: int = default("RC_MAP_PITCH")
     rc_map_yaw: int = default("RC_MAP_YAW")
@@ -142,6 +160,7 @@ class Autopilot:
             Mode.FOLLOW: FollowTarget(self)}
         self.guidance.hold_here()
         self.failsafes = Failsafes(self)
+        self.calibration = Calibration(self)
 
     # ---------------------------------------------------------------- state
     @property
@@ -422,6 +441,7 @@ class Autopilot:
         self.modes[self.mode].tick()
         self.failsafes.check()
         self._auto_disarm()
+        self.calibration.tick()
         return n
 
     def block_ticks(self, limit: int) -> int:
@@ -443,7 +463,8 @@ class Autopilot:
     def _quiet_until(self, n: int) -> bool:
         """Nothing to do at the end of each of the next ``n - 1`` ticks (the checks before a block's last)."""
         t = (self.vehicle.ticks + n - 1) * self.vehicle.dt_s  # the end of the n-1st tick, as t_s will read then
-        return (self.modes[self.mode].quiet_until(t) and self.land_detector.quiet(self.vehicle.landed)
+        return (not self.calibration.active and self.modes[self.mode].quiet_until(t)
+                and self.land_detector.quiet(self.vehicle.landed)
                 and not self.land_detector.disarm_due(self.armed, t) and self.failsafes.quiet_until(t))
 
     def _update_landed_state(self) -> None:

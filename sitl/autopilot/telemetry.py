@@ -13,7 +13,7 @@ from functools import cached_property
 
 from sitl.autopilot.arming_checks import prearm_failure
 from sitl.autopilot.sticks import RC, SOURCES
-from sitl.contract.layout import Z
+from sitl.contract.layout import PITCH, ROLL, YAW, Z
 from sitl.contract.status_bits import SATURATED
 from sitl.model.wind import dryden_scales
 
@@ -192,6 +192,16 @@ class Battery:
     """False: the endless battery (nothing drains)."""
     level: int
     """The battery failsafe's level, 0 (ok) to 3 (emergency)."""
+
+
+MAGNETIC_FIELD_NED_GAUSS = (0.21, 0.0, 0.43)
+"""Earth's field [gauss] the magnetometer measures (about that of PX4 SITL's default home)."""
+
+
+def magnetometer(y) -> tuple[float, float, float]:
+    """What the magnetometer reads [gauss, body frame] for the measurement ``y``: Earth's field at the measured
+    attitude (the IMU messages and the calibration read the same)."""
+    return ned_to_body(MAGNETIC_FIELD_NED_GAUSS, float(y[ROLL]), float(y[PITCH]), float(y[YAW]))
 
 
 def pwm_outputs(t) -> tuple[int, int, int, int]:

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.autopilot.calibration import ACCEL, GYRO, LEVEL, MAG
 from sitl.autopilot.flight_modes import Outcome
 from sitl.autopilot.guidance import wrap_pi
 from sitl.contract import offboard
@@ -80,6 +81,7 @@ class Commands:
             mavlink.MAV_CMD_DO_SET_ACTUATOR: lambda r: self.outcome(r, self.set_actuator(r)),
             mavlink.MAV_CMD_DO_SET_ROI_NONE: lambda r: self.outcome(r, self.server.autopilot.set_roi(None)),
             mavlink.MAV_CMD_PREFLIGHT_STORAGE: self.preflight_storage,
+            mavlink.MAV_CMD_PREFLIGHT_CALIBRATION: self.preflight_calibration,
         }
         """{MAV_CMD: handler(request)}."""
 
@@ -226,6 +228,30 @@ class Commands:
             self.ack(r, DENIED)
             return
         self.outcome(r, self.server.autopilot.terminate() if p1 > 0.5 else None)
+
+    def preflight_calibration(self, r: Request) -> None:
+        """PREFLIGHT_CALIBRATION as PX4's commander takes it (:mod:`sitl.autopilot.calibration`): param1 1 gyro,
+        param2 1 magnetometer, param5 1 (or 4, PX4's quick) accelerometer, 2 level horizon; every param 0
+        (or NaN: unset) cancels. ACCEPTED, then the ``[cal]`` messages; TEMPORARILY_REJECTED armed or while one runs;
+        UNSUPPORTED for the calibrations there is nothing of to calibrate (barometer, RC, airspeed, ESCs)."""
+        m = r.msg
+        tail = (m.param5, m.param6, m.param7) if m.get_type() == "COMMAND_LONG" else (float(m.x), float(m.y), m.z)
+        p = [0.0 if math.isnan(v) else v for v in (*r.p, *tail)]  # unset (MAVSDK's NaN) is "not this one"
+        calibration = self.server.autopilot.calibration
+        if all(v == 0.0 for v in p):
+            calibration.cancel()
+            self.ack(r, ACCEPTED)
+            return
+        kinds = [kind for index, values, kind in ((0, (1.0,), GYRO), (1, (1.0,), MAG), (4, (1.0, 4.0), ACCEL),
+                                                  (4, (2.0,), LEVEL)) if p[index] in values]
+        others = [v for i, v in enumerate(p) if i not in (0, 1, 4) and v != 0.0]
+        if len(kinds) != 1 or others:
+            self.ack(r, UNSUPPORTED)
+            return
+        refused = calibration.start(kinds[0])
+        self.ack(r, mavlink.MAV_RESULT_TEMPORARILY_REJECTED if refused else ACCEPTED)
+        if refused:
+            self.server.statustext(f"[cal] calibration refused: {refused}", mavlink.MAV_SEVERITY_WARNING)
 
     def preflight_storage(self, r: Request) -> None:
         """PREFLIGHT_STORAGE, param1: 0 reload and 1 save the parameters (the vehicle's memory is its storage:

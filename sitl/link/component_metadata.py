@@ -32,7 +32,7 @@ URI_PREFIX = "mftp://[;comp=1]/etc/"
 GROUPS = {"MIS": "Mission", "MPC": "Multicopter Position Control", "RTL": "Return Mode", "NAV": "Mission",
           "COM": "Commander", "GF": "Geofence", "BAT": "Battery Calibration", "BAT1": "Battery Calibration",
           "CAL": "Sensor Calibration", "RC": "Radio Calibration", "SYS": "System", "MAV": "MAVLink",
-          "FLW": "Follow target", "SDLOG": "SD Logging", "BIC": "Bicopter", "SIM": "Simulation"}
+          "FLW": "Follow target", "SDLOG": "SD Logging", "BIC": "Bicopter", "SIM": "Simulation", "SENS": "Sensors"}
 """A parameter's group by its prefix (PX4's group names where the prefix is PX4's)."""
 
 

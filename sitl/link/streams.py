@@ -13,7 +13,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.autopilot.telemetry import Telemetry, ned_to_body, pwm_outputs
+from sitl.autopilot.telemetry import Telemetry, magnetometer, pwm_outputs
 from sitl.contract import offboard
 from sitl.contract.failure_units import U_ACCEL, U_BARO, U_GPS, U_GYRO, U_MAG
 from sitl.contract.geodesy import Home
@@ -57,8 +57,6 @@ too). QGroundControl downloads fence and rally lists only from a vehicle that an
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 ACTUATOR_CHANNELS = 0x1FF  # ACTUATOR_OUTPUT_STATUS: u applied (4), u commanded (4) [N], saturation bits
 UNKNOWN_COVARIANCE = [math.nan] + [0.0] * 20
-MAGNETIC_FIELD_NED_GAUSS = (0.21, 0.0, 0.43)
-"""Earth's field [gauss] the magnetometer of HIGHRES_IMU measures (about that of PX4 SITL's default home)."""
 SEA_LEVEL_PA, SEA_LEVEL_K, LAPSE_K_M = 101_325.0, 288.15, 0.0065
 HIGHRES_FIELDS = 0x1BFF  # acc, gyro, mag (9 bits), abs pressure, pressure altitude, temperature
 G_M_S2 = 9.80665
@@ -269,7 +267,7 @@ def _imu_readings(t: Telemetry, home: Home):
 
 
 def _imu_model(y: list[float], home: Home):
-    mag = ned_to_body(MAGNETIC_FIELD_NED_GAUSS, y[ROLL], y[PITCH], y[YAW])
+    mag = magnetometer(y)
     altitude_amsl = home.altitude_amsl_m - y[Z]
     temperature_k = SEA_LEVEL_K - LAPSE_K_M * altitude_amsl
     pressure_hpa = SEA_LEVEL_PA * (temperature_k / SEA_LEVEL_K) ** 5.2559 / 100.0

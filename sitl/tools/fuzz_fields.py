@@ -87,7 +87,10 @@ NAN = math.nan
 ENTER_BLOCK_TICKS = 25
 ACK_RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(mavlink).items()
                if k.startswith("MAV_RESULT_") and isinstance(v, int) and k != "MAV_RESULT_ENUM_END"}
-ANSWERS = {mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED}
+ANSWERS = {mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED,
+           mavlink.MAV_RESULT_TEMPORARILY_REJECTED}
+"""The answers a command may get (TEMPORARILY_REJECTED: PX4's for a calibration while armed or busy, a request
+for a message with nothing to say now)."""
 
 HOME_E7 = (473977420, 85455940)
 NEAR_E7 = (HOME_E7[0] + 300, HOME_E7[1] + 300)
@@ -131,6 +134,8 @@ COMMAND_BASES: list[tuple] = [
     ("roi_none", 197, (0, NAN, NAN, NAN, NAN, NAN, NAN), True),
     ("gripper_release", 211, (1, 0, NAN, NAN, NAN, NAN, NAN), True),  # MAVSDK's gripper.release()
     ("set_actuator", 187, (1.0, NAN, NAN, NAN, NAN, NAN, 0), True),  # MAVSDK's action.set_actuator(1, 1.0)
+    ("calibrate_gyro", 241, (1, 0, 0, 0, 0, 0, 0), True),  # MAVSDK's calibration.calibrate_gyro()
+    ("calibrate_level", 241, (0, 0, 0, 0, 2, 0, 0), False),  # calibrate_level_horizon()
 ]
 MAY_CHANGE: dict[str, set[str]] = {
     # What an accepted message may change (commands: only when ACKed ACCEPTED).
@@ -144,7 +149,8 @@ MAY_CHANGE: dict[str, set[str]] = {
     "COMMAND/34": {FLIGHT, PROGRESS, TARGET}, "COMMAND/179": {HOME}, "COMMAND/195": {TARGET},
     "COMMAND/197": {TARGET}, "COMMAND/211": {PARAMS}, "COMMAND/187": {PARAMS},
     "COMMAND/185": {FLIGHT, PROGRESS, SPEED, TARGET}, "COMMAND/245": {PARAMS},
-    "COMMAND/511": {RATES}, "PARAM_SET": {PARAMS}, "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT, TARGET},
+    "COMMAND/511": {RATES}, "COMMAND/241": {PARAMS}, "PARAM_SET": {PARAMS},
+    "SET_POSITION_TARGET_LOCAL_NED": {SETPOINT, TARGET},
     "SET_POSITION_TARGET_GLOBAL_INT": {SETPOINT, TARGET}, "SET_ATTITUDE_TARGET": {SETPOINT, TARGET},
     "SET_MODE": {FLIGHT, PROGRESS, SPEED, TARGET}, "MANUAL_CONTROL": {STICKS}, "RC_CHANNELS_OVERRIDE": {STICKS},
     "MISSION_COUNT": {MISSION, PROGRESS, UPLOAD, FLIGHT, SPEED, TARGET},
@@ -466,6 +472,7 @@ class StructuredHarness:
 
     def restore(self) -> None:
         """Put the state back as it was on entering (cheaply where the autopilot's calls do it exactly)."""
+        self.sitl.autopilot.calibration.cancel()  # one started by the case would write its results later
         now = self.aspects()
         if now == self.baseline:
             return

@@ -17,6 +17,7 @@ import time
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError, ActionResult, OrbitYawBehavior
+from mavsdk.asyncio.plugins.calibration import CalibrationAsync, CalibrationResult
 from mavsdk.asyncio.plugins.component_metadata import ComponentMetadataAsync, MetadataType
 from mavsdk.asyncio.plugins.failure import FailureAsync, FailureError, FailureResult, FailureType, FailureUnit
 from mavsdk.asyncio.plugins.follow_me import Config as FollowConfig
@@ -686,6 +687,29 @@ async def _async_true(value: bool) -> bool:
     return value
 
 
+async def calibration(url: str) -> None:
+    """MAVSDK-Python's calibration example: gyro, accelerometer (its side instructions), magnetometer and level
+    horizon, each followed from its progress to SUCCESS; the offsets land in the CAL_* parameters."""
+    mavsdk, system, _ = await connect(url)  # held: MAVSDK destroys the plugins with it
+    cal, params = CalibrationAsync(system), ParamAsync(system)
+    for run in (cal.calibrate_gyro, cal.calibrate_accelerometer, cal.calibrate_magnetometer,
+                cal.calibrate_level_horizon):
+        progress, texts, results = [], [], []
+        async for result, data in run():
+            results.append(result)
+            if data.has_progress:
+                progress.append(data.progress)
+            if data.has_status_text:
+                texts.append(data.status_text)
+        assert results[-1] == CalibrationResult.SUCCESS and progress and progress == sorted(progress), \
+            (run.__name__, results[-3:], progress[-3:])
+        if run == cal.calibrate_accelerometer:
+            assert any("down" in t for t in texts), texts
+    scale = await params.get_param_float("CAL_ACC0_ZSCALE")
+    assert abs(scale - 1.0) < 0.01 and await params.get_param_float("CAL_GYRO0_XOFF") != 0.0
+    del mavsdk
+
+
 SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": mission,
              "offboard_square": offboard_square, "goto_orbit": goto_orbit,
              "offboard_velocity_body": offboard_velocity_body, "offboard_attitude": offboard_attitude,
@@ -693,7 +717,8 @@ SCENARIOS = {"arm_disarm": arm_disarm, "takeoff_land": takeoff_land, "mission": 
              "manual_control": manual_control, "telemetry_rates": telemetry_rates, "mission_import": mission_import,
              "failure_gps": failure_gps, "failure_gps_ground": failure_gps_ground, "rc_status": rc_status,
              "terminate": terminate, "follow_me": follow_me, "log_files": log_files,
-             "ftp": ftp, "component_metadata": component_metadata, "shell": shell}
+             "ftp": ftp, "component_metadata": component_metadata, "shell": shell,
+             "calibration": calibration}
 
 
 def main() -> None:

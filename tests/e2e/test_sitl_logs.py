@@ -67,3 +67,7 @@ def test_mavsdk_reads_the_parameters_documentation_from_the_component_metadata(s
 
 def test_mavsdk_shell_runs_commands_and_flies_the_vehicle(sitl_process):
     run_scenario("shell")
+
+
+def test_mavsdk_calibrates_gyro_accelerometer_magnetometer_and_level_horizon(sitl_process):
+    run_scenario("calibration")
