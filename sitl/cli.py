@@ -96,6 +96,7 @@ def bench_main(argv: list[str] | None = None) -> int:
         ["lockstep flying, x real time (client parsing all)", lock["rtf"]],
         ["bare loop (ours above), x real time", lock["bare_loop_rtf"]],
         ["vehicle process / bare loop", lock["fraction_of_bare_loop"]],
+        ["lockstep with / without the flight log (side by side)", lock["flight_log_ratio"]],
         ["messages parsed by the client", lock["messages_parsed"]],
         ["paced flight (bicopter-gcs fly + sitl --paced), x real time", paced["rtf"]],
         ["real time 400 Hz: tick lateness p99 [ms]", rt["lateness_p99_ms"]],

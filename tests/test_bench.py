@@ -36,6 +36,8 @@ def test_quick_benchmark_reports_every_field(capsys, lane):
     assert lockstep["last_time_boot_ms"] == 20_000  # the client parsed the stream to its end
     assert lockstep["messages_parsed"] > 20 * 100  # the default streams, about 143 a second of sim time
     assert lockstep["fraction_of_bare_loop"] == lockstep["rtf"] / single["rtf"]
+    assert lockstep["flight_logs_written"] == 1  # the flight was logged, at disarming (the shutdown)
+    assert lockstep["flight_log_ratio"] == lockstep["rtf"] / lockstep["rtf_without_flight_log"]
     assert sitl["paced_flight"]["sim_s"] > 2.0 and sitl["paced_flight"]["rtf"] > 0
     assert sitl["realtime_400hz"]["lateness_p99_ms"] >= 0
     assert sitl["command_ack"]["round_trips"] == 10 and sitl["command_ack"]["median_ms"] > 0

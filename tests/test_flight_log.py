@@ -11,11 +11,12 @@ from autopilot_helpers import new_autopilot
 from pyulog import ULog
 
 from sitl.autopilot.parameter_table import ParameterTable
+from sitl.contract.flight_log_topics import STATE_FIELDS
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import X, Z
 from sitl.contract.modes import NAV_STATES, Mode
 from sitl.logger.flight_log import FRAME_RATE_HZ, FlightLogger
-from sitl.logger.topics import STATE_FIELDS, TOPICS
+from sitl.logger.topics import TOPICS
 
 HOME = Home()
 
@@ -137,3 +138,28 @@ def test_a_log_that_cannot_be_written_stops_logging_and_says_so_once_and_the_veh
     v.fly(3.0)
     assert -v.ap.vehicle.x[Z] > 1.0 and abs(v.ap.vehicle.x[X]) < 0.5
     assert v.log.recording is None
+
+
+def test_the_ground_station_reads_the_ulog_as_it_reads_a_tlog_and_scores_it(tmp_path):
+    """gcs_tools' load_flight on a .ulg: the same series a .tlog gives, from the vehicle's own topics."""
+    from gcs_tools.logs.flightlog import FlightLogError, load_flight
+    from sitl.contract.modes import mode_name
+
+    v = LoggedVehicle(tmp_path)
+    v.flight()
+    v.log.close()
+    (path,) = v.log.written
+    flight = load_flight(path)
+    assert flight.name == path.stem and flight.home == HOME and flight.sysid == 1
+    truth = flight.truth
+    k = len(truth) // 2
+    expected = v.truth[round(truth.t_s[k] * 1e6)][[0, 2, 4, 1, 3, 5, 6, 8, 10, 7, 9, 11]]
+    assert truth.values[k] == pytest.approx(expected.astype(np.float32).tolist(), abs=1e-6)
+    names = {mode_name(int(c)) for c, armed in flight.modes.values if armed}
+    assert {"TAKEOFF", "LAND"} <= names
+    assert flight.attitude.values[:, :3] == pytest.approx(flight.truth.values[:, 6:9], abs=0.05)  # the estimate
+    assert any(text == "Landed" for _, text in flight.statustexts)
+    assert len(flight.estimate) == len(truth) and len(flight.inputs) == len(truth) and len(flight.battery) > 10
+    (tmp_path / "broken.ulg").write_bytes(b"ULog\x01\x12 not really")
+    with pytest.raises(FlightLogError, match="not a readable ULog"):
+        load_flight(tmp_path / "broken.ulg")

@@ -126,3 +126,14 @@ def test_a_log_without_a_tracking_phase_is_refused(tmp_path):
     log.close()
     with pytest.raises(FlightLogError, match="no Mission or Offboard"):
         score(load_flight(path))
+
+
+def test_a_step_the_log_ends_right_after_has_no_rise_time_rather_than_a_crash():
+    import math
+
+    from sitl.reference.step_response import step_characteristics
+
+    t = np.linspace(0.0, 0.2, 11)
+    step = step_characteristics(t, np.full(11, 2.0) + 0.001 * t, 2.0, 3.0)  # it has barely begun
+    assert math.isnan(step["rise_time_s"]) and math.isnan(step["settling_time_s"])
+    assert step["settling_min"] == pytest.approx(2.0) and step["peak"] == pytest.approx(2.0002)

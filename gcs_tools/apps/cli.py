@@ -1,4 +1,4 @@
-"""`bicopter-gcs` (fly, log, score, plot, compare) and `bicopter-demo`.
+"""`bicopter-gcs` (fly, log, logs, score, plot, compare, view) and `bicopter-demo`.
 
 Exit codes: 0 done, 1 the flight or the log failed (refusal, timeout, lost vehicle, unreadable log),
 2 a bad command line or input file. Errors are one line on stderr, never a traceback.
@@ -67,6 +67,20 @@ def gcs_parser() -> argparse.ArgumentParser:
                           "into FILE.zenoh.jsonl")
     log.add_argument("--zenoh-only", action="store_true", help="record Zenoh only (no MAVLink)")
     log.add_argument("--duration", type=positive_float, help="stop after this many wall seconds")
+
+    logs = sub.add_parser("logs", help="the vehicle's own flight logs (ULog) over MAVLink: list, download",
+                          description="List the ULog flight logs the vehicle keeps, or download one byte for byte "
+                                      "(LOG_REQUEST_LIST / LOG_REQUEST_DATA, as QGroundControl's Onboard Logs).")
+    logs.add_argument("action", choices=("list", "download"))
+    logs.add_argument("log_id", nargs="?", default="latest", metavar="ID",
+                      help="download: the log's id from the list, or 'latest' (the default)")
+    logs.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
+                      help="udpin:HOST:PORT or udpout:HOST:PORT (default: %(default)s)")
+    logs.add_argument("--out", type=Path, metavar="PATH",
+                      help="download: the file (default: log_ID.ulg here; a directory: log_ID.ulg in it)")
+    logs.add_argument("--wait", type=positive_float, default=30.0, metavar="S",
+                      help="wall seconds to wait for the vehicle (default: %(default)s)")
+    logs.add_argument("--json", action="store_true", help="list: print JSON instead of a table")
 
     score = sub.add_parser("score", help="tracking error of a flight log: RMSE per axis, steps, estimator error",
                            description="Score a .tlog: position error against the reference the autopilot flew "
@@ -146,7 +160,7 @@ def gcs_main(argv: list[str] | None = None) -> int:
     from gcs_tools.view.viewer import ViewError
 
     try:
-        return {"fly": _fly, "log": _log, "score": _score, "plot": _plot, "compare": _compare,
+        return {"fly": _fly, "log": _log, "logs": _logs, "score": _score, "plot": _plot, "compare": _compare,
                 "view": _view}[args.command](args)
     except (PlanError, LinkError) as exc:
         print(f"bicopter-gcs {args.command}: {exc}", file=sys.stderr)
@@ -181,6 +195,46 @@ def _log(args) -> int:
     summary = record(settings, progress_printer(sys.stdout))
     print(summary.describe(), flush=True)
     return 0
+
+
+def _logs(args) -> int:
+    from gcs_tools.client.link import GcsLink
+    from gcs_tools.client.log_download import LogDownloadClient
+    from gcs_tools.client.protocol import GcsError
+    from gcs_tools.client.session import VehicleSession
+    from sitl.util.tables import text_table
+
+    link = GcsLink(args.connect)
+    try:
+        session = VehicleSession(link)
+        session.wait_for_vehicle(args.wait)
+        client = LogDownloadClient(session)
+        entries = client.entries()
+        if args.action == "list":
+            rows = [{"id": e.id, "date": e.date, "size_bytes": e.size} for e in entries]
+            if args.json:
+                print(json.dumps(rows, indent=2))
+            else:
+                print(text_table(["id", "date (UTC)", "bytes"], [[r["id"], r["date"], r["size_bytes"]] for r in rows])
+                      if rows else "no logs on the vehicle")
+            return 0
+        if not entries:
+            raise GcsError("the vehicle has no logs")
+        if args.log_id == "latest":
+            entry = entries[-1]
+        else:
+            chosen = [e for e in entries if str(e.id) == args.log_id]
+            if not chosen:
+                raise GcsError(f"no log {args.log_id!r}: the vehicle has ids 0..{len(entries) - 1}")
+            entry = chosen[0]
+        out = args.out or Path(f"log_{entry.id}.ulg")
+        if out.is_dir():
+            out = out / f"log_{entry.id}.ulg"
+        size = client.download(entry, out, progress_printer(sys.stdout))
+        print(f"log {entry.id} ({entry.date}): {size} bytes -> {out}", flush=True)
+        return 0
+    finally:
+        link.close()
 
 
 def _score(args) -> int:

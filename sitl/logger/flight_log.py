@@ -249,6 +249,11 @@ class FlightLogger:
         writer.start()
         self._writers = [w for w in self._writers if w.is_alive()] + [writer]
 
+    @property
+    def busy(self) -> bool:
+        """A log is being recorded or written."""
+        return self.recording is not None or any(w.is_alive() for w in self._writers)
+
     def close(self) -> None:
         """End the recording and wait (at most :data:`WRITE_TIMEOUT_S`) for every log to be on disk."""
         self.finish()

@@ -20,20 +20,31 @@ import numpy as np
 from sitl.autopilot.telemetry import Telemetry, pwm_outputs
 from sitl.contract import offboard
 from sitl.contract.failure_units import U_BARO, U_GPS
+from sitl.contract.flight_log_topics import (
+    ACTUATOR_OUTPUTS,
+    ANGULAR_VELOCITY,
+    ARMING_STATE_ARMED,
+    ARMING_STATE_STANDBY,
+    ATTITUDE,
+    BATTERY,
+    CONTROL,
+    ESTIMATE,
+    GLOBAL_POSITION,
+    LOCAL_POSITION,
+    SENSOR_COMBINED,
+    SETPOINT,
+    STATE_FIELDS,
+    STATUS,
+    TRUTH,
+)
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import N_STATES, PITCH, PITCH_RATE, ROLL, ROLL_RATE, VX, VY, VZ, YAW, YAW_RATE, X, Y, Z
 from sitl.contract.modes import Mode, nav_state
-
-STATE_FIELDS = ("x", "vx", "y", "vy", "z", "vz", "roll", "rollspeed", "pitch", "pitchspeed", "yaw", "yawspeed")
-"""The 12 states' field names in the ``bicopter_*`` topics (the layout's order: NED [m, m/s], ZYX Euler [rad,
-rad/s])."""
 
 ULOG_TYPES = {"uint64_t": "<u8", "uint32_t": "<u4", "int32_t": "<i4", "uint8_t": "u1", "bool": "u1",
               "float": "<f4", "double": "<f8"}
 """ULog field types and the numpy types their samples are kept in."""
 
-ARMING_STATE_STANDBY, ARMING_STATE_ARMED = 1, 2
-"""PX4's vehicle_status.arming_state values."""
 
 
 @dataclass(frozen=True)
@@ -133,29 +144,29 @@ def _control(t: Telemetry, home: Home) -> tuple:
 
 
 TOPICS = (
-    Topic("vehicle_local_position",
+    Topic(LOCAL_POSITION,
           (*_floats("x", "y", "z", "vx", "vy", "vz", "heading"), ("bool", "xy_valid", 0), ("bool", "z_valid", 0),
            ("bool", "v_xy_valid", 0), ("bool", "v_z_valid", 0), ("double", "ref_lat", 0), ("double", "ref_lon", 0),
            ("float", "ref_alt", 0), *_floats("eph", "epv")), 50.0, _local_position),
-    Topic("vehicle_attitude", (("uint64_t", "timestamp_sample", 0), ("float", "q", 4)), 50.0, _attitude),
-    Topic("vehicle_angular_velocity", (("uint64_t", "timestamp_sample", 0), ("float", "xyz", 3)), 50.0,
+    Topic(ATTITUDE, (("uint64_t", "timestamp_sample", 0), ("float", "q", 4)), 50.0, _attitude),
+    Topic(ANGULAR_VELOCITY, (("uint64_t", "timestamp_sample", 0), ("float", "xyz", 3)), 50.0,
           _angular_velocity),
-    Topic("sensor_combined", (("float", "gyro_rad", 3), ("uint32_t", "gyro_integral_dt", 0),
+    Topic(SENSOR_COMBINED, (("float", "gyro_rad", 3), ("uint32_t", "gyro_integral_dt", 0),
                               ("int32_t", "accelerometer_timestamp_relative", 0), ("float", "accelerometer_m_s2", 3),
                               ("uint32_t", "accelerometer_integral_dt", 0)), 50.0, _sensor_combined),
-    Topic("vehicle_global_position", (("uint64_t", "timestamp_sample", 0), ("double", "lat", 0),
+    Topic(GLOBAL_POSITION, (("uint64_t", "timestamp_sample", 0), ("double", "lat", 0),
                                       ("double", "lon", 0), *_floats("alt", "eph", "epv")), 10.0, _global_position),
-    Topic("vehicle_local_position_setpoint", _floats("x", "y", "z", "vx", "vy", "vz", "yaw"), 50.0, _setpoint),
-    Topic("vehicle_status", (("uint8_t", "nav_state", 0), ("uint8_t", "arming_state", 0),
+    Topic(SETPOINT, _floats("x", "y", "z", "vx", "vy", "vz", "yaw"), 50.0, _setpoint),
+    Topic(STATUS, (("uint8_t", "nav_state", 0), ("uint8_t", "arming_state", 0),
                              ("bool", "flight_terminated", 0), ("uint32_t", "unhealthy_units", 0),
                              ("uint8_t", "landed_state", 0)), 5.0, _status),
-    Topic("battery_status", (*_floats("voltage_v", "current_a", "discharged_mah", "remaining"),
+    Topic(BATTERY, (*_floats("voltage_v", "current_a", "discharged_mah", "remaining"),
                              ("uint8_t", "cell_count", 0), ("uint8_t", "warning", 0), ("float", "discharged_wh", 0)),
           2.0, _battery),
-    Topic("actuator_outputs", (("uint32_t", "noutputs", 0), ("float", "output", 16)), 10.0, _actuator_outputs),
-    Topic("bicopter_truth", _floats(*STATE_FIELDS), 50.0, _truth),
-    Topic("bicopter_estimate", (*_floats(*STATE_FIELDS), ("float", "disturbance", N_STATES // 2)), 50.0, _estimate),
-    Topic("bicopter_control", (("float", "u_applied", 4), ("float", "u_commanded", 4), ("float", "rotor_speed", 2),
+    Topic(ACTUATOR_OUTPUTS, (("uint32_t", "noutputs", 0), ("float", "output", 16)), 10.0, _actuator_outputs),
+    Topic(TRUTH, _floats(*STATE_FIELDS), 50.0, _truth),
+    Topic(ESTIMATE, (*_floats(*STATE_FIELDS), ("float", "disturbance", N_STATES // 2)), 50.0, _estimate),
+    Topic(CONTROL, (("float", "u_applied", 4), ("float", "u_commanded", 4), ("float", "rotor_speed", 2),
                                ("float", "tilt", 2), ("uint32_t", "saturation", 0)), 50.0, _control),
 )
 """Every logged topic, with its rate [Hz of sim time] (PX4's default logger profile logs at 10-100 Hz)."""

@@ -36,7 +36,7 @@ from sitl.link.server import VehicleServer
 from sitl.link.signing import SigningPolicy, default_timestamp_file
 from sitl.link.udp import UdpLink
 from sitl.link.zenoh_telemetry import ZenohTelemetry, load_config_file
-from sitl.logger.flight_log import FlightLogger
+from sitl.logger.flight_log import WRITE_TIMEOUT_S, FlightLogger
 from sitl.logger.log_store import LogStore
 from sitl.model.config import SimConfig
 from sitl.process.clock import TickClock
@@ -202,6 +202,8 @@ class Sitl:
                     link.close()
                 raise
         self.stopping = False
+        self.stop_watchdog_armed = False
+        """Whether faulthandler's watchdog ends the process if it takes too long (after a signal, a dead loop)."""
         self._waiting_s = self._waiting_since = 0.0
         self._shut_down = False
         self.run_summary: RunSummary | None = None
@@ -388,6 +390,10 @@ class Sitl:
         except Exception:  # noqa: BLE001 - the links and the Zenoh session are closed whatever state this is in
             log.exception("shutdown: could not disarm and announce it")
         if self.flight_log is not None:
+            if self.stop_watchdog_armed and self.flight_log.busy:
+                # Stopping by a signal gives the process STOP_GRACE_S; a flight log still being written gets its
+                # own bound (a minute of flight takes about a second), then the watchdog's grace again.
+                faulthandler.dump_traceback_later(WRITE_TIMEOUT_S + STOP_GRACE_S, exit=True)
             self.flight_log.close()
         if self.signing is not None:
             log.warning("%s", self.signing.summary())
@@ -442,6 +448,7 @@ def install_signal_handlers(sitl: Sitl) -> None:
                     print(f"bicopter-sitl: {signal.Signals(signum).name}, stopping (a second signal forces it)",
                           file=sys.stderr, flush=True)
                     faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
+                    sitl.stop_watchdog_armed = True
                 else:
                     print(f"bicopter-sitl: second signal ({signal.Signals(signum).name}): exiting now",
                           file=sys.stderr, flush=True)
@@ -460,6 +467,7 @@ def exit_after_loop_death(sitl: Sitl) -> None:
     traceback.print_exc()
     print("bicopter-sitl: the simulation loop died (traceback above); exiting", file=sys.stderr, flush=True)
     faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
+    sitl.stop_watchdog_armed = True
     try:
         sitl.shutdown()
     except Exception:  # noqa: BLE001 - exiting anyway

@@ -67,11 +67,14 @@ class BenchSettings:
     sitl_realtime_s: float = 10.0
     paced_flight_s: float = 10.0
     sitl_acks: int = 100
+    lockstep_pairs: int = 2
+    """Lockstep runs with and without the flight log, each (alternating, medians compared)."""
 
     @classmethod
     def quick(cls) -> BenchSettings:
         return cls(duration_s=2.0, peer_duration_s=1.0, repeats=3, peer_repeats=1, batch_sizes=(1, 10, 100),
-                   sitl_sim_s=20.0, sitl_realtime_s=1.0, sitl_acks=10, paced_flight_s=2.0)
+                   sitl_sim_s=20.0, sitl_realtime_s=1.0, sitl_acks=10, paced_flight_s=2.0,
+                   lockstep_pairs=1)
 
     def batch_duration_s(self, n: int) -> float:
         """How long a batch of ``n`` vehicles flies [s]."""
@@ -217,7 +220,8 @@ def run_benchmark(settings: BenchSettings, progress: Callable[[str], None] = pri
                        "ours_rmse_same_span_m": ours_peer_rmse, "our_speedup": single["rtf"] / peer_rtf,
                        "peak_rss_mb": peak_rss_mb()}
 
-    sitl = sitl_benchmark(settings.sitl_sim_s, settings.sitl_realtime_s, settings.sitl_acks, instance, progress)
+    sitl = sitl_benchmark(settings.sitl_sim_s, settings.sitl_realtime_s, settings.sitl_acks, instance, progress,
+                          settings.lockstep_pairs)
     sitl["lockstep"]["bare_loop_rtf"] = single["rtf"]
     sitl["lockstep"]["fraction_of_bare_loop"] = sitl["lockstep"]["rtf"] / single["rtf"]
     sitl["paced_flight"] = paced_flight_benchmark(settings.paced_flight_s, instance + 1, progress)
@@ -272,34 +276,27 @@ def _take_off_and_release(client, sysid: int, proc) -> None:
     client.mav.hil_actuator_controls_send(0, [0.0] * 16, 0, 0)
 
 
-def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, instance: int = DEFAULT_INSTANCE,
-                   progress: Callable[[str], None] = print) -> dict:
-    """The vehicle process: lockstep speed with a parsing client, real-time tick lateness, ACK latency.
-
-    * lockstep: ``bicopter-sitl --lockstep`` flying ``sim_seconds`` with every default stream, while a
-      pymavlink client parses everything it sends;
-    * real time at 400 Hz control (2 kHz physics): release lateness of the ticks;
-    * COMMAND_LONG -> COMMAND_ACK round trips over loopback against the real-time vehicle.
-    """
+def lockstep_run(sim_seconds: float, instance: int, flight_log: bool = True) -> dict:
+    """``bicopter-sitl --lockstep`` flying ``sim_seconds`` with every default stream while a pymavlink client
+    parses everything it sends, its storage (and flight log, ``flight_log``) in a temporary directory; the
+    vehicle's own figures (sim seconds per wall second, its waiting for the client left out)."""
     import subprocess
     import sys
 
     from pymavlink import mavutil
 
-    from sitl.model.config import load_config
-    from sitl.process.runtime import Sitl, SitlSettings
-
-    progress(f"sitl: lockstep, {sim_seconds:g} s flying, default streams, a pymavlink client parsing them")
-    port, sysid = 14580 + instance, instance + 1
+    sysid = instance + 1
     # Listen where the vehicle's API link sends unprompted (PX4 style), so nothing from the start is missed.
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + instance}", source_system=245,
                                         source_component=190)
-    summary_file = Path(tempfile.mkdtemp(prefix="bicopter-bench-")) / "summary.json"
+    folder = Path(tempfile.mkdtemp(prefix="bicopter-bench-"))
+    summary_file = folder / "summary.json"
     # Paced at first, so that the vehicle waits for the client to arm it and take off at t = 0; released
     # armed, it then runs free, as fast as it can (--lockstep), with the client reading all the while.
     proc = subprocess.Popen([sys.executable, "-m", "sitl", "--paced", "--lockstep", "--instance", str(instance),
                              "--duration", str(sim_seconds), "--no-zenoh", "--log-level", "warning",
-                             "--summary", str(summary_file)],
+                             "--summary", str(summary_file), "--storage-dir", str(folder / "storage"),
+                             *([] if flight_log else ["--no-log"])],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     parsed, last_boot_ms = 0, 0
     try:
@@ -313,25 +310,57 @@ def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, insta
                 continue
             parsed += 1
             last_boot_ms = max(last_boot_ms, getattr(msg, "time_boot_ms", 0))
-        _, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
         client.close()
     # The vehicle reports its own pace (a lagging client would measure its own lag instead).
     try:
         summary = json.loads(summary_file.read_text())
+        logs = len(list((folder / "storage").rglob("*.ulg")))
     except (OSError, ValueError):
         raise RuntimeError(f"the vehicle wrote no summary (exit {proc.returncode}): {(err or '').strip()[-500:]}") \
             from None
     finally:
-        shutil.rmtree(summary_file.parent, ignore_errors=True)
+        shutil.rmtree(folder, ignore_errors=True)
     sim_span, wall = summary["sim_s"], summary["wall_s"] - summary["waiting_s"]
-    lockstep = {"sim_s": sim_span, "wall_s": wall, "rtf": sim_span / wall if wall > 0 else 0.0,
-                "messages_parsed": parsed, "last_time_boot_ms": last_boot_ms}
+    return {"sim_s": sim_span, "wall_s": wall, "rtf": sim_span / wall if wall > 0 else 0.0,
+            "messages_parsed": parsed, "last_time_boot_ms": last_boot_ms, "flight_logs_written": logs}
+
+
+def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, instance: int = DEFAULT_INSTANCE,
+                   progress: Callable[[str], None] = print, pairs: int = 2) -> dict:
+    """The vehicle process: lockstep speed with a parsing client, real-time tick lateness, ACK latency.
+
+    * lockstep: ``bicopter-sitl --lockstep`` flying ``sim_seconds`` with every default stream, while a
+      pymavlink client parses everything it sends (:func:`lockstep_run`), ``pairs`` times each with and
+      without the flight log, alternating (ABBA): the figures are medians, and their ratio is the log's cost;
+    * real time at 400 Hz control (2 kHz physics): release lateness of the ticks;
+    * COMMAND_LONG -> COMMAND_ACK round trips over loopback against the real-time vehicle.
+    """
+
+    from pymavlink import mavutil
+
+    from sitl.model.config import load_config
+    from sitl.process.runtime import Sitl, SitlSettings
+
+    port, sysid = 14580 + instance, instance + 1
+    runs: dict[bool, list[dict]] = {True: [], False: []}
+    for i in range(2 * pairs):  # with and without the flight log, alternating: the ratio side by side
+        flight_log = (i % 2 == 0) == (i // 2 % 2 == 0)
+        progress(f"sitl: lockstep, {sim_seconds:g} s flying, default streams, a pymavlink client parsing them, "
+                 f"flight log {'on' if flight_log else 'off'}")
+        runs[flight_log].append(lockstep_run(sim_seconds, instance, flight_log))
+    lockstep = dict(runs[True][-1])
+    lockstep["rtf"] = statistics.median(r["rtf"] for r in runs[True])
+    lockstep["rtf_without_flight_log"] = statistics.median(r["rtf"] for r in runs[False])
+    lockstep["flight_log_ratio"] = lockstep["rtf"] / lockstep["rtf_without_flight_log"]
 
     progress(f"sitl: real time, 400 Hz control, {realtime_seconds:g} s, {acks} command round trips")
     config = load_config(overrides={"timing": {"physics_hz": 2000.0, "control_hz": 400.0}})
-    sitl = Sitl(config, SitlSettings(speedup=1.0, instance=instance, duration_s=realtime_seconds, zenoh=False))
+    storage = tempfile.TemporaryDirectory(prefix="bicopter-bench-")
+    sitl = Sitl(config, SitlSettings(speedup=1.0, instance=instance, duration_s=realtime_seconds, zenoh=False,
+                                     storage_dir=Path(storage.name)))
     client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=245, source_component=190)
     latencies: list[float] = []
     sent_at: dict[int, float] = {}
@@ -347,6 +376,7 @@ def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, insta
     sitl.run(exchange)
     report = sitl.clock.report()
     client.close()
+    storage.cleanup()
     return {
         "lockstep": lockstep,
         "realtime_400hz": {"sim_s": realtime_seconds, "lateness_p50_ms": report.lateness_p50_ms,

@@ -88,6 +88,10 @@ def test_fly_timed_targets_with_an_altitude_step(start_sitl, tmp_path):
         assert len(common) > 100, (ulog_topic, len(logged), len(streamed))
         for t in common:
             assert np.array_equal(logged[t], streamed[t]), (ulog_topic, t, logged[t], streamed[t])
+    # The ground station scores the vehicle's own log as it scores its .tlog (bicopter-gcs score LOG.ulg).
+    from_ulog = score_json(ulg, "--window", "all")
+    assert from_ulog["samples"] > 100 and from_ulog["estimator"]["position_rmse_m"]["3d"] < 0.05
+    assert from_ulog["controller"] is None or from_ulog["controller"] == "lqr"
 
 
 def test_fly_refusal_is_a_clear_error(start_sitl, tmp_path):

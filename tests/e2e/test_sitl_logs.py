@@ -69,5 +69,67 @@ def test_mavsdk_shell_runs_commands_and_flies_the_vehicle(sitl_process):
     run_scenario("shell")
 
 
-def test_mavsdk_calibrates_gyro_accelerometer_magnetometer_and_level_horizon(sitl_process):
+def test_mavsdk_calibrates_gyro_accelerometer_magnetometer_and_level_horizon(start_sitl):
+    start_sitl("--speedup", "20")  # the calibrations run on sim time; MAVSDK waits on the wall clock
     run_scenario("calibration")
+
+
+def test_bicopter_gcs_lists_and_downloads_the_vehicles_logs(start_sitl, tmp_path):
+    """`bicopter-gcs logs list` and `logs download` over MAVLink (as QGC's Onboard Logs), byte for byte."""
+    import json
+    import subprocess
+    import sys
+
+    from mavclient import API_PORT
+
+    logs = tmp_path / "storage" / "log"
+    contents = []
+    for i, size in enumerate((5_000, 120_000)):
+        day = logs / f"2026-12-2{i}"
+        day.mkdir(parents=True)
+        contents.append(os.urandom(size))
+        (day / "10_00_00.ulg").write_bytes(contents[-1])
+    start_sitl("--storage-dir", str(tmp_path / "storage"))
+    connect = f"udpout:127.0.0.1:{API_PORT}"
+
+    def gcs(*args):
+        done = subprocess.run([sys.executable, "-m", "gcs_tools", "logs", *args, "--connect", connect],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stdout + done.stderr
+        return done.stdout
+
+    listed = json.loads(gcs("list", "--json"))
+    assert [(e["id"], e["size_bytes"]) for e in listed] == [(0, 5_000), (1, 120_000)]
+    table = gcs("list")
+    assert "120000" in table and "date (UTC)" in table
+    out = gcs("download", "--out", str(tmp_path))
+    assert (tmp_path / "log_1.ulg").read_bytes() == contents[1] and "120000 bytes" in out
+    gcs("download", "0", "--out", str(tmp_path / "first.ulg"))
+    assert (tmp_path / "first.ulg").read_bytes() == contents[0]
+
+
+def test_a_vehicle_stopped_in_flight_by_sigterm_writes_the_flights_log_before_it_exits(start_sitl, tmp_path):
+    """SIGTERM in the air: the vehicle disarms as it shuts down, and the flight's ULog is on disk, whole and
+    ending disarmed, when the process has exited (the stop's watchdog waits for a log being written)."""
+    import signal
+
+    from mavclient import SYSID, Client
+    from pymavlink import mavutil
+
+    logs = tmp_path / "logs"
+    proc = start_sitl("--log-dir", str(logs))
+    client = Client()
+    client.wait("HEARTBEAT", lambda msg: msg.get_srcSystem() == SYSID, timeout=30.0)
+    m = mavutil.mavlink
+    client.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.ack(m.MAV_CMD_COMPONENT_ARM_DISARM).result == m.MAV_RESULT_ACCEPTED
+    client.command(m.MAV_CMD_NAV_TAKEOFF, *([float("nan")] * 6), 490.0)
+    client.wait("EXTENDED_SYS_STATE", lambda s: s.landed_state == m.MAV_LANDED_STATE_IN_AIR, timeout=30.0)
+    time.sleep(2.0)  # 16 s of flight at --speedup 8
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=40) == 0
+    (ulg,) = logs.rglob("*.ulg")
+    status = ULog(str(ulg)).get_dataset("vehicle_status").data
+    assert status["arming_state"][0] == 2 and status["arming_state"][-1] == 1
+    assert (status["timestamp"][-1] - status["timestamp"][0]) / 1e6 > 10.0
+
