@@ -16,6 +16,7 @@ CRC extra as the C library's (182 and 0).
 
 from __future__ import annotations
 
+import functools
 import json
 import zlib
 from pathlib import Path
@@ -110,10 +111,20 @@ def file_crc(data: bytes) -> int:
     return zlib.crc32(data) & 0xFFFFFFFF
 
 
+@functools.lru_cache(maxsize=8)
+def _files(defaults: tuple[tuple[str, float], ...]) -> tuple[bytes, bytes]:
+    """The parameter and the general file's bytes for these defaults (a vehicle made again, as the fuzzers
+    and the tests make hundreds, reuses them)."""
+    params = json.dumps(parameter_metadata(dict(defaults)), indent=1).encode()
+    return params, json.dumps(general_metadata(file_crc(params)), indent=1).encode()
+
+
 def write_metadata(etc: Path, defaults: dict[str, float]) -> tuple[str, int]:
-    """Write the parameter and the general file into ``etc``; returns the general file's URI and CRC."""
-    params = json.dumps(parameter_metadata(defaults), indent=1).encode()
-    (etc / PARAMETER_FILE).write_bytes(params)
-    general = json.dumps(general_metadata(file_crc(params)), indent=1).encode()
-    (etc / GENERAL_FILE).write_bytes(general)
+    """Write the parameter and the general file into ``etc`` (unless they are there already, the same);
+    returns the general file's URI and CRC."""
+    params, general = _files(tuple(sorted(defaults.items())))
+    for name, data in ((PARAMETER_FILE, params), (GENERAL_FILE, general)):
+        path = etc / name
+        if not path.is_file() or path.read_bytes() != data:
+            path.write_bytes(data)
     return URI_PREFIX + GENERAL_FILE, file_crc(general)

@@ -105,7 +105,7 @@ class SitlSettings:
     log_dir: Path | None = None
     """Where the ULog flight logs go (:mod:`sitl.logger.flight_log`); None: ``log`` in the storage."""
     flight_log: bool = True
-    """Write flight logs (as ``SDLOG_MODE`` says); False: none, and an empty log list."""
+    """Write flight logs (as ``SDLOG_MODE`` says); False: none (the logs already there are still listed)."""
 
     @property
     def system_id(self) -> int:
@@ -176,7 +176,7 @@ class Sitl:
         except OSError as exc:
             raise OSError(f"cannot make the vehicle's storage {folder}: {exc.strerror}") from exc
         self.links = open_links(settings, self.signing)
-        self.log_store = LogStore(settings.logs) if settings.flight_log else None
+        self.log_store = LogStore(settings.logs)  # the logs on disk are listed whether or not this run writes one
         self.ftp = FtpService(settings.storage, {"log": settings.logs, "etc": etc})
         self.server = VehicleServer(self.autopilot, self.links, settings.system_id, settings.home, self.signing,
                                     self.pacing, self.log_store, self.ftp)

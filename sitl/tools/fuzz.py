@@ -264,7 +264,7 @@ class FuzzHarness:
 
         self._logs = tempfile.TemporaryDirectory(prefix="bicopter-fuzz-logs-")  # never the user's own logs
         self.sitl = Sitl(load_config(), SitlSettings(speedup=0.0, instance=instance, zenoh=False, seed=seed,
-                                                     storage_dir=Path(self._logs.name)))
+                                                     storage_dir=Path(self._logs.name), flight_log=False))
         self.sysid = self.sitl.settings.system_id
         self.vehicle_port = 14580 + instance
         self.meter = HeartbeatMeter(instance)

@@ -401,7 +401,11 @@ class StructuredHarness:
         self.parser = mavlink.MAVLink(None)
         self.report = StructuredReport()
         self._logs = tempfile.TemporaryDirectory(prefix="bicopter-fuzz-logs-")
-        """The vehicles' flight logs (LOG_ERASE is among the cases: never the user's own logs)."""
+        """The vehicles' storage (LOG_ERASE and FTP removals are among the cases: never the user's own), with
+        a log in it for the log protocol's cases to read (the vehicles write none: a reset would write one)."""
+        day = Path(self._logs.name) / "log" / "2026-01-01"
+        day.mkdir(parents=True)
+        (day / "00_00_00.ulg").write_bytes(bytes(range(256)) * 20)
 
     @property
     def sysid(self) -> int:
@@ -418,7 +422,7 @@ class StructuredHarness:
         """A fresh vehicle, flown into ``state`` (one of :data:`STATES`) with the autopilot's own calls."""
         self._shutdown_quietly()
         self.sitl = Sitl(self.config, SitlSettings(speedup=0.0, instance=self.instance, zenoh=False, seed=self.seed,
-                                                   storage_dir=Path(self._logs.name)))
+                                                   storage_dir=Path(self._logs.name), flight_log=False))
         ap = self.sitl.autopilot
         ap.set_mission(demo_mission())
         self._ticks(5)
