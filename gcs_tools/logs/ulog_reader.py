@@ -32,12 +32,12 @@ def _data(ulog: ULog) -> dict[str, dict]:
     return {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
 
 
-def _series(cls, data: dict, topic: str, fields: tuple[str, ...], columns: tuple[str, ...]):
+def _series(data: dict, topic: str, fields: tuple[str, ...], columns: tuple[str, ...]) -> Series:
     d = data.get(topic)
     if d is None:
-        return cls(columns, np.zeros(0), np.zeros((0, len(columns))))
+        return Series(columns, np.zeros(0), np.zeros((0, len(columns))))
     values = np.column_stack([np.asarray(d[f], dtype=float) for f in fields]) if fields else np.zeros((len(d), 0))
-    return cls(columns, np.asarray(d["timestamp"], dtype=float) / 1e6, values)
+    return Series(columns, np.asarray(d["timestamp"], dtype=float) / 1e6, values)
 
 
 def _euler(q: np.ndarray) -> np.ndarray:
@@ -61,14 +61,14 @@ def load_ulog(path: Path) -> FlightLog:
         raise FlightLogError(f"{path}: no {topics.LOCAL_POSITION} in the log (not a flight log of this vehicle?)")
     xyz = ("x", "y", "z", "vx", "vy", "vz")
     series = {
-        "reference": _series(Series, data, topics.SETPOINT, (*xyz, "yaw"), COLUMNS["reference"]),
-        "estimate": _series(Series, data, topics.LOCAL_POSITION, xyz, COLUMNS["estimate"]),
-        "truth": _series(Series, data, topics.TRUTH, ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
+        "reference": _series(data, topics.SETPOINT, (*xyz, "yaw"), COLUMNS["reference"]),
+        "estimate": _series(data, topics.LOCAL_POSITION, xyz, COLUMNS["estimate"]),
+        "truth": _series(data, topics.TRUTH, ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
                                                       "rollspeed", "pitchspeed", "yawspeed"), COLUMNS["truth"]),
-        "inputs": _series(Series, data, topics.CONTROL, (*(f"u_applied[{i}]" for i in range(4)),
+        "inputs": _series(data, topics.CONTROL, (*(f"u_applied[{i}]" for i in range(4)),
                                                          *(f"u_commanded[{i}]" for i in range(4)), "saturation"),
                           COLUMNS["inputs"]),
-        "battery": _series(Series, data, topics.BATTERY, ("voltage_v", "current_a", "discharged_mah", "remaining"),
+        "battery": _series(data, topics.BATTERY, ("voltage_v", "current_a", "discharged_mah", "remaining"),
                            COLUMNS["battery"]),
     }
     for name in ("setpoints", "wind"):
@@ -77,7 +77,7 @@ def load_ulog(path: Path) -> FlightLog:
     if attitude is not None:
         q = np.column_stack([attitude[f"q[{i}]"] for i in range(4)]).astype(float)
         t = np.asarray(attitude["timestamp"], dtype=float) / 1e6
-        rates = _series(Series, data, topics.ANGULAR_VELOCITY, ("xyz[0]", "xyz[1]", "xyz[2]"), ("p", "q", "r"))
+        rates = _series(data, topics.ANGULAR_VELOCITY, ("xyz[0]", "xyz[1]", "xyz[2]"), ("p", "q", "r"))
         series["attitude"] = Series(COLUMNS["attitude"], t, np.column_stack([_euler(q), rates.at(t)]))
     else:
         series["attitude"] = Series(COLUMNS["attitude"], np.zeros(0), np.zeros((0, 6)))

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.link.udp import UdpLink
+from sitl.link.udp import SendBudget, UdpLink
 
 log = logging.getLogger("bicopter-sitl")
 
@@ -45,9 +45,6 @@ ACK, NAK = 128, 129
  ERR_UNKNOWN_COMMAND, ERR_FILE_EXISTS, ERR_FILE_PROTECTED, ERR_FILE_NOT_FOUND) = range(11)
 BURST_CHUNK_BYTES = 35_000
 """Bytes of one burst before ``burst_complete`` (PX4's, found empirically there)."""
-RATE_BYTES_S = 2_000_000
-BURST_S = 0.05
-"""A burst goes out at up to :data:`RATE_BYTES_S` of wall time, at most this many seconds' worth a call."""
 READ_ONLY_MOUNTS = frozenset({"etc"})
 REPEAT_WINDOW_S = 3.0
 """A request equal to the last one, from the same client within this long [s of wall time], is its
@@ -104,7 +101,7 @@ class FtpService:
         self._burst: Burst | None = None
         self._last: tuple[bytes, bytes, tuple[int, int], float] | None = None
         """(the last request's payload, its reply, who asked, when): a repeat gets the reply again."""
-        self._last_service = time.monotonic()
+        self._budget = SendBudget()
 
     @property
     def pending(self) -> bool:
@@ -305,10 +302,8 @@ class FtpService:
         return True
 
     def service(self) -> None:
-        """Send the next part of a burst read (at up to :data:`RATE_BYTES_S`)."""
-        now = time.monotonic()
-        budget = min(now - self._last_service, BURST_S) * RATE_BYTES_S
-        self._last_service = now
+        """Send the next part of a burst read (at up to :data:`sitl.link.udp.BULK_RATE_BYTES_S`)."""
+        budget = self._budget.take()
         while self._burst is not None and budget > 0:
             b, s = self._burst, self.session
             if s is None or b.offset >= s.size:

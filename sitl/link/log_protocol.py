@@ -9,30 +9,25 @@
   request replaces the transfer under way (a client re-requests what it lost).
 * LOG_REQUEST_END stops the transfer; LOG_ERASE removes every log.
 
-Data goes out at up to :data:`RATE_BYTES_S` of wall time, in bursts from :meth:`LogService.service`,
-which the server calls whatever the simulation does (the vehicle keeps flying while a log downloads).
+Data goes out at up to :data:`sitl.link.udp.BULK_RATE_BYTES_S` of wall time, in bursts from
+:meth:`LogService.service`, which the server calls whatever the simulation does (the vehicle keeps flying
+while a log downloads).
 """
 
 from __future__ import annotations
 
 import logging
-import time
 from collections import deque
 from dataclasses import dataclass
 from typing import BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.link.udp import UdpLink
+from sitl.link.udp import SendBudget, UdpLink
 from sitl.logger.log_store import LogEntry, LogStore
 
 log = logging.getLogger("bicopter-sitl")
 LOG_DATA_LEN = 90
-RATE_BYTES_S = 2_000_000
-"""How fast log data goes out [bytes of wall time] (PX4 SITL's onboard links run at a few MB/s)."""
-BURST_S = 0.05
-"""The most one call of :meth:`LogService.service` sends, in seconds' worth of :data:`RATE_BYTES_S` (about
-1 100 messages: a client's default UDP receive buffer holds them)."""
 LOG_MESSAGES = {"LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_ERASE", "LOG_REQUEST_END"}
 
 
@@ -56,7 +51,7 @@ class LogService:
         self.listed: list[LogEntry] = []
         self._listing: deque = deque()
         self._transfer: Transfer | None = None
-        self._last_service = time.monotonic()
+        self._budget = SendBudget()
 
     @property
     def pending(self) -> bool:
@@ -112,9 +107,7 @@ class LogService:
 
     def service(self) -> None:
         """Send the listing and the next burst of log data."""
-        now = time.monotonic()
-        budget = min(now - self._last_service, BURST_S) * RATE_BYTES_S
-        self._last_service = now
+        budget = self._budget.take()
         while self._listing:
             msg, link, addr = self._listing.popleft()
             link.send(msg, addr)

@@ -164,3 +164,25 @@ class UdpLink:
         return targets
 
 
+BULK_RATE_BYTES_S = 2_000_000
+"""How fast a bulk transfer (log download, an FTP burst) sends [bytes per second of wall time]: PX4 SITL's
+onboard links run at a few MB/s."""
+BULK_BURST_S = 0.05
+"""The most one service call of a bulk transfer sends, in seconds' worth of :data:`BULK_RATE_BYTES_S` (about
+1 100 small messages: a client's default UDP receive buffer holds them)."""
+
+
+class SendBudget:
+    """What a bulk transfer may send now: :data:`BULK_RATE_BYTES_S` of the wall time since the last call, at most
+    :data:`BULK_BURST_S` worth (the vehicle keeps flying while a file goes out)."""
+
+    def __init__(self) -> None:
+        self._last = time.monotonic()
+
+    def take(self) -> float:
+        """Bytes allowed for this call."""
+        now = time.monotonic()
+        budget = min(now - self._last, BULK_BURST_S) * BULK_RATE_BYTES_S
+        self._last = now
+        return budget
+
