@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import sys
 import time
 from pathlib import Path
 
 from sitl import __version__
-from sitl.util.arguments import nonnegative_float, positive_float, progress_printer, whole_number
+from sitl.contract.wire import INSTANCE_ENV
+from sitl.util.arguments import HelpOnErrorParser, nonnegative_float, positive_float, progress_printer, whole_number
 
 SWEEP_MODULES = ("dask", "distributed", "pyarrow")
 """What bicopter-sweep needs beyond the core install: the ``sweep`` extra."""
@@ -121,7 +123,7 @@ def sitl_parser() -> argparse.ArgumentParser:
     from sitl.contract.geodesy import Home
     from sitl.link.pacing import DEFAULT_GRACE_S
 
-    parser = argparse.ArgumentParser(
+    parser = HelpOnErrorParser(
         prog="bicopter-sitl",
         description="Simulated tilt-rotor bicopter with an LQR/LQG autopilot, speaking MAVLink 2 over UDP "
                     "like PX4 SITL: sends to 127.0.0.1:14540 (API) and 127.0.0.1:14550 (GCS) and answers "
@@ -138,8 +140,12 @@ def sitl_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pace-grace", type=positive_float, default=DEFAULT_GRACE_S, metavar="S",
                         help="wall seconds a paced vehicle waits for a silent pacer before it runs free "
                              "(default: %(default)s)")
-    parser.add_argument("--instance", type=whole_number, default=0, help="offset every port by N and use sysid N+1")
+    parser.add_argument("--instance", type=whole_number, default=os.environ.get(INSTANCE_ENV, "0"),
+                        help=f"offset every port by N and use sysid N+1 (default: ${INSTANCE_ENV} or 0)")
     parser.add_argument("--sysid", type=_system_id, help="MAVLink system id (default: instance + 1)")
+    parser.add_argument("--remote", default="127.0.0.1", metavar="HOST",
+                        help="where the API and GCS links send (default: %(default)s; from a container with "
+                             "published ports: host.docker.internal)")
     parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                         help="also send to this address (repeatable)")
     parser.add_argument("--listen", action="append", default=[], metavar="udp:HOST:PORT",
@@ -215,7 +221,7 @@ def sitl_main(argv: list[str] | None = None) -> int:
         return 2
     settings = SitlSettings(speedup=0.0 if args.lockstep else args.speedup, paced=args.paced,
                             pace_grace_s=args.pace_grace, instance=args.instance, sysid=args.sysid,
-                            outs=args.out, listens=args.listen, home=args.home, seed=args.seed,
+                            remote_host=args.remote, outs=args.out, listens=args.listen, home=args.home, seed=args.seed,
                             duration_s=args.duration, zenoh=not args.no_zenoh, zenoh_config=args.zenoh_config,
                             zenoh_rate_hz=args.zenoh_rate, signing_timestamp_file=args.signing_timestamp_file,
                             storage_dir=args.storage_dir, log_dir=args.log_dir, flight_log=not args.no_log)

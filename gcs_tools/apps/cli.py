@@ -82,6 +82,22 @@ def gcs_parser() -> argparse.ArgumentParser:
                       help="wall seconds to wait for the vehicle (default: %(default)s)")
     logs.add_argument("--json", action="store_true", help="list: print JSON instead of a table")
 
+    ping = sub.add_parser("ping", help="wait for a vehicle's heartbeat and say who answered",
+                          description="Send heartbeats and wait for the vehicle's own: exit 0 with its system id, "
+                                      "mode and arming state, 1 when none comes within --timeout (the container "
+                                      "image's health check).")
+    ping.add_argument("--connect", default=DEFAULT_CONNECT, metavar="URL",
+                      help="udpin:HOST:PORT or udpout:HOST:PORT (default: %(default)s)")
+    ping.add_argument("--timeout", type=positive_float, default=10.0, metavar="S",
+                      help="wall seconds to wait (default: %(default)s)")
+
+    router = sub.add_parser("router", help="a Zenoh router for vehicles and subscribers to meet at",
+                            description="Run a Zenoh router (zenohd's role, from the Python binding) until stopped: "
+                                        "vehicles whose --zenoh-config connects to it and subscribers (bicopter-gcs "
+                                        "log --zenoh, view) hear each other through it. Multicast scouting off.")
+    router.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help="repeatable (default: tcp/127.0.0.1:7447; in a container: tcp/0.0.0.0:7447)")
+
     score = sub.add_parser("score", help="tracking error of a flight log: RMSE per axis, steps, estimator error",
                            description="Score a .tlog: position error against the reference the autopilot flew "
                                        "(POSITION_TARGET_LOCAL_NED) or against the mission geometry.")
@@ -160,8 +176,8 @@ def gcs_main(argv: list[str] | None = None) -> int:
     from gcs_tools.view.viewer import ViewError
 
     try:
-        return {"fly": _fly, "log": _log, "logs": _logs, "score": _score, "plot": _plot, "compare": _compare,
-                "view": _view}[args.command](args)
+        return {"fly": _fly, "log": _log, "logs": _logs, "ping": _ping, "router": _router, "score": _score,
+                "plot": _plot, "compare": _compare, "view": _view}[args.command](args)
     except (PlanError, LinkError) as exc:
         print(f"bicopter-gcs {args.command}: {exc}", file=sys.stderr)
         return 2
@@ -235,6 +251,45 @@ def _logs(args) -> int:
         return 0
     finally:
         link.close()
+
+
+def _ping(args) -> int:
+    """A heartbeat of an onboard controller, not of a ground station: a health check every few seconds must
+    not count as a GCS for the link-loss failsafe (NAV_DLL_ACT), or it would hide a lost one."""
+    import time
+
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from gcs_tools.client.link import GcsLink
+    from gcs_tools.client.protocol import GcsError
+
+    link = GcsLink(args.connect)
+    try:
+        start = time.monotonic()
+        next_send = start
+        while time.monotonic() - start < args.timeout:
+            if time.monotonic() >= next_send:
+                link.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                            mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
+                next_send += 1.0
+            for msg in link.receive(0.1):
+                if msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
+                    from sitl.contract.modes import mode_name
+
+                    armed = "armed" if msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED else "disarmed"
+                    print(f"vehicle {msg.get_srcSystem()} on {link.endpoint}: {mode_name(msg.custom_mode)}, "
+                          f"{armed}, answered in {time.monotonic() - start:.2f} s", flush=True)
+                    return 0
+        raise GcsError(f"no vehicle heard on {link.endpoint} within {args.timeout:g} s")
+    finally:
+        link.close()
+
+
+def _router(args) -> int:
+    from gcs_tools.client.zenoh_router import run_router
+
+    run_router(args.listen or ["tcp/127.0.0.1:7447"], lambda line: print(line, flush=True))
+    return 0
 
 
 def _score(args) -> int:

@@ -14,6 +14,15 @@ from pymavlink.dialects.v20 import common as mavlink
 
 MAX_DATAGRAM = 65535
 
+API_PORT, GCS_PORT = 14580, 18570
+"""The vehicle's own UDP ports at instance 0, PX4 SITL's: the API link (MAVSDK, MAVROS) and the GCS link
+(QGroundControl). Instance N listens on each + N."""
+API_REMOTE_PORT, GCS_REMOTE_PORT = 14540, 14550
+"""Where the two links send unprompted: MAVSDK's default listening port (+ N) and QGroundControl's."""
+INSTANCE_ENV = "BICOPTER_INSTANCE"
+"""Environment variable naming the vehicle's instance where no ``--instance`` is given: a container's
+health check and the vehicle in it read the same one."""
+
 
 def parse_address(text: str) -> tuple[str, int]:
     """``udp:HOST:PORT`` (or ``HOST:PORT``) -> (host, port), with a clear error for anything else."""

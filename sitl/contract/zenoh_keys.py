@@ -61,3 +61,15 @@ def client_config(*endpoints: str):
     config.insert_json5("listen/endpoints", "[]")
     config.insert_json5("scouting/multicast/enabled", "false")
     return config
+
+
+def router_config(*listen: str):
+    """A router (zenohd's role) listening on each of ``listen`` (e.g. ``tcp/0.0.0.0:7447``), multicast
+    scouting off: vehicles and subscribers that connect to it hear each other through it."""
+    import zenoh
+
+    config = zenoh.Config()
+    config.insert_json5("mode", '"router"')
+    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config

@@ -38,6 +38,15 @@ class LinkCounters:
 
 
 
+def _resolved(name: str, address: tuple[str, int]) -> tuple[str, int]:
+    """``address`` with its host as an IPv4 address: resolved once, not at every datagram."""
+    host, port = address
+    try:
+        return socket.gethostbyname(host), port
+    except OSError as exc:
+        raise OSError(f"link {name}: cannot resolve the remote host {host!r}: {exc}") from None
+
+
 class UdpLink:
     """One MAVLink link: a bound UDP socket, an optional fixed remote, and the peers that wrote to it.
 
@@ -48,7 +57,8 @@ class UdpLink:
     bind : (host, port)
         Local address; a busy port raises OSError naming it.
     remote : (host, port) or None
-        Where to send unprompted; None for a listen-only link.
+        Where to send unprompted; None for a listen-only link. A host name (``host.docker.internal``) is
+        resolved once, here: an unknown one raises OSError naming it.
     encoder : pymavlink MAVLink
         This link's encoder: the vehicle's system and component ids, the link's own sequence numbers.
     """
@@ -56,7 +66,8 @@ class UdpLink:
     def __init__(self, name: str, bind: tuple[str, int], remote: tuple[str, int] | None,
                  encoder: mavlink.MAVLink) -> None:
         self.name = name
-        self.remote = remote
+        self.remote_named = remote
+        self.remote = None if remote is None else _resolved(name, remote)
         self.encoder = encoder
         self.peers: dict[tuple[str, int], float] = {}
         self._next_purge = 0.0
@@ -73,7 +84,7 @@ class UdpLink:
         self.local = self.sock.getsockname()
 
     def describe(self) -> str:
-        target = f"udp:{self.remote[0]}:{self.remote[1]}" if self.remote else "peers only"
+        target = f"udp:{self.remote_named[0]}:{self.remote_named[1]}" if self.remote_named else "peers only"
         return f"link {self.name}: udp:{self.local[0]}:{self.local[1]} -> {target}"
 
     def close(self) -> None:

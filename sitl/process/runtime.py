@@ -27,7 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.autopilot.commander import Autopilot
 from sitl.contract.geodesy import Home
 from sitl.contract.layout import X, Y
-from sitl.contract.wire import parse_address
+from sitl.contract.wire import API_PORT, API_REMOTE_PORT, GCS_PORT, GCS_REMOTE_PORT, parse_address
 from sitl.contract.zenoh_keys import default_config
 from sitl.link.component_metadata import write_metadata
 from sitl.link.ftp import FtpService
@@ -142,8 +142,8 @@ def open_links(settings: SitlSettings, signing: SigningPolicy | None = None) -> 
     n = settings.instance
     links: list[UdpLink] = []
     try:
-        links.append(UdpLink("api", ("0.0.0.0", 14580 + n), (settings.remote_host, 14540 + n), encoder()))
-        links.append(UdpLink("gcs", ("0.0.0.0", 18570 + n), (settings.remote_host, 14550), encoder()))
+        links.append(UdpLink("api", ("0.0.0.0", API_PORT + n), (settings.remote_host, API_REMOTE_PORT + n), encoder()))
+        links.append(UdpLink("gcs", ("0.0.0.0", GCS_PORT + n), (settings.remote_host, GCS_REMOTE_PORT), encoder()))
         for i, text in enumerate(settings.outs):
             links.append(UdpLink(f"out{i}", ("0.0.0.0", 0), parse_address(text), encoder()))
         for i, text in enumerate(settings.listens):

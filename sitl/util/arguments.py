@@ -19,6 +19,18 @@ def progress_printer(stream=None) -> Callable[[str], None]:
     return progress
 
 
+class HelpOnErrorParser(argparse.ArgumentParser):
+    """An ArgumentParser that answers a wrong command line with the whole ``--help`` before the error.
+
+    A container's entry point is run with whatever follows the image's name (``docker run IMAGE --bogus``):
+    the user sees every option there, not only a usage line. Exit status 2, as argparse's.
+    """
+
+    def error(self, message: str):
+        self.print_help(sys.stderr)
+        self.exit(2, f"\n{self.prog}: error: {message}\n")
+
+
 def _checked(text: str, convert: type, noun: str, ok: Callable[[float], bool], rule: str):
     """``convert(text)`` if it parses (else "not <noun>") and ``ok`` holds (else "must be <rule>")."""
     try:
