@@ -223,7 +223,7 @@ def test_a_degree_parameter_is_degrees_on_the_wire_and_radians_inside(table):
     assert table.autopilot.vehicle.config.battery.min_charge == pytest.approx(0.25)
 
 
-def test_the_readme_parameter_table_is_the_generated_one():
-    text = (Path(__file__).parents[1] / "README.md").read_text()
+def test_the_reference_parameter_table_is_the_generated_one():
+    text = (Path(__file__).parents[1] / "docs" / "reference" / "parameters.md").read_text()
     block = text.split("<!-- parameters:begin -->\n", 1)[1].split("<!-- parameters:end -->", 1)[0]
     assert block == markdown_table(vehicle_file_defaults(load_config()))

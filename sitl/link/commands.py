@@ -5,6 +5,9 @@ A handler takes the :class:`Request` and answers it with exactly one COMMAND_ACK
 :func:`~sitl.contract.fields.param_int` (NaN is "unset" and means the default where the command has one;
 infinities, fractions and values out of range are denied), never through ``int()``. A command that is
 not in the table is UNSUPPORTED. Adding a command is one handler and one table entry.
+
+The interface as clients see it: docs/reference/mavlink.md (tests/test_docs.py checks it against this
+module's table).
 """
 
 from __future__ import annotations

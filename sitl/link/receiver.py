@@ -3,6 +3,9 @@ handler, and keep every fault a message causes inside one boundary (:meth:`Recei
 
 Replies go to the sender's address on the link the request came on. Ground stations' heartbeats
 (MAV_TYPE_GCS) feed the link-loss failsafe (:mod:`sitl.autopilot.failsafe`).
+
+The interface as clients see it: docs/reference/mavlink.md (tests/test_docs.py checks it against this
+module's table).
 """
 
 from __future__ import annotations

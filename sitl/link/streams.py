@@ -4,6 +4,9 @@ A builder takes the vehicle's :class:`~sitl.autopilot.telemetry.Telemetry` of on
 geodetic :class:`~sitl.contract.geodesy.Home` and returns the pymavlink message; nothing here reads the
 autopilot or the plant, so every message can be built and checked without a socket. Adding a stream is
 one builder, one entry of :data:`BUILDERS` and its default rate in :data:`DEFAULT_RATES_HZ`.
+
+The interface as clients see it: docs/reference/mavlink.md (tests/test_docs.py checks it against this
+module's table).
 """
 
 from __future__ import annotations
