@@ -4,7 +4,7 @@ Each log is scored against its target over the same kind of window; where a flig
 paper's tracking scenarios (the circle or the figure-8 with the payload, LQR or LQG), the paper's
 published x and y RMSE (:data:`sitl.reference.paper_values.PAPER_TRACKING`) stand beside ours. The paper's values come
 from its own controller as printed; ours from the flight-mode autopilot: the two are not the same
-controller (the README and ``bicopter-paper``'s report say why), and the table says which is which.
+controller (docs/science/paper.md and ``bicopter-paper``'s report say why), and the table says which is which.
 """
 
 from __future__ import annotations

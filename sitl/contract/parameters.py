@@ -3,9 +3,9 @@
 The MAVLink parameter protocol serves :data:`PARAMETERS` in this order (:mod:`sitl.autopilot.parameter_table`
 binds each to the autopilot or the vehicle); the autopilot's own parameters take their defaults from here
 (:class:`sitl.autopilot.commander.AutopilotParams`), limits used elsewhere are read from here
-(:func:`maximum`), and the README's parameter table is generated from here (:func:`markdown_table`, checked
-by ``tests/test_parameters.py``). Names are PX4's where PX4 has the parameter (ArduPilot's ``SIM_*`` for the
-simulated world), ``BIC_*`` for ours; at most 16 characters.
+(:func:`maximum`), and the parameter reference, docs/reference/parameters.md, is generated from here
+(:func:`markdown_table`, checked by ``tests/test_parameters.py``). Names are PX4's where PX4 has the
+parameter (ArduPilot's ``SIM_*`` for the simulated world), ``BIC_*`` for ours; at most 16 characters.
 
 Where a parameter lives (``binding``):
 
@@ -263,7 +263,7 @@ VEHICLE_FILE_SECTIONS = {"wind": "wind", "battery": "battery", "noise": "noise",
 
 
 def markdown_table(file_defaults: dict[str, float] | None = None) -> str:
-    """The parameter table of the README (and the docs): every parameter with its type, range, default, unit.
+    """The parameter table of docs/reference/parameters.md: every parameter with its type, range, default, unit.
 
     ``file_defaults`` gives the defaults of the vehicle-file parameters by name, in their unit
     (:func:`sitl.autopilot.parameter_table.vehicle_file_defaults`); without it they read "vehicle file".

@@ -1,7 +1,7 @@
 """The mission, parameter and command protocols over a lossy link (tests/lossy_proxy.py).
 
-BICOPTER_LOSSY_TRIALS sets the number of 100-item mission round trips (default 5 here; the README's
-campaign runs 100).
+BICOPTER_LOSSY_TRIALS sets the number of 100-item mission round trips (default 5 here; the campaign of
+docs/results/campaigns.md runs 100).
 """
 
 import os

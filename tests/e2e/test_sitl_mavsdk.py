@@ -30,7 +30,7 @@ def test_mavsdk_uploads_and_flies_a_mission_with_speed_items(sitl_process):
 OFFBOARD_SPEEDUP = ("--speedup", "2")
 """MAVSDK streams setpoints at 20 Hz of wall time; the loss timeout (COM_OF_LOSS_T, 0.5 s) is sim time. At
 8x a setpoint 62 ms late of wall time is a loss, which one scheduling hiccup on a loaded machine gives;
-at 2x it takes 250 ms (README, "Fly it": wall-clock clients want --speedup 1)."""
+at 2x it takes 250 ms (docs/reference/lockstep.md: wall-clock clients want --speedup 1)."""
 
 
 def test_mavsdk_flies_an_offboard_square(start_sitl):
