@@ -7,18 +7,17 @@
 ARG BASE=python:3.11-slim
 
 FROM ${BASE} AS build
-ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 PYTHONDONTWRITEBYTECODE=1
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN python3 -m venv /opt/bicopter-sitl
 WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY sitl ./sitl
 COPY gcs_tools ./gcs_tools
 # The vehicle, the ground-station tools and the sweep extra (Dask, Parquet); not the view or test extras.
-# pip is removed from the result: nothing installs at run time.
+# pip byte-compiles what it installs; it is then removed from the result: nothing installs at run time.
 RUN /opt/bicopter-sitl/bin/pip install ".[sweep]" \
     && /opt/bicopter-sitl/bin/python -m pip uninstall -y -q pip setuptools \
-    && find /opt/bicopter-sitl -name "tests" -type d -path "*site-packages/*" -prune -exec rm -rf {} + \
-    && find /opt/bicopter-sitl -name "*.pyc" -delete
+    && find /opt/bicopter-sitl -name "tests" -type d -path "*site-packages/*" -prune -exec rm -rf {} +
 
 FROM ${BASE}
 ARG VERSION=0.1.0
@@ -31,10 +30,9 @@ COPY --from=build --chown=bicopter:bicopter /opt/bicopter-sitl /opt/bicopter-sit
 ENV PATH=/opt/bicopter-sitl/bin:$PATH PYTHONUNBUFFERED=1 MPLBACKEND=Agg
 USER bicopter
 WORKDIR /home/bicopter
-# Byte-compile and compile the loop as the user that runs it: numba keeps its cache beside the installed
-# modules only where that user may write, so a cache built by root would be passed over at run time.
-RUN python -m compileall -q /opt/bicopter-sitl/lib \
-    && python -m sitl.tools.warm_up \
+# Compile the loop as the user that runs it: numba keeps its cache beside the installed modules only where
+# that user may write, so a cache built by root would be passed over at run time.
+RUN python -m sitl.tools.warm_up \
     && mkdir -p /home/bicopter/.local/state/bicopter-sitl /home/bicopter/logs
 # The vehicle's storage (its ULog flight logs, FTP's root: mount a volume here to keep them) and the
 # logger's folder.

@@ -40,6 +40,7 @@ from sitl.autopilot.sticks import StickInput
 from sitl.contract.mission_items import INT32_MAX, MissionItem
 from sitl.contract.modes import LandedState, Mode
 from sitl.contract.param_encoding import encode_value
+from sitl.contract.parameters import maximum
 from sitl.contract.wire import pack_frame
 from sitl.link.ftp import (
     BURST_READ_FILE,
@@ -85,6 +86,7 @@ FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, -0.0, 1e38, -1e38, 0.0)
 STATES = ("disarmed", "hold", "offboard", "mission")
 NAN = math.nan
 ENTER_BLOCK_TICKS = 25
+ENTER_CLIMB_PARAM = "MPC_Z_VEL_MAX_UP"
 ACK_RESULTS = {v: k.removeprefix("MAV_RESULT_") for k, v in vars(mavlink).items()
                if k.startswith("MAV_RESULT_") and isinstance(v, int) and k != "MAV_RESULT_ENUM_END"}
 ANSWERS = {mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED,
@@ -427,6 +429,12 @@ class StructuredHarness:
         ap.set_mission(demo_mission())
         self._ticks(5)
         if state != "disarmed":
+            # A state is flown up again after every case that changed it (hundreds of times a state): the climb
+            # is taken at the fastest climb speed the parameter allows, which is put back before the state's
+            # baseline is taken.
+            table = self.sitl.server.params.table
+            climb = table.value(ENTER_CLIMB_PARAM)
+            table.set(ENTER_CLIMB_PARAM, maximum(ENTER_CLIMB_PARAM))
             must(ap.arm())
             must(ap.takeoff(2.5))
             # Blocks of ticks, as the lockstep runtime runs them, and no streams but the heartbeat while it
@@ -439,6 +447,7 @@ class StructuredHarness:
             while ticks < 4000 and not (ap.landed_state is LandedState.IN_AIR and ap.guidance.done()):
                 ticks += self.sitl.step(max_ticks=ENTER_BLOCK_TICKS)
             server.set_rates(rates)
+            table.set(ENTER_CLIMB_PARAM, climb)
             must(ap.set_mode(Mode.HOLD))
             if state == "offboard":
                 must(ap.offboard_setpoint((0.0, 0.0, -2.5), None, 0.0))

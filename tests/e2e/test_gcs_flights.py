@@ -198,12 +198,17 @@ def test_the_logger_records_the_zenoh_key_space(client, tmp_path):
     assert f"{len(lines)} samples" in out
 
 
-def run_demo(out: Path) -> subprocess.CompletedProcess:
+def start_demo(out: Path, instance: int = INSTANCE) -> subprocess.Popen:
     demo = Path(sys.executable).with_name("bicopter-demo")  # the console script, as the README runs it
-    proc = subprocess.run([str(demo), "--quick", "--out", str(out), "--instance", str(INSTANCE)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr
-    return proc
+    return subprocess.Popen([str(demo), "--quick", "--out", str(out), "--instance", str(instance)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finished(proc: subprocess.Popen) -> str:
+    """The demo's stdout, once it has ended well."""
+    stdout, stderr = proc.communicate(timeout=400)
+    assert proc.returncode == 0, stdout[-3000:] + stderr
+    return stdout
 
 
 def printed_table(stdout: str) -> list[str]:
@@ -222,16 +227,19 @@ def truth_series(log: Path) -> list[tuple]:
 
 
 @pytest.mark.campaign
-def test_the_demo_flies_scores_and_compares_the_same_on_every_run_and_under_load(compiled_kernels, tmp_path):
-    proc = run_demo(tmp_path / "demo")
-    out = tmp_path / "demo"
+def test_the_demo_flies_scores_and_compares_the_same_on_every_run_and_under_load(compiled_kernels, tmp_path, lane):
+    """Two demos at once, on two instances: each flies while the other (and the suite's other worker) loads
+    both cores, and the two give the same flights, bit for bit."""
+    out, again = tmp_path / "demo", tmp_path / "again"
+    first, second = start_demo(out), start_demo(again, lane.instance(3))
+    stdout, loaded = finished(first), finished(second)
     comparison = json.loads((out / "comparison.json").read_text())
     names = [f["log"].rsplit("/", 1)[-1] for f in comparison["flights"]]
     assert names == ["circle_lqr.tlog", "circle_lqg.tlog", "figure8_lqr.tlog", "figure8_lqg.tlog"]
     for flight in comparison["flights"]:
         assert flight["rmse_m"]["3d"] < 0.1 and flight["payload_kg"] == 0.2
         assert flight["paper_rmse_m"] is not None
-    assert "paper x" in proc.stdout and "circle_lqg" in proc.stdout
+    assert "paper x" in stdout and "circle_lqg" in stdout
     for name in ("circle_lqr", "figure8_lqg"):
         assert (out / "plots" / name / "trajectory_2d.png").stat().st_size > 10_000
     summary = json.loads((out / "demo.json").read_text())
@@ -243,18 +251,9 @@ def test_the_demo_flies_scores_and_compares_the_same_on_every_run_and_under_load
         assert summary["recordings"] == [str(out / n.replace(".tlog", ".rrd")) for n in names]
         paths = {chunk.entity_path for chunk in RrdReader(out / "circle_lqg.rrd").stream().to_chunks()}
         assert {f"/world/vehicle_{SYSID}/body", f"/plots/vehicle_{SYSID}/position/x/truth"} <= paths
-        assert f"rerun {out}/*.rrd" in proc.stdout
+        assert f"rerun {out}/*.rrd" in stdout
 
-    # Again, with two CPU-bound programs competing for the machine's cores: the same flights, bit for bit.
-    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
-    try:
-        again = tmp_path / "again"
-        loaded = run_demo(again)
-    finally:
-        for hog in hogs:
-            hog.kill()
-            hog.wait()
-    assert printed_table(loaded.stdout) == printed_table(proc.stdout)  # to the last digit printed
+    assert printed_table(loaded) == printed_table(stdout)  # to the last digit printed
     repeated = json.loads((again / "comparison.json").read_text())
     for first, second in zip(comparison["flights"], repeated["flights"], strict=True):
         assert first["rmse_m"] == second["rmse_m"] and first["max_deviation_m"] == second["max_deviation_m"]
