@@ -63,6 +63,8 @@ nav:
       - Python API: reference/python.md
   - Results:
       - The demo: results/demo.md
+      - The paper, reproduced: results/paper/report.md
+      - A sweep: results/sweep/report.md
       - Benchmark: results/benchmark.md
       - Robustness campaigns: results/campaigns.md
   - Development: development.md

@@ -59,6 +59,9 @@ def bench_main(argv: list[str] | None = None) -> int:
                     "input_output_response, and batches of vehicles; print a table (or JSON).")
     parser.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     parser.add_argument("--quick", action="store_true", help="short runs and small batches (for CI)")
+    parser.add_argument("--report", type=Path, metavar="FILE",
+                        help="also write the results as a Markdown page naming the machine and the command "
+                             "(docs/results/benchmark.md is one)")
     parser.add_argument("--instance", type=whole_number, default=15,
                         help="the benchmark's two vehicle processes are instances N and N+1 (default: 15)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -66,8 +69,7 @@ def bench_main(argv: list[str] | None = None) -> int:
 
     import json
 
-    from sitl.tools.bench import BenchSettings, run_benchmark
-    from sitl.util.tables import text_table
+    from sitl.tools.bench import BenchSettings, markdown_report, run_benchmark, text_tables
 
     settings = BenchSettings.quick() if args.quick else BenchSettings()
     progress = progress_printer()
@@ -76,36 +78,14 @@ def bench_main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(results, indent=2))
         return 0
-    single, peers = results["single"], results["peers"]
-    machine = results["machine"]
-    print(f"\n{results['scenario']}\nmachine: {machine['cpu']}, {machine['cores']} cores, numba {machine['numba']} "
-          f"({machine['numba_threads']} threads)")
-    rows = [["ours (compiled RK4)", single["sim_s"], single["wall_s"], single["rtf"], 1.0, single["rmse_m"]]]
-    rows += [[name, peer["sim_s"], peer["wall_s"], peer["rtf"], peer["our_speedup"], peer["rmse_m"]]
-             for name, peer in peers.items()]
-    print(text_table(["integrator", "sim [s]", "wall [s]", "x real time", "our speed-up", "RMSE 3D [m]"], rows))
-    if peers:
-        same = next(iter(peers.values()))["ours_rmse_same_span_m"]
-        print(f"(ours over the peers' {next(iter(peers.values()))['sim_s']:g} s: RMSE 3D {same:.4f} m)")
-    print()
-    print(text_table(["vehicles", "flight [s]", "wall [s]", "vehicle-s per s", "crashed", "peak RSS [MB]"],
-                     [[b["n"], b["sim_s"], b["wall_s"], b["vehicle_seconds_per_s"], b["crashed"], b["peak_rss_mb"]]
-                      for b in results["batch"]]))
-    lock, rt, ack = results["sitl"]["lockstep"], results["sitl"]["realtime_400hz"], results["sitl"]["command_ack"]
-    paced = results["sitl"]["paced_flight"]
-    print()
-    print(text_table(["vehicle process", "figure"], [
-        ["lockstep flying, x real time (client parsing all)", lock["rtf"]],
-        ["bare loop (ours above), x real time", lock["bare_loop_rtf"]],
-        ["vehicle process / bare loop", lock["fraction_of_bare_loop"]],
-        ["lockstep with / without the flight log (side by side)", lock["flight_log_ratio"]],
-        ["messages parsed by the client", lock["messages_parsed"]],
-        ["paced flight (bicopter-gcs fly + sitl --paced), x real time", paced["rtf"]],
-        ["real time 400 Hz: tick lateness p99 [ms]", rt["lateness_p99_ms"]],
-        ["real time 400 Hz: tick lateness max [ms]", rt["lateness_max_ms"]],
-        ["COMMAND_LONG -> ACK median [ms]", ack["median_ms"]],
-    ]))
-    print(f"\npeak RSS {results['peak_rss_mb']:.0f} MB")
+    print("\n" + "\n\n".join(text_tables(results)))
+    if args.report is not None:
+        try:
+            args.report.write_text(markdown_report(results, "bicopter-bench" + (" --quick" if args.quick else "")))
+        except OSError as exc:
+            print(f"bicopter-bench: cannot write the report {args.report}: {exc.strerror}", file=sys.stderr)
+            return 1
+        print(f"report: {args.report}")
     return 0
 
 
@@ -403,7 +383,7 @@ def sweep_main(argv: list[str] | None = None) -> int:
               f"(target >= 80 %); {n} workers give {r['scaling']:.2f}x one (target >= 1.7x)")
         return 0
 
-    from sitl.tools.sweep import SweepError, run_sweep, summary_table, verify
+    from sitl.tools.sweep import SweepError, run_sweep, summary_table, verify, write_report
     from sitl.tools.sweep_spec import SpecError, load_spec
     from sitl.util.tables import text_table
 
@@ -436,7 +416,14 @@ def sweep_main(argv: list[str] | None = None) -> int:
         low, high = paired["all"]["ci95_m"]
         print(f"\nLQG - LQR, steady RMSE 3D, paired over {paired['all']['n']} seeds x points: "
               f"{paired['all']['mean_m']:+.4f} m (95 % CI {low:+.4f} .. {high:+.4f})")
-    print(f"\n{summary['runs']} vehicle-runs in {time.perf_counter() - start:.1f} s; runs.parquet, summary.json and "
+    seconds = time.perf_counter() - start
+    command = "bicopter-sweep " + " ".join(argv if argv is not None else sys.argv[1:])
+    try:
+        write_report(spec, summary, args.out, command.strip(), seconds)
+    except OSError as exc:
+        print(f"bicopter-sweep: cannot write the report into {args.out}: {exc.strerror}", file=sys.stderr)
+        return 1
+    print(f"\n{summary['runs']} vehicle-runs in {seconds:.1f} s; runs.parquet, summary.json, report.md and "
           f"{len(summary['figures'])} figures in {args.out}/")
     if args.verify:
         try:

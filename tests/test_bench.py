@@ -44,7 +44,13 @@ def test_quick_benchmark_reports_every_field(capsys, lane):
 
 
 @pytest.mark.campaign
-def test_benchmark_table_output(capsys, lane):
-    assert bench_main(["--quick", "--instance", str(lane.instance(2))]) == 0
+def test_benchmark_table_output_and_its_results_page(capsys, lane, tmp_path):
+    report = tmp_path / "benchmark.md"
+    assert bench_main(["--quick", "--instance", str(lane.instance(2)), "--report", str(report)]) == 0
     out = capsys.readouterr().out
     assert "scipy_rk45" in out and "python_control" in out and "vehicle-s per s" in out
+    page = report.read_text()
+    assert page.startswith("# Results: benchmark\n\nWritten by `bicopter-bench --quick --report FILE` on ")
+    assert "cores" in page and "numba" in page  # the machine
+    for table in out.split("\n\n")[1:4]:  # the tables printed are the page's
+        assert table.strip().splitlines()[0] in page

@@ -143,7 +143,9 @@ def test_user_docs_carry_no_dates_hashes_or_issue_numbers(page):
 
 
 def test_results_pages_say_what_machine_and_command_produced_them():
-    for page in RESULTS.glob("*.md"):
+    pages = list(RESULTS.rglob("*.md"))
+    assert {"benchmark.md", "demo.md", "campaigns.md", "report.md"} <= {page.name for page in pages}
+    for page in pages:
         text = page.read_text()
         assert re.search(r"[Mm]achine", text) and re.search(r"`bicopter-[a-z]+", text), page
 

@@ -115,6 +115,7 @@ def test_figures_and_report_are_written(outputs):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     report = (out / "report.md").read_text()
     assert "Not reproduced:" in report and "altitude_responses.png" in report and "25 entries" in report
+    assert report.startswith("# Reproduction of") and "cores" in report.split("\n")[2]  # the machine it ran on
 
 
 def test_bad_arguments_exit_with_a_message(capsys):

@@ -40,6 +40,11 @@ def rows(out: Path) -> list[dict]:
     return pq.read_table(out / "runs.parquet").to_pylist()
 
 
+def test_the_example_the_guide_shows_is_a_valid_spec_of_144_runs():
+    spec = load_spec(Path(sweep.__file__).with_name("sweep_example.toml"))
+    assert spec.runs == 3 * 3 * 2 * 8 and spec.trajectory == "circle"
+
+
 def test_a_spec_makes_the_grid_and_chunks_share_a_design(tmp_path):
     spec = load_spec(write(tmp_path, SMALL))
     assert spec.runs == 2 * 2 * 2 * 2 and len(spec.points) == 8
@@ -126,6 +131,10 @@ def test_a_two_worker_local_cluster_and_the_synchronous_scheduler_give_identical
                                           "rmse_vs_payload_kg.png", "rmse_vs_position_std_m.png"]
     for name in summary["figures"]:
         assert (tmp_path / "sync" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = (tmp_path / "sync" / "report.md").read_text()  # a results page: command, machine, table, figures
+    assert report.startswith("# Results: sweep of circle\n\nWritten by `bicopter-sweep ")
+    assert "cores" in report and "| point |" in report and "(rmse_vs_payload_kg.png)" in report
+    assert report.count("\n| ") == 1 + 8  # the header's separator aside: a row per grid point
 
 
 def test_a_killed_sweep_resumes_to_the_same_rows_as_an_uninterrupted_one(tmp_path):

@@ -386,3 +386,82 @@ def sitl_benchmark(sim_seconds: float, realtime_seconds: float, acks: int, insta
                         "median_ms": 1e3 * statistics.median(latencies) if latencies else None,
                         "max_ms": 1e3 * max(latencies) if latencies else None},
     }
+
+
+def text_tables(results: dict) -> list[str]:
+    """The benchmark's tables as ``bicopter-bench`` prints them: the scenario and the machine, one vehicle
+    against the peers, the batches, the vehicle process."""
+    from sitl.util.tables import text_table
+
+    single, peers, m = results["single"], results["peers"], results["machine"]
+    head = (f"{results['scenario']}\nmachine: {m['cpu']}, {m['cores']} cores, numba {m['numba']} "
+            f"({m['numba_threads']} threads)")
+    rows = [["ours (compiled RK4)", single["sim_s"], single["wall_s"], single["rtf"], 1.0, single["rmse_m"]]]
+    rows += [[name, peer["sim_s"], peer["wall_s"], peer["rtf"], peer["our_speedup"], peer["rmse_m"]]
+             for name, peer in peers.items()]
+    one = text_table(["integrator", "sim [s]", "wall [s]", "x real time", "our speed-up", "RMSE 3D [m]"], rows)
+    if peers:
+        first = next(iter(peers.values()))
+        one += f"\n(ours over the peers' {first['sim_s']:g} s: RMSE 3D {first['ours_rmse_same_span_m']:.4f} m)"
+    batches = text_table(["vehicles", "flight [s]", "wall [s]", "vehicle-s per s", "crashed", "peak RSS [MB]"],
+                         [[b["n"], b["sim_s"], b["wall_s"], b["vehicle_seconds_per_s"], b["crashed"], b["peak_rss_mb"]]
+                          for b in results["batch"]])
+    lock, rt, ack = results["sitl"]["lockstep"], results["sitl"]["realtime_400hz"], results["sitl"]["command_ack"]
+    process = text_table(["vehicle process", "figure"], [
+        ["lockstep flying, x real time (client parsing all)", lock["rtf"]],
+        ["bare loop (ours above), x real time", lock["bare_loop_rtf"]],
+        ["vehicle process / bare loop", lock["fraction_of_bare_loop"]],
+        ["lockstep with / without the flight log (side by side)", lock["flight_log_ratio"]],
+        ["messages parsed by the client", lock["messages_parsed"]],
+        ["paced flight (bicopter-gcs fly + sitl --paced), x real time", results["sitl"]["paced_flight"]["rtf"]],
+        ["real time 400 Hz: tick lateness p99 [ms]", rt["lateness_p99_ms"]],
+        ["real time 400 Hz: tick lateness max [ms]", rt["lateness_max_ms"]],
+        ["COMMAND_LONG -> ACK median [ms]", ack["median_ms"]],
+    ])
+    return [head, one, batches, process, f"peak RSS {results['peak_rss_mb']:.0f} MB"]
+
+
+def markdown_report(results: dict, command: str, today: str | None = None) -> str:
+    """A results page of one run: when, on what machine and by what command, then the tables printed."""
+    import datetime
+
+    m = results["machine"]
+    today = today or datetime.date.today().isoformat()
+    head, one, batches, process, rss = text_tables(results)
+    return f"""# Results: benchmark
+
+Written by `{command} --report FILE` on {today}, on this machine: {m['cpu']}, {m['cores']} cores
+({m['cpu_count']} in the machine), {m['system']}, Python {m['python']}, NumPy {m['numpy']}, numba {m['numba']}
+with {m['numba_threads']} threads. Absolute figures hold for this machine only; the ratios are measured
+side by side in the same run.
+
+The scenario: {results['scenario']}.
+"ours" is the compiled closed loop every flight uses; the peers fly the same closed loop (our controller
+at 250 Hz) with the plant integrated by `scipy.integrate.solve_ivp` RK45 (the paper's ode45) and by
+python-control's `input_output_response`, over each control period. The RMSE is over the whole flight,
+from a start at rest at the origin, off the circle.
+
+## One vehicle
+
+```
+{one}
+```
+
+## Batches (the batch kernel, numba's threads on every core)
+
+```
+{batches}
+```
+
+## The vehicle process
+
+Lockstep: the vehicle as fast as it goes, a pymavlink client parsing everything it sends; the flight-log
+ratio alternates runs with and without the ULog. Paced: `bicopter-gcs fly` pacing `bicopter-sitl --paced`.
+Real time: the tick's lateness at 400 Hz of control. ACK: a COMMAND_LONG's round trip on loopback.
+
+```
+{process}
+```
+
+{rss}.
+"""

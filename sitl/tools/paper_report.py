@@ -333,6 +333,14 @@ def _template_sections() -> dict[str, str]:
     return sections
 
 
+def _machine() -> str:
+    """The machine the report's runs were made on, in one line (the results figures are for it only)."""
+    from sitl.tools.bench import machine
+
+    m = machine()
+    return f"{m['cpu']}, {m['cores']} cores, {m['system']}, Python {m['python']}, numba {m['numba']}"
+
+
 def _fmt_list(values, digits: int = 2) -> str:
     return ", ".join(f"{v:.{digits}f}" for v in values)
 
@@ -385,7 +393,7 @@ def _report(rep: Reproduction, command: str) -> str:
         f"Not eligible as the paper's: {name} (rank {readings[name]['rank']}, "
         f"{100 * readings[name]['mean_rel_error']:.1f} %), because {readings[name]['why_not']}." for name in ineligible)
     values = {
-        "command": command, "version": r["version"], "today": date.today().isoformat(),
+        "command": command, "version": r["version"], "today": date.today().isoformat(), "machine": _machine(),
         "paper_rate_hz": f"{r['paper_rate_hz']:g}", "fastest_pole": f"{f['fastest_pole_q5_rad_s']:.3g}",
         "controllability": r["ranks"]["controllability"], "observability": r["ranks"]["observability"],
         "best": best, "best_description": readings[best]["description"],

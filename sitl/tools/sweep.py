@@ -332,6 +332,36 @@ def summary_table(spec: SweepSpec, summary: dict, limit: int = 40) -> tuple[list
     return headers, rows
 
 
+def write_report(spec: SweepSpec, summary: dict, out: Path, command: str, seconds: float) -> Path:
+    """report.md in the sweep's folder: a results page naming the command, the date and the machine, with the
+    spec, the table per grid point, the paired LQG - LQR difference and the figures."""
+    import datetime
+
+    from sitl.tools.bench import machine
+    from sitl.util.tables import markdown_table
+
+    m = machine()
+    headers, rows = summary_table(spec, summary, limit=len(summary["points"]))
+    paired = summary.get("lqg_minus_lqr")
+    lines = [f"# Results: sweep of {spec.trajectory}", "",
+             f"Written by `{command}` on {datetime.date.today().isoformat()}, on this machine: {m['cpu']}, "
+             f"{m['cores']} cores, {m['system']}, Python {m['python']}, numba {m['numba']}. "
+             f"{summary['runs']} vehicle-runs in {seconds:.0f} s of wall time; every row of `runs.parquet` "
+             "beside this page is one of them.", "", "The spec, as the sweep read it:", "", "```json",
+             json.dumps(json.loads(spec.text), indent=1), "```", "",
+             "## Steady RMSE 3D per grid point [m]", "", markdown_table(headers, rows), ""]
+    if paired and paired["all"]["ci95_m"]:
+        low, high = paired["all"]["ci95_m"]
+        lines += ["## LQG - LQR, paired", "", f"Steady RMSE 3D, LQG minus LQR over the same seeds and points "
+                  f"({paired['all']['n']} pairs): {paired['all']['mean_m']:+.4f} m, 95 % confidence interval of "
+                  f"the mean {low:+.4f} .. {high:+.4f} m.", ""]
+    if summary["figures"]:
+        lines += ["## Figures", ""] + [f"![{name}]({name})" for name in summary["figures"]] + [""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
 # --------------------------------------------------------------------------- benchmark
 
 

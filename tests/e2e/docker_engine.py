@@ -10,12 +10,19 @@ module, plus the machine's extra certificate authorities (a TLS-inspecting proxy
 must trust what the host's pip trusts). That tarball is kept in the user's cache directory
 (``$XDG_CACHE_HOME/bicopter-sitl/docker-base/``), named by a digest of its recipe and of those
 certificates, and made again only when it is missing or either changes.
+
+``.ci/run`` prepares all this in the background while it installs the test environment
+(``python3 tests/e2e/docker_engine.py prepare DIR``, standard library only) and passes ``DIR`` to the suite
+as ``$BICOPTER_DOCKER_STATE``; the tests then fly the image on that daemon (:func:`prepared_engine`) and
+the preparing process, stopped by ``.ci/run`` at its end, stops the daemon and removes what it wrote.
+Without that variable the tests start and build everything themselves.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import shutil
 import signal
@@ -55,7 +62,14 @@ def _tool(name: str) -> str:
 class DockerEngine:
     """``dockerd`` in a temporary directory; :meth:`run` calls the docker CLI against it."""
 
-    def __init__(self) -> None:
+    def __init__(self, attach: str | None = None) -> None:
+        """Start a daemon of our own, or (``attach``: a ``unix://`` socket) use one another process owns."""
+        self.owned = attach is None
+        if attach is not None:
+            self.docker = _tool("docker")
+            self.root = None
+            self.env = {**os.environ, "DOCKER_HOST": attach, "DOCKER_BUILDKIT": "0", "COMPOSE_DOCKER_CLI_BUILD": "0"}
+            return
         if os.geteuid() != 0:
             raise DockerUnavailableError("dockerd needs root, and the tests do not run as root")
         self.dockerd, self.docker = _tool("dockerd"), _tool("docker")
@@ -93,7 +107,9 @@ class DockerEngine:
         return result
 
     def stop(self) -> None:
-        """Stop the daemon (its containers with it) and remove everything it wrote."""
+        """Stop the daemon (its containers with it) and remove everything it wrote; nothing for one attached."""
+        if not self.owned:
+            return
         if self.process.poll() is None:
             self.process.send_signal(signal.SIGTERM)
             try:
@@ -161,3 +177,76 @@ def build_image(engine: DockerEngine, base: str, tag: str = IMAGE) -> float:
     engine.run("build", "--network", "host", "--build-arg", f"BASE={base}", "-f", "docker/Dockerfile", "-t", tag,
                ".", cwd=REPO, timeout=1200)
     return time.monotonic() - start
+
+
+def prepared_engine(state_dir: Path, timeout_s: float = 1800.0, say=print) -> tuple[DockerEngine, dict]:
+    """The daemon and image ``prepare`` made in ``state_dir``, waiting for them to be ready.
+
+    Raises :class:`DockerUnavailableError` with the preparing process's reason when it could not.
+    """
+    deadline = time.monotonic() + timeout_s
+    said = False
+    while time.monotonic() < deadline:
+        if (state_dir / "unavailable").exists():
+            raise DockerUnavailableError((state_dir / "unavailable").read_text())
+        if (state_dir / "failed").exists():
+            raise AssertionError(f"preparing the image failed: {(state_dir / 'failed').read_text()[-3000:]}")
+        if (state_dir / "state.json").exists():
+            state = json.loads((state_dir / "state.json").read_text())
+            return DockerEngine(attach=state["docker_host"]), state
+        if not said:
+            say(f"waiting for the image being prepared in {state_dir}")
+            said = True
+        time.sleep(1.0)
+    raise AssertionError(f"the image prepared in {state_dir} was not ready within {timeout_s:g} s")
+
+
+class _Stopped(BaseException):
+    """SIGTERM or SIGINT: whatever runs (a build) is abandoned, its child killed, the daemon stopped."""
+
+
+def _stop(*_args):
+    raise _Stopped
+
+
+def prepare(state_dir: Path) -> int:
+    """Start a daemon, make the base, build the image, write ``state.json``; on SIGTERM stop and clean up."""
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    engine = None
+    try:
+        try:
+            engine = DockerEngine()
+        except DockerUnavailableError as exc:
+            (state_dir / "unavailable").write_text(str(exc))
+            signal.pause()
+        try:
+            start = time.monotonic()
+            base = base_image(engine)
+            build_s = build_image(engine, base)
+            size_mb = int(engine.run("image", "inspect", IMAGE, "--format", "{{.Size}}").stdout) / 1e6
+            state = {"docker_host": engine.env["DOCKER_HOST"], "base": base, "build_s": build_s, "size_mb": size_mb,
+                     "prepare_s": time.monotonic() - start}
+            partial = state_dir / "state.json.tmp"
+            partial.write_text(json.dumps(state))
+            partial.rename(state_dir / "state.json")
+            print(f"prepared {IMAGE} on {base}: {state['prepare_s']:.0f} s, the build {build_s:.0f} s, "
+                  f"{size_mb:.0f} MB", flush=True)
+        except Exception as exc:  # noqa: BLE001 - said in the state folder, where the tests read it
+            (state_dir / "failed").write_text(f"{type(exc).__name__}: {exc}")
+        while True:
+            signal.pause()
+    except _Stopped:
+        pass
+    finally:
+        if engine is not None:
+            engine.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) != 3 or sys.argv[1] != "prepare":
+        sys.exit("usage: python3 tests/e2e/docker_engine.py prepare STATE_DIR")
+    sys.exit(prepare(Path(sys.argv[2])))

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from docker_engine import IMAGE, REPO, DockerEngine, DockerUnavailableError, base_image, build_image
+from docker_engine import IMAGE, REPO, DockerEngine, DockerUnavailableError, base_image, build_image, prepared_engine
 from pymavlink import mavutil
 
 import sitl
@@ -34,15 +34,26 @@ DOCKER = REPO / "docker"
 
 @pytest.fixture(scope="module")
 def engine():
+    say = lambda line: print(line, file=sys.stderr)  # noqa: E731
+    prepared = os.environ.get("BICOPTER_DOCKER_STATE")
+    if prepared:  # .ci/run made the daemon and the image while it installed the environment
+        try:
+            engine, state = prepared_engine(Path(prepared), say=say)
+        except DockerUnavailableError as exc:
+            pytest.skip(f"no Docker daemon can be started here: {exc}")
+        say(f"\nimage {IMAGE} on {state['base']}, prepared by .ci/run: built in {state['build_s']:.0f} s, "
+            f"{state['size_mb']:.0f} MB")
+        yield engine
+        return
     try:
         engine = DockerEngine()
     except DockerUnavailableError as exc:
         pytest.skip(f"no Docker daemon can be started here: {exc}")
     try:
-        base = base_image(engine, say=lambda line: print(line, file=sys.stderr))
+        base = base_image(engine, say=say)
         seconds = build_image(engine, base)
         size_mb = int(engine.run("image", "inspect", IMAGE, "--format", "{{.Size}}").stdout) / 1e6
-        print(f"\nimage {IMAGE} on {base}: built in {seconds:.0f} s, {size_mb:.0f} MB", file=sys.stderr)
+        say(f"\nimage {IMAGE} on {base}: built in {seconds:.0f} s, {size_mb:.0f} MB")
         yield engine
     finally:
         engine.stop()
