@@ -167,3 +167,20 @@ def test_the_architecture_page_names_every_module_of_the_tree():
                if path.name not in ("__init__.py", "__main__.py")]
     missing = [str(path.relative_to(REPO)) for path in modules if not re.search(rf"\b{path.stem}\.py\b", text)]
     assert not missing, f"docs/reference/architecture.md does not name {missing}"
+
+
+def test_the_zenoh_reference_names_every_series_and_queryable_the_vehicle_has():
+    from sitl.contract import zenoh_keys
+
+    text = (DOCS / "reference" / "zenoh.md").read_text()
+    keys = set(re.findall(r"`(?:bicopter/<sysid>|\.\.\.)/([a-z]+)`", text))
+    source = (REPO / "sitl" / "link" / "zenoh_telemetry.py").read_text()
+    queryables = set(re.findall(r'declare_queryable\(f"\{self\.prefix\}/([a-z]+)"', source))
+    assert queryables == {"state", "params"}
+    assert keys == set(zenoh_keys.SERIES) | queryables
+    sizes = {"STATE_FORMAT": "[t_s, x(12)]", "INPUT_FORMAT": "[t_s, u_commanded(4), u_applied(4)]",
+             "WIND_FORMAT": "[t_s, w(3)]", "BATTERY_FORMAT": "[t_s, V, A, mAh, remaining]"}
+    for name, layout in sizes.items():  # the page's layouts have the formats' lengths
+        assert f"`{layout}`" in text
+        fields = [re.fullmatch(r"[A-Za-z_]+(?:\((\d+)\))?", item) for item in layout[1:-1].split(", ")]
+        assert sum(int(f.group(1) or 1) for f in fields) == int(getattr(zenoh_keys, name)[1:-1]), layout
