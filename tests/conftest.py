@@ -59,8 +59,9 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if E2E_DIR in Path(item.path).parents:
             item.add_marker(pytest.mark.e2e)
-    # The Docker tests last: .ci/run builds their image in the background meanwhile (tests/e2e/docker_engine.py),
-    # and their worker runs other tests while it is not ready yet.
+    # The Docker tests last, in a run in one process: .ci/run builds their image in the background meanwhile
+    # (tests/e2e/docker_engine.py). pytest-xdist's loadgroup hands the largest groups out first whatever the
+    # order, so there their worker may wait for the image.
     items.sort(key=lambda item: Path(item.path).name == "test_docker_stack.py")
 
 

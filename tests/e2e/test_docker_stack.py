@@ -197,6 +197,7 @@ controller = ["lqr", "lqg"]
 """
 
 
+@pytest.mark.filterwarnings("ignore::distributed.versions.VersionMismatchWarning")  # the image's Python is Debian's
 def test_the_compose_stack_flies_logs_sweeps_and_a_killed_vehicle_leaves_a_readable_tlog(engine, lane, tmp_path):
     instance, zenoh_port, dask_port = lane.instance(1), lane.port(), lane.port()
     logs = tmp_path / "logs"
