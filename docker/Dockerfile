@@ -33,9 +33,8 @@ WORKDIR /home/bicopter
 # Compile the loop as the user that runs it: numba keeps its cache beside the installed modules only where
 # that user may write, so a cache built by root would be passed over at run time.
 RUN python -m sitl.tools.warm_up \
-    && mkdir -p /home/bicopter/.local/state/bicopter-sitl /home/bicopter/logs
-# The vehicle's storage (its ULog flight logs, FTP's root: mount a volume here to keep them) and the
-# logger's folder.
+    && mkdir -p /home/bicopter/.local/state/bicopter-sitl
+# The vehicle's storage (its ULog flight logs, FTP's root): mount a volume here to keep them.
 VOLUME ["/home/bicopter/.local/state/bicopter-sitl"]
 # API link (MAVSDK, udpout to 14580), GCS link (QGroundControl, MAVProxy; udpout to 18570), Zenoh.
 EXPOSE 14580/udp 18570/udp 7447/tcp
