@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 import yaml
 from docker_engine import IMAGE, REPO, DockerEngine, DockerUnavailableError, base_image, build_image, prepared_engine
+from mavclient import Client
 from pymavlink import mavutil
 
 import sitl
@@ -66,28 +67,16 @@ def _ping(port: int, timeout_s: float = 30.0) -> str:
     return result.stdout
 
 
-class Pilot:
-    """A pymavlink program on the host, writing first to a vehicle's API port."""
+class Pilot(Client):
+    """The e2e tests' pymavlink client, at a container vehicle's API port; ``command`` returns the ACK's result."""
 
     def __init__(self, instance: int) -> None:
+        super().__init__(port=14580 + instance)
         self.sysid = instance + 1
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14580 + instance}", source_system=245,
-                                               source_component=190)
-
-    def wait(self, kind, condition=lambda msg: True, timeout=20.0):
-        deadline, hello = time.monotonic() + timeout, 0.0
-        while time.monotonic() < deadline:
-            if time.monotonic() >= hello:
-                self.conn.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                hello = time.monotonic() + 0.5
-            msg = self.conn.recv_match(type=kind, blocking=True, timeout=0.1)
-            if msg is not None and msg.get_srcSystem() == self.sysid and condition(msg):
-                return msg
-        raise AssertionError(f"no {kind} from vehicle {self.sysid} within {timeout} s")
 
     def command(self, command, *params):
-        self.conn.mav.command_long_send(self.sysid, 1, command, 0, *(list(params) + [0.0] * (7 - len(params))))
-        return self.wait("COMMAND_ACK", lambda msg: msg.command == command, 5.0).result
+        super().command(command, *params, target_system=self.sysid)
+        return self.ack(command).result
 
 
 def test_a_vehicle_container_arms_takes_off_lands_and_stops_on_docker_stop(engine, lane):
