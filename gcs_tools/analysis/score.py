@@ -164,17 +164,28 @@ def altitude_steps(flight: FlightLog) -> list[dict]:
 
 
 def estimator_error(flight: FlightLog, start_s: float, end_s: float) -> dict | None:
-    """RMSE of the estimate against the truth (position [m] and attitude [deg]), or None without truth."""
-    truth = flight.truth.window(start_s, end_s)
-    if not len(truth) or not len(flight.estimate):
+    """RMSE of the estimate against the truth (position [m] and attitude [deg]), or None without truth.
+
+    Each estimate is compared with the truth at the instant it is stamped for (the truth interpolated with its
+    own rates, :meth:`~gcs_tools.logs.flight_series.Series.hermite`): the vehicle stamps its estimate with the
+    time its sensors were read, a control period before the truth it reports beside it.
+    """
+    estimate = flight.estimate.window(start_s, end_s)
+    if not len(flight.truth) or not len(estimate):
         return None
-    est = flight.estimate.at(truth.t_s)
-    keep = np.all(np.isfinite(est), axis=1)
-    out = {"position_rmse_m": _rmse(est[keep, :3] - truth.values[keep, :3])}
-    if len(flight.attitude):
-        att = flight.attitude.at(truth.t_s)
-        ok = np.all(np.isfinite(att), axis=1)
-        diff = np.angle(np.exp(1j * (att[ok, :3] - truth.values[ok, 6:9])))
+    truth = flight.truth.hermite(estimate.t_s, ("x", "y", "z"), ("vx", "vy", "vz"))
+    keep = np.all(np.isfinite(truth), axis=1)
+    if not np.any(keep):
+        return None
+    out = {"position_rmse_m": _rmse(estimate.values[keep, :3] - truth[keep])}
+    attitude = flight.attitude.window(start_s, end_s)
+    if len(attitude):
+        # Angles interpolated unwrapped (a yaw through +-180 deg), with their rates (the state's Euler rates).
+        unwrapped = Series(flight.truth.columns, flight.truth.t_s, flight.truth.values.copy())
+        unwrapped.values[:, 6:9] = np.unwrap(unwrapped.values[:, 6:9], axis=0)
+        true_att = unwrapped.hermite(attitude.t_s, ("roll", "pitch", "yaw"), ("p", "q", "r"))
+        ok = np.all(np.isfinite(true_att), axis=1)
+        diff = np.angle(np.exp(1j * (attitude.values[ok, :3] - true_att[ok])))
         out["attitude_rmse_deg"] = {axis: float(np.degrees(np.sqrt(np.mean(diff[:, i] ** 2))))
                                     for i, axis in enumerate(("roll", "pitch", "yaw"))}
     return out

@@ -29,6 +29,7 @@ from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M, SteeredReference, wrap_
 from sitl.contract.layout import PITCH, R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE, ROLL, VELOCITY, YAW
 from sitl.contract.modes import LandedState, MissionState, Mode
 from sitl.contract.offboard import attitude_problem, setpoint_problem
+from sitl.reference.held_setpoints import extrapolate_setpoint, setpoint_jerk
 from sitl.reference.trajectories import Orbit as OrbitPath
 
 if TYPE_CHECKING:
@@ -84,12 +85,10 @@ def validate_setpoint(position, velocity, yaw, now_s: float, acceleration=None,
 
 def _jerk_between(previous: Setpoint | None, latest: Setpoint, longest_s: float) -> np.ndarray:
     """Slope of the acceleration between two setpoints less than ``longest_s`` apart (else zero)."""
-    if previous is None or previous.acceleration_m_s2 is None or latest.acceleration_m_s2 is None:
+    if previous is None:
         return np.zeros(3)
-    dt = latest.received_s - previous.received_s
-    if not 0 < dt <= longest_s:
-        return np.zeros(3)
-    return (np.asarray(latest.acceleration_m_s2) - np.asarray(previous.acceleration_m_s2)) / dt
+    return setpoint_jerk(previous.acceleration_m_s2, latest.acceleration_m_s2, latest.received_s - previous.received_s,
+                         longest_s)
 
 
 def validate_attitude_setpoint(attitude, body_rates, thrust: float, now_s: float) -> tuple[Setpoint | None, str]:
@@ -489,7 +488,8 @@ class Offboard(FlightMode):
         Position only: held, as PX4 holds it. With velocity (and acceleration) fed forward, the setpoint
         is extrapolated from its arrival to now (at most ``offboard_loss_s``), and the jerk is the slope of
         the last two accelerations: the flat feed-forward needs the attitude rate that jerk gives, and a
-        stream at tens of hertz would otherwise fly a staircase.
+        stream at tens of hertz would otherwise fly a staircase (:mod:`sitl.reference.held_setpoints`, the rule
+        the offline flights model too).
         """
         ap, sp = self.ap, self.setpoint
         if sp is None:
@@ -499,17 +499,10 @@ class Offboard(FlightMode):
         self._last_acceleration = None
         ref = np.zeros(REF_SIZE)
         dt = min(ap.t_s - sp.received_s, ap.params.offboard_loss_s)
-        velocity = np.zeros(3) if sp.velocity_m_s is None else np.asarray(sp.velocity_m_s)
-        acceleration = np.zeros(3) if sp.acceleration_m_s2 is None else np.asarray(sp.acceleration_m_s2)
-        jerk = self._jerk
+        extrapolate_setpoint(ref, sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, self._jerk, dt)
         if sp.position_m is None:
+            velocity = np.zeros(3) if sp.velocity_m_s is None else np.asarray(sp.velocity_m_s)
             ref[R_POS:R_POS + 3] = ap.position() + velocity * ap.vehicle.dt_s
-        else:
-            ref[R_POS:R_POS + 3] = np.asarray(sp.position_m) + velocity * dt + acceleration * (dt**2 / 2) \
-                + jerk * (dt**3 / 6)
-        ref[R_VEL:R_VEL + 3] = velocity + acceleration * dt + jerk * (dt**2 / 2)
-        ref[R_ACC:R_ACC + 3] = acceleration + jerk * dt
-        ref[R_JERK:R_JERK + 3] = jerk
         if sp.yaw_rad is not None:
             ap.guidance.yaw_rad = sp.yaw_rad
         elif sp.yaw_rate_rad_s is not None:  # the heading turns at the rate asked for, from where it was

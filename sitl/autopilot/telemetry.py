@@ -38,6 +38,9 @@ class Telemetry:
         self.terminated: bool = ap.terminated
         self.landed_state: int = int(ap.landed_state)
         self.estimate: list[float] = v.estimate.tolist()
+        self.estimate_t_s: float = v.estimate_t_s
+        """The sim time ``estimate`` is for (a control period before ``t_s`` in flight, see
+        :attr:`sitl.sim.vehicle.Vehicle.estimate_t_s`); ``truth`` is for ``t_s``."""
         self.truth: list[float] = v.x.tolist()
         self.home_ned: list[float] = ap.home_ned.tolist()
         self._derived: dict = {}
@@ -54,6 +57,12 @@ class Telemetry:
         """Time since boot [ms], as a uint32 field carries it (rounded: sim time is a whole number of ticks, and
         truncating ``ticks * dt`` put some stamps a millisecond early)."""
         return round(self.t_s * 1000) & 0xFFFFFFFF
+
+    @property
+    def estimate_boot_ms(self) -> int:
+        """:attr:`estimate_t_s` as :attr:`boot_ms` stamps it: what the estimate's messages carry, so that a client
+        comparing them with the ground truth (ODOMETRY, at :attr:`t_us`) pairs states of the same instant."""
+        return round(self.estimate_t_s * 1000) & 0xFFFFFFFF
 
     @property
     def t_us(self) -> int:

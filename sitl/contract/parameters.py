@@ -133,6 +133,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
        "flight Kalman: how fast the torque disturbances may change"),
     _i("BIC_KF_CANCEL", "flight.cancel_disturbances", 0, 1,
        "LQG: 1 cancels the estimated lateral forces and torques (x, y need no integrators)"),
+    _i("BIC_KF_LEARN", "flight.learn_model", 0, 1,
+       "LQG: 1 learns the mass and inertia in the filter (no integrator at all), 0: a z integrator learns the mass"),
     _i("BIC_PAPER_MODE", "paper_mode", 0, 1, "1: the paper's controller (as printed: no hover thrust), 0: flight mode"),
     _i("BIC_PAPER_Q", "paper.q_variant", 1, 5, "paper: Q variant 1..5"),
     _p("BIC_PAPER_R", "paper.r_weight", 1e-6, 1e3, "", "paper: R = r I"),

@@ -50,6 +50,8 @@ from sitl.contract.layout import (
     YAW,
 )
 from sitl.control.estimator import (
+    E_THRUST,
+    E_TORQUE,
     N_DISTURBANCES,
     ObserverDesign,
     discrete_process_covariance,
@@ -60,7 +62,15 @@ from sitl.control.estimator import (
 )
 from sitl.jit import kernel
 from sitl.model.config import NoiseParams, SimConfig
-from sitl.model.dynamics import P_DRAG, P_PITCH_GAIN, P_ROLL_GAIN, P_YAW_GAIN, PLANT_ROW_SIZE, plant_row
+from sitl.model.dynamics import (
+    P_DRAG,
+    P_INV_MASS,
+    P_PITCH_GAIN,
+    P_ROLL_GAIN,
+    P_YAW_GAIN,
+    PLANT_ROW_SIZE,
+    plant_row,
+)
 from sitl.model.frames import paper_gain_to_ned, wrap_angle
 from sitl.model.linear import hover_jacobian, paper_matrices, paper_matrices_ned
 
@@ -72,8 +82,8 @@ N_LIMITS = N_STATES + 3
 N_GAIN_COLUMNS = N_STATES + N_INTEGRALS
 
 # Control-law flags (int array).
-CF_FLAT, CF_ESTIMATOR, CF_MODEL, CF_GRAVITY_FF, CF_REF_VELOCITY, CF_INTEGRAL, CF_LIMITS, CF_CANCEL = range(8)
-N_FLAGS = 8
+CF_FLAT, CF_ESTIMATOR, CF_MODEL, CF_GRAVITY_FF, CF_REF_VELOCITY, CF_INTEGRAL, CF_LIMITS, CF_CANCEL, CF_LEARN = range(9)
+N_FLAGS = 9
 CF_ESTIMATOR_ENDS = N_FLAGS  # then 4 entries: see ControllerDesign.gains
 
 
@@ -180,14 +190,17 @@ def closed_loop_matrix(A_d: np.ndarray, B_d: np.ndarray, K: np.ndarray, observer
     return np.vstack(rows)
 
 
-def cancellation(K: np.ndarray, model_row: np.ndarray, g: float) -> np.ndarray:
+def cancellation(K: np.ndarray, model_row: np.ndarray, g: float, vertical: bool = False) -> np.ndarray:
     """(4, N_DISTURBANCES): the input :func:`control_law` adds per unit of each estimated disturbance, at hover.
 
     A lateral force disturbance d moves the law's acceleration set-point by -d, i.e. its attitude
     set-point by the tilt d / g, which the attitude gains turn into torque; an angular disturbance is
-    met by the torque that undoes it through the nominal model.
+    met by the torque that undoes it through the nominal model; with ``vertical`` a vertical one by the
+    thrust that undoes it (u1 = m (g - a_z)).
     """
     D = np.zeros((N_INPUTS, N_DISTURBANCES))
+    if vertical:
+        D[0, 2] = 1.0 / model_row[P_INV_MASS]
     D[2, 0] = K[2, PITCH] / g  # x: pitch set-point + d_x / g (NED: x_ddot = -g theta)
     D[1, 1] = -K[1, ROLL] / g  # y: roll set-point - d_y / g (y_ddot = g phi)
     D[1, 3] = -1.0 / model_row[P_ROLL_GAIN]
@@ -200,7 +213,7 @@ def _flags(**on: bool) -> np.ndarray:
     f = np.zeros(N_FLAGS, dtype=np.int64)
     names = {"flat": CF_FLAT, "estimator": CF_ESTIMATOR, "model": CF_MODEL,
              "gravity_ff": CF_GRAVITY_FF, "ref_velocity": CF_REF_VELOCITY, "integral": CF_INTEGRAL,
-             "limits": CF_LIMITS, "cancel": CF_CANCEL}
+             "limits": CF_LIMITS, "cancel": CF_CANCEL, "learn": CF_LEARN}
     for name, value in on.items():
         f[names[name]] = int(value)
     return f
@@ -293,11 +306,16 @@ def design_flight(config: SimConfig) -> ControllerDesign:
         notes.append("Kalman filter: stationary gain (dlqe on the hover model, current-estimate form), "
                      "prediction by the nonlinear model with the learned mass and the applied inputs")
     cancel = lqg and s.cancel_disturbances
-    integrated = (2,) if cancel else (0, 1, 2)
+    learn = cancel and s.learn_model
+    integrated = () if learn else (2,) if cancel else (0, 1, 2)
+    if learn:
+        notes.append("the filter learns the thrust's and torques' effectiveness (mass, inertia); the law cancels "
+                     "every estimated force and torque and runs no integrator")
     rho = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(
-        A_d, B_d, K, observer, integrated, dt, cancellation(K, model_row, nominal.gravity_m_s2) if cancel else None)))))
-    flags = _flags(flat=True, estimator=lqg, model=lqg, cancel=cancel, gravity_ff=True, ref_velocity=True,
-                   integral=True, limits=True)
+        A_d, B_d, K, observer, integrated, dt,
+        cancellation(K, model_row, nominal.gravity_m_s2, learn) if cancel else None)))))
+    flags = _flags(flat=True, estimator=lqg, model=lqg, cancel=cancel, learn=learn, gravity_ff=True,
+                   ref_velocity=True, integral=True, limits=True)
     limits = np.zeros(N_LIMITS)
     limits[list(POSITION)] = s.position_error_max_m
     limits[[1, 3, 5]] = s.velocity_error_max_m_s
@@ -431,7 +449,7 @@ def control_law(gains, ref, xr, uff, xh, dh, zi, err, flat, u):
     az = _row_sum(K, 0, err, zi, 0, 6, False) / m
     ay = -g * _row_sum(K, 1, err, zi, 0, 6, True) / K[1, ROLL]
     ax = g * _row_sum(K, 2, err, zi, 0, 6, True) / K[2, PITCH]
-    mass = learned_mass(K, zi, m, g)
+    mass = law_mass(gains, zi, dh)
     ax += ref[R_ACC]
     ay += ref[R_ACC + 1]
     az += ref[R_ACC + 2]
@@ -442,6 +460,8 @@ def control_law(gains, ref, xr, uff, xh, dh, zi, err, flat, u):
     if flags[CF_CANCEL]:  # ask for the lateral acceleration the estimated force disturbances will not give
         ax -= dh[0]
         ay -= dh[1]
+        if flags[CF_LEARN]:  # and the vertical one: the mass is the filter's, no integrator learns it
+            az -= dh[2]
     az = min(az, limits[N_STATES + 1])
     # Limit the tilt the correction may ask for.
     tan_max = limits[N_STATES]
@@ -461,6 +481,9 @@ def control_law(gains, ref, xr, uff, xh, dh, zi, err, flat, u):
         u[1] -= dh[3] / model[P_ROLL_GAIN]
         u[2] -= dh[4] / model[P_PITCH_GAIN]
         u[3] -= dh[5] / model[P_YAW_GAIN]
+    if flags[CF_LEARN]:  # torques the vehicle's learned inertia needs for the angular accelerations asked for
+        for j in range(3):
+            u[j + 1] /= 1.0 + dh[E_TORQUE - N_STATES + j]
 
 
 @kernel
@@ -471,6 +494,17 @@ def drag_feedforward(model, mass, vx, vy, vz):
     sticks, offboard attitude) take it off theirs, so that the law asks for just that attitude."""
     k = model[P_DRAG] / mass * np.sqrt(vx * vx + vy * vy + vz * vz)
     return k * vx, k * vy, k * vz
+
+
+@kernel
+def law_mass(gains, zi, dh):
+    """The mass the flight law and filter fly with [kg]: the filter's learned one (``CF_LEARN``: the nominal
+    over the thrust's learned effectiveness, ``dh`` being the filter state after the 12 states) or the one the
+    z integrator implies (:func:`learned_mass`)."""
+    m = gains.scalars[0]
+    if gains.flags[CF_LEARN]:
+        return m / (1.0 + dh[E_THRUST - N_STATES])
+    return learned_mass(gains.K, zi, m, gains.scalars[1])
 
 
 @kernel

@@ -46,6 +46,7 @@ import numpy as np
 
 from sitl.contract.layout import N_INPUTS, N_STATES
 from sitl.jit import kernel
+from sitl.model.dynamics import P_INV_MASS, P_ROLL_GAIN
 from sitl.model.frames import paper_observer_to_ned
 from sitl.model.linear import LinearModel
 
@@ -53,8 +54,28 @@ N_DISTURBANCES = 6
 """Disturbances the flight filter estimates beside the 12 states: accelerations along x, y, z (NED, m/s^2),
 then angular accelerations about roll, pitch, yaw (rad/s^2). Disturbance k adds to the derivative of
 state 2 k + 1 (a velocity or an angular rate)."""
-N_FILTER = N_STATES + N_DISTURBANCES
-"""Length of the estimator's state: the vehicle's 12, then the disturbances (unused by the paper's observer)."""
+E_THRUST = N_STATES + N_DISTURBANCES
+"""Index in the flight filter's state of the thrust's learned effectiveness, as its deviation from the nominal
+model's: ``m_nom / m - 1`` (0: the nominal mass; a payload of a quarter of it: -0.2)."""
+E_TORQUE = E_THRUST + 1
+"""The three torques' learned effectiveness (roll, pitch, yaw), as deviations: ``I_nom / I - 1`` per axis."""
+E_ENERGY = E_TORQUE + 3
+"""The four least-squares fits' discounted regressor energy (thrust, then roll, pitch, yaw)."""
+N_LEARNED = 4
+N_FILTER = E_ENERGY + N_LEARNED
+"""Length of the estimator's state: the vehicle's 12, the disturbances, then what the model learns (unused by
+the paper's observer and the LQR): the effectiveness of thrust and torques and their fits' energy."""
+
+LEARN_HORIZON_S = (2.0, 1.0)
+"""Memory of the effectiveness fits [s]: thrust (the mass), then torques (the inertia). Long against the
+filter's own disturbance time constants (tenths of a second), so that the fits take only what persists; short
+against a flight, so that a payload picked up or dropped is learned within a few seconds."""
+LEARN_FLOOR = (1.0, 5.0)
+"""Excitation below which a fit learns slowly [m/s^2, rad/s^2]: its regressor's energy is floored at this
+acceleration held over its horizon, so that hovering (no torque asked for) cannot turn sensor noise into
+inertia."""
+EFFECTIVENESS_RANGE = (-0.9, 3.0)
+"""Bounds of a learned deviation: the model's effectiveness stays within 0.1..4 times the nominal one."""
 
 
 @dataclass(frozen=True)
@@ -188,3 +209,58 @@ def discrete_process_covariance(accel_std: float, angular_accel_std: float, dt: 
         linear, angular = disturbance_rate_std
         q = np.concatenate([q, np.repeat(np.square([linear * dt, angular * dt]), N_DISTURBANCES // 2)])
     return np.diag(q)
+
+
+@kernel
+def learn_model(xf, u, model, dt):
+    """Move the persistent part of the flight filter's disturbance estimates into its model (in place on ``xf``).
+
+    The filter's six disturbances explain what the model got wrong over the last period, driven by the inputs
+    ``u`` the actuators gave. Part of that error is proportional to those inputs: a payload's mass scales every
+    acceleration the thrust gives, its inertia every angular acceleration a torque gives. Such an error
+    rotates with the thrust around the circle and follows the torques at the trajectory's frequency, which a
+    random-walk disturbance only chases, a little late. So each is fitted by recursive least squares
+    (forgetting over :data:`LEARN_HORIZON_S`) as an effectiveness: the disturbance regressed on what the
+    nominal model's inputs give, ``a = (1 + e) a_nominal(u)``. What is learned leaves the disturbance (the
+    model and the disturbance together predict the same acceleration as before), and the model predicts
+    with it from the next period on.
+
+    Thrust: the regressor is the acceleration vector the thrust (u1 and the tilt force u3) gives at the
+    estimated attitude with the nominal mass; at hover it points up, so a steady vertical disturbance is
+    taken for mass, as an altitude integrator would take it. Torques: the angular acceleration each of u2,
+    u3, u4 gives through the nominal inertia; with no torque asked for (hover) nothing is learned. ``model``
+    is the nominal plant row; ``xf`` the corrected filter state (:data:`N_FILTER`).
+    """
+    keep = (1.0 - dt / LEARN_HORIZON_S[0], 1.0 - dt / LEARN_HORIZON_S[1])
+    sphi, cphi = np.sin(xf[6]), np.cos(xf[6])
+    sth, cth = np.sin(xf[8]), np.cos(xf[8])
+    spsi, cpsi = np.sin(xf[10]), np.cos(xf[10])
+    thrust, tilt = u[0] * model[P_INV_MASS], u[2] * model[P_INV_MASS]
+    ax = -(sphi * spsi + cphi * sth * cpsi) * thrust - cth * cpsi * tilt
+    ay = -(-sphi * cpsi + cphi * sth * spsi) * thrust + cth * spsi * tilt
+    az = -cphi * cth * thrust - sth * tilt
+    energy = keep[0] * xf[E_ENERGY] + ax * ax + ay * ay + az * az
+    xf[E_ENERGY] = energy
+    floor = LEARN_FLOOR[0] ** 2 * LEARN_HORIZON_S[0] / dt
+    d = N_STATES
+    step = (ax * xf[d] + ay * xf[d + 1] + az * xf[d + 2]) / max(energy, floor)
+    step = _bounded_step(xf, E_THRUST, step)
+    xf[d] -= step * ax
+    xf[d + 1] -= step * ay
+    xf[d + 2] -= step * az
+    floor = LEARN_FLOOR[1] ** 2 * LEARN_HORIZON_S[1] / dt
+    for j in range(3):
+        a = u[j + 1] * model[P_ROLL_GAIN + j]
+        energy = keep[1] * xf[E_ENERGY + 1 + j] + a * a
+        xf[E_ENERGY + 1 + j] = energy
+        step = _bounded_step(xf, E_TORQUE + j, a * xf[d + 3 + j] / max(energy, floor))
+        xf[d + 3 + j] -= step * a
+
+
+@kernel
+def _bounded_step(xf, i, step):
+    """Add ``step`` to the learned deviation ``xf[i]`` within :data:`EFFECTIVENESS_RANGE`; return what was added."""
+    new = min(EFFECTIVENESS_RANGE[1], max(EFFECTIVENESS_RANGE[0], xf[i] + step))
+    step = new - xf[i]
+    xf[i] = new
+    return step

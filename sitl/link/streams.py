@@ -151,25 +151,28 @@ def global_position_int(t: Telemetry, home: Home):
     lat, lon, alt = home.to_global(est[X], est[Y], est[Z])
     heading = round(math.degrees(est[YAW]) % 360 * 100)
     return mavlink.MAVLink_global_position_int_message(
-        t.boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), round((t.home_ned[2] - est[Z]) * 1000),
-        round(est[VX] * 100), round(est[VY] * 100), round(est[VZ] * 100), heading)
+        t.estimate_boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+        round((t.home_ned[2] - est[Z]) * 1000), round(est[VX] * 100), round(est[VY] * 100), round(est[VZ] * 100),
+        heading)
 
 
 def local_position_ned(t: Telemetry, home: Home):
     est = t.estimate
-    return mavlink.MAVLink_local_position_ned_message(t.boot_ms, est[X], est[Y], est[Z], est[VX], est[VY], est[VZ])
+    return mavlink.MAVLink_local_position_ned_message(t.estimate_boot_ms, est[X], est[Y], est[Z], est[VX], est[VY],
+                                                      est[VZ])
 
 
 def attitude(t: Telemetry, home: Home):
     est = t.estimate
-    return mavlink.MAVLink_attitude_message(t.boot_ms, est[ROLL], est[PITCH], est[YAW], est[ROLL_RATE],
+    return mavlink.MAVLink_attitude_message(t.estimate_boot_ms, est[ROLL], est[PITCH], est[YAW], est[ROLL_RATE],
                                             est[PITCH_RATE], est[YAW_RATE])
 
 
 def attitude_quaternion(t: Telemetry, home: Home):
     est = t.estimate
     q = offboard.euler_to_quaternion(est[ROLL], est[PITCH], est[YAW])
-    return mavlink.MAVLink_attitude_quaternion_message(t.boot_ms, *q, est[ROLL_RATE], est[PITCH_RATE], est[YAW_RATE])
+    return mavlink.MAVLink_attitude_quaternion_message(t.estimate_boot_ms, *q, est[ROLL_RATE], est[PITCH_RATE],
+                                                       est[YAW_RATE])
 
 
 def extended_sys_state(t: Telemetry, home: Home):

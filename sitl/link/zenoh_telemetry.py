@@ -14,6 +14,9 @@ Key space (``<sysid>`` is the MAVLink system id)::
     bicopter/<sysid>/params      queryable: JSON {name: value}
 
 States are in the order of :mod:`sitl.model.frames`. Samples are published every ``1 / rate_hz`` of sim time.
+Each carries the time its state is for: the truth the instant the vehicle has reached, the estimate, the
+reference and the input the start of the control period just run (one period earlier), when the sensors
+were read and the law acted.
 The default session is a peer that listens on ``tcp/127.0.0.1:7447 + instance`` with multicast scouting
 off (no traffic leaves the machine unless a config file says so); ``--zenoh-config FILE`` replaces it
 (routers, LANs).
@@ -115,9 +118,11 @@ class ZenohTelemetry:
         v = ap.vehicle
         pubs = self._publishers
         pubs["truth"].put(struct.pack(STATE_FORMAT, t, *v.x))
-        pubs["estimate"].put(struct.pack(STATE_FORMAT, t, *v.estimate))
-        pubs["reference"].put(struct.pack(STATE_FORMAT, t, *v.reference))
-        pubs["input"].put(struct.pack(INPUT_FORMAT, t, *v.u_commanded, *v.u_applied))
+        # What the control law used and gave is for the start of the last tick (:attr:`Vehicle.estimate_t_s`).
+        t_law = v.estimate_t_s
+        pubs["estimate"].put(struct.pack(STATE_FORMAT, t_law, *v.estimate))
+        pubs["reference"].put(struct.pack(STATE_FORMAT, t_law, *v.reference))
+        pubs["input"].put(struct.pack(INPUT_FORMAT, t_law, *v.u_commanded, *v.u_applied))
         air = v.air_velocity_ned.tolist()
         pubs["wind"].put(struct.pack(WIND_FORMAT, t, *air))
         battery = [v.battery_voltage_v, v.battery_current_a, v.battery_used_mah, v.battery_remaining]

@@ -405,11 +405,12 @@ class FlightControllerSettings:
     roll_n: float = 0.5
     pitch_n: float = 0.5
     yaw_n: float = 0.5
-    model_accel_std_m_s2: float = 3.0
+    model_accel_std_m_s2: float = 1.0
     model_angular_accel_std_rad_s2: float = 20.0
-    model_disturbance_rate_std_m_s3: float = 0.3
+    model_disturbance_rate_std_m_s3: float = 1.0
     model_angular_disturbance_rate_std_rad_s3: float = 200.0
     cancel_disturbances: bool = True
+    learn_model: bool = True
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ import numpy as np
 
 from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, REF_SIZE, altitude_to_ned
 from sitl.contract.offboard import position_problem
+from sitl.reference.held_setpoints import HeldSetpoints
 
 
 def _blank(t: np.ndarray) -> np.ndarray:
@@ -423,12 +424,16 @@ class Approached:
 
     ``lead_in`` (a trajectory, e.g. the take-off climb) is flown for its first ``start_time_s`` seconds,
     then the approach begins from ``from_ned_m``. The hold at the end keeps the plan's last position and
-    yaw with no velocity or acceleration, as the ground station's last setpoint does.
+    yaw with no velocity or acceleration, as the ground station's last setpoint does. With ``setpoint_hz``
+    the approach, plan and hold are flown as the vehicle flies them from ``bicopter-gcs fly``'s offboard
+    setpoints at that rate (:class:`~sitl.reference.held_setpoints.HeldSetpoints`), the hold's being
+    position-only; without it, as the continuous trajectory.
     """
 
     period_s = 0.0
 
-    def __init__(self, trajectory, duration_s: float, from_ned_m, lead_in=None, start_time_s: float = 0.0) -> None:
+    def __init__(self, trajectory, duration_s: float, from_ned_m, lead_in=None, start_time_s: float = 0.0,
+                 setpoint_hz: float | None = None) -> None:
         self.trajectory = trajectory
         first = trajectory.sample(np.zeros(1))[0]
         self.approach = Approach(from_ned_m, first[R_POS:R_POS + 3], duration_s,
@@ -442,8 +447,18 @@ class Approached:
         """The plan's span [s]: the tracking window."""
         self.end_s = self.start_time_s + a.end_s
         """End of the flight [s]."""
+        self.setpoint_hz = setpoint_hz
+        self._held = None if setpoint_hz is None else HeldSetpoints(
+            _Continuous(self), setpoint_hz, self.start_time_s,
+            position_only=lambda t_s: t_s - self.start_time_s > self.approach.plan_end_s)
 
     def sample(self, t: np.ndarray) -> np.ndarray:
+        if self._held is not None:
+            return self._held.sample(t)
+        return self.continuous(t)
+
+    def continuous(self, t: np.ndarray) -> np.ndarray:
+        """The flight as a continuous trajectory (what the setpoints are samples of)."""
         t = np.asarray(t, float).reshape(-1)
         a = self.approach
         local = t - self.start_time_s
@@ -457,6 +472,16 @@ class Approached:
         out[holding, R_VEL:R_YAW] = 0.0
         out[holding, R_YAW + 1] = 0.0
         return out
+
+
+class _Continuous:
+    """An :class:`Approached` flight's continuous trajectory, for its :class:`HeldSetpoints`."""
+
+    def __init__(self, flight: Approached) -> None:
+        self.flight = flight
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        return self.flight.continuous(t)
 
 
 TRAJECTORIES = {"hover": Hover, "step": AltitudeStep, "circle": Circle, "figure8": FigureEight}

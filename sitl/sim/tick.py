@@ -32,20 +32,30 @@ from sitl.control.controller import (
     CF_ESTIMATOR,
     CF_ESTIMATOR_ENDS,
     CF_INTEGRAL,
+    CF_LEARN,
     CF_LIMITS,
     CF_MODEL,
     Gains,
     control_law,
     integrate,
-    learned_mass,
+    law_mass,
     reference_state,
     wrap_angle,
 )
-from sitl.control.estimator import N_FILTER, correct, predict
+from sitl.control.estimator import E_TORQUE, N_DISTURBANCES, N_FILTER, correct, learn_model, predict
 from sitl.jit import kernel
 from sitl.model.actuators import allocate
 from sitl.model.battery import BATTERY_STATE_SIZE, battery_step
-from sitl.model.dynamics import P_AIR, P_G, P_INV_MASS, P_PROCESS_STD, P_SENSOR_STD, PLANT_ROW_SIZE, rk4_step
+from sitl.model.dynamics import (
+    P_AIR,
+    P_G,
+    P_INV_MASS,
+    P_PROCESS_STD,
+    P_ROLL_GAIN,
+    P_SENSOR_STD,
+    PLANT_ROW_SIZE,
+    rk4_step,
+)
 from sitl.model.failures import (
     F_HELD,
     FAULT_STATE_SIZE,
@@ -279,6 +289,13 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
             if missing[i] != 0.0:
                 ym[i] = xp[i]
         correct(gains.est_index, gains.est_value, cflags[CF_ESTIMATOR_ENDS:], xp, ym, xh)
+        if cflags[CF_MODEL] and status & FLAG_LANDED:
+            # On the ground the vehicle rests on its skids whatever force or torque acts: no disturbance can be
+            # told, and a random walk left to the sensor noise would drift, and the law would cancel it.
+            for i in range(N_STATES, N_STATES + N_DISTURBANCES):
+                xh[i] = 0.0
+        elif cflags[CF_LEARN]:  # u_app is still the input of the period just ended
+            learn_model(xh, u_app, gains.model, dt)
         for i in range(N_STATES):
             xh_abs[i] = xh[i]
     else:
@@ -301,10 +318,11 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
     actuator_faults(faults, u_app, tilt, dt, cmd[2:4])  # a rotor off or degraded, a servo stuck or slow
     tilt[0], tilt[1] = cmd[2], cmd[3]
 
-    mass = learned_mass(gains.K, zi, m, g)
+    mass = law_mass(gains, zi, xh[N_STATES:])
     if cflags[CF_INTEGRAL] and not (flags & SATURATED) and not (status & FLAG_LANDED):
-        # Cancelling the estimated lateral forces makes x and y offset-free: only z integrates (the mass).
-        integrate(zi, err, cscal[3:], dt, 2 if cflags[CF_CANCEL] else 0)
+        # Cancelling the estimated lateral forces makes x and y offset-free: only z integrates (the mass), and
+        # nothing once the filter learns the mass.
+        integrate(zi, err, cscal[3:], dt, 3 if cflags[CF_LEARN] else 2 if cflags[CF_CANCEL] else 0)
 
     if cflags[CF_ESTIMATOR]:
         if cflags[CF_MODEL]:
@@ -328,9 +346,11 @@ def predict_with_model(nominal, mass, xh, u, dt, model, dist, work, xp):
     for i in range(nominal.shape[0]):
         model[i] = nominal[i]
     model[P_INV_MASS] = 1.0 / mass
+    for j in range(3):  # the inertia learned (zero deviations unless the filter learns the model)
+        model[P_ROLL_GAIN + j] = nominal[P_ROLL_GAIN + j] * (1.0 + xh[E_TORQUE + j])
     for i in range(N_STATES):
         dist[i] = 0.0
-    for k in range(xh.shape[0] - N_STATES):
+    for k in range(N_DISTURBANCES):
         dist[2 * k + 1] = xh[N_STATES + k]
     for i in range(xh.shape[0]):
         xp[i] = xh[i]

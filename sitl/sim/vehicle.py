@@ -19,10 +19,10 @@ from sitl.control.controller import (
     ControllerDesign,
     design,
     drag_feedforward,
-    learned_mass,
+    law_mass,
     reference_state,
 )
-from sitl.control.estimator import N_FILTER
+from sitl.control.estimator import N_DISTURBANCES, N_FILTER
 from sitl.jit import kernel
 from sitl.model.battery import B_CURRENT_A, B_ENERGY_J, B_USED_C, B_VOLTAGE_V, battery_step, new_battery_state
 from sitl.model.config import BatteryParams, Payload, SimConfig, WindParams
@@ -176,6 +176,7 @@ class Vehicle:
         self._xp = np.zeros(N_FILTER)
         self._xh = np.zeros(N_FILTER)
         self._zi = np.zeros(3)
+        self._estimate_tick = 0
         self._tilt = np.zeros(2)
         self._buf = np.zeros((BUFFER_ROWS, N_STATES))
         self._model = np.zeros(PLANT_ROW_SIZE)
@@ -293,7 +294,7 @@ class Vehicle:
         """What the flight law adds to a reference acceleration at ``velocity_ned`` to overcome the
         airframe's drag (:func:`sitl.control.controller.drag_feedforward`, at the mass learned so far)."""
         gains = self._gains
-        mass = learned_mass(gains.K, self._zi, gains.scalars[0], gains.scalars[1])
+        mass = law_mass(gains, self._zi, self._xh[N_STATES:])
         return np.array(drag_feedforward(gains.model, mass, *(float(v) for v in velocity_ned)))
 
     @property
@@ -425,7 +426,7 @@ class Vehicle:
     def disturbance_estimate(self) -> np.ndarray:
         """The flight filter's disturbance states at the last tick (:data:`sitl.control.estimator.N_DISTURBANCES`;
         zeros for the paper's observer and the LQR, which estimate none)."""
-        return self._xh[N_STATES:]  # never written by the paper's observer or the LQR
+        return self._xh[N_STATES:N_STATES + N_DISTURBANCES]  # never written by the paper's observer or the LQR
 
     @property
     def filter_running(self) -> bool:
@@ -455,11 +456,22 @@ class Vehicle:
                                                  self.status, self._out_t, ESTIMATE_LIMITS, self._last_good)
             if not sane:
                 self._dead_reckon()
+            # The estimate is the filter's for the start of the last tick run: its sensors were read then.
+            self._estimate_tick = self.ticks + ran - 1
         elif not self.crashed:
             ran, self.status = motors_off_block(self._plant_t, self._state_t, self._ground_noise, self._zeros, n,
                                                 self.status)
             self.estimate[:] = self.x  # the filter is not running; it is aligned again at arming
+            self._estimate_tick = self.ticks + ran
         else:
             ran = n
+            self._estimate_tick = self.ticks + ran
         self.ticks += ran
         return ran
+
+    @property
+    def estimate_t_s(self) -> float:
+        """The sim time the :attr:`estimate` is for [s]. Flying, the estimate is the filter's at the start of the
+        last tick (when its sensors were read), one control period before :attr:`t_s`, which :attr:`x` has
+        reached; with the motors off (the estimate is the state) and after a crash, :attr:`t_s` itself."""
+        return max(self._estimate_tick, 0) * self.dt_s

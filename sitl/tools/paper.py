@@ -27,6 +27,7 @@ from sitl.control.controller import ControllerDesign, design
 from sitl.model.config import SimConfig, load_config
 from sitl.model.linear import paper_matrices, ranks
 from sitl.reference import step_response
+from sitl.reference.held_setpoints import OFFBOARD_SETPOINT_HZ
 from sitl.reference.paper_values import PAPER_ALTITUDE, PAPER_TRACKING
 from sitl.reference.trajectories import AltitudeStep, Approached, Circle, FigureEight, WaypointPath
 from sitl.sim import offline as sim
@@ -243,7 +244,9 @@ def flight_duration_s(trajectory: str, duration_s: float) -> float:
 def flight_reference(trajectory, duration_s: float) -> Approached:
     """The reference of a flight-mode row, as ``bicopter-gcs fly`` flies it over MAVLink: take off from the
     ground at home to the plan's altitude (the Takeoff mode's climb at the autopilot's default speed and
-    acceleration), then :class:`~sitl.reference.trajectories.Approach` into the plan.
+    acceleration), then :class:`~sitl.reference.trajectories.Approach` into the plan, streamed as the ground
+    station streams it (:data:`~sitl.reference.held_setpoints.OFFBOARD_SETPOINT_HZ` setpoints, each extrapolated
+    by the Offboard mode's rule until the next).
 
     ``trajectory`` is a name of :data:`TRAJECTORIES` (flown for :func:`flight_duration_s`) or a trajectory
     with its own ``duration_s`` (e.g. :class:`~sitl.reference.trajectories.HeldTargets` from a CSV).
@@ -256,7 +259,8 @@ def flight_reference(trajectory, duration_s: float) -> Approached:
     altitude_ned = float(plan.sample(np.zeros(1))[0, R_POS + 2])
     climb = WaypointPath([[0.0, 0.0, 0.0], [0.0, 0.0, altitude_ned]], speed_m_s=params.climb_speed_m_s,
                          accel_m_s2=params.accel_m_s2)
-    return Approached(plan, length_s, climb.points[-1], lead_in=climb, start_time_s=climb.end_time_s)
+    return Approached(plan, length_s, climb.points[-1], lead_in=climb, start_time_s=climb.end_time_s,
+                      setpoint_hz=OFFBOARD_SETPOINT_HZ)
 
 
 def tracking_run(mode: str, trajectory: str, controller: str, duration_s: float, seed: int = 0,

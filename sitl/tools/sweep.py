@@ -355,6 +355,12 @@ def write_report(spec: SweepSpec, summary: dict, out: Path, command: str, second
         lines += ["## LQG - LQR, paired", "", f"Steady RMSE 3D, LQG minus LQR over the same seeds and points "
                   f"({paired['all']['n']} pairs): {paired['all']['mean_m']:+.4f} m, 95 % confidence interval of "
                   f"the mean {low:+.4f} .. {high:+.4f} m.", ""]
+        points = [q for q in paired["points"] if q["ci95_m"]]
+        if paired["axes"] and points:
+            lines += ["Per point of the other axes (mean and 95 % interval of the paired difference) [m]:", "",
+                      markdown_table([*paired["axes"], "pairs", "LQG - LQR", "95 % interval"],
+                                     [[*(q[a] for a in paired["axes"]), q["n"], f"{q['mean_m']:+.4f}",
+                                       f"{q['ci95_m'][0]:+.4f} .. {q['ci95_m'][1]:+.4f}"] for q in points]), ""]
     if summary["figures"]:
         lines += ["## Figures", ""] + [f"![{name}]({name})" for name in summary["figures"]] + [""]
     path = out / "report.md"
