@@ -134,7 +134,9 @@ def test_a_two_worker_local_cluster_and_the_synchronous_scheduler_give_identical
     report = (tmp_path / "sync" / "report.md").read_text()  # a results page: command, machine, table, figures
     assert report.startswith("# Results: sweep of circle\n\nWritten by `bicopter-sweep ")
     assert "cores" in report and "| point |" in report and "(rmse_vs_payload_kg.png)" in report
-    assert report.count("\n| ") == 1 + 8  # the header's separator aside: a row per grid point
+    # The header's separator aside: a row per grid point, then a row per point of the paired difference.
+    assert report.count("\n| ") == (1 + 8) + (1 + 4)
+    assert "| pairs | LQG - LQR | 95 % interval |" in report
 
 
 def test_a_killed_sweep_resumes_to_the_same_rows_as_an_uninterrupted_one(tmp_path):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL
+from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_SNAP, R_VEL, REF_SIZE
 from sitl.reference.trajectories import (
     AltitudeStep,
     Approach,
@@ -34,7 +34,7 @@ def test_derivatives_are_consistent(trajectory):
     t = np.linspace(0.05, 9.5, 400)
     h = 1e-5
     plus, minus, mid = trajectory.sample(t + h), trajectory.sample(t - h), trajectory.sample(t)
-    for value, derivative in ((R_POS, R_VEL), (R_VEL, R_ACC), (R_ACC, R_JERK)):
+    for value, derivative in ((R_POS, R_VEL), (R_VEL, R_ACC), (R_ACC, R_JERK), (R_JERK, R_SNAP)):
         numeric = (plus[:, value:value + 3] - minus[:, value:value + 3]) / (2 * h)
         smooth = np.all(np.abs(numeric - mid[:, derivative:derivative + 3]) < 1e-3 * (1 + np.abs(numeric)), axis=1)
         assert smooth.mean() > 0.97
@@ -101,7 +101,7 @@ def test_an_approached_plan_is_lead_in_then_leg_then_settle_then_plan_then_hold(
 
 def test_one_instant_into_a_buffer_is_the_same_reference_and_allocates_nothing():
     """The SITL's per-tick path: ``sample_one(t, out)`` overwrites and returns ``out``, whatever it held."""
-    buffer = np.full(14, 7.0)
+    buffer = np.full(REF_SIZE, 7.0)
     for path, times in ((WaypointPath([[0, 0, 0], [1, 2, -3]], speed_m_s=1.0), (-1.0, 0.5, 1.7, 100.0)),
                         (Orbit([0, 0, -2], 2.0, 1.0), (0.0, 0.5, 3.0))):
         for t in times:

@@ -29,7 +29,7 @@ from sitl.autopilot.guidance import GROUND_HOLD_DEPTH_M, SteeredReference, wrap_
 from sitl.contract.layout import PITCH, R_ACC, R_JERK, R_POS, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE, ROLL, VELOCITY, YAW
 from sitl.contract.modes import LandedState, MissionState, Mode
 from sitl.contract.offboard import attitude_problem, setpoint_problem
-from sitl.reference.held_setpoints import extrapolate_setpoint, setpoint_jerk
+from sitl.reference.held_setpoints import extrapolate_setpoint, setpoint_derivatives
 from sitl.reference.trajectories import Orbit as OrbitPath
 
 if TYPE_CHECKING:
@@ -81,14 +81,6 @@ def validate_setpoint(position, velocity, yaw, now_s: float, acceleration=None,
                     None if yaw is None else float(yaw), now_s,
                     None if acceleration is None else tuple(map(float, acceleration)),
                     None if yaw is not None or yaw_rate is None else float(yaw_rate)), ""
-
-
-def _jerk_between(previous: Setpoint | None, latest: Setpoint, longest_s: float) -> np.ndarray:
-    """Slope of the acceleration between two setpoints less than ``longest_s`` apart (else zero)."""
-    if previous is None:
-        return np.zeros(3)
-    return setpoint_jerk(previous.acceleration_m_s2, latest.acceleration_m_s2, latest.received_s - previous.received_s,
-                         longest_s)
 
 
 def validate_attitude_setpoint(attitude, body_rates, thrust: float, now_s: float) -> tuple[Setpoint | None, str]:
@@ -433,7 +425,8 @@ class Offboard(FlightMode):
     def __init__(self, autopilot: Autopilot) -> None:
         super().__init__(autopilot)
         self.setpoint: Setpoint | None = None
-        self._jerk = np.zeros(3)
+        self._jerk, self._snap = np.zeros(3), np.zeros(3)
+        self._recent: list[Setpoint] = []  # the last three setpoints taken (their jerk and snap)
         self._rate_attitude = np.zeros(3)
         self._last_acceleration: np.ndarray | None = None
 
@@ -442,7 +435,10 @@ class Offboard(FlightMode):
         setpoint, why = validate_setpoint(position, velocity, yaw, self.ap.t_s, acceleration, yaw_rate)
         if setpoint is None:
             return Outcome(False, f"Offboard setpoint ignored: {why}")
-        self._jerk = _jerk_between(self.setpoint, setpoint, self.ap.params.offboard_loss_s)
+        self._recent = [*self._recent[-2:], setpoint]
+        self._jerk, self._snap = setpoint_derivatives([sp.received_s for sp in self._recent],
+                                                      [sp.acceleration_m_s2 for sp in self._recent],
+                                                      self.ap.params.offboard_loss_s)
         self.setpoint = setpoint
         return Outcome(True, "")
 
@@ -451,6 +447,7 @@ class Offboard(FlightMode):
         setpoint, why = validate_attitude_setpoint(attitude, body_rates, thrust, self.ap.t_s)
         if setpoint is None:
             return Outcome(False, f"Offboard setpoint ignored: {why}")
+        self._recent = []  # a position stream after this one starts its derivatives afresh
         if setpoint.body_rates_rad_s is not None and (self.setpoint is None or self.setpoint.body_rates_rad_s is None):
             self._rate_attitude = self.ap.vehicle.estimate[ANGLE_INDEX]  # the rates start from here
         self.setpoint = setpoint
@@ -486,8 +483,8 @@ class Offboard(FlightMode):
         """The latest setpoint, flown as the trajectory sample it is.
 
         Position only: held, as PX4 holds it. With velocity (and acceleration) fed forward, the setpoint
-        is extrapolated from its arrival to now (at most ``offboard_loss_s``), and the jerk is the slope of
-        the last two accelerations: the flat feed-forward needs the attitude rate that jerk gives, and a
+        is extrapolated from its arrival to now (at most ``offboard_loss_s``) with the jerk and snap of the last
+        three accelerations: the flat feed-forward needs the attitude rates and accelerations they give, and a
         stream at tens of hertz would otherwise fly a staircase (:mod:`sitl.reference.held_setpoints`, the rule
         the offline flights model too).
         """
@@ -499,7 +496,7 @@ class Offboard(FlightMode):
         self._last_acceleration = None
         ref = np.zeros(REF_SIZE)
         dt = min(ap.t_s - sp.received_s, ap.params.offboard_loss_s)
-        extrapolate_setpoint(ref, sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, self._jerk, dt)
+        extrapolate_setpoint(ref, sp.position_m, sp.velocity_m_s, sp.acceleration_m_s2, self._jerk, self._snap, dt)
         if sp.position_m is None:
             velocity = np.zeros(3) if sp.velocity_m_s is None else np.asarray(sp.velocity_m_s)
             ref[R_POS:R_POS + 3] = ap.position() + velocity * ap.vehicle.dt_s

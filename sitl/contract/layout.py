@@ -6,7 +6,8 @@ State order (the paper's eqs. 3w32-3w33)::
 
 Frame: **NED** (see :mod:`sitl.model.frames` for the conventions and the paper's z-up parts). Inputs
 ``u = [u1, u2, u3, u4]`` are newtons. The flat reference (what a trajectory gives the control law and an
-offboard setpoint is turned into) is position, velocity, acceleration and jerk (NED), yaw and yaw rate.
+offboard setpoint is turned into) is position, velocity, acceleration and jerk (NED), yaw and yaw rate, then
+the snap (NED), whose flat map is the angular acceleration (zero where a reference has none).
 
 Pure Python: the ground station imports this without numpy or numba.
 """
@@ -27,9 +28,9 @@ STATE_NAMES = (
 )
 
 
-# The flat reference: position, velocity, acceleration, jerk (NED, 3 each), yaw, yaw rate.
-R_POS, R_VEL, R_ACC, R_JERK, R_YAW, R_YAW_RATE = 0, 3, 6, 9, 12, 13
-REF_SIZE = 14
+# The flat reference: position, velocity, acceleration, jerk (NED, 3 each), yaw, yaw rate, snap (NED, 3).
+R_POS, R_VEL, R_ACC, R_JERK, R_YAW, R_YAW_RATE, R_SNAP = 0, 3, 6, 9, 12, 13, 14
+REF_SIZE = 17
 
 
 def altitude_to_ned(altitude_m):

@@ -15,16 +15,16 @@
 
 ``flight`` — the SITL's autopilot:
     ``dlqr`` on our own hover Jacobian sampled at the control rate, with Bryson-rule weights and three
-    position-integral states; differentially flat feed-forward of thrust, attitude and attitude rates
-    from the reference acceleration and jerk; the z integrator scales the thrust feed-forward (it
-    learns the mass, so payload and mass error are rejected along the whole trajectory, not only in
-    hover); conditional integration (anti-windup) while saturated or landed; inputs limited to what the
-    rotors and servos can do. LQG puts the Kalman filter of :mod:`sitl.control.estimator` in front of
-    the same law: it predicts with the nonlinear model (the plant's own equations, nominal parameters,
-    the mass the z integrator has learned, the inputs the actuators gave), so that its model holds
-    at 53 deg of tilt as well as in hover, and it estimates the forces and torques the model does not
-    know; the law cancels the lateral and angular ones (``cancel_disturbances``), so the LQG
-    integrates z only.
+    position-integral states; differentially flat feed-forward of thrust, attitude, attitude rates and
+    angular accelerations (the torques) from the reference acceleration, jerk and snap, with the thrust
+    pointed to make up for the force the feed-forward's tilt (u3) pushes; conditional integration
+    (anti-windup) while saturated or landed; inputs limited to what the rotors and servos can do.
+    LQR flies it on the measurements with the nominal mass and inertia; the z integrator scales the thrust
+    feed-forward (it learns the mass, so payload and mass error are rejected along the whole trajectory,
+    not only in hover). LQG puts the Kalman filter of :mod:`sitl.control.estimator` in front of the same
+    law: it predicts with the nonlinear model, learns the mass and inertia and estimates the forces and
+    torques the model does not know; the law flies with what it learned and cancels every estimated force
+    and torque (``cancel_disturbances``, ``learn_model``), so the LQG runs no integrator.
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ from sitl.contract.layout import (
     R_ACC,
     R_JERK,
     R_POS,
+    R_SNAP,
     R_VEL,
     R_YAW,
     R_YAW_RATE,
@@ -55,6 +56,7 @@ from sitl.control.estimator import (
     N_DISTURBANCES,
     ObserverDesign,
     discrete_process_covariance,
+    disturbance_lags,
     kalman_filter,
     paper_observer,
     sparse_update,
@@ -78,8 +80,14 @@ PAPER_Q_SCALES = {2: 0.1, 3: 10.0, 4: 300.0, 5: 700.0}
 """Paper's Table "Variation of weighting of the Q matrix": Q = q I. Variant 1 is Q = C^T C."""
 
 N_INTEGRALS = 3
+FF_STEP_S = 1e-3
+"""Step of the flat law's numerical derivative of the reference's attitude rates (its angular acceleration) [s]:
+short against the reference's time scales (its error is of the order of this step times the snap's rate of
+change), long against float64's rounding of the rates."""
 N_LIMITS = N_STATES + 3
 N_GAIN_COLUMNS = N_STATES + N_INTEGRALS
+SC_LAGS = 3 + N_LIMITS
+"""Where the flight filter's disturbance lags start in :attr:`Gains.scalars`."""
 
 # Control-law flags (int array).
 CF_FLAT, CF_ESTIMATOR, CF_MODEL, CF_GRAVITY_FF, CF_REF_VELOCITY, CF_INTEGRAL, CF_LIMITS, CF_CANCEL, CF_LEARN = range(9)
@@ -109,7 +117,8 @@ class Gains(NamedTuple):
     flags: np.ndarray
     """The control-law flags (``CF_*``), then where each observer matrix ends in ``est_index``."""
     scalars: np.ndarray
-    """Nominal mass [kg], gravity [m/s^2], control period [s], then the law's limits."""
+    """Nominal mass [kg], gravity [m/s^2], control period [s], then the law's limits (:data:`N_LIMITS`), then the
+    flight filter's disturbance lags [s] (from :data:`SC_LAGS`)."""
     model: np.ndarray
     """The estimator's model of the plant (:func:`sitl.model.dynamics.plant_row` of the nominal vehicle), for
     the flight filter's prediction; zeros when the estimator predicts with its linear matrices."""
@@ -136,6 +145,9 @@ class ControllerDesign:
     acceleration, and the speed error below which the integrators run (see :func:`integrate`)."""
     model_row: np.ndarray = field(default_factory=lambda: np.zeros(PLANT_ROW_SIZE))
     """The nominal plant row the flight filter predicts with (:attr:`Gains.model`)."""
+    disturbance_lags_s: np.ndarray = field(default_factory=lambda: np.zeros(N_DISTURBANCES))
+    """How fast the flight filter's disturbance estimates follow a model error
+    (:func:`sitl.control.estimator.disturbance_lags`; zeros without that filter)."""
 
     @property
     def stable(self) -> bool:
@@ -144,7 +156,8 @@ class ControllerDesign:
     def gains(self) -> Gains:
         """The design as the compiled loop reads it (:func:`sitl.sim.tick.closed_loop_step`)."""
         est_index, est_value, ends = sparse_update(self.observer)
-        scalars = np.concatenate([[self.nominal_mass_kg, self.gravity_m_s2, self.dt_s], self.limits])
+        scalars = np.concatenate([[self.nominal_mass_kg, self.gravity_m_s2, self.dt_s], self.limits,
+                                  self.disturbance_lags_s])
         flags = np.concatenate([self.flags, ends])
         return Gains(np.ascontiguousarray(self.K, dtype=float), est_index, est_value, flags, scalars,
                      np.ascontiguousarray(self.model_row, dtype=float))
@@ -322,8 +335,9 @@ def design_flight(config: SimConfig) -> ControllerDesign:
     limits[N_STATES] = np.tan(s.tilt_max_rad)
     limits[N_STATES + 1] = s.descent_accel_max_m_s2
     limits[N_STATES + 2] = s.integral_gate_speed_m_s
+    lags = disturbance_lags(observer, dt) if learn else np.zeros(N_DISTURBANCES)
     return ControllerDesign("flight", config.controller.estimator, np.asarray(K), observer, flags,
-                            nominal.mass_kg, nominal.gravity_m_s2, dt, rho, tuple(notes), limits, model_row)
+                            nominal.mass_kg, nominal.gravity_m_s2, dt, rho, tuple(notes), limits, model_row, lags)
 
 
 def design(config: SimConfig) -> ControllerDesign:
@@ -457,6 +471,26 @@ def control_law(gains, ref, xr, uff, xh, dh, zi, err, flat, u):
     ax += dx
     ay += dy
     az += dz
+    # The torques for the angular accelerations the reference asks for: the flat rates' derivative along the
+    # reference (acceleration, jerk and yaw carried FF_STEP_S ahead by jerk, snap and yaw rate), through the
+    # nominal inertia. Without them the attitude lags the feed-forward by the error the torque needs, which at
+    # the circle's tilt tips the thrust off its direction: a steady vertical offset no integrator removes.
+    h = FF_STEP_S
+    flat_map(ref[R_ACC] + h * ref[R_JERK], ref[R_ACC + 1] + h * ref[R_JERK + 1],
+             ref[R_ACC + 2] + h * ref[R_JERK + 2], ref[R_JERK] + h * ref[R_SNAP], ref[R_JERK + 1] + h * ref[R_SNAP + 1],
+             ref[R_JERK + 2] + h * ref[R_SNAP + 2], ref[R_YAW] + h * ref[R_YAW_RATE], ref[R_YAW_RATE], g, flat)
+    ff_roll = (flat[3] - xr[ROLL + 1]) / h / model[P_ROLL_GAIN]
+    ff_pitch = (flat[4] - xr[PITCH + 1]) / h / model[P_PITCH_GAIN]
+    # u3 pitches the vehicle by tilting both rotors, which also pushes it along its own x axis (the model's u3
+    # terms). The thrust is pointed to make up for what the feed-forward's u3 pushes (the feedback's is left
+    # to the feedback: compensating it too would close a loop through the attitude gain).
+    tilt = ff_pitch / mass
+    if flags[CF_LEARN]:
+        tilt /= 1.0 + dh[E_TORQUE - N_STATES + 1]
+    c_pitch = np.cos(xh[PITCH])
+    ax += c_pitch * np.cos(xh[YAW]) * tilt
+    ay -= c_pitch * np.sin(xh[YAW]) * tilt
+    az += np.sin(xh[PITCH]) * tilt
     if flags[CF_CANCEL]:  # ask for the lateral acceleration the estimated force disturbances will not give
         ax -= dh[0]
         ay -= dh[1]
@@ -477,6 +511,8 @@ def control_law(gains, ref, xr, uff, xh, dh, zi, err, flat, u):
     u[1] = -_row_sum(K, 1, err, zi, 6, N_STATES, False)
     u[2] = -_row_sum(K, 2, err, zi, 6, N_STATES, False)
     u[3] = -_row_sum(K, 3, err, zi, 0, N_STATES, True)
+    u[1] += ff_roll
+    u[2] += ff_pitch
     if flags[CF_CANCEL]:  # and torque against the estimated torque disturbances, through the nominal model
         u[1] -= dh[3] / model[P_ROLL_GAIN]
         u[2] -= dh[4] / model[P_PITCH_GAIN]

@@ -7,34 +7,45 @@ full state), and differ in how they predict.
   ``xh_dot = (A - L C) xh + B u + L y``, sampled exactly (zero-order hold) at the control rate:
   ``M = 0`` and ``(F, [G_u, G_y]) = c2d(A - L C, [B, L])``, predicting ``xp' = F xh + G_u u + G_y y``
   (:func:`predict`). The control law uses the observer state.
-* Flight: a Kalman filter whose model holds along the whole trajectory, not only in hover. The earlier
-  filter predicted with the hover model; at the paper's circle (1.3 g of lateral acceleration, 53 deg of
-  tilt) that model's accelerations are wrong, the filter lagged, and the LQG tracked worse than the LQR
-  on raw measurements. Now:
+* Flight: a Kalman filter whose model holds along the whole trajectory, not only in hover, and learns the
+  vehicle it flies. Its design choices, each for a measured reason (the figures: ``docs/science/paper.md``):
 
   - it **predicts with the nonlinear model**: the plant's own equations and ground contact
     (:func:`sitl.model.dynamics.rk4_step`, one RK4 step per control period), the nominal vehicle's
-    parameters at the mass the z integrator has learned, driven by the inputs the actuators actually
-    gave (:func:`sitl.sim.tick.predict_with_model`). The model is right at any tilt, so the filter may
-    trust it: measurement noise is averaged over many ticks instead of passed on;
+    parameters at the mass and inertia it has learned, driven by the inputs the actuators actually gave
+    (:func:`sitl.sim.tick.predict_with_model`). A filter predicting with the hover model has the wrong
+    accelerations at the paper's circle (1.3 g lateral, 53 deg of tilt), lags, and made the LQG track worse
+    than the LQR on raw measurements;
   - it **estimates what the model does not know** as six random-walk disturbances beside the 12 states
-    (:data:`N_DISTURBANCES`): accelerations along x, y, z and angular accelerations about the three
-    axes. An unknown payload shows up in them (its weight in z until the mass is learned, its inertia as
-    torque the nominal model over-predicts: 2.8-6.2 times the airframe's), as would wind or a centre of
-    gravity off the axis. With them the estimate is unbiased where the model is not;
+    (:data:`N_DISTURBANCES`): accelerations along x, y, z and angular accelerations about the three axes
+    (wind, a centre of gravity off the axis, and a payload until it is learned). With them the estimate is
+    unbiased where the model is not. Random walks, not Dryden's coloured spectra: the sweeps of
+    ``sitl/tools/sweep_turbulence_*.toml`` show the LQG ahead of the LQR at every turbulence level with them,
+    and a mean-reverting disturbance would leave a steady wind's force partly unestimated (no integrator
+    would remove the offset), while a wind state to hold it is not observable through quadratic drag at hover;
+  - it **learns the mass and inertia** (:func:`learn_model`): the part of the disturbances proportional to
+    what the thrust and each torque give is fitted by recursive least squares as their effectiveness and
+    moved into the model. A payload's weight and inertia (2.8-6.2 times the airframe's) scale with the
+    inputs; as disturbances they rotate with the thrust and follow the torques around the circle, which a
+    random walk only chases. Learned, they are predicted without lag, and the law can meet them;
   - the gain is stationary: ``dlqe`` on the hover model with the disturbances appended
-    (:func:`with_disturbances`), in current-estimate form ``M = P C^T (C P C^T + R_n)^-1``. Only the
-    gain is designed at hover; the prediction is nonlinear, so a gain a little off optimal costs
-    variance, not bias. It is cheap, as a batch of 10 000 vehicles needs: a sparse 18 x 12 gain and no
-    covariance propagation per tick (an EKF would re-linearise and propagate its covariance every
-    tick). Its linear ``F`` and ``G_u`` serve only the design's stability check at hover.
+    (:func:`with_disturbances`), in current-estimate form ``M = P C^T (C P C^T + R_n)^-1``. Only the gain
+    is designed at hover; the prediction is nonlinear, so a gain a little off optimal costs variance, not
+    bias. Measured along the circle (offline, payload, default noise) the estimate's error is within the
+    hover design's steady-state standard deviation (position 1.9-2.3 mm against 2.0, attitude 1.0 against
+    1.4 mrad): the sensors, not the linearisation, bound it, so no gain is re-linearised along the
+    trajectory. It is cheap, as a batch of 10 000 vehicles needs: a sparse 18 x 12 gain and no covariance
+    propagation per tick. Its linear ``F`` and ``G_u`` serve the design's stability check at hover and
+    :func:`disturbance_lags`;
+  - its noise levels (``model_*_std`` in ``[controller.flight]``) cover what the learned model still gets
+    wrong; they were chosen from a grid on the circle and figure-8 with the payload in still air and checked
+    in Dryden turbulence and a steady wind, never against the paper's figures.
 
-  The flight law (:func:`sitl.control.controller.control_law`) cancels the lateral force and the torque
-  disturbances the filter estimates (certainty equivalence: a disturbance the input can match is
-  best met by the input that undoes it). That makes x and y offset-free without integrators, so the
-  LQG runs only the z integrator, which keeps learning the mass the model predicts with; the vertical
-  force estimate is not cancelled, as it would hide the mass from that integrator. The LQR (no filter)
-  is unchanged: measurement into the same law, all three integrators.
+  The flight law (:func:`sitl.control.controller.control_law`) cancels every force and torque the filter
+  estimates and flies with the learned mass and inertia (certainty equivalence: a disturbance the input
+  can match is best met by the input that undoes it). That makes every axis offset-free without
+  integrators, so the LQG runs none. The LQR (no filter) flies the same law on the measurements, with
+  the nominal mass and inertia and its three position integrators.
 """
 
 from __future__ import annotations
@@ -62,9 +73,12 @@ E_TORQUE = E_THRUST + 1
 E_ENERGY = E_TORQUE + 3
 """The four least-squares fits' discounted regressor energy (thrust, then roll, pitch, yaw)."""
 N_LEARNED = 4
-N_FILTER = E_ENERGY + N_LEARNED
+E_REGRESSOR = E_ENERGY + N_LEARNED
+"""The fits' regressors as the disturbance estimates see them (:func:`learn_model`): the thrust's acceleration
+vector (x, y, z), then the three torques' angular accelerations, each passed through its disturbance's lag."""
+N_FILTER = E_REGRESSOR + N_DISTURBANCES
 """Length of the estimator's state: the vehicle's 12, the disturbances, then what the model learns (unused by
-the paper's observer and the LQR): the effectiveness of thrust and torques and their fits' energy."""
+the paper's observer and the LQR): the effectiveness of thrust and torques, their fits' energy and regressors."""
 
 LEARN_HORIZON_S = (2.0, 1.0)
 """Memory of the effectiveness fits [s]: thrust (the mass), then torques (the inertia). Long against the
@@ -212,18 +226,21 @@ def discrete_process_covariance(accel_std: float, angular_accel_std: float, dt: 
 
 
 @kernel
-def learn_model(xf, u, model, dt):
+def learn_model(xf, u, model, dt, lag_s):
     """Move the persistent part of the flight filter's disturbance estimates into its model (in place on ``xf``).
 
-    The filter's six disturbances explain what the model got wrong over the last period, driven by the inputs
-    ``u`` the actuators gave. Part of that error is proportional to those inputs: a payload's mass scales every
-    acceleration the thrust gives, its inertia every angular acceleration a torque gives. Such an error
-    rotates with the thrust around the circle and follows the torques at the trajectory's frequency, which a
-    random-walk disturbance only chases, a little late. So each is fitted by recursive least squares
-    (forgetting over :data:`LEARN_HORIZON_S`) as an effectiveness: the disturbance regressed on what the
-    nominal model's inputs give, ``a = (1 + e) a_nominal(u)``. What is learned leaves the disturbance (the
-    model and the disturbance together predict the same acceleration as before), and the model predicts
-    with it from the next period on.
+    The filter's six disturbances explain what the model got wrong, driven by the inputs ``u`` the actuators
+    gave. Part of that error is proportional to those inputs: a payload's mass scales every acceleration the
+    thrust gives, its inertia every angular acceleration a torque gives. Such an error rotates with the thrust
+    around the circle and follows the torques at the trajectory's frequency, which a random-walk disturbance
+    only chases, late. So each is fitted by recursive least squares (forgetting over
+    :data:`LEARN_HORIZON_S`) as an effectiveness, ``a = (1 + e) a_nominal(u)``: the disturbance estimate
+    regressed on what the nominal model's inputs give. The estimate follows a model error with its own lag
+    (``lag_s``, one time constant per disturbance, :func:`disturbance_lags`), so the regressor is passed
+    through the same first-order lag first: fitted against the input of now, a sinusoidal error's estimate
+    would be taken as partly out of phase, and the fit would swing around the circle instead of settling.
+    What is learned leaves the disturbance (the lagged regressor times the step: the disturbance estimate of
+    the error that remains), and the model predicts with it from the next period on.
 
     Thrust: the regressor is the acceleration vector the thrust (u1 and the tilt force u3) gives at the
     estimated attitude with the nominal mass; at hover it points up, so a steady vertical disturbance is
@@ -236,13 +253,14 @@ def learn_model(xf, u, model, dt):
     sth, cth = np.sin(xf[8]), np.cos(xf[8])
     spsi, cpsi = np.sin(xf[10]), np.cos(xf[10])
     thrust, tilt = u[0] * model[P_INV_MASS], u[2] * model[P_INV_MASS]
-    ax = -(sphi * spsi + cphi * sth * cpsi) * thrust - cth * cpsi * tilt
-    ay = -(-sphi * cpsi + cphi * sth * spsi) * thrust + cth * spsi * tilt
-    az = -cphi * cth * thrust - sth * tilt
+    r, d = E_REGRESSOR, N_STATES
+    _lag(xf, r, -(sphi * spsi + cphi * sth * cpsi) * thrust - cth * cpsi * tilt, dt, lag_s[0])
+    _lag(xf, r + 1, -(-sphi * cpsi + cphi * sth * spsi) * thrust + cth * spsi * tilt, dt, lag_s[1])
+    _lag(xf, r + 2, -cphi * cth * thrust - sth * tilt, dt, lag_s[2])
+    ax, ay, az = xf[r], xf[r + 1], xf[r + 2]
     energy = keep[0] * xf[E_ENERGY] + ax * ax + ay * ay + az * az
     xf[E_ENERGY] = energy
     floor = LEARN_FLOOR[0] ** 2 * LEARN_HORIZON_S[0] / dt
-    d = N_STATES
     step = (ax * xf[d] + ay * xf[d + 1] + az * xf[d + 2]) / max(energy, floor)
     step = _bounded_step(xf, E_THRUST, step)
     xf[d] -= step * ax
@@ -250,11 +268,47 @@ def learn_model(xf, u, model, dt):
     xf[d + 2] -= step * az
     floor = LEARN_FLOOR[1] ** 2 * LEARN_HORIZON_S[1] / dt
     for j in range(3):
-        a = u[j + 1] * model[P_ROLL_GAIN + j]
+        _lag(xf, r + 3 + j, u[j + 1] * model[P_ROLL_GAIN + j], dt, lag_s[3 + j])
+        a = xf[r + 3 + j]
         energy = keep[1] * xf[E_ENERGY + 1 + j] + a * a
         xf[E_ENERGY + 1 + j] = energy
         step = _bounded_step(xf, E_TORQUE + j, a * xf[d + 3 + j] / max(energy, floor))
         xf[d + 3 + j] -= step * a
+
+
+@kernel
+def _lag(xf, i, value, dt, tau):
+    """``xf[i]`` follows ``value`` through a first-order lag of time constant ``tau`` [s] (0: none)."""
+    if tau <= dt:
+        xf[i] = value
+    else:
+        xf[i] += (value - xf[i]) * (1.0 - np.exp(-dt / tau))
+
+
+def disturbance_lags(design: ObserverDesign, dt: float, settle_s: float = 5.0) -> np.ndarray:
+    """(N_DISTURBANCES,) how fast the flight filter's disturbance estimates follow a model error [s].
+
+    The linear filter (its ``F``, ``G_u`` and current-estimate gain ``M``) tracks a plant that its own model
+    matches but for a unit step of one disturbance; the time its estimate takes to reach 1 - 1/e of the step is
+    that disturbance's lag (:func:`learn_model` passes its regressor through the same).
+    """
+    n = design.F.shape[0]
+    steps = round(settle_s / dt)
+    lags = np.zeros(N_DISTURBANCES)
+    C = np.eye(N_STATES, n)
+    for k in range(N_DISTURBANCES):
+        truth = np.zeros(n)
+        truth[N_STATES + k] = 1.0
+        estimate = np.zeros(n)
+        for tick in range(steps):
+            estimate = estimate + design.M @ (C @ truth - C @ estimate)
+            if estimate[N_STATES + k] >= 1.0 - np.exp(-1.0):
+                lags[k] = tick * dt
+                break
+            truth, estimate = design.F @ truth, design.F @ estimate
+        else:
+            lags[k] = settle_s
+    return lags
 
 
 @kernel

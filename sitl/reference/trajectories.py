@@ -1,6 +1,6 @@
 """Reference trajectories: position, velocity, acceleration and jerk (NED) and yaw, at any time.
 
-Every trajectory has ``sample(t) -> (len(t), 14)`` in the flat-reference layout of
+Every trajectory has ``sample(t) -> (len(t), REF_SIZE)`` in the flat-reference layout of
 :mod:`sitl.contract.layout` (position, velocity, acceleration, jerk, yaw, yaw rate) and a ``period_s`` (the
 time after which a periodic trajectory repeats; the steady-state window starts there). The paper's
 trajectories give altitude z = 2 m up, i.e. NED z = -2 (:func:`sitl.contract.layout.altitude_to_ned`).
@@ -18,7 +18,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_VEL, R_YAW, REF_SIZE, altitude_to_ned
+from sitl.contract.layout import R_ACC, R_JERK, R_POS, R_SNAP, R_VEL, R_YAW, R_YAW_RATE, REF_SIZE, altitude_to_ned
 from sitl.contract.offboard import position_problem
 from sitl.reference.held_setpoints import HeldSetpoints
 
@@ -84,6 +84,7 @@ class Circle:
         out[:, R_VEL], out[:, R_VEL + 1] = r * w * s, r * w * c
         out[:, R_ACC], out[:, R_ACC + 1] = r * w**2 * c, -r * w**2 * s
         out[:, R_JERK], out[:, R_JERK + 1] = -r * w**3 * s, -r * w**3 * c
+        out[:, R_SNAP], out[:, R_SNAP + 1] = -r * w**4 * c, r * w**4 * s
         return out
 
 
@@ -113,6 +114,7 @@ class FigureEight:
             out[:, R_VEL + axis] = a * w * c
             out[:, R_ACC + axis] = -a * w**2 * s
             out[:, R_JERK + axis] = -a * w**3 * c
+            out[:, R_SNAP + axis] = a * w**4 * s
         out[:, R_POS + 2] = altitude_to_ned(self.altitude_m)
         return out
 
@@ -199,11 +201,13 @@ class WaypointPath:
         ds = 30 * tau**2 * (1 - tau) ** 2 / dur
         dds = 60 * tau * (1 - 3 * tau + 2 * tau**2) / dur**2
         ddds = 60 * (1 - 6 * tau + 6 * tau**2) / dur**3
+        dddds = 360 * (2 * tau - 1) / dur**4
         start, delta = self.points[index], self._deltas[index]
         out[R_POS:R_POS + 3] = start + s * delta
         out[R_VEL:R_VEL + 3] = ds * delta
         out[R_ACC:R_ACC + 3] = dds * delta
         out[R_JERK:R_JERK + 3] = ddds * delta
+        out[R_SNAP:R_SNAP + 3] = dddds * delta
         out[R_YAW] = self.yaw_rad[index]
         return out
 
@@ -225,10 +229,12 @@ class WaypointPath:
             ds = 30 * tau**2 * (1 - tau) ** 2 / dur
             dds = 60 * tau * (1 - 3 * tau + 2 * tau**2) / dur**2
             ddds = 60 * (1 - 6 * tau + 6 * tau**2) / dur**3
+            dddds = 360 * (2 * tau - 1) / dur**4
             out[inside, R_POS:R_POS + 3] = self.points[i] + s[:, None] * delta
             out[inside, R_VEL:R_VEL + 3] = ds[:, None] * delta
             out[inside, R_ACC:R_ACC + 3] = dds[:, None] * delta
             out[inside, R_JERK:R_JERK + 3] = ddds[:, None] * delta
+            out[inside, R_SNAP:R_SNAP + 3] = dddds[:, None] * delta
             out[inside, R_YAW] = self.yaw_rad[i]
         return out
 
@@ -470,7 +476,7 @@ class Approached:
             out[on_plan] = self.trajectory.sample(np.minimum(local[on_plan] - a.plan_start_s, a.duration_s))
         holding = local > a.plan_end_s
         out[holding, R_VEL:R_YAW] = 0.0
-        out[holding, R_YAW + 1] = 0.0
+        out[holding, R_YAW_RATE:] = 0.0
         return out
 
 

@@ -35,6 +35,7 @@ from sitl.control.controller import (
     CF_LEARN,
     CF_LIMITS,
     CF_MODEL,
+    SC_LAGS,
     Gains,
     control_law,
     integrate,
@@ -295,7 +296,7 @@ def autopilot_step(p, gains, ref, state, noise, status, out):
             for i in range(N_STATES, N_STATES + N_DISTURBANCES):
                 xh[i] = 0.0
         elif cflags[CF_LEARN]:  # u_app is still the input of the period just ended
-            learn_model(xh, u_app, gains.model, dt)
+            learn_model(xh, u_app, gains.model, dt, cscal[SC_LAGS:])
         for i in range(N_STATES):
             xh_abs[i] = xh[i]
     else:
