@@ -29,6 +29,9 @@ def paper_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=positive_float, default=10.0,
                         help="simulated seconds of each tracking run (default: %(default)s)")
     parser.add_argument("--seed", type=whole_number, default=0, help="noise seed of the flight-mode runs (default: 0)")
+    parser.add_argument("--seeds", type=_positive_int, default=8,
+                        help="flight mode: also fly LQR and LQG on this many seeds from --seed on, paired, and "
+                             "report each axis's mean difference with its 95 %% interval (default: %(default)s)")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
 
@@ -39,7 +42,7 @@ def paper_main(argv: list[str] | None = None) -> int:
     progress = progress_printer()
 
     try:
-        rep = reproduce(args.out, modes, args.duration, args.seed, progress)
+        rep = reproduce(args.out, modes, args.duration, args.seed, progress, seeds=args.seeds)
         command = "bicopter-paper " + " ".join(argv if argv is not None else sys.argv[1:])
         files = write_outputs(rep, args.out, command.strip())
     except OSError as exc:

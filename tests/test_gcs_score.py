@@ -96,6 +96,32 @@ def test_estimator_error_is_estimate_minus_truth(tmp_path):
     assert est["3d"] == pytest.approx(0.05, abs=1e-6)
 
 
+def test_an_estimate_is_compared_with_the_truth_of_the_instant_it_is_stamped_for(tmp_path):
+    """The vehicle stamps its estimate a tick before the truth it sends beside it: an estimate that is exactly the
+    truth of its own instant scores no error, where holding the truth's last sample would show the tick's travel
+    (16 mm at the circle's 4.1 m/s)."""
+    from sitl.contract.offboard import euler_to_quaternion
+
+    log = SyntheticLog(tmp_path / "stamps.tlog")
+    w, r = np.pi, 1.3
+    for t in np.arange(1.0, 7.0, 0.02):
+        log.add(mavlink.MAVLink_heartbeat_message(2, 12, 129, Mode.OFFBOARD.custom_mode, 4, 3), t)
+        log.add(mavlink.MAVLink_extended_sys_state_message(0, 2), t)
+        truth = (-r * np.cos(w * t), r * np.sin(w * t), -2.0)
+        velocity = (r * w * np.sin(w * t), r * w * np.cos(w * t), 0.0)
+        log.add(mavlink.MAVLink_position_target_local_ned_message(round(t * 1000), 1, 0x0800, *truth, *velocity,
+                                                                  0, 0, 0, 0, 0), t)
+        log.add(mavlink.MAVLink_odometry_message(
+            round(t * 1e6), 1, 1, *truth, euler_to_quaternion(0, 0, 0), *velocity, 0, 0, 0,
+            [math.nan] + [0.0] * 20, [math.nan] + [0.0] * 20, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100), t)
+        te = t - 0.004  # the estimate: the state of a tick earlier, stamped so
+        log.add(mavlink.MAVLink_local_position_ned_message(round(te * 1000), -r * np.cos(w * te), r * np.sin(w * te),
+                                                           -2.0, 0, 0, 0), t)
+    log.close()
+    est = score(load_flight(tmp_path / "stamps.tlog"), "target", "all")["estimator"]["position_rmse_m"]
+    assert est["3d"] < 5e-5
+
+
 def test_takeoff_step_characteristics_match_python_control(tmp_path):
     import control
 

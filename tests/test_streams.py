@@ -67,6 +67,22 @@ def test_every_stream_is_a_function_of_the_snapshot_and_the_home(flying):
     assert set(BUILDERS) | {"MISSION_CURRENT"} == set(DEFAULT_RATES_HZ)
 
 
+def test_the_estimates_messages_carry_the_instant_of_the_sensors_they_come_from(flying):
+    """In flight the estimate is the filter's at the start of the last tick, a control period before the truth
+    the vehicle has reached: LOCAL_POSITION_NED, ATTITUDE and GLOBAL_POSITION_INT say so, ODOMETRY (the truth)
+    and the target carry the instant reached."""
+    home, t = Home(), snapshot(flying)
+    dt = flying.vehicle.dt_s
+    assert t.estimate_t_s == pytest.approx(t.t_s - dt)
+    for name in ("LOCAL_POSITION_NED", "ATTITUDE", "ATTITUDE_QUATERNION", "GLOBAL_POSITION_INT"):
+        assert BUILDERS[name](t, home).time_boot_ms == round((t.t_s - dt) * 1000), name
+    assert BUILDERS["ODOMETRY"](t, home).time_usec == round(t.t_s * 1e6)
+    assert BUILDERS["POSITION_TARGET_LOCAL_NED"](t, home).time_boot_ms == round(t.t_s * 1000)
+    idle = new_autopilot(seed=5)  # motors off the estimate is the state itself, of the instant reached
+    run_for(idle, 0.2)
+    assert snapshot(idle).estimate_t_s == pytest.approx(idle.t_s)
+
+
 def test_the_imu_and_barometer_messages_of_one_instant_share_one_sensor_reading(flying, monkeypatch):
     home, names = Home(), ("HIGHRES_IMU", "SCALED_IMU", "RAW_IMU", "SCALED_PRESSURE")
     alone = {name: BUILDERS[name](snapshot(flying), home).to_dict() for name in names}

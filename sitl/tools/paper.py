@@ -290,6 +290,32 @@ def tracking_run(mode: str, trajectory: str, controller: str, duration_s: float,
     return row, result
 
 
+def flight_seeds(trajectory: str, duration_s: float, seeds: list[int]) -> dict:
+    """A flight-mode row's LQR and LQG flown on each of ``seeds``, paired (both fly each seed's noise).
+
+    Per axis (x, y, z, 3D): each controller's steady RMSE per seed and its mean, the mean LQG - LQR difference
+    with its 95 % interval (:func:`sitl.tools.sweep_plots.mean_interval`), and on how many seeds the LQG was
+    better. One batch per controller.
+    """
+    from sitl.tools.sweep_plots import mean_interval
+
+    flight = flight_reference(trajectory, duration_s)
+    rmse = {}
+    for controller in ("lqr", "lqg"):
+        config, controller_design = tracking_setup("flight", controller, seeds[0])
+        batch = sim.run_batch(config, flight, flight.window_s[1], vary=sim.Variations(seeds=list(seeds)),
+                              record_every=0, steady_from_s=flight.steady_from_s, controller=controller_design)
+        per_axis = np.asarray(batch.steady_rmse_m)
+        rmse[controller] = np.column_stack([per_axis, np.sqrt(np.sum(per_axis**2, axis=1))])
+    axes = {}
+    for i, axis in enumerate(("x", "y", "z", "3d")):
+        lqr, lqg = rmse["lqr"][:, i], rmse["lqg"][:, i]
+        axes[axis] = {"lqr_m": lqr.tolist(), "lqg_m": lqg.tolist(), "lqr_mean_m": float(lqr.mean()),
+                      "lqg_mean_m": float(lqg.mean()), "lqg_minus_lqr": mean_interval(lqg - lqr),
+                      "lqg_better": int(np.sum(lqg < lqr))}
+    return {"trajectory": trajectory, "seeds": list(seeds), "axes": axes}
+
+
 def tracking_row(mode: str, trajectory: str, controller: str, result: sim.RunResult, payload: bool,
                  reading: str | None = None, window_s: tuple[float, float] | None = None) -> dict:
     """A tracking-table row (results.json layout) for a finished run; paper values where it has some.

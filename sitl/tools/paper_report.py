@@ -85,8 +85,9 @@ def _reading_results(tables: dict[str, paper.AltitudeTable], ranking: list[str])
 
 
 def reproduce(out_dir: Path, modes: tuple[str, ...] = ("paper", "flight"), duration_s: float = 10.0,
-              seed: int = 0, progress: Callable[[str], None] = print) -> Reproduction:
-    """Run every table and figure of the reproduction into ``out_dir``."""
+              seed: int = 0, progress: Callable[[str], None] = print, seeds: int = 8) -> Reproduction:
+    """Run every table and figure of the reproduction into ``out_dir``; flight mode also on ``seeds`` seeds from
+    ``seed`` on (:func:`sitl.tools.paper.flight_seeds`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict = {"version": __version__, "paper_rate_hz": paper.PAPER_RATE_HZ, "duration_s": duration_s,
                      "seed": seed, "ranks": paper.linear_ranks()}
@@ -148,6 +149,11 @@ def reproduce(out_dir: Path, modes: tuple[str, ...] = ("paper", "flight"), durat
                 results["tracking_alternatives"].append(_lqr_without_payload(trajectory, duration_s, seed))
             title = f"{mode} mode, {'circle' if trajectory == 'circle' else 'figure-8'}, LQR vs LQG with payload"
             rep.figures += tracking_figures(runs, out_dir / f"{mode}_{trajectory}", title)
+    if "flight" in modes:
+        results["flight_seeds"] = []
+        for trajectory in ("circle", "figure8"):
+            progress(f"flight mode: {trajectory}, LQR and LQG with payload on seeds {seed}..{seed + seeds - 1}")
+            results["flight_seeds"].append(paper.flight_seeds(trajectory, duration_s, list(range(seed, seed + seeds))))
     rep.facts = _design_facts()
     results["design_facts"] = rep.facts
     if "paper" in modes:
@@ -288,6 +294,20 @@ def print_tables(rep: Reproduction, out: Callable[[str], None] = print) -> None:
               row["rmse_y_m"], row["paper_rmse_y_m"], row["rmse_z_m"], row["steady_rmse_x_m"],
               row["steady_rmse_y_m"], row["steady_rmse_z_m"], row["steady_rmse_3d_m"], row["crashed"]]
              for row in mode_rows]))
+    if r.get("flight_seeds"):
+        out("")
+        seeds = r["flight_seeds"][0]["seeds"]
+        out(f"Flight mode, steady RMSE over seeds {seeds[0]}..{seeds[-1]} (paired: LQR and LQG fly each seed's noise)")
+        rows = []
+        for entry in r["flight_seeds"]:
+            for axis, a in entry["axes"].items():
+                ci = a["lqg_minus_lqr"]["ci95_m"]
+                rows.append([entry["trajectory"], axis, a["lqr_mean_m"], a["lqg_mean_m"],
+                             f"{a['lqg_minus_lqr']['mean_m']:+.4f}",
+                             "-" if ci is None else f"{ci[0]:+.4f} .. {ci[1]:+.4f}",
+                             f"{a['lqg_better']} / {len(seeds)}"])
+        out(text_table(["trajectory", "axis", "LQR mean", "LQG mean", "LQG - LQR", "95 % interval", "LQG better"],
+                       rows))
     if r.get("tracking_alternatives"):
         out("")
         out("Paper mode, other readings (whole run from rest at the origin)")
@@ -497,4 +517,20 @@ def _flight_mode_values(r: dict) -> dict:
     headers = ["trajectory"] + [f"{axis} {c}" for axis in ("x", "y", "z", "3D") for c in ("LQR", "LQG")]
     sentence = ("The LQG's steady RMSE is no worse than the LQR's on every axis of both trajectories."
                 if not worse else f"The LQG's steady RMSE is above the LQR's on: {', '.join(worse)}.")
-    return {"flight_table": markdown_table(headers, table), "flight_sentence": sentence}
+    seeds_table = []
+    for entry in r.get("flight_seeds", []):
+        for axis, a in entry["axes"].items():
+            ci = a["lqg_minus_lqr"]["ci95_m"]
+            seeds_table.append([entry["trajectory"], axis, a["lqr_mean_m"], a["lqg_mean_m"],
+                                f"{a['lqg_minus_lqr']['mean_m']:+.4f}",
+                                "-" if ci is None else f"{ci[0]:+.4f} .. {ci[1]:+.4f}",
+                                f"{a['lqg_better']} / {len(entry['seeds'])}"])
+    seeds = r.get("flight_seeds", [])
+    seeds_text = ("" if not seeds else
+                  f"Over seeds {seeds[0]['seeds'][0]}..{seeds[0]['seeds'][-1]}, each flown by both (paired): the mean "
+                  "steady RMSE of each, the mean LQG - LQR difference with its 95 % interval, and the seeds on "
+                  "which the LQG was better [m]:\n\n"
+                  + markdown_table(["trajectory", "axis", "LQR", "LQG", "LQG - LQR", "95 % interval", "LQG better"],
+                                   seeds_table))
+    return {"flight_table": markdown_table(headers, table), "flight_sentence": sentence, "flight_seeds": seeds_text,
+            "seed": r["seed"]}

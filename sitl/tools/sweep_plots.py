@@ -30,6 +30,17 @@ def numeric_axes(spec: SweepSpec) -> list[str]:
     return [n for n, v in spec.axes.items() if n != "controller" and len(v) > 1]
 
 
+def mean_interval(differences) -> dict:
+    """``{"n", "mean_m", "ci95_m"}``: the mean of paired differences [m] and its 95 % Student-t confidence interval
+    (None with fewer than two)."""
+    d = np.asarray(differences, dtype=float)
+    mean = float(np.mean(d))
+    if len(d) < 2:
+        return {"n": len(d), "mean_m": mean, "ci95_m": None}
+    half = float(stats.t.ppf(0.975, len(d) - 1) * np.std(d, ddof=1) / np.sqrt(len(d)))
+    return {"n": len(d), "mean_m": mean, "ci95_m": [mean - half, mean + half]}
+
+
 def paired_differences(spec: SweepSpec, rows: list[dict]) -> dict | None:
     """LQG - LQR of the steady 3D RMSE, paired by grid point and seed; None without both controllers.
 
@@ -47,17 +58,9 @@ def paired_differences(spec: SweepSpec, rows: list[dict]) -> dict | None:
         if len(pair) == 2:
             groups.setdefault(values, []).append(pair["lqg"] - pair["lqr"])
 
-    def interval(d: list[float]) -> dict:
-        d = np.asarray(d, dtype=float)
-        mean = float(np.mean(d))
-        if len(d) < 2:
-            return {"n": len(d), "mean_m": mean, "ci95_m": None}
-        half = float(stats.t.ppf(0.975, len(d) - 1) * np.std(d, ddof=1) / np.sqrt(len(d)))
-        return {"n": len(d), "mean_m": mean, "ci95_m": [mean - half, mean + half]}
-
     return {"metric": METRIC, "axes": others,
-            "points": [{**dict(zip(others, values, strict=True)), **interval(d)} for values, d in groups.items()],
-            "all": interval([x for d in groups.values() for x in d])}
+            "points": [{**dict(zip(others, values, strict=True)), **mean_interval(d)} for values, d in groups.items()],
+            "all": mean_interval([x for d in groups.values() for x in d])}
 
 
 def figures(spec: SweepSpec, rows: list[dict], paired: dict | None, out: Path) -> list[Path]:
