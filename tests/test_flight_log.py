@@ -77,6 +77,10 @@ def test_a_flight_is_logged_from_arming_to_disarming_with_px4s_topics_the_parame
         logged = [data["bicopter_truth"][name][k] for name in STATE_FIELDS]
         assert logged == pytest.approx(truth.astype(np.float32).tolist())
     local = data["vehicle_local_position"]
+    # The estimate is stamped with the instant it is for: a control period before the row's, in flight.
+    flying = local["timestamp_sample"] != local["timestamp"]
+    assert flying.sum() > len(flying) / 2
+    assert np.all(local["timestamp"][flying] - local["timestamp_sample"][flying] == round(v.ap.vehicle.dt_s * 1e6))
     assert -local["z"].min() == pytest.approx(3.0, abs=0.3) and local["ref_lat"][0] == HOME.latitude_deg
     assert data["vehicle_global_position"]["alt"].max() == pytest.approx(HOME.altitude_amsl_m + 3.0, abs=0.3)
     q = np.column_stack([data["vehicle_attitude"][f"q[{i}]"] for i in range(4)])

@@ -159,3 +159,27 @@ def test_paired_seeds_put_the_lqg_ahead_of_the_lqr_on_every_axis_of_the_circle()
         low, high = a["lqg_minus_lqr"]["ci95_m"]  # three seeds: a wide interval about a negative mean
         assert low < a["lqg_minus_lqr"]["mean_m"] < min(high, 0.0), axis
         assert a["lqg_better"] == 3, axis
+
+
+def test_a_switch_between_lqg_and_lqr_in_flight_hands_the_learned_mass_over():
+    from dataclasses import replace
+
+    from sitl.control.controller import law_mass
+
+    config = load_config(overrides={"payload": {"attached": True}})
+    ap = new_autopilot(6, config)
+    ap.arm()
+    ap.takeoff(2.0)
+    run_for(ap, 8.0)
+    v = ap.vehicle
+    learned = law_mass(v._gains, v._zi, v._xh[N_STATES:])
+    assert learned == pytest.approx(v.mass_kg, rel=0.01)  # the filter learned the payload's mass
+    lqr = replace(config, controller=replace(config.controller, estimator="none"))
+    assert v.set_controller(lqr)
+    assert law_mass(v._gains, v._zi, v._xh[N_STATES:]) == pytest.approx(learned, rel=1e-9)
+    altitude = -v.x[4]
+    run_for(ap, 1.0)
+    assert abs(-v.x[4] - altitude) < 0.05  # no sag while an integrator would learn the mass again
+    assert v.set_controller(config)
+    ap.tick()
+    assert law_mass(v._gains, v._zi, v._xh[N_STATES:]) == pytest.approx(v.mass_kg, rel=0.02)

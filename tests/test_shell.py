@@ -79,7 +79,10 @@ def test_commander_flies_the_vehicle_and_listener_prints_samples_as_the_vehicle_
         server.shell.service()  # what the server's stream() does after every step
     later = "".join(bytes(r.data[:r.count]).decode() for r in link.of_type("SERIAL_CONTROL"))
     assert later.count("TOPIC: vehicle_local_position") == 2 and later.endswith(PROMPT)
-    stamps = [int(line.split(":")[1]) for line in (out + later).splitlines() if "timestamp" in line]
+    lines = (out + later).splitlines()
+    stamps = [int(line.split(":")[1]) for line in lines if line.strip().startswith("timestamp:")]
+    samples = [int(line.split(":")[1]) for line in lines if line.strip().startswith("timestamp_sample:")]
     assert stamps == sorted(stamps) and len(set(stamps)) == 3
+    assert [t - s for t, s in zip(stamps, samples, strict=True)] == [round(ap.vehicle.dt_s * 1e6)] * 3
     assert "one of" in type_("commander mode sport\n")
     assert "Disarmed" in type_("commander disarm -f\n") and not ap.armed

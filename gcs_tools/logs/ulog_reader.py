@@ -32,12 +32,18 @@ def _data(ulog: ULog) -> dict[str, dict]:
     return {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
 
 
+def _stamps(d: dict) -> np.ndarray:
+    """A topic's times [s]: the instant its data is for (``timestamp_sample``, as PX4 has it) where it carries
+    one, else when it was logged."""
+    return np.asarray(d["timestamp_sample"] if "timestamp_sample" in d else d["timestamp"], dtype=float) / 1e6
+
+
 def _series(data: dict, topic: str, fields: tuple[str, ...], columns: tuple[str, ...]) -> Series:
     d = data.get(topic)
     if d is None:
         return Series(columns, np.zeros(0), np.zeros((0, len(columns))))
     values = np.column_stack([np.asarray(d[f], dtype=float) for f in fields]) if fields else np.zeros((len(d), 0))
-    return Series(columns, np.asarray(d["timestamp"], dtype=float) / 1e6, values)
+    return Series(columns, _stamps(d), values)
 
 
 def _euler(q: np.ndarray) -> np.ndarray:
@@ -76,7 +82,7 @@ def load_ulog(path: Path) -> FlightLog:
     attitude = data.get(topics.ATTITUDE)
     if attitude is not None:
         q = np.column_stack([attitude[f"q[{i}]"] for i in range(4)]).astype(float)
-        t = np.asarray(attitude["timestamp"], dtype=float) / 1e6
+        t = _stamps(attitude)
         rates = _series(data, topics.ANGULAR_VELOCITY, ("xyz[0]", "xyz[1]", "xyz[2]"), ("p", "q", "r"))
         series["attitude"] = Series(COLUMNS["attitude"], t, np.column_stack([_euler(q), rates.at(t)]))
     else:

@@ -65,6 +65,12 @@ class Telemetry:
         return round(self.estimate_t_s * 1000) & 0xFFFFFFFF
 
     @property
+    def estimate_t_us(self) -> int:
+        """:attr:`estimate_t_s` [µs since boot] (rounded, as :attr:`t_us`): the flight log's ``timestamp_sample``
+        of the estimate's topics."""
+        return round(self.estimate_t_s * 1e6)
+
+    @property
     def t_us(self) -> int:
         """Time since boot [µs] (rounded, as :attr:`boot_ms`)."""
         return round(self.t_s * 1e6)

@@ -132,7 +132,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     _p("BIC_KF_TDIST", "flight.model_angular_disturbance_rate_std_rad_s3", 0.0, 1e4, "rad/s^3",
        "flight Kalman: how fast the torque disturbances may change"),
     _i("BIC_KF_CANCEL", "flight.cancel_disturbances", 0, 1,
-       "LQG: 1 cancels the estimated lateral forces and torques (x, y need no integrators)"),
+       "LQG: 1 cancels the estimated forces and torques (x, y need no integrators; z neither with BIC_KF_LEARN)"),
     _i("BIC_KF_LEARN", "flight.learn_model", 0, 1,
        "LQG: 1 learns the mass and inertia in the filter (no integrator at all), 0: a z integrator learns the mass"),
     _i("BIC_PAPER_MODE", "paper_mode", 0, 1, "1: the paper's controller (as printed: no hover thrust), 0: flight mode"),

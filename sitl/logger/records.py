@@ -29,7 +29,7 @@ def _layout(**sizes: int) -> dict[str, slice]:
     return out
 
 
-COLUMNS = _layout(t_s=1, estimate=N_STATES, truth=N_STATES, measurement=N_STATES, specific_force=3,
+COLUMNS = _layout(t_s=1, estimate_t_s=1, estimate=N_STATES, truth=N_STATES, measurement=N_STATES, specific_force=3,
                   reference_state=N_STATES, disturbance=N_DISTURBANCES, u_applied=N_INPUTS, u_commanded=N_INPUTS,
                   saturation=1, rotor_commands=4, battery=6, unhealthy=1, custom_mode=1, armed=1, terminated=1,
                   landed_state=1)
@@ -66,6 +66,7 @@ def record(row: np.ndarray, autopilot) -> None:
     """Copy the instant of ``autopilot`` into ``row`` (:data:`FRAME_SIZE` floats)."""
     ap, v = autopilot, autopilot.vehicle
     row[0] = ap.t_s
+    row[_C["estimate_t_s"]] = v.estimate_t_s
     row[_C["estimate"]] = v.estimate
     row[_C["truth"]] = v.x
     row[_C["measurement"]] = v.measurement
@@ -103,6 +104,10 @@ class Frame:
     @property
     def t_us(self) -> int:
         return round(self.t_s * 1e6)  # as Telemetry.t_us: a log's and a stream's stamp of one instant agree
+
+    @property
+    def estimate_t_us(self) -> int:
+        return round(self._row[_C["estimate_t_s"].start] * 1e6)  # as Telemetry.estimate_t_us
 
     estimate = property(lambda self: self._get("estimate"))
     truth = property(lambda self: self._get("truth"))

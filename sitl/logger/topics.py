@@ -6,7 +6,9 @@ Review, PlotJuggler and pyulog scripts written for PX4 logs read ours (``vehicle
 the true state, the estimate with the filter's disturbances, the control inputs and the tilt angles.
 
 The estimate's "angular velocity" and the gyro's rates are the model's Euler angle rates (the paper's
-states), as the MAVLink streams report them.
+states), as the MAVLink streams report them. Every message's ``timestamp`` is the instant it was logged (the
+truth's); the estimate's topics carry PX4's ``timestamp_sample`` too: the instant the estimate is for, when its
+sensors were read, a control period earlier in flight (as the MAVLink streams stamp it).
 """
 
 from __future__ import annotations
@@ -81,18 +83,18 @@ def _local_position(t: Telemetry, home: Home) -> tuple:
     e, gps_ok = t.estimate, not t.unhealthy_units & (1 << U_GPS)
     baro_ok = not t.unhealthy_units & (1 << U_BARO)
     _, std, _ = t.estimator
-    return (e[X], e[Y], e[Z], e[VX], e[VY], e[VZ], e[YAW], gps_ok, baro_ok, gps_ok, gps_ok,
+    return (t.estimate_t_us, e[X], e[Y], e[Z], e[VX], e[VY], e[VZ], e[YAW], gps_ok, baro_ok, gps_ok, gps_ok,
             home.latitude_deg, home.longitude_deg, home.altitude_amsl_m, math.hypot(std[X], std[Y]), std[Z])
 
 
 def _attitude(t: Telemetry, home: Home) -> tuple:
     e = t.estimate
-    return t.t_us, offboard.euler_to_quaternion(e[ROLL], e[PITCH], e[YAW])
+    return t.estimate_t_us, offboard.euler_to_quaternion(e[ROLL], e[PITCH], e[YAW])
 
 
 def _angular_velocity(t: Telemetry, home: Home) -> tuple:
     e = t.estimate
-    return t.t_us, (e[ROLL_RATE], e[PITCH_RATE], e[YAW_RATE])
+    return t.estimate_t_us, (e[ROLL_RATE], e[PITCH_RATE], e[YAW_RATE])
 
 
 def _sensor_combined(t: Telemetry, home: Home) -> tuple:
@@ -105,7 +107,7 @@ def _global_position(t: Telemetry, home: Home) -> tuple:
     e = t.estimate
     lat, lon, alt = home.to_global(e[X], e[Y], e[Z])
     _, std, _ = t.estimator
-    return t.t_us, lat, lon, alt, math.hypot(std[X], std[Y]), std[Z]
+    return t.estimate_t_us, lat, lon, alt, math.hypot(std[X], std[Y]), std[Z]
 
 
 def _status(t: Telemetry, home: Home) -> tuple:
@@ -145,9 +147,10 @@ def _control(t: Telemetry, home: Home) -> tuple:
 
 TOPICS = (
     Topic(LOCAL_POSITION,
-          (*_floats("x", "y", "z", "vx", "vy", "vz", "heading"), ("bool", "xy_valid", 0), ("bool", "z_valid", 0),
-           ("bool", "v_xy_valid", 0), ("bool", "v_z_valid", 0), ("double", "ref_lat", 0), ("double", "ref_lon", 0),
-           ("float", "ref_alt", 0), *_floats("eph", "epv")), 50.0, _local_position),
+          (("uint64_t", "timestamp_sample", 0), *_floats("x", "y", "z", "vx", "vy", "vz", "heading"),
+           ("bool", "xy_valid", 0), ("bool", "z_valid", 0), ("bool", "v_xy_valid", 0), ("bool", "v_z_valid", 0),
+           ("double", "ref_lat", 0), ("double", "ref_lon", 0), ("float", "ref_alt", 0), *_floats("eph", "epv")),
+          50.0, _local_position),
     Topic(ATTITUDE, (("uint64_t", "timestamp_sample", 0), ("float", "q", 4)), 50.0, _attitude),
     Topic(ANGULAR_VELOCITY, (("uint64_t", "timestamp_sample", 0), ("float", "xyz", 3)), 50.0,
           _angular_velocity),

@@ -16,13 +16,15 @@ from sitl.contract.layout import N_INPUTS, N_STATES, REF_SIZE
 from sitl.contract.status_bits import FLAG_CRASHED, FLAG_LANDED
 from sitl.control.controller import (
     CF_ESTIMATOR,
+    CF_FLAT,
+    CF_LEARN,
     ControllerDesign,
     design,
     drag_feedforward,
     law_mass,
     reference_state,
 )
-from sitl.control.estimator import N_DISTURBANCES, N_FILTER
+from sitl.control.estimator import E_THRUST, N_DISTURBANCES, N_FILTER
 from sitl.jit import kernel
 from sitl.model.battery import B_CURRENT_A, B_ENERGY_J, B_USED_C, B_VOLTAGE_V, battery_step, new_battery_state
 from sitl.model.config import BatteryParams, Payload, SimConfig, WindParams
@@ -325,11 +327,15 @@ class Vehicle:
         self._zi[:] = 0.0
         self.armed = True
 
-    def _align_estimator(self, on: np.ndarray | None = None) -> None:
-        """Restart the estimator's state at ``on`` (the true state by default, as at arming)."""
+    def _align_estimator(self, on: np.ndarray | None = None, keep_model: bool = False) -> None:
+        """Restart the estimator's state at ``on`` (the true state by default, as at arming); with ``keep_model``
+        the mass and inertia it has learned stay (a restart in flight: the vehicle is the same one)."""
         state = self.x if on is None else on
         self._xp[:N_STATES] = state
-        self._xp[N_STATES:] = 0.0  # no disturbance known yet
+        if keep_model:
+            self._xp[N_STATES:N_STATES + N_DISTURBANCES] = 0.0  # no disturbance known yet
+        else:
+            self._xp[N_STATES:] = 0.0
         self._faults[F_HELD:F_HELD + N_STATES] = state
         self._last_good[:] = state
 
@@ -340,7 +346,7 @@ class Vehicle:
         dt = self.config.timing.control_dt_s
         for position, velocity in ((0, 1), (2, 3), (4, 5), (6, 7), (8, 9), (10, 11)):
             self.estimate[position] += self.estimate[velocity] * dt
-        self._align_estimator(self.estimate.copy())
+        self._align_estimator(self.estimate.copy(), keep_model=True)
 
     def disarm(self) -> None:
         """Stop the motors."""
@@ -360,17 +366,30 @@ class Vehicle:
             return False
         realign = (config.controller.estimator != self.config.controller.estimator
                    or config.controller.mode != self.config.controller.mode)
+        mass = law_mass(self._gains, self._zi, self._xh[N_STATES:])
         self.config, self.controller, self._gains = config, candidate, candidate.gains()
         self.set_payload(self.payload)  # rebuilds the plant row: noise levels or the mode's payload model
         if realign and self.armed:
             self._align_estimator()
+            self._hand_over_mass(mass)
         return True
+
+    def _hand_over_mass(self, mass_kg: float) -> None:
+        """Give the new controller the mass the old one flew with: as the z integrator's state (LQR, or an LQG
+        that does not learn) or as the filter's learned thrust effectiveness, so that a switch in flight does
+        not start over from the nominal mass."""
+        gains = self._gains
+        if gains.flags[CF_LEARN]:
+            self._xp[E_THRUST] = self._xh[E_THRUST] = gains.scalars[0] / mass_kg - 1.0
+        elif gains.flags[CF_FLAT] and gains.K[0, N_STATES + 2] != 0.0:
+            self._zi[2] = (gains.scalars[0] - mass_kg) * gains.scalars[1] / gains.K[0, N_STATES + 2]
 
     def set_payload(self, payload: Payload) -> None:
         """Attach, change or drop the payload mid-flight: the plant changes, the controller does not.
 
-        The flight controller's z integrator learns the new mass; its gains stay those of the nominal
-        vehicle, which is the paper's inertial-disturbance scenario.
+        The flight controller learns the new mass (the LQR's z integrator, the LQG's filter, which learns the
+        inertia too); its gains stay those of the nominal vehicle, which is the paper's inertial-disturbance
+        scenario.
         """
         air, thrust_max = self._plant[P_AIR:P_AIR + 3].copy(), self._plant[P_THRUST_MAX]
         self._plant = plant_row(self.config.plant_with(payload), self.config.actuators, self.config.noise,

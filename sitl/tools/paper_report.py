@@ -298,16 +298,8 @@ def print_tables(rep: Reproduction, out: Callable[[str], None] = print) -> None:
         out("")
         seeds = r["flight_seeds"][0]["seeds"]
         out(f"Flight mode, steady RMSE over seeds {seeds[0]}..{seeds[-1]} (paired: LQR and LQG fly each seed's noise)")
-        rows = []
-        for entry in r["flight_seeds"]:
-            for axis, a in entry["axes"].items():
-                ci = a["lqg_minus_lqr"]["ci95_m"]
-                rows.append([entry["trajectory"], axis, a["lqr_mean_m"], a["lqg_mean_m"],
-                             f"{a['lqg_minus_lqr']['mean_m']:+.4f}",
-                             "-" if ci is None else f"{ci[0]:+.4f} .. {ci[1]:+.4f}",
-                             f"{a['lqg_better']} / {len(seeds)}"])
         out(text_table(["trajectory", "axis", "LQR mean", "LQG mean", "LQG - LQR", "95 % interval", "LQG better"],
-                       rows))
+                       _flight_seed_rows(r["flight_seeds"])))
     if r.get("tracking_alternatives"):
         out("")
         out("Paper mode, other readings (whole run from rest at the origin)")
@@ -502,6 +494,18 @@ def _paper_mode_values(r: dict) -> dict:
     }
 
 
+def _flight_seed_rows(entries: list[dict]) -> list[list]:
+    """The paired seeds' table (:func:`sitl.tools.paper.flight_seeds`), a row per trajectory and axis."""
+    rows = []
+    for entry in entries:
+        for axis, a in entry["axes"].items():
+            ci = a["lqg_minus_lqr"]["ci95_m"]
+            rows.append([entry["trajectory"], axis, a["lqr_mean_m"], a["lqg_mean_m"],
+                         f"{a['lqg_minus_lqr']['mean_m']:+.4f}", "-" if ci is None else f"{ci[0]:+.4f} .. {ci[1]:+.4f}",
+                         f"{a['lqg_better']} / {len(entry['seeds'])}"])
+    return rows
+
+
 def _flight_mode_values(r: dict) -> dict:
     """The flight-mode section: LQR against LQG, steady window, and what the numbers say."""
     rows = {(row["trajectory"], row["controller"]): row for row in r["tracking"] if row["mode"] == "flight"}
@@ -517,15 +521,8 @@ def _flight_mode_values(r: dict) -> dict:
     headers = ["trajectory"] + [f"{axis} {c}" for axis in ("x", "y", "z", "3D") for c in ("LQR", "LQG")]
     sentence = ("The LQG's steady RMSE is no worse than the LQR's on every axis of both trajectories."
                 if not worse else f"The LQG's steady RMSE is above the LQR's on: {', '.join(worse)}.")
-    seeds_table = []
-    for entry in r.get("flight_seeds", []):
-        for axis, a in entry["axes"].items():
-            ci = a["lqg_minus_lqr"]["ci95_m"]
-            seeds_table.append([entry["trajectory"], axis, a["lqr_mean_m"], a["lqg_mean_m"],
-                                f"{a['lqg_minus_lqr']['mean_m']:+.4f}",
-                                "-" if ci is None else f"{ci[0]:+.4f} .. {ci[1]:+.4f}",
-                                f"{a['lqg_better']} / {len(entry['seeds'])}"])
     seeds = r.get("flight_seeds", [])
+    seeds_table = _flight_seed_rows(seeds)
     seeds_text = ("" if not seeds else
                   f"Over seeds {seeds[0]['seeds'][0]}..{seeds[0]['seeds'][-1]}, each flown by both (paired): the mean "
                   "steady RMSE of each, the mean LQG - LQR difference with its 95 % interval, and the seeds on "

@@ -70,7 +70,7 @@ def test_fly_timed_targets_with_an_altitude_step(start_sitl, tmp_path):
     assert result["controller"] == "lqr"
 
     # The vehicle's own ULog of the flight holds the same truth and estimate as the ground station's .tlog,
-    # at every instant both recorded (float32 both, so equal to the bit).
+    # at every instant both recorded (float32 both, so equal to the bit), each stamped with the instant it is for.
     deadline = time.monotonic() + 20
     while not list(vehicle_logs.rglob("*.ulg")) and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -81,7 +81,8 @@ def test_fly_timed_targets_with_an_altitude_step(start_sitl, tmp_path):
                                             ("vehicle_local_position", ("x", "y", "z", "vx", "vy", "vz"),
                                              flight.estimate)):
         data = ulog.get_dataset(ulog_topic).data
-        logged = {int(t): np.array([data[f][i] for f in fields]) for i, t in enumerate(data["timestamp"])}
+        stamps = data.get("timestamp_sample", data["timestamp"])  # the estimate's: the instant it is for
+        logged = {int(t): np.array([data[f][i] for f in fields]) for i, t in enumerate(stamps)}
         streamed = {round(t * 1e6): row[:6].astype(np.float32) for t, row in zip(tlog_series.t_s,
                                                                                     tlog_series.values, strict=True)}
         common = sorted(set(logged) & set(streamed))
