@@ -183,3 +183,22 @@ def test_a_switch_between_lqg_and_lqr_in_flight_hands_the_learned_mass_over():
     assert v.set_controller(config)
     ap.tick()
     assert law_mass(v._gains, v._zi, v._xh[N_STATES:]) == pytest.approx(v.mass_kg, rel=0.02)
+
+
+def test_a_filter_restart_in_flight_keeps_a_sound_learned_model_and_drops_a_broken_one():
+    from sitl.control.controller import law_mass
+
+    ap = new_autopilot(7, load_config(overrides={"payload": {"attached": True}}))
+    ap.arm()
+    ap.takeoff(2.0)
+    run_for(ap, 8.0)
+    v = ap.vehicle
+    v._xp[:N_STATES] = np.nan  # the state blows up; what was learned does not
+    ap.tick()
+    assert v.estimator_faults == 1
+    assert law_mass(v._gains, v._zi, v._xh[N_STATES:]) == pytest.approx(v.mass_kg, rel=0.02)
+    v._xp[:] = np.nan  # now everything
+    ap.tick()
+    assert v.estimator_faults == 2
+    ap.tick()
+    assert law_mass(v._gains, v._zi, v._xh[N_STATES:]) == pytest.approx(v.config.vehicle.mass_kg, rel=0.02)

@@ -57,6 +57,7 @@ from sitl.control.estimator import (
     ObserverDesign,
     discrete_process_covariance,
     disturbance_lags,
+    effectiveness,
     kalman_filter,
     paper_observer,
     sparse_update,
@@ -486,7 +487,7 @@ def control_law(gains, ref, xr, uff, xh, dh, zi, err, flat, u):
     # to the feedback: compensating it too would close a loop through the attitude gain).
     tilt = ff_pitch / mass
     if flags[CF_LEARN]:
-        tilt /= 1.0 + dh[E_TORQUE - N_STATES + 1]
+        tilt /= effectiveness(dh, E_TORQUE - N_STATES + 1)
     c_pitch = np.cos(xh[PITCH])
     ax += c_pitch * np.cos(xh[YAW]) * tilt
     ay -= c_pitch * np.sin(xh[YAW]) * tilt
@@ -519,7 +520,7 @@ def control_law(gains, ref, xr, uff, xh, dh, zi, err, flat, u):
         u[3] -= dh[5] / model[P_YAW_GAIN]
     if flags[CF_LEARN]:  # torques the vehicle's learned inertia needs for the angular accelerations asked for
         for j in range(3):
-            u[j + 1] /= 1.0 + dh[E_TORQUE - N_STATES + j]
+            u[j + 1] /= effectiveness(dh, E_TORQUE - N_STATES + j)
 
 
 @kernel
@@ -539,7 +540,7 @@ def law_mass(gains, zi, dh):
     z integrator implies (:func:`learned_mass`)."""
     m = gains.scalars[0]
     if gains.flags[CF_LEARN]:
-        return m / (1.0 + dh[E_THRUST - N_STATES])
+        return m / effectiveness(dh, E_THRUST - N_STATES)
     return learned_mass(gains.K, zi, m, gains.scalars[1])
 
 

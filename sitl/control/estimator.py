@@ -248,6 +248,9 @@ def learn_model(xf, u, model, dt, lag_s):
     u3, u4 gives through the nominal inertia; with no torque asked for (hover) nothing is learned. ``model``
     is the nominal plant row; ``xf`` the corrected filter state (:data:`N_FILTER`).
     """
+    for i in range(E_THRUST):
+        if not np.isfinite(xf[i]):  # a broken estimate teaches nothing (the vehicle restarts its filter on it)
+            return
     keep = (1.0 - dt / LEARN_HORIZON_S[0], 1.0 - dt / LEARN_HORIZON_S[1])
     sphi, cphi = np.sin(xf[6]), np.cos(xf[6])
     sth, cth = np.sin(xf[8]), np.cos(xf[8])
@@ -312,8 +315,20 @@ def disturbance_lags(design: ObserverDesign, dt: float, settle_s: float = 5.0) -
 
 
 @kernel
+def effectiveness(learned, i):
+    """``1 +`` the learned deviation ``learned[i]`` (an index into the filter state, or into its part after the 12
+    states): the factor the model and the law fly with. A deviation that is not finite (a filter state that blew
+    up, before the vehicle restarts it) counts as none, so that no inverse of it reaches the loop."""
+    e = learned[i]
+    return 1.0 + e if np.isfinite(e) else 1.0
+
+
+@kernel
 def _bounded_step(xf, i, step):
-    """Add ``step`` to the learned deviation ``xf[i]`` within :data:`EFFECTIVENESS_RANGE`; return what was added."""
+    """Add ``step`` to the learned deviation ``xf[i]`` within :data:`EFFECTIVENESS_RANGE`; return what was added
+    (nothing for a step that is not finite: an input that overflowed)."""
+    if not np.isfinite(step):
+        return 0.0
     new = min(EFFECTIVENESS_RANGE[1], max(EFFECTIVENESS_RANGE[0], xf[i] + step))
     step = new - xf[i]
     xf[i] = new

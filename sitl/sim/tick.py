@@ -43,7 +43,15 @@ from sitl.control.controller import (
     reference_state,
     wrap_angle,
 )
-from sitl.control.estimator import E_TORQUE, N_DISTURBANCES, N_FILTER, correct, learn_model, predict
+from sitl.control.estimator import (
+    E_TORQUE,
+    N_DISTURBANCES,
+    N_FILTER,
+    correct,
+    effectiveness,
+    learn_model,
+    predict,
+)
 from sitl.jit import kernel
 from sitl.model.actuators import allocate
 from sitl.model.battery import BATTERY_STATE_SIZE, battery_step
@@ -348,7 +356,7 @@ def predict_with_model(nominal, mass, xh, u, dt, model, dist, work, xp):
         model[i] = nominal[i]
     model[P_INV_MASS] = 1.0 / mass
     for j in range(3):  # the inertia learned (zero deviations unless the filter learns the model)
-        model[P_ROLL_GAIN + j] = nominal[P_ROLL_GAIN + j] * (1.0 + xh[E_TORQUE + j])
+        model[P_ROLL_GAIN + j] = nominal[P_ROLL_GAIN + j] * effectiveness(xh, E_TORQUE + j)
     for i in range(N_STATES):
         dist[i] = 0.0
     for k in range(N_DISTURBANCES):

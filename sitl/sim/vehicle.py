@@ -329,13 +329,13 @@ class Vehicle:
 
     def _align_estimator(self, on: np.ndarray | None = None, keep_model: bool = False) -> None:
         """Restart the estimator's state at ``on`` (the true state by default, as at arming); with ``keep_model``
-        the mass and inertia it has learned stay (a restart in flight: the vehicle is the same one)."""
+        the mass and inertia it has learned stay if they are sound (a restart in flight: the vehicle is the same
+        one), else they start over from the nominal vehicle."""
         state = self.x if on is None else on
         self._xp[:N_STATES] = state
-        if keep_model:
-            self._xp[N_STATES:N_STATES + N_DISTURBANCES] = 0.0  # no disturbance known yet
-        else:
-            self._xp[N_STATES:] = 0.0
+        self._xp[N_STATES:N_STATES + N_DISTURBANCES] = 0.0  # no disturbance known yet
+        if not (keep_model and np.all(np.isfinite(self._xp[E_THRUST:]))):
+            self._xp[E_THRUST:] = 0.0
         self._faults[F_HELD:F_HELD + N_STATES] = state
         self._last_good[:] = state
 
