@@ -28,7 +28,9 @@ def test_verify_flies_sampled_points_through_the_vehicle_and_prints_both(tmp_pat
     # The vehicle flew the point's own file: its payload, noise and controller.
     written = (out / "verify" / "point_00000.toml").read_text()
     assert "mass_kg = 0.2" in written and "position_std_m = 0.01" in written and "estimator = 'kalman'" in written
-    # Offline and over MAVLink the same flight: the same order of error (a few millimetres on this circle).
-    for key in ("offline_steady_rmse_3d_m", "sitl_steady_rmse_3d_m"):
-        assert 0.0 < c[key] < 0.05, (key, c[key])
+    # Offline and over MAVLink the same flight: the offline run flies the 50 Hz setpoints by the vehicle's rule,
+    # and a fresh vehicle's noise starts at arming as the offline run's does, so each axis agrees within 10 %.
+    for axis in ("x", "y", "z", "3d"):
+        offline, sitl = c[f"offline_steady_rmse_{axis}_m"], c[f"sitl_steady_rmse_{axis}_m"]
+        assert 0.0 < offline < 0.05 and abs(sitl - offline) <= 0.1 * offline, (axis, offline, sitl)
     assert (out / "verify" / "point_00000.tlog").stat().st_size > 10_000
