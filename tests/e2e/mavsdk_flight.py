@@ -662,8 +662,18 @@ async def shell(url: str) -> None:
         await until(seen, f"{text!r} from the shell", timeout_s)
         return "".join(received)
 
-    await console.send("ver all", ShellDevice.SHELL)
-    assert "bicopter-sitl" in await answered("Python")
+    # MAVSDK registers the receive subscription on its own thread: an answer that arrives before it is
+    # lost. An idempotent first command is repeated until the console's answers are seen (at most 10 s).
+    deadline = time.monotonic() + 10.0
+    while True:
+        await console.send("ver all", ShellDevice.SHELL)
+        try:
+            out = await answered("Python", 2.0)
+            break
+        except AssertionError:
+            if time.monotonic() > deadline:
+                raise
+    assert "bicopter-sitl" in out
     await console.send("param set MIS_TAKEOFF_ALT 2.0", ShellDevice.SHELL)
     await answered("MIS_TAKEOFF_ALT: 2.0000")
     await console.send("commander arm", ShellDevice.SHELL)
