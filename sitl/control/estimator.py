@@ -296,22 +296,20 @@ def disturbance_lags(design: ObserverDesign, dt: float, settle_s: float = 5.0) -
     that disturbance's lag (:func:`learn_model` passes its regressor through the same).
     """
     n = design.F.shape[0]
-    steps = round(settle_s / dt)
-    lags = np.zeros(N_DISTURBANCES)
     C = np.eye(N_STATES, n)
-    for k in range(N_DISTURBANCES):
-        truth = np.zeros(n)
-        truth[N_STATES + k] = 1.0
-        estimate = np.zeros(n)
-        for tick in range(steps):
-            estimate = estimate + design.M @ (C @ truth - C @ estimate)
-            if estimate[N_STATES + k] >= 1.0 - np.exp(-1.0):
-                lags[k] = tick * dt
-                break
-            truth, estimate = design.F @ truth, design.F @ estimate
-        else:
-            lags[k] = settle_s
-    return lags
+    # The error (plant minus estimate) after each correction follows e' = (I - M C) F e from (I - M C) e0; the
+    # step's own disturbance stays 1 in the plant, so the estimate of it is 1 - e. In the eigenbasis of the
+    # error's transition every tick of the settling time is evaluated at once.
+    correct_ = np.eye(n) - design.M @ C
+    values, vectors = np.linalg.eig(correct_ @ design.F)
+    e0 = correct_[:, N_STATES:N_STATES + N_DISTURBANCES]
+    coefficients = np.linalg.solve(vectors, e0)  # (n, 6)
+    ticks = np.arange(round(settle_s / dt))
+    powers = values[None, :] ** ticks[:, None]  # (T, n)
+    rows = vectors[N_STATES:N_STATES + N_DISTURBANCES]  # (6, n): each disturbance's row
+    error = np.real(np.einsum("tj,dj,jd->td", powers, rows, coefficients))  # (T, 6)
+    followed = 1.0 - error >= 1.0 - np.exp(-1.0)
+    return np.where(followed.any(axis=0), np.argmax(followed, axis=0) * dt, settle_s)
 
 
 @kernel

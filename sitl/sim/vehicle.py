@@ -361,6 +361,8 @@ class Vehicle:
         Returns False, changing nothing, when the new design is not stabilising. The integrators carry
         over; the estimator is re-aligned when its kind or its coordinates change.
         """
+        if config == self.config:  # a parameter set to the value it has: nothing to redesign
+            return True
         candidate = design(config)
         if not candidate.stable:
             return False
