@@ -41,23 +41,21 @@ class Series:
 
     def hermite(self, t_s: np.ndarray, values: tuple[str, ...], rates: tuple[str, ...]) -> np.ndarray:
         """``values`` at the times ``t_s`` by cubic Hermite interpolation with their ``rates`` (a position with its
-        velocity), (len(t_s), len(values)); NaN outside the samples. Accurate to the fourth order in the sample
-        spacing, where a linear one would cut the corners of a circle and a hold would lag by up to a sample:
-        what a state at one instant is compared with when the other stream is stamped a tick apart."""
+        velocity; SciPy's ``CubicHermiteSpline``), (len(t_s), len(values)); NaN outside the samples. Accurate to
+        the fourth order in the sample spacing, where a linear one would cut the corners of a circle and a hold
+        would lag by up to a sample: what a state at one instant is compared with when the other stream is
+        stamped a tick apart."""
+        from scipy.interpolate import CubicHermiteSpline
+
         t_s = np.asarray(t_s, float)
         out = np.full((len(t_s), len(values)), np.nan)
-        if len(self.t_s) < 2:
+        times, first = np.unique(self.t_s, return_index=True)  # a repeated stamp: its first sample
+        if len(times) < 2:
             return out
-        k = np.clip(np.searchsorted(self.t_s, t_s, side="right") - 1, 0, len(self.t_s) - 2)
-        inside = (t_s >= self.t_s[0]) & (t_s <= self.t_s[-1])
-        t0, t1 = self.t_s[k], self.t_s[k + 1]
-        h = t1 - t0
-        s = np.where(h > 0, (t_s - t0) / np.where(h > 0, h, 1.0), 0.0)
-        h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-        for j, (value, rate) in enumerate(zip(values, rates, strict=True)):
-            y, dy = self.column(value), self.column(rate)
-            out[:, j] = h00 * y[k] + h10 * h * dy[k] + h01 * y[k + 1] + h11 * h * dy[k + 1]
-        out[~inside] = np.nan
+        y = np.column_stack([self.column(v)[first] for v in values])
+        dy = np.column_stack([self.column(r)[first] for r in rates])
+        inside = (t_s >= times[0]) & (t_s <= times[-1])
+        out[inside] = CubicHermiteSpline(times, y, dy, axis=0)(t_s[inside])
         return out
 
     def at(self, t_s: np.ndarray, slack_s: float = 0.0015) -> np.ndarray:
